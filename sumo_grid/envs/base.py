@@ -1,0 +1,204 @@
+"""The multi-agent driving environment, independent of the simulator underneath.
+
+A template-method ParallelEnv in the manner of highway-env's ``AbstractEnv.step``:
+``_apply_commands -> _simulate -> _snapshot -> reward -> terminated/truncated -> infos``.
+A simulator fills in only ``_start_episode``, ``_apply_commands``, ``_simulate``,
+``_snapshot`` and ``_shutdown``; everything with a meaning comes from ``common``.
+"""
+
+from __future__ import annotations
+
+from abc import abstractmethod
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from sumo_grid.envs import common
+from sumo_grid.scenario.model import Scenario
+
+
+@dataclass
+class Command:
+    """What an agent's action asks its vehicle to do until the next decision."""
+
+    lane: int
+    """Target lane (scenario numbering)."""
+    speed: float
+    """Target speed (m/s) from the ladder."""
+    lane_changed: bool
+    speed_changed: bool
+
+
+@dataclass
+class AgentState:
+    """One controlled vehicle after a decision period, in the common frame."""
+
+    status: str
+    """``alive``, ``crashed`` or ``left`` (drove off the network)."""
+    ego: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    """(x, y, vx, vy) of the vehicle's centre."""
+    others: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
+    """(n, 4) rows of (x, y, vx, vy) around the ego: at least the vehicles within perception."""
+    lane: int = -1
+    speed: float = 0.0
+    forward_speed: float = 0.0
+    on_preferred_route: bool = False
+
+
+class DrivingEnv(ParallelEnv):
+    """Controlled vehicles with their own preferences among background traffic.
+
+    ``reset(seed=s)`` makes the episode deterministic; ``reset()`` without a seed continues
+    from the simulator's current state (the background traffic keeps flowing), which is
+    deterministic too, given the seed of the first reset.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {
+        "name": "sumo_grid_v0", "render_modes": [], "render_fps": 1}
+    simulator: str = ""
+
+    def __init__(self, scenario: Scenario, seed: int | None = None,
+                 render_mode: str | None = None) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode={render_mode!r} is not supported by the "
+                             f"{self.simulator} environment; use one of "
+                             f"{self.metadata['render_modes']}")
+        self.scenario = scenario
+        self.render_mode = render_mode
+        self.possible_agents = list(scenario.agent_names)
+        self.agents: list[str] = []
+        self._specs = {a.name: a for a in scenario.population.agents}
+        self._obs_space = common.observation_space(scenario)
+        self._act_space = common.action_space()
+        self._obs_spaces = {a: self._obs_space for a in self.possible_agents}
+        self._act_spaces = {a: self._act_space for a in self.possible_agents}
+        self.observer = common.KinematicsObserver(scenario)
+        self.ladder = common.SpeedLadder(scenario.target_speeds)
+        self._default_seed = seed
+        self._seeded = False
+        self.np_random = np.random.default_rng(seed)
+        self._steps = 0
+        self._states: dict[str, AgentState] = {}
+        self._target_index: dict[str, int] = {}
+        self._last_obs: dict[str, np.ndarray] = {}
+
+    # PettingZoo requires the same space object on every call.
+    def observation_space(self, agent: str) -> spaces.Box:
+        """Kinematics observation space of ``agent``."""
+        return self._obs_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Discrete:
+        """Meta-action space of ``agent``."""
+        return self._act_spaces[agent]
+
+    # --- the template ------------------------------------------------------------------
+
+    def reset(self, seed: int | None = None, options: dict | None = None
+              ) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
+        """Start an episode; with ``seed`` (or the constructor's seed on the first reset)
+        the simulation restarts from that seed, otherwise the traffic keeps flowing."""
+        if seed is None and not self._seeded:
+            seed = self._default_seed if self._default_seed is not None else 0
+        if seed is not None:
+            self.np_random = np.random.default_rng(seed)
+            self._seeded = True
+        self._start_episode(seed)
+        self.agents = list(self.possible_agents)
+        self._steps = 0
+        start = self.ladder.index_of(self.scenario.population.initial_speed)
+        self._target_index = {a: start for a in self.agents}
+        self._states = self._snapshot(self.agents)
+        observations = {a: self._observe(a) for a in self.agents}
+        infos = {a: self._info(a, None, 0.0, 0.0, 0.0) for a in self.agents}
+        return observations, infos
+
+    def step(self, actions: dict[str, int]) -> tuple[dict, dict, dict, dict, dict]:
+        """Advance one decision period; agents that crash or leave drop out of ``agents``."""
+        commands = {}
+        for agent in self.agents:
+            action = int(actions.get(agent, common.Action.IDLE))
+            if not 0 <= action < self._act_space.n:
+                raise ValueError(f"action {action!r} for {agent} is not in {self._act_space}")
+            commands[agent] = self._command(agent, action)
+        self._apply_commands(commands)
+        self._simulate()
+        self._steps += 1
+        live = list(self.agents)
+        self._states.update(self._snapshot(live))
+        truncate_all = self._steps >= self.scenario.timing.max_steps
+        obs, rewards, terms, truncs, infos = {}, {}, {}, {}, {}
+        for agent in live:
+            state = self._states[agent]
+            crashed = state.status == "crashed"
+            comps = common.reward_components(
+                state.forward_speed, state.lane, state.on_preferred_route, crashed,
+                self._specs[agent], self.scenario.reward)
+            reward, general, specific = common.combine_reward(comps, self.scenario.reward)
+            obs[agent] = self._observe(agent)
+            rewards[agent] = reward
+            terms[agent] = crashed
+            truncs[agent] = not crashed and (state.status == "left" or truncate_all)
+            infos[agent] = self._info(agent, comps, reward, general, specific)
+        self.agents = [a for a in live if not (terms[a] or truncs[a])]
+        return obs, rewards, terms, truncs, infos
+
+    def _command(self, agent: str, action: int) -> Command:
+        state = self._states[agent]
+        lane = common.lane_after(state.lane, action, self.scenario.lanes)
+        old = self._target_index[agent]
+        new = self.ladder.next_index(old, state.speed, action)
+        self._target_index[agent] = new
+        return Command(lane=lane, speed=self.ladder.speeds[new], lane_changed=lane != state.lane,
+                       speed_changed=new != old)
+
+    def _observe(self, agent: str) -> np.ndarray:
+        state = self._states[agent]
+        if state.status == "alive":
+            self._last_obs[agent] = self.observer.observe(state.ego, state.others)
+        # A vehicle that crashed or left has no state any more: repeat its last observation.
+        return self._last_obs[agent]
+
+    def _info(self, agent: str, comps: dict[str, float] | None, reward: float,
+              general: float, specific: float) -> dict[str, Any]:
+        state = self._states[agent]
+        return {
+            "reward_components": comps or dict.fromkeys(common.REWARD_COMPONENTS, 0.0),
+            "general_reward": general,
+            "specific_reward": specific,
+            "reward": reward,
+            "lane": state.lane,
+            "preferred_lane": self._specs[agent].preferred_lane,
+            "speed": state.speed,
+            "crashed": state.status == "crashed",
+            "left": state.status == "left",
+            "step": self._steps,
+        }
+
+    def close(self) -> None:
+        """End the simulation and free its resources."""
+        self._shutdown()
+
+    # --- what each simulator fills in --------------------------------------------------
+
+    @abstractmethod
+    def _start_episode(self, seed: int | None) -> None:
+        """Restart (with ``seed``) or continue the simulation and place the agents."""
+
+    @abstractmethod
+    def _apply_commands(self, commands: dict[str, Command]) -> None:
+        """Hand each live agent's target lane and speed to the simulator."""
+
+    @abstractmethod
+    def _simulate(self) -> None:
+        """Advance the simulation by one decision period."""
+
+    @abstractmethod
+    def _snapshot(self, agents: list[str]) -> dict[str, AgentState]:
+        """Read the state of ``agents`` once, after the decision period."""
+
+    @abstractmethod
+    def _shutdown(self) -> None:
+        """Close the simulator (idempotent)."""

@@ -1,0 +1,203 @@
+"""Everything both simulators must agree on, defined once.
+
+Action meanings, the lane convention, the target-speed ladder, the Kinematics observation
+builder with its normalisation, and the reward components with their general/specific
+split. ``sumo.py`` and ``highway.py`` only turn their simulator's state into the arrays this
+module takes; the meaning of an observation or a reward never lives in a simulator file.
+
+Common frame (highway-env's): ``x`` runs along the road in the driving direction, ``y``
+runs to the driver's RIGHT, with the leftmost lane's centre at ``y = 0``; positions are
+vehicle centres. Scenario lane indices are SUMO's (0 = rightmost).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+from gymnasium import spaces
+
+from sumo_grid.scenario.model import AgentSpec, RewardConfig, Scenario
+
+
+class Action(IntEnum):
+    """highway-env's DiscreteMetaAction. Left and right are the driver's."""
+
+    LANE_LEFT = 0
+    IDLE = 1
+    LANE_RIGHT = 2
+    FASTER = 3
+    SLOWER = 4
+
+
+REWARD_COMPONENTS: tuple[str, ...] = ("high_speed", "collision", "lane_preference",
+                                      "route_preference")
+GENERAL_COMPONENTS: tuple[str, ...] = ("high_speed", "collision")
+"""Shared by every driver: drive briskly, do not crash."""
+SPECIFIC_COMPONENTS: tuple[str, ...] = ("lane_preference", "route_preference")
+"""The agent's own preference."""
+
+
+# --- lanes -------------------------------------------------------------------------------
+
+def lane_after(lane: int, action: int, lanes: int) -> int:
+    """Target lane (scenario numbering, 0 = rightmost) after ``action``; never off the road."""
+    if action == Action.LANE_LEFT:
+        return min(lane + 1, lanes - 1)
+    if action == Action.LANE_RIGHT:
+        return max(lane - 1, 0)
+    return lane
+
+
+def to_highway_lane(lane: int, lanes: int) -> int:
+    """Scenario (SUMO) lane index -> highway-env lane index (0 = leftmost). Self-inverse."""
+    return lanes - 1 - lane
+
+
+from_highway_lane = to_highway_lane
+
+
+# --- speeds ------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class SpeedLadder:
+    """highway-env's MDPVehicle target speeds: FASTER/SLOWER step from the CURRENT speed."""
+
+    speeds: tuple[float, ...] = (20.0, 25.0, 30.0)
+
+    def index_of(self, speed: float) -> int:
+        """Nearest ladder index of ``speed`` (highway-env's ``speed_to_index``)."""
+        if len(self.speeds) == 1:
+            return 0
+        lo, hi = self.speeds[0], self.speeds[-1]
+        x = (speed - lo) / (hi - lo)
+        return int(np.clip(np.round(x * (len(self.speeds) - 1)), 0, len(self.speeds) - 1))
+
+    def next_index(self, index: int, speed: float, action: int) -> int:
+        """Ladder index after ``action``, given the current target ``index`` and ``speed``."""
+        if action == Action.FASTER:
+            return min(self.index_of(speed) + 1, len(self.speeds) - 1)
+        if action == Action.SLOWER:
+            return max(self.index_of(speed) - 1, 0)
+        return index
+
+
+# --- observation -------------------------------------------------------------------------
+
+def observation_space(scenario: Scenario) -> spaces.Box:
+    """The Kinematics matrix space: ``vehicles x features``, float32."""
+    obs = scenario.observation
+    bound = 1.0 if (obs.normalize and obs.clip) else np.inf
+    return spaces.Box(-bound, bound, shape=(obs.vehicles, len(obs.features)), dtype=np.float32)
+
+
+def action_space() -> spaces.Discrete:
+    """Five meta-actions, see ``Action``."""
+    return spaces.Discrete(len(Action))
+
+
+class KinematicsObserver:
+    """highway-env's KinematicObservation, computed from arrays.
+
+    Ego row absolute, others relative to the ego, sorted by longitudinal distance, within
+    ``perception`` metres (Euclidean), vehicles behind dropped unless ``see_behind`` (as in
+    highway-env, "behind" means more than two ego lengths back), normalised then clipped;
+    rows of absent vehicles are zeros.
+    """
+
+    def __init__(self, scenario: Scenario) -> None:
+        obs = scenario.observation
+        self.count = obs.vehicles
+        self.perception2 = obs.perception**2
+        self.see_behind = obs.see_behind
+        self.normalize, self.clip = obs.normalize, obs.clip
+        self.behind = -2.0 * scenario.population.vtype.length
+        ranges = scenario.feature_ranges()
+        lo = np.array([ranges[f][0] for f in ("x", "y", "vx", "vy")])
+        hi = np.array([ranges[f][1] for f in ("x", "y", "vx", "vy")])
+        # lmap(v, [lo, hi], [-1, 1]) = v * scale + shift, for the columns x, y, vx, vy.
+        self._scale = 2.0 / (hi - lo)
+        self._shift = -1.0 - 2.0 * lo / (hi - lo)
+        table = {"presence": 0, "x": 1, "y": 2, "vx": 3, "vy": 4}
+        self._columns = [table[f] for f in obs.features]
+
+    def observe(self, ego: np.ndarray, others: np.ndarray) -> np.ndarray:
+        """Observation of a vehicle with state ``ego`` = (x, y, vx, vy) among ``others``.
+
+        ``others`` is an (n, 4) array of the same quantities for the surrounding vehicles
+        (the ego itself excluded); any superset of the perceived vehicles will do.
+        """
+        out = np.zeros((self.count, 5))
+        out[0, 0] = 1.0
+        out[0, 1:] = ego
+        present = 1
+        if self.count > 1 and len(others):
+            rel = others - ego
+            keep = rel[:, 0] ** 2 + rel[:, 1] ** 2 < self.perception2
+            if not self.see_behind:
+                keep &= rel[:, 0] > self.behind
+            rel = rel[keep]
+            if len(rel):
+                # Stable sort keeps ties in the same order in both simulators.
+                order = np.argsort(np.abs(rel[:, 0]), kind="stable")[: self.count - 1]
+                present += len(order)
+                out[1:present, 0] = 1.0
+                out[1:present, 1:] = rel[order]
+        if self.normalize:
+            body = out[:present, 1:]
+            body *= self._scale
+            body += self._shift
+            if self.clip:
+                np.clip(body, -1.0, 1.0, out=body)
+        return out[:, self._columns].astype(np.float32)
+
+
+# --- reward ------------------------------------------------------------------------------
+
+def reward_components(
+    forward_speed: float,
+    lane: int,
+    on_preferred_route: bool,
+    crashed: bool,
+    agent: AgentSpec,
+    config: RewardConfig,
+) -> dict[str, float]:
+    """The four reward components of one agent for one decision.
+
+    A crashed vehicle earns only the collision component on its last step, in both
+    simulators: its speed and lane at the moment of the crash are not comparable between
+    SUMO (vehicle removed mid-step) and highway-env (vehicle skids to a halt).
+    """
+    if crashed:
+        return {"high_speed": 0.0, "collision": 1.0, "lane_preference": 0.0,
+                "route_preference": 0.0}
+    scaled = (forward_speed - config.speed_min) / (config.speed_max - config.speed_min)
+    return {
+        "high_speed": float(np.clip(scaled, 0.0, 1.0)),
+        "collision": 0.0,
+        "lane_preference": float(agent.preferred_lane is not None and lane == agent.preferred_lane),
+        "route_preference": float(bool(agent.preferred_route) and on_preferred_route),
+    }
+
+
+def combine_reward(
+    components: dict[str, float], config: RewardConfig
+) -> tuple[float, float, float]:
+    """(reward, general, specific): the coefficient-weighted sum and its two parts.
+
+    With ``config.normalize`` the sum is mapped from [collision, high_speed + lane +
+    route] onto [0, 1] as in highway-env; the offset goes to the general part, so
+    ``general + specific == reward`` holds either way.
+    """
+    coef = {"high_speed": config.high_speed, "collision": config.collision,
+            "lane_preference": config.lane_preference,
+            "route_preference": config.route_preference}
+    general = sum(coef[k] * components[k] for k in GENERAL_COMPONENTS)
+    specific = sum(coef[k] * components[k] for k in SPECIFIC_COMPONENTS)
+    if config.normalize:
+        lo = config.collision
+        hi = config.high_speed + config.lane_preference + config.route_preference
+        span = hi - lo
+        general, specific = (general - lo) / span, specific / span
+    return general + specific, general, specific

@@ -1,0 +1,210 @@
+"""Typed scenario: what a scenario XML file says, after validation.
+
+Lane indices are SUMO's throughout: 0 is the rightmost lane, counting to the driver's left.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+# highway-env's Kinematics defaults (MAX_SPEED 40 m/s, lane width 4 m), see FACTS.md.
+DEFAULT_FEATURE_RANGES: dict[str, tuple[float, float]] = {
+    "x": (-200.0, 200.0),
+    "vx": (-80.0, 80.0),
+    "vy": (-80.0, 80.0),
+}
+
+
+@dataclass(frozen=True)
+class Network:
+    """The road network a scenario drives on, as read from its ``.net.xml``."""
+
+    net_file: Path
+    edges: dict[str, int]
+    """Number of lanes of every normal (non-internal) edge."""
+    edge_lengths: dict[str, float]
+    lane_width: float
+    """Width of the lanes of the population's route (m)."""
+    left_lane_y: float
+    """SUMO y of the leftmost lane's centre line on the population's route (straight roads)."""
+    straight: bool
+    """True when the network is one straight multi-lane road without junctions or ramps."""
+    features: tuple[str, ...] = ()
+    """Features a straight highway does not have (ramps, junctions, lane drops), if any."""
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Simulation clock: substep length, decision period, episode duration and warm-up (s)."""
+
+    step_length: float = 0.1
+    decision_period: float = 1.0
+    duration: float = 40.0
+    warmup: float = 60.0
+
+    @property
+    def substeps(self) -> int:
+        """Simulation steps per decision."""
+        return max(1, round(self.decision_period / self.step_length))
+
+    @property
+    def max_steps(self) -> int:
+        """Decisions per episode before truncation."""
+        return max(1, round(self.duration / self.decision_period))
+
+
+@dataclass(frozen=True)
+class Traffic:
+    """Background traffic: a SUMO route file with flows, or a density in vehicles/km/lane."""
+
+    routes_file: Path | None = None
+    density: float | None = None
+    speed_min: float = 21.0
+    speed_max: float = 24.0
+    route: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class VehicleType:
+    """Physical parameters of the controlled vehicles (highway-env's car by default)."""
+
+    length: float = 5.0
+    width: float = 2.0
+    accel: float = 5.0
+    decel: float = 5.0
+    max_speed: float = 40.0
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """One controlled vehicle and its personal preferences."""
+
+    name: str
+    index: int
+    preferred_lane: int | None = None
+    preferred_route: tuple[str, ...] = ()
+    start_lane: int | None = None
+
+
+@dataclass(frozen=True)
+class Population:
+    """The controlled vehicles, where they start and how they are built."""
+
+    agents: tuple[AgentSpec, ...]
+    route: tuple[str, ...]
+    vtype: VehicleType = field(default_factory=VehicleType)
+    initial_speed: float = 25.0
+    spawn_min: float = 200.0
+    spawn_max: float = 600.0
+    spacing: float = 30.0
+    """Minimum free distance (m) ahead of and behind an agent when it is inserted."""
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Reward coefficients and the speed range of the high-speed component."""
+
+    high_speed: float = 1.0
+    collision: float = -0.5
+    lane_preference: float = 0.1
+    route_preference: float = 0.0
+    speed_min: float = 20.0
+    speed_max: float = 30.0
+    normalize: bool = False
+    """Map the weighted sum onto [0, 1] like highway-env's ``normalize_reward``."""
+
+
+@dataclass(frozen=True)
+class ObservationConfig:
+    """highway-env Kinematics observation settings."""
+
+    vehicles: int = 5
+    features: tuple[str, ...] = ("presence", "x", "y", "vx", "vy")
+    ranges: dict[str, tuple[float, float]] = field(default_factory=dict)
+    """Normalisation ranges; y defaults to +-lane_width * lanes like highway-env."""
+    perception: float = 200.0
+    see_behind: bool = False
+    normalize: bool = True
+    clip: bool = True
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario: network, traffic, population, reward and observation settings."""
+
+    name: str
+    version: int
+    path: Path
+    network: Network
+    timing: Timing
+    traffic: Traffic
+    population: Population
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    observation: ObservationConfig = field(default_factory=ObservationConfig)
+    target_speeds: tuple[float, ...] = (20.0, 25.0, 30.0)
+    held_out_lane: int | None = None
+    description: str = ""
+
+    @property
+    def agent_names(self) -> tuple[str, ...]:
+        """Names of the controlled vehicles, in index order."""
+        return tuple(a.name for a in self.population.agents)
+
+    @property
+    def lanes(self) -> int:
+        """Number of lanes on the population's route (its narrowest edge)."""
+        return min(self.network.edges[e] for e in self.population.route)
+
+    def feature_ranges(self) -> dict[str, tuple[float, float]]:
+        """Normalisation range of every observed feature, highway-env defaults filled in."""
+        lanes_span = self.network.lane_width * self.lanes
+        ranges = dict(DEFAULT_FEATURE_RANGES)
+        ranges["y"] = (-lanes_span, lanes_span)
+        ranges.update(self.observation.ranges)
+        return ranges
+
+    def with_overrides(self, **overrides: Any) -> Scenario:
+        """Return a copy with top-level settings replaced, e.g. ``duration=10, agents=2``.
+
+        Accepted names: every field of ``Timing``, ``RewardConfig`` and ``ObservationConfig``
+        (reward fields prefixed ``reward_``), ``density``, ``agents`` (keep the first N agents)
+        and ``target_speeds``.
+        """
+        scenario = self
+        for key, value in overrides.items():
+            scenario = _apply_override(scenario, key, value)
+        return scenario
+
+
+def _apply_override(s: Scenario, key: str, value: Any) -> Scenario:
+    timing_fields = {f.name for f in dataclasses.fields(Timing)}
+    obs_fields = {f.name for f in dataclasses.fields(ObservationConfig)}
+    reward_fields = {f.name for f in dataclasses.fields(RewardConfig)}
+    if key in timing_fields:
+        return dataclasses.replace(s, timing=dataclasses.replace(s.timing, **{key: float(value)}))
+    if key.startswith("reward_") and key[len("reward_") :] in reward_fields:
+        reward = dataclasses.replace(s.reward, **{key[len("reward_") :]: value})
+        return dataclasses.replace(s, reward=reward)
+    if key in obs_fields:
+        observation = dataclasses.replace(s.observation, **{key: value})
+        return dataclasses.replace(s, observation=observation)
+    if key == "density":
+        return dataclasses.replace(s, traffic=dataclasses.replace(s.traffic, density=float(value)))
+    if key == "agents":
+        n = int(value)
+        if not 1 <= n <= len(s.population.agents):
+            raise ValueError(f"agents={n}: the scenario has {len(s.population.agents)} agents")
+        pop = dataclasses.replace(s.population, agents=s.population.agents[:n])
+        return dataclasses.replace(s, population=pop)
+    if key == "target_speeds":
+        return dataclasses.replace(s, target_speeds=tuple(float(v) for v in value))
+    valid = sorted(
+        timing_fields
+        | obs_fields
+        | {f"reward_{r}" for r in reward_fields}
+        | {"density", "agents", "target_speeds"}
+    )
+    raise TypeError(f"unknown scenario override {key!r}; valid names: {', '.join(valid)}")

@@ -1,0 +1,54 @@
+"""Build SUMO networks from plain XML with the ``netconvert`` that the SUMO wheel ships."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import tempfile
+from pathlib import Path
+
+from sumo_grid.scenario.errors import ScenarioError
+
+# netconvert writes a comment with the build time and the absolute paths; drop it so that a
+# rebuild is byte-identical and no machine's paths land in the repository.
+_HEADER_COMMENT = re.compile(r"<!-- generated on .*?-->\s*", re.DOTALL)
+
+
+def sumo_binary(name: str) -> str:
+    """Absolute path of a SUMO tool (``sumo``, ``sumo-gui``, ``netconvert``) from the wheel."""
+    import sumo
+
+    return str(Path(sumo.SUMO_HOME) / "bin" / name)
+
+
+def sumo_environment() -> dict[str, str]:
+    """Process environment with SUMO_HOME set, so SUMO's tools find their schemas."""
+    import sumo
+
+    return {**os.environ, "SUMO_HOME": str(sumo.SUMO_HOME)}
+
+
+def build_network(nodes: Path, edges: Path, out: Path) -> Path:
+    """Run netconvert on plain-XML ``nodes`` and ``edges``; write ``out`` atomically."""
+    for src in (nodes, edges):
+        if not src.is_file():
+            raise ScenarioError(src, None, None, "plain-XML network source not found",
+                                "author NAME.nod.xml and NAME.edg.xml side by side")
+    with tempfile.TemporaryDirectory() as tmp:
+        raw = Path(tmp) / out.name
+        proc = subprocess.run(
+            [sumo_binary("netconvert"), "-n", str(nodes), "-e", str(edges), "-o", str(raw),
+             "--no-warnings", "--xml-validation", "never"],
+            capture_output=True, text=True, env=sumo_environment(), check=False,
+        )
+        if proc.returncode != 0:
+            first = (proc.stderr or proc.stdout).strip().splitlines()
+            raise ScenarioError(edges, None, None, f"netconvert failed: "
+                                f"{first[0] if first else 'no output'}",
+                                "fix the plain-XML network sources")
+        text = _HEADER_COMMENT.sub("", raw.read_text(), count=1)
+    partial = out.with_suffix(out.suffix + ".partial")
+    partial.write_text(text)
+    partial.replace(out)
+    return out
