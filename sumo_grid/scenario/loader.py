@@ -301,12 +301,22 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             if edge not in network.edges:
                 raise ScenarioError(routes_file, line, None, f"edge {edge!r} is not in "
                                     f"{net_file.name}", "use edges of the scenario's network")
+    density = _num(tr_el, "density", 0.0, path) or None
+    traffic_route = _edges(tr_el.get("route")) or route
+    if tr_el.get("vehicles"):
+        vehicles = int(tr_el.get("vehicles"))
+    elif density is not None:
+        road = sum(network.edge_lengths[e] for e in traffic_route) / 1000.0
+        vehicles = max(1, round(density * road * min(network.edges[e] for e in traffic_route)))
+    else:
+        raise fail(tr_el, "routes= needs vehicles= (how many background vehicles are on the "
+                   "road once warmed up; highway-env places that many)",
+                   "add vehicles=\"N\", counted from a SUMO run of the route file")
     traffic = Traffic(
-        routes_file=routes_file,
-        density=_num(tr_el, "density", 0.0, path) or None,
+        routes_file=routes_file, density=density,
         speed_min=_num(tr_el, "speed_min", 21.0, path),
         speed_max=_num(tr_el, "speed_max", 24.0, path),
-        route=_edges(tr_el.get("route")) or route,
+        route=traffic_route, vehicles=vehicles,
     )
     if traffic.speed_min > traffic.speed_max:
         raise fail(tr_el, "speed_min is above speed_max", "swap them")

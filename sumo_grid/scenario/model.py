@@ -65,6 +65,9 @@ class Traffic:
     speed_min: float = 21.0
     speed_max: float = 24.0
     route: tuple[str, ...] = ()
+    vehicles: int = 50
+    """Background vehicles on the road: what highway-env places (it has no flows), and about
+    what SUMO's flows keep on the road after the warm-up."""
 
 
 @dataclass(frozen=True)
