@@ -1,0 +1,5 @@
+# placeholder, replaced after the investigation
+defaults:
+  - synthetic
+  - _self_
+centring_weight: 1.0

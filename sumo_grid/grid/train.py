@@ -1,0 +1,205 @@
+"""Fitting GRID to demonstrations: minibatch Adam, early stopping, logging, rescaling."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from sumo_grid.grid.config import GridConfig
+from sumo_grid.grid.dataset import GridDataset
+from sumo_grid.grid.losses import (
+    centring_loss,
+    embedding_loss,
+    emphasis_loss,
+    reconstruction_loss,
+)
+from sumo_grid.grid.model import GridModel
+from sumo_grid.grid.rescaling import Rescaling
+
+LOSS_NAMES = ("reconstruction", "emphasis", "embedding", "centring")
+
+
+@dataclass
+class _Batch:
+    p: torch.Tensor
+    s: torch.Tensor
+    a: torch.Tensor | None
+    r: torch.Tensor
+
+
+def loss_terms(model: GridModel, batch: _Batch, config: GridConfig) -> dict[str, torch.Tensor]:
+    """Every loss term on one batch (unweighted), plus ``total``, the weighted objective."""
+    out = model(batch.s, batch.a, batch.p)
+    terms = {
+        "reconstruction": reconstruction_loss(out.R_g, out.R_s, batch.r),
+        "emphasis": emphasis_loss(out.R_g, out.R_s),
+        "embedding": embedding_loss(out.w_hat, out.w_p),
+    }
+    if config.centring_weight > 0:
+        terms["centring"] = centring_loss(model.specific_reward_all_agents(batch.s, batch.a))
+    else:
+        terms["centring"] = torch.zeros((), device=batch.r.device)
+    terms["total"] = (
+        config.reconstruction_weight * terms["reconstruction"]
+        + config.emphasis_weight * terms["emphasis"]
+        + config.embedding_weight * terms["embedding"]
+        + config.centring_weight * terms["centring"]
+    )
+    return terms
+
+
+def _split(n: int, fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Random train / held-out row indices (held-out empty when fraction is 0)."""
+    order = np.random.default_rng(seed).permutation(n)
+    n_val = round(n * fraction) if fraction > 0 else 0
+    if fraction > 0 and (n_val < 1 or n_val >= n):
+        raise ValueError(f"val_fraction {fraction} leaves no train or no held-out rows of {n}")
+    return np.sort(order[n_val:]), np.sort(order[:n_val])
+
+
+def _to_batch(data: GridDataset, rows: np.ndarray, device: torch.device) -> _Batch:
+    return _Batch(
+        p=torch.from_numpy(data.p[rows]).to(device),
+        s=torch.from_numpy(data.s[rows]).to(device),
+        a=None if data.a is None else torch.from_numpy(data.a[rows]).to(device),
+        r=torch.from_numpy(data.r[rows]).to(device),
+    )
+
+
+def _take(b: _Batch, idx: torch.Tensor) -> _Batch:
+    return _Batch(p=b.p[idx], s=b.s[idx], a=None if b.a is None else b.a[idx], r=b.r[idx])
+
+
+@torch.no_grad()
+def _evaluate(model: GridModel, b: _Batch, config: GridConfig, chunk: int = 8192) -> dict:
+    """Row-weighted mean of every loss term over a split, in eval mode."""
+    model.eval()
+    sums: dict[str, float] = {}
+    n = b.r.shape[0]
+    for start in range(0, n, chunk):
+        idx = torch.arange(start, min(n, start + chunk), device=b.r.device)
+        terms = loss_terms(model, _take(b, idx), config)
+        for k, v in terms.items():
+            sums[k] = sums.get(k, 0.0) + float(v) * len(idx)
+    model.train()
+    return {k: v / n for k, v in sums.items()}
+
+
+def fit(data: GridDataset, config: GridConfig) -> GridModel:
+    """Train a GridModel on ``data`` with ``config``; returns it in eval mode.
+
+    The returned model carries ``history`` (one dict of train and held-out losses per
+    epoch), ``best_epoch`` and ``rescaling`` (the [-1, 1] map of R_g over the training
+    rows); ``GeneralReward(model)`` turns it into a reward function. Deterministic on
+    CPU for a fixed ``config.seed`` and thread count.
+    """
+    device = torch.device(config.device)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError("config.device is cuda but torch sees no CUDA device")
+    previous_threads = torch.get_num_threads()
+    torch.set_num_threads(config.threads if config.threads > 0 else (os.cpu_count() or 1))
+    try:
+        return _fit(data, config, device)
+    finally:
+        torch.set_num_threads(previous_threads)
+
+
+def _fit(data: GridDataset, config: GridConfig, device: torch.device) -> GridModel:
+    torch.manual_seed(config.seed)
+    model = GridModel(config, data.state_dim, data.n_agents, data.n_actions)
+    train_rows, val_rows = _split(len(data), config.val_fraction, config.seed)
+    if config.normalise_targets:
+        r = data.r[train_rows].astype(np.float64)
+        model.target_mean.fill_(float(r.mean()))
+        model.target_std.fill_(float(max(r.std(), 1e-8)))
+    model.to(device)
+    train = _to_batch(data, train_rows, device)
+    val = _to_batch(data, val_rows, device) if len(val_rows) else None
+    # Train in standardised units; identity when normalise_targets is off.
+    train.r = (train.r - model.target_mean) / model.target_std
+    if val is not None:
+        val.r = (val.r - model.target_mean) / model.target_std
+
+    specific = list(model.specific.parameters())
+    specific_ids = {id(q) for q in specific}
+    rest = [q for q in model.parameters() if id(q) not in specific_ids]
+    lr_s = config.lr if config.lr_specific is None else config.lr_specific
+    groups = [{"params": rest, "lr": config.lr}, {"params": specific, "lr": lr_s}]
+    # The fused kernel does Adam's update in one pass; the default per-tensor loop on CPU
+    # took half of every step for the 1024-wide R_g (measured: 30 ms -> 15 ms per step).
+    optim = torch.optim.Adam(groups, fused=device.type in ("cpu", "cuda"))
+
+    writer = None
+    if config.log_dir is not None:
+        from torch.utils.tensorboard import SummaryWriter  # optional: only when logging
+
+        writer = SummaryWriter(log_dir=config.log_dir)
+
+    gen = torch.Generator().manual_seed(config.seed)
+    n = train.r.shape[0]
+    history: list[dict] = []
+    best_val, best_epoch, best_state, stale = float("inf"), -1, None, 0
+    bar = tqdm(range(config.epochs), desc="GRID", disable=not config.progress, leave=False)
+    model.train()
+    for epoch in bar:
+        order = torch.randperm(n, generator=gen).to(device)
+        sums = {k: torch.zeros((), device=device) for k in (*LOSS_NAMES, "total")}
+        for start in range(0, n, config.batch_size):
+            idx = order[start : start + config.batch_size]
+            terms = loss_terms(model, _take(train, idx), config)
+            optim.zero_grad(set_to_none=True)
+            terms["total"].backward()
+            optim.step()
+            # Accumulate without .item() so the step loop never waits on a device sync.
+            for k, v in terms.items():
+                sums[k] += v.detach() * len(idx)
+        record = {"epoch": epoch, **{f"train/{k}": float(v) / n for k, v in sums.items()}}
+        if val is not None:
+            record.update({f"val/{k}": v for k, v in _evaluate(model, val, config).items()})
+        history.append(record)
+        if writer is not None:
+            for k in LOSS_NAMES:
+                writer.add_scalar(f"losses/{k}", record[f"train/{k}"], epoch)
+            writer.add_scalar("losses/total", record["train/total"], epoch)
+            if val is not None:
+                writer.add_scalar("val/total", record["val/total"], epoch)
+        bar.set_postfix(loss=f"{record['train/total']:.4f}")
+        if val is not None:
+            if record["val/total"] < best_val:
+                best_val, best_epoch, stale = record["val/total"], epoch, 0
+                best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+            else:
+                stale += 1
+                if config.patience is not None and stale >= config.patience:
+                    break
+    bar.close()
+    if writer is not None:
+        writer.close()
+    if best_state is not None:
+        model.load_state_dict(best_state)
+    else:
+        best_epoch = len(history) - 1
+    model.eval()
+    model.history = history
+    model.best_epoch = best_epoch
+    model.rescaling = Rescaling.fit(
+        _general_on(model, train),
+        tuple(config.rescale_percentiles),  # type: ignore[arg-type]
+    )
+    return model
+
+
+@torch.no_grad()
+def _general_on(model: GridModel, b: _Batch, chunk: int = 8192) -> np.ndarray:
+    """R_g in reward units at every row of a split."""
+    parts = []
+    for start in range(0, b.s.shape[0], chunk):
+        s = b.s[start : start + chunk]
+        a = None if b.a is None else b.a[start : start + chunk]
+        R_g, _ = model.to_reward_units(model.general_reward(s, a), torch.zeros(()))
+        parts.append(R_g.cpu().numpy())
+    return np.concatenate(parts)
