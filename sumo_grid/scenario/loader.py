@@ -92,7 +92,8 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
         return candidate.resolve()
     path = SCENARIOS_DIR / f"{name_or_path}.xml"
     if not path.exists():
-        known = ", ".join(sorted(p.stem for p in SCENARIOS_DIR.glob("*.xml"))) or "none"
+        known = ", ".join(sorted(p.stem for p in SCENARIOS_DIR.glob("*.xml")
+                                 if "." not in p.stem)) or "none"
         raise ScenarioError(path, None, None, f"no scenario named {name_or_path!r}",
                             f"use one of: {known}, or give a path to an .xml file")
     return path

@@ -1,0 +1,4 @@
+# @package _global_
+# The paper's study size (FACTS.md): 50 evaluation seeds.
+rollout:
+  episodes: 50

@@ -1,0 +1,5 @@
+# @package _global_
+# Smoke tests: the least that exercises every stage.
+rollout:
+  episodes: 1
+  duration: 5

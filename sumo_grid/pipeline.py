@@ -1,0 +1,120 @@
+"""Stages of a run: each writes its artefacts and a ``metrics.json`` into ``out/<stage>/``.
+
+A stage is skipped when its folder holds a ``metrics.json`` and a fingerprint equal to the
+current one: a hash of the config sections the stage reads and of its upstream stages'
+fingerprints, so changing an input reruns that stage and everything after it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+
+@dataclass(frozen=True)
+class StageContext:
+    """What a stage gets: the resolved config, the run directory and its own folder."""
+
+    cfg: DictConfig
+    run_dir: Path
+    dir: Path
+
+    def upstream(self, name: str) -> Path:
+        """Folder of an earlier stage of the same run."""
+        return self.run_dir / name
+
+
+@dataclass(frozen=True)
+class Stage:
+    """A named step of the pipeline."""
+
+    name: str
+    run: Callable[[StageContext], dict[str, Any]]
+    inputs: tuple[str, ...]
+    """Config keys the stage reads (top-level names or sections)."""
+    after: tuple[str, ...] = ()
+    """Stages whose outputs this one reads."""
+
+
+STAGES: dict[str, Stage] = {}
+"""Every stage, in pipeline order (registration order)."""
+
+
+def stage(name: str, inputs: tuple[str, ...], after: tuple[str, ...] = ()
+          ) -> Callable[[Callable[[StageContext], dict[str, Any]]], Callable]:
+    """Register a function as the stage ``name``."""
+
+    def register(fn: Callable[[StageContext], dict[str, Any]]) -> Callable:
+        STAGES[name] = Stage(name, fn, inputs, after)
+        return fn
+
+    return register
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    """Write JSON to ``path`` so that readers see the old file or the new one, never half."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".partial")
+    with os.fdopen(fd, "w") as fh:
+        json.dump(data, fh, indent=2, sort_keys=True, default=str)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def fingerprint(cfg: DictConfig, st: Stage, upstream: dict[str, str]) -> str:
+    """Hash of the stage's config inputs and its upstream fingerprints."""
+    inputs = {k: OmegaConf.to_container(cfg, resolve=True).get(k) for k in st.inputs}
+    blob = json.dumps({"stage": st.name, "inputs": inputs,
+                       "upstream": {u: upstream.get(u) for u in st.after}},
+                      sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def select(names: list[str]) -> list[Stage]:
+    """The stages to run, in pipeline order; raise ``KeyError`` naming the valid ones."""
+    unknown = [n for n in names if n not in STAGES]
+    if unknown:
+        raise KeyError(f"unknown stage(s) {', '.join(unknown)}; valid stages: "
+                       f"{', '.join(STAGES)}")
+    return [s for n, s in STAGES.items() if not names or n in names]
+
+
+def run_stages(cfg: DictConfig, run_dir: Path, names: list[str], force: bool = False,
+               log: Callable[[str], None] = print) -> dict[str, dict[str, Any]]:
+    """Run the selected stages; return each stage's metrics (read back when cached)."""
+    chosen = select(names)
+    prints: dict[str, str] = {}
+    for st in STAGES.values():  # fingerprints of all stages, so upstream ones are known
+        prints[st.name] = fingerprint(cfg, st, prints)
+    results = {}
+    for st in chosen:
+        folder = run_dir / st.name
+        metrics_file, print_file = folder / "metrics.json", folder / "fingerprint"
+        done = (metrics_file.is_file() and print_file.is_file()
+                and print_file.read_text().strip() == prints[st.name])
+        if done and not force:
+            log(f"[{st.name}] up to date, not rerun ({metrics_file})")
+            results[st.name] = json.loads(metrics_file.read_text())
+            continue
+        missing = [u for u in st.after if not (run_dir / u / "metrics.json").is_file()]
+        if missing:
+            raise RuntimeError(f"stage {st.name} needs the output of {', '.join(missing)}; "
+                               f"run it first (stages=[{','.join([*missing, st.name])}])")
+        folder.mkdir(parents=True, exist_ok=True)
+        print_file.unlink(missing_ok=True)
+        log(f"[{st.name}] running -> {folder}")
+        metrics = st.run(StageContext(cfg, run_dir, folder))
+        write_json_atomic(metrics_file, metrics)
+        # The fingerprint is written last: a stage interrupted before it reruns next time.
+        print_file.write_text(prints[st.name] + "\n")
+        results[st.name] = metrics
+    return results

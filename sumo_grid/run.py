@@ -1,0 +1,148 @@
+"""``python -m sumo_grid.run scenario=4lane [key=value ...]``: the whole pipeline.
+
+Hydra-style overrides against a typed config (``sumo_grid/conf/schema.py``); ``-m`` sweeps
+comma-separated values (``-m seed=0,1,2``). Each stage writes into ``out/<stage>/`` and is
+skipped when its inputs have not changed; ``stages=[rollout]`` runs only the named ones.
+Errors print one line and exit non-zero; set HYDRA_FULL_ERROR=1 for the traceback.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import platform
+import re
+import sys
+import time
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+USAGE = """usage: python -m sumo_grid.run [-m] [key=value ...]
+
+  scenario=NAME|PATH   scenario name in scenarios/ or path to an XML file (default 4lane)
+  simulator=sumo|highway, seed=N, out=DIR, stages=[rollout,...], budget=default|paper|tiny,
+  force=true (rerun finished stages), rollout.episodes=N, ...
+  -m / --multirun      sweep comma-separated values, e.g. -m seed=0,1,2
+Every key is listed with its meaning in sumo_grid/conf/schema.py."""
+
+
+class UsageError(ValueError):
+    """A bad command line: unknown key, wrong type, bad value."""
+
+
+def compose(overrides: list[str]) -> DictConfig:
+    """Compose the typed config with ``overrides``; raise ``UsageError`` on any mistake."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_module
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from sumo_grid.conf.schema import register
+
+    register()
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_module(config_module="sumo_grid.conf", version_base="1.3"):
+            cfg = hydra_compose(config_name="config", overrides=overrides)
+        OmegaConf.resolve(cfg)
+    except (HydraException, OmegaConfBaseException) as err:
+        raise UsageError(_one_line(err)) from None
+    return cfg
+
+
+def _one_line(err: BaseException) -> str:
+    """Hydra/OmegaConf errors span several lines and carry internals; keep what helps."""
+    parts = [str(err)]
+    cause = err.__cause__ or err.__context__
+    if cause is not None and str(cause) not in parts[0]:
+        parts.append(str(cause))
+    text = " ".join(" ".join(p.split()) for p in parts)
+    unknown = re.search(r"Could not override '([^']+)'", text)
+    if unknown and "not in" in text:
+        key = unknown.group(1)
+        return (f"unknown key '{key}'. Fix: check its spelling; every key is listed in "
+                "sumo_grid/conf/schema.py (python -m sumo_grid.run --help)")
+    text = re.split(r" full_key:| object_type=| Config search path:", text)[0]
+    return text
+
+
+def expand_sweeps(overrides: list[str]) -> list[list[str]]:
+    """Cartesian product of comma-separated override values (Hydra's sweep syntax)."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import HydraException
+
+    parser = OverridesParser.create()
+    try:
+        parsed = parser.parse_overrides(overrides)
+    except HydraException as err:
+        raise UsageError(_one_line(err)) from None
+    choices = []
+    for ov in parsed:
+        if ov.is_sweep_override():
+            key = ov.get_key_element()
+            choices.append([f"{key}={v}" for v in ov.sweep_string_iterator()])
+        else:
+            choices.append([ov.input_line])
+    return [list(c) for c in itertools.product(*choices)]
+
+
+def run(cfg: DictConfig) -> dict:
+    """Run the configured stages into ``cfg.out``; return their metrics."""
+    import sumo_grid.stages  # noqa: F401  (registers the stages)
+    from sumo_grid.pipeline import run_stages, select, write_json_atomic
+    from sumo_grid.scenario import load_scenario
+    from sumo_grid.scenario.loader import describe
+    from sumo_grid.seeding import seed_everything
+
+    try:
+        select(list(cfg.stages))
+    except KeyError as err:
+        raise UsageError(err.args[0]) from None
+    if cfg.simulator not in ("sumo", "highway"):
+        raise UsageError(f"simulator={cfg.simulator}: use sumo or highway")
+    scenario = load_scenario(cfg.scenario)  # fail before any work on a bad scenario
+    seed_everything(cfg.seed)
+    run_dir = Path(cfg.out)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(run_dir / "run.json", {
+        "config": OmegaConf.to_container(cfg, resolve=True),
+        "scenario": describe(scenario),
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "python": platform.python_version(),
+    })
+    return run_stages(cfg, run_dir, list(cfg.stages), force=cfg.force)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: parse, run, and turn every expected failure into one line."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if any(a in ("-h", "--help") for a in argv):
+        print(USAGE)
+        return 0
+    multirun = any(a in ("-m", "--multirun") for a in argv)
+    overrides = [a for a in argv if a not in ("-m", "--multirun")]
+    try:
+        jobs = expand_sweeps(overrides) if multirun else [overrides]
+        for job in jobs:
+            if multirun:
+                print(f"== {' '.join(job)}")
+            run(compose(job))
+    except KeyboardInterrupt:
+        print("interrupted: finished stages are kept; rerun the same command to resume",
+              file=sys.stderr)
+        return 130
+    except Exception as err:  # noqa: BLE001 - the CLI's contract is one line, no traceback
+        if os.environ.get("HYDRA_FULL_ERROR") == "1":
+            raise
+        from sumo_grid.scenario import ScenarioError
+
+        kind = "" if isinstance(err, ScenarioError | UsageError) else f"{type(err).__name__}: "
+        print(f"error: {kind}{' '.join(str(err).split())}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
