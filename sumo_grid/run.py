@@ -133,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
         print("interrupted: finished stages are kept; rerun the same command to resume",
               file=sys.stderr)
         return 130
-    except Exception as err:  # noqa: BLE001 - the CLI's contract is one line, no traceback
+    except Exception as err:  # the CLI's contract: one line, no traceback
         if os.environ.get("HYDRA_FULL_ERROR") == "1":
             raise
         from sumo_grid.scenario import ScenarioError

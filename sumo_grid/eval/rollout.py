@@ -47,7 +47,7 @@ def rollout_episode(env: DrivingEnv, policy: Policy, seed: int,
     records = {a: AgentEpisode(a, seed) for a in env.possible_agents}
     while env.agents:
         actions = {a: policy(a, obs[a], infos[a], rng) for a in env.agents}
-        obs, rewards, terms, truncs, infos = env.step(actions)
+        obs, rewards, _, _, infos = env.step(actions)
         for agent, reward in rewards.items():
             rec, info = records[agent], infos[agent]
             rec.ret += reward
