@@ -35,9 +35,11 @@ def density_routes(scenario: Scenario) -> str:
     """A SUMO route file with one Poisson flow per lane for a ``density`` traffic spec.
 
     Flow per lane = density x mean speed; desired speeds span [speed_min, speed_max]. The
-    vehicle type copies highway-env's IDMVehicle parameters.
+    vehicle type copies highway-env's IDMVehicle parameters. Density 0 is an empty road.
     """
     tr = scenario.traffic
+    if not tr.density:
+        return "<routes/>\n"
     lanes = min(scenario.network.edges[e] for e in tr.route)
     mean = 0.5 * (tr.speed_min + tr.speed_max)
     per_hour = tr.density * mean * 3.6

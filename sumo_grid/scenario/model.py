@@ -173,8 +173,9 @@ class Scenario:
         """Return a copy with top-level settings replaced, e.g. ``duration=10, agents=2``.
 
         Accepted names: every field of ``Timing``, ``RewardConfig`` and ``ObservationConfig``
-        (reward fields prefixed ``reward_``), ``density``, ``agents`` (keep the first N agents)
-        and ``target_speeds``.
+        (reward fields prefixed ``reward_``), ``density`` (background vehicles/km/lane in place
+        of the route file; 0 is an empty road), ``agents`` (keep the first N agents) and
+        ``target_speeds``.
         """
         scenario = self
         for key, value in overrides.items():
@@ -195,7 +196,15 @@ def _apply_override(s: Scenario, key: str, value: Any) -> Scenario:
         observation = dataclasses.replace(s.observation, **{key: value})
         return dataclasses.replace(s, observation=observation)
     if key == "density":
-        return dataclasses.replace(s, traffic=dataclasses.replace(s.traffic, density=float(value)))
+        # Replaces the route file: background flows of this many vehicles/km/lane (0: none).
+        density = float(value)
+        if density < 0:
+            raise ValueError(f"density={density}: must be >= 0 (0 is an empty road)")
+        road = sum(s.network.edge_lengths[e] for e in s.traffic.route) / 1000.0
+        traffic = dataclasses.replace(
+            s.traffic, routes_file=None, density=density,
+            vehicles=round(density * road * min(s.network.edges[e] for e in s.traffic.route)))
+        return dataclasses.replace(s, traffic=traffic)
     if key == "agents":
         n = int(value)
         if not 1 <= n <= len(s.population.agents):

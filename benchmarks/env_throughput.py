@@ -1,0 +1,143 @@
+"""Decision steps per second: the SUMO env, raw libsumo, and highway-env, side by side.
+
+    python benchmarks/env_throughput.py [--episodes 20] [--highway-steps 40] [--repeats 3]
+
+One run on one machine measures:
+- ``sumo_env``: the SUMO ParallelEnv on 4lane, every agent IDLE, resets included;
+- ``raw_libsumo``: the same SUMO command line, warm-up, agents (same vehicle type, speed and
+  lane-change modes) and decision clock, but only ``simulationStep`` (no subscriptions, no
+  observation or reward work): the ceiling for any wrapper;
+- ``highway_env``: highway-env's own multi-agent highway-v0 with the same agents, lanes
+  and background vehicle count, IDLE, collision checks as upstream ships them.
+The SUMO measurements are interleaved ``--repeats`` times and the medians reported, so
+that a busy second core shifts both alike. Ratios are printed at the end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+import sumo_grid
+from sumo_grid.envs.common import Action
+from sumo_grid.envs.sumo import (
+    AGENT_ROUTE,
+    LANE_CHANGE_MODE_UNSAFE,
+    SPEED_MODE_UNSAFE,
+    SumoEnv,
+)
+
+SCENARIO = "4lane"
+
+
+def sumo_env_rate(episodes: int) -> float:
+    """Decision steps/s of the SUMO env (all agents IDLE), resets included."""
+    env = sumo_grid.make_env(SCENARIO, seed=0)
+    env.reset(seed=0)
+    steps, start = 0, time.perf_counter()
+    for _ in range(episodes):
+        env.reset()
+        while env.agents:
+            env.step(dict.fromkeys(env.agents, int(Action.IDLE)))
+            steps += 1
+    rate = steps / (time.perf_counter() - start)
+    env.close()
+    return rate
+
+
+def raw_libsumo_rate(episodes: int) -> float:
+    """Decision steps/s of bare ``simulationStep`` calls on the same simulation."""
+    env: SumoEnv = sumo_grid.make_env(SCENARIO, seed=0)
+    env.reset(seed=0)  # same command line, warm-up and vehicle type as the env
+    conn, sc = env.sim.conn, env.scenario
+    for vid in env._vid.values():
+        env._release(conn, vid)
+    conn.simulation.unsubscribe("")
+    period, max_steps = sc.timing.decision_period, sc.timing.max_steps
+    rng = np.random.default_rng(0)
+    t = conn.simulation.getTime()
+    steps, start = 0, time.perf_counter()
+    for ep in range(episodes):
+        vids = []
+        for k, _ in enumerate(sc.population.agents):
+            vid = f"raw{ep}.{k}"
+            conn.vehicle.add(vid, AGENT_ROUTE, typeID="sumo_grid_agent", depart="now",
+                             departLane=str(int(rng.integers(sc.lanes))),
+                             departPos=f"{rng.uniform(200, 600):.1f}", departSpeed="25")
+            conn.vehicle.setSpeedMode(vid, SPEED_MODE_UNSAFE)
+            conn.vehicle.setLaneChangeMode(vid, LANE_CHANGE_MODE_UNSAFE)
+            conn.vehicle.setSpeed(vid, 25.0)
+            vids.append(vid)
+        for _ in range(max_steps):
+            t = round(t + period, 6)
+            conn.simulationStep(t)
+            steps += 1
+        alive = set(conn.vehicle.getIDList())
+        for vid in vids:
+            if vid in alive:
+                conn.vehicle.remove(vid)
+    rate = steps / (time.perf_counter() - start)
+    env.close()
+    return rate
+
+
+def highway_env_rate(steps: int) -> float:
+    """Decision steps/s of highway-env's multi-agent highway-v0 with the same traffic."""
+    import gymnasium as gym
+    import highway_env  # noqa: F401  (registers the environments)
+
+    sc = sumo_grid.load_scenario(SCENARIO)
+    n = len(sc.agent_names)
+    env = gym.make("highway-v0", config={
+        "controlled_vehicles": n, "lanes_count": sc.lanes,
+        "vehicles_count": sc.traffic.vehicles, "duration": sc.timing.duration,
+        "simulation_frequency": round(1 / sc.timing.step_length),
+        "policy_frequency": round(1 / sc.timing.decision_period),
+        "action": {"type": "MultiAgentAction",
+                   "action_config": {"type": "DiscreteMetaAction"}},
+        "observation": {"type": "MultiAgentObservation",
+                        "observation_config": {"type": "Kinematics"}},
+    })
+    env.reset(seed=0)
+    done, count, start = False, 0, time.perf_counter()
+    while count < steps:
+        if done:
+            env.reset()
+        _, _, term, trunc, _ = env.step(tuple([int(Action.IDLE)] * n))
+        done = term or trunc
+        count += 1
+    rate = count / (time.perf_counter() - start)
+    env.close()
+    return rate
+
+
+def main() -> None:
+    """Measure, print a table and the ratios."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--highway-steps", type=int, default=40)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    env_rates, raw_rates = [], []
+    for _ in range(args.repeats):
+        raw_rates.append(raw_libsumo_rate(args.episodes))
+        env_rates.append(sumo_env_rate(args.episodes))
+    rates = {
+        "raw_libsumo": statistics.median(raw_rates),
+        "sumo_env": statistics.median(env_rates),
+        "highway_env": highway_env_rate(args.highway_steps),
+    }
+    print(f"scenario {SCENARIO}, IDLE policy, decision steps/s (median of {args.repeats}):")
+    for name, rate in rates.items():
+        print(f"  {name:<12} {rate:10.1f}")
+    print(f"sumo_env / raw_libsumo = {rates['sumo_env'] / rates['raw_libsumo']:.2f}"
+          "   (target >= 0.75)")
+    print(f"sumo_env / highway_env = {rates['sumo_env'] / rates['highway_env']:.0f}x"
+          "   (target >= 100x)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,261 @@
+"""The SUMO environment, on the real SUMO (libsumo): API contract, determinism, actions,
+crashes, rewards, backends and resource use."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pettingzoo.test import parallel_api_test
+
+import sumo_grid
+from sumo_grid.envs import common
+from sumo_grid.envs.common import Action
+from sumo_grid.envs.simulator import SimulatorInUseError
+from sumo_grid.scenario.loader import SCENARIOS_DIR
+
+SHIPPED = sorted(p.stem for p in SCENARIOS_DIR.glob("*.xml") if "." not in p.stem)
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_parallel_api(name):
+    env = sumo_grid.make_env(name, seed=0, duration=8)
+    try:
+        parallel_api_test(env, num_cycles=30)
+    finally:
+        env.close()
+
+
+def rollout(env, seed, steps, actions_seed=1):
+    rng = np.random.default_rng(actions_seed)
+    obs, infos = env.reset(seed=seed)
+    trace = [(obs, infos)]
+    for _ in range(steps):
+        if not env.agents:
+            break
+        out = env.step({a: int(rng.integers(5)) for a in env.agents})
+        trace.append(out)
+    return trace
+
+
+def assert_same(a, b):
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        assert x.keys() == y.keys() if isinstance(x, dict) else True
+        if isinstance(x, tuple):
+            for u, v in zip(x, y, strict=True):
+                assert u.keys() == v.keys()
+                for k in u:
+                    if isinstance(u[k], np.ndarray):
+                        np.testing.assert_array_equal(u[k], v[k])
+                    else:
+                        assert u[k] == v[k]
+
+
+def test_same_seed_same_episode_over_many_steps():
+    env = sumo_grid.make_env("4lane")
+    try:
+        first = rollout(env, seed=7, steps=40)
+        second = rollout(env, seed=7, steps=40)
+        other = rollout(env, seed=8, steps=40)
+    finally:
+        env.close()
+    assert len(first) > 10
+    assert_same(first, second)
+    assert not all(np.array_equal(first[1][0][a], other[1][0].get(a, 0))
+                   for a in first[1][0])
+
+
+def test_unseeded_reset_continues_deterministically():
+    def two_episodes():
+        env = sumo_grid.make_env("4lane", seed=3, duration=6)
+        try:
+            a = rollout(env, seed=None, steps=6)
+            b = rollout(env, seed=None, steps=6)
+        finally:
+            env.close()
+        return a + b
+
+    assert_same(two_episodes(), two_episodes())
+
+
+def test_observation_layout(scenario):
+    env = sumo_grid.make_env("4lane", seed=0, duration=3)
+    try:
+        obs, infos = env.reset(seed=0)
+        for agent, o in obs.items():
+            assert o.shape == (5, 5) and o.dtype == np.float32
+            assert env.observation_space(agent).contains(o)
+            lane = infos[agent]["lane"]
+            assert o[0, 0] == 1.0  # ego present
+            # ego y is absolute: highway-env lane index * 4 m over the +-16 m range
+            expected_y = common.to_highway_lane(lane, 4) * 4.0 / 16.0
+            assert o[0, 2] == pytest.approx(expected_y, abs=1e-5)
+            assert o[0, 3] == pytest.approx(25.0 / 80.0, abs=1e-5)
+            others = o[1:][o[1:, 0] == 1.0]
+            assert np.all(np.diff(np.abs(others[:, 1])) >= -1e-6)  # sorted by distance
+            assert np.all(others[:, 1] * 200.0 > -10.0 - 1e-3)  # nothing far behind
+    finally:
+        env.close()
+
+
+def lanes_after(env, action, steps=1):
+    _, infos = env.reset(seed=0)
+    lanes = [infos["agent_0"]["lane"]]
+    for _ in range(steps):
+        _, _, _, _, infos = env.step({"agent_0": int(action)})
+        lanes.append(infos["agent_0"]["lane"])
+    return lanes
+
+
+@pytest.mark.parametrize(("start", "action", "expected"), [
+    (1, Action.LANE_LEFT, [1, 2, 3, 3, 3]),
+    (2, Action.LANE_RIGHT, [2, 1, 0, 0, 0]),
+    (0, Action.IDLE, [0, 0, 0, 0, 0]),
+])
+def test_lane_changes_move_one_lane_and_stay_on_road(empty_road, start, action, expected):
+    env = empty_road(start)
+    assert lanes_after(env, action, steps=4) == expected
+
+
+def test_faster_and_slower_reach_ladder_speeds(empty_road):
+    env = empty_road(1)
+    env.reset(seed=0)
+    speeds = []
+    for action in [Action.FASTER, Action.IDLE, Action.SLOWER, Action.SLOWER, Action.IDLE,
+                   Action.SLOWER, Action.IDLE]:
+        _, _, _, _, infos = env.step({"agent_0": int(action)})
+        speeds.append(infos["agent_0"]["speed"])
+    # accel and decel are 5 m/s^2, so one 1 s decision covers a 5 m/s rung
+    assert speeds == pytest.approx([30, 30, 25, 20, 20, 20, 20], abs=1e-6)
+
+
+def add_blocker(env, lane, ahead, speed):
+    """Put a background vehicle next to/ahead of agent_0 through SUMO itself (real SUMO:
+    this only chooses where a vehicle starts)."""
+    conn = env.sim.conn
+    ego = env._vid["agent_0"]
+    x = conn.vehicle.getLanePosition(ego) + ahead
+    conn.vehicle.add("blocker", "sumo_grid_agents", departLane=str(lane), departPos=f"{x:.2f}",
+                     departSpeed=f"{speed:.2f}")
+    conn.vehicle.setSpeedMode("blocker", 0)
+    conn.vehicle.setLaneChangeMode("blocker", 0)
+    conn.vehicle.setSpeed("blocker", speed)
+
+
+def run_until_done(env, action, limit=15):
+    for _ in range(limit):
+        _, rewards, terms, truncs, infos = env.step({"agent_0": int(action)})
+        if terms.get("agent_0") or truncs.get("agent_0"):
+            return rewards, terms, truncs, infos
+    raise AssertionError("agent_0 never terminated")
+
+
+def test_forced_rear_end_crashes(empty_road):
+    env = empty_road(1)
+    env.reset(seed=0)
+    add_blocker(env, lane=1, ahead=100.0, speed=10.0)  # far enough for SUMO to insert it
+    rewards, terms, truncs, infos = run_until_done(env, Action.FASTER)
+    info = infos["agent_0"]
+    assert terms["agent_0"] and not truncs["agent_0"] and info["crashed"]
+    assert info["reward_components"]["collision"] == 1.0
+    assert rewards["agent_0"] == pytest.approx(-0.5)
+    assert env.agents == []
+    assert "blocker" not in env.sim.conn.vehicle.getIDList()  # both removed
+
+
+def test_forced_cut_in_crashes(empty_road):
+    env = empty_road(1)
+    env.reset(seed=0)
+    add_blocker(env, lane=2, ahead=1.0, speed=25.0)
+    env.step({"agent_0": int(Action.IDLE)})  # the blocker is inserted alongside
+    _, terms, _, infos = run_until_done(env, Action.LANE_LEFT, limit=1)
+    assert terms["agent_0"] and infos["agent_0"]["reward_components"]["collision"] == 1.0
+
+
+def test_safe_driving_does_not_crash(empty_road):
+    env = empty_road(1)
+    env.reset(seed=0)
+    add_blocker(env, lane=2, ahead=1.0, speed=25.0)
+    for _ in range(5):
+        _, _, terms, _, infos = env.step({"agent_0": int(Action.IDLE)})
+        assert not terms["agent_0"] and not infos["agent_0"]["crashed"]
+
+
+def test_reward_components_and_split(empty_road):
+    env = empty_road(3, 1)  # agent_0 starts in its preferred lane 3, agent_1 outside lane 2
+    env.reset(seed=0)
+    _, rewards, _, _, infos = env.step({"agent_0": int(Action.IDLE),
+                                        "agent_1": int(Action.IDLE)})
+    a0, a1 = infos["agent_0"], infos["agent_1"]
+    assert a0["reward_components"]["lane_preference"] == 1.0
+    assert a1["reward_components"]["lane_preference"] == 0.0
+    assert a0["reward_components"]["high_speed"] == pytest.approx(0.5)  # 25 m/s in [20, 30]
+    assert rewards["agent_0"] == pytest.approx(0.5 + 0.1)
+    _, rewards, _, _, infos = env.step({"agent_0": int(Action.FASTER),
+                                        "agent_1": int(Action.LANE_LEFT)})
+    assert infos["agent_1"]["reward_components"]["lane_preference"] == 1.0
+    assert infos["agent_0"]["reward_components"]["high_speed"] == pytest.approx(1.0)
+    for info, reward in ((infos[a], rewards[a]) for a in rewards):
+        assert info["general_reward"] + info["specific_reward"] == pytest.approx(reward)
+
+
+@pytest.mark.parametrize(("speed", "expected"), [(15, 0.0), (20, 0.0), (22.5, 0.25), (30, 1.0),
+                                                 (33, 1.0)])
+def test_high_speed_is_clipped_linear(scenario, speed, expected):
+    agent = scenario.population.agents[0]
+    comps = common.reward_components(speed, 0, False, False, agent, scenario.reward)
+    assert comps["high_speed"] == pytest.approx(expected)
+
+
+def test_normalized_reward_keeps_split(scenario):
+    cfg = scenario.with_overrides(reward_normalize=True).reward
+    comps = {"high_speed": 1.0, "collision": 0.0, "lane_preference": 1.0,
+             "route_preference": 0.0}
+    reward, general, specific = common.combine_reward(comps, cfg)
+    assert reward == pytest.approx(1.0) and general + specific == pytest.approx(reward)
+    crash = dict(comps, high_speed=0.0, collision=1.0, lane_preference=0.0)
+    assert common.combine_reward(crash, cfg)[0] == pytest.approx(0.0)
+
+
+def test_rewards_add_up_in_traffic():
+    env = sumo_grid.make_env("4lane", seed=0, duration=15)
+    try:
+        trace = rollout(env, seed=0, steps=15)
+    finally:
+        env.close()
+    for _, rewards, _, _, infos in trace[1:]:
+        for agent, reward in rewards.items():
+            i = infos[agent]
+            assert i["general_reward"] + i["specific_reward"] == pytest.approx(reward)
+            assert set(i["reward_components"]) == set(common.REWARD_COMPONENTS)
+
+
+def test_second_libsumo_simulation_is_refused():
+    first = sumo_grid.make_env("4lane", seed=0, duration=2, warmup=0)
+    second = sumo_grid.make_env("4lane", seed=0, duration=2, warmup=0)
+    try:
+        first.reset(seed=0)
+        with pytest.raises(SimulatorInUseError, match="one simulation per process"):
+            second.reset(seed=0)
+        first.close()
+        second.reset(seed=0)  # fine once the first is closed
+    finally:
+        first.close()
+        second.close()
+
+
+def test_traci_backend_matches_libsumo():
+    lib = sumo_grid.make_env("4lane", seed=0, duration=5, warmup=20)
+    try:
+        a = rollout(lib, seed=5, steps=5)
+    finally:
+        lib.close()
+    tra = sumo_grid.make_env("4lane", seed=0, duration=5, warmup=20, backend="traci")
+    other = sumo_grid.make_env("4lane", seed=0, duration=5, warmup=20, backend="traci")
+    try:
+        b = rollout(tra, seed=5, steps=5)
+        other.reset(seed=1)  # several TraCI simulations in one process are fine
+    finally:
+        tra.close()
+        other.close()
+    assert_same(a, b)
