@@ -1,0 +1,494 @@
+"""The driving environment over highway-env: the parity twin of ``sumo.py``.
+
+highway-env's ``highway-v0`` in multi-agent mode (``controlled_vehicles`` = the scenario's
+agents, ``MDPVehicle`` with the scenario's target-speed ladder) on a straight road built from
+the scenario: its lanes, lane width and length, 30 m/s speed limit. We drive the simulation
+ourselves (``road.act(); road.step(dt)`` per substep) instead of calling highway-env's
+``step``, so the observation, reward, termination and info of every agent come from
+``base``/``common`` as in SUMO, never from highway-env's first-vehicle bookkeeping
+(upstream issues #597, #273).
+
+What matches SUMO, on purpose:
+- Agents spawn by ``SumoEnv``'s rule (same generator draws: start lane or a random lane,
+  front bumper uniform in [spawn_min, spawn_max], ``spacing + length`` clear of the
+  vehicles in that lane) at ``initial_speed``.
+- A crash removes every vehicle involved (the agent and what it hit) from the road, like
+  SUMO's ``--collision.action remove``; highway-env would leave them standing as obstacles.
+- Collisions are checked only where a controlled vehicle is involved (upstream's own
+  ``check_collisions`` flag), since SUMO's background traffic does not crash either.
+- A vehicle whose front passes the end of the scenario's route leaves (SUMO's arrival).
+- The reward lane is the target lane (upstream's reward uses it too; SUMO changes lane
+  instantly, so in both it is the lane being driven to).
+
+What differs, and is expected: highway-env has no inflow, so its background (``traffic.
+vehicles`` IDM/MOBIL vehicles at uniform(speed_min, speed_max) desired speeds, jittered
+evenly over the route) is placed once per reset and thins behind the agents; SUMO keeps
+flows running. Agents follow highway-env's speed controller (first order, tau 0.6 s, no
+acceleration cap) rather than SUMO's accel/decel-limited ``setSpeed``.
+
+Speed-ups, none of which changes highway-env's dynamics (``tests/test_highway.py`` checks
+bit-identical trajectories against upstream's ``Road``): collision checks only for agents,
+a vectorised neighbour search over the positions of the current substep, and a closed-form
+closest-lane lookup on parallel straight lanes.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+import os
+from pathlib import Path
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from highway_env.envs.highway_env import HighwayEnv as UpstreamHighwayEnv
+from highway_env.road.lane import LineType, StraightLane
+from highway_env.road.road import LaneIndex, Road, RoadNetwork
+from highway_env.vehicle.behavior import IDMVehicle
+from highway_env.vehicle.controller import MDPVehicle
+from highway_env.vehicle.kinematics import Vehicle
+from highway_env.vehicle.objects import Landmark
+
+from sumo_grid.envs import common
+from sumo_grid.envs.base import AgentState, Command, DrivingEnv
+from sumo_grid.envs.sumo import SumoEnv
+from sumo_grid.scenario.errors import ScenarioError
+from sumo_grid.scenario.model import Scenario
+
+SPEED_LIMIT = 30.0
+"""Road speed limit (m/s): highway-v0's, and the 4-lane network's."""
+NODES = ("0", "1")
+
+
+def check_representable(scenario: Scenario) -> None:
+    """Refuse a scenario that highway-env's straight multi-lane road cannot represent."""
+    net = scenario.network
+    if not net.straight:
+        missing = "; ".join(net.features) or "a network that is not one straight road"
+        raise ScenarioError(
+            scenario.path, None, "network",
+            f"simulator='highway' cannot represent network {net.net_file.name}: it has "
+            f"{missing}, and highway-env's highway-v0 is one straight road of parallel "
+            "lanes (no ramps, junctions or lane drops; never approximated)",
+            "run this scenario with simulator='sumo', or give it a straight single-edge "
+            "network")
+
+
+def route_length(scenario: Scenario) -> float:
+    """Length (m) of the population's route: where SUMO's vehicles arrive."""
+    return float(sum(scenario.network.edge_lengths[e] for e in scenario.population.route))
+
+
+def background_count(scenario: Scenario) -> int:
+    """Background vehicles to place: the scenario's count, or its density over the route.
+
+    Mirrors ``SumoEnv``: a route file wins; only without one does ``density`` apply.
+    """
+    tr = scenario.traffic
+    if tr.routes_file is None and tr.density is not None:
+        return round(tr.density * route_length(scenario) / 1000.0 * scenario.lanes)
+    return int(tr.vehicles)
+
+
+# --- the road -----------------------------------------------------------------------------
+
+class StraightRoadNetwork(RoadNetwork):
+    """Parallel straight lanes along +x from x = 0, highway-env index 0 = leftmost (y = 0).
+
+    ``get_closest_lane_index`` is upstream's argmin over ``distance_with_heading``, with the
+    same float operations in the same order, written out for lanes along +x instead of
+    going through numpy for every lane of every vehicle on every substep.
+    """
+
+    def __init__(self, lanes: int, width: float, length: float,
+                 speed_limit: float = SPEED_LIMIT) -> None:
+        super().__init__()
+        for k in range(lanes):
+            line_types = (LineType.CONTINUOUS_LINE if k == 0 else LineType.STRIPED,
+                          LineType.CONTINUOUS_LINE if k == lanes - 1 else LineType.NONE)
+            self.add_lane(*NODES, StraightLane([0.0, k * width], [length, k * width],
+                                               width=width, line_types=line_types,
+                                               speed_limit=speed_limit))
+        self._lanes = self.graph[NODES[0]][NODES[1]]
+        self._ys = [float(lane.start[1]) for lane in self._lanes]
+        self._length = float(self._lanes[0].length)
+
+    def get_closest_lane_index(self, position: np.ndarray,
+                               heading: float | None = None) -> LaneIndex:
+        """Index of the lane closest to ``position`` (and ``heading``), as upstream's."""
+        s = float(position[0])  # dot(delta, (1, 0)) is exactly delta[0]
+        y = float(position[1])
+        extra_end, extra_start = max(s - self._length, 0), max(0 - s, 0)
+        angle = 0.0
+        if heading is not None:
+            # wrap_to_pi(heading - 0.0), as StraightLane.local_angle computes it
+            angle = abs(((heading - 0.0) + np.pi) % (2 * np.pi) - np.pi)
+        best, best_d = 0, math.inf
+        for k, lane_y in enumerate(self._ys):
+            d = abs(y - lane_y) + extra_end + extra_start
+            if heading is not None:
+                d = d + 1.0 * angle
+            if d < best_d:  # strict: the first of equal distances wins, as np.argmin
+                best, best_d = k, d
+        return (*NODES, best)
+
+
+class TwinRoad(Road):
+    """highway-env's ``Road`` with upstream's dynamics and three shortcuts.
+
+    - Collisions are checked only for vehicles whose ``check_collisions`` is set (the
+      agents), each pair once and in upstream's order (the lower list index calls
+      ``handle_collisions``), after a vectorised distance pre-filter that is looser than
+      upstream's own spherical pre-check.
+    - During ``act`` every vehicle sees the same positions (nothing moves until ``step``),
+      so ``neighbour_vehicles`` bisects one sorted list per lane instead of scanning every
+      vehicle for every query.
+    """
+
+    def __init__(self, network: StraightRoadNetwork, np_random: np.random.Generator,
+                 record_history: bool = False) -> None:
+        super().__init__(network=network, np_random=np_random, record_history=record_history)
+        self._cache: tuple[list, list[float], list[float], dict] | None = None
+
+    def act(self) -> None:
+        """Decide every vehicle's action on positions frozen for the substep."""
+        movers = [v for v in self.vehicles + self.objects if not isinstance(v, Landmark)]
+        xs = [float(v.position[0]) for v in movers]
+        ys = [float(v.position[1]) for v in movers]
+        self._cache = (movers, xs, ys, {})
+        try:
+            for vehicle in self.vehicles:
+                vehicle.act()
+        finally:
+            self._cache = None
+
+    def _on_lane(self, lane: StraightLane) -> tuple[list[float], list[int]]:
+        """(s, list index) of every vehicle on ``lane`` (upstream's margin of 1 m), sorted."""
+        _, xs, ys, lanes = self._cache
+        found = lanes.get(id(lane))
+        if found is None:
+            x0, y0 = float(lane.start[0]), float(lane.start[1])
+            half = lane.width / 2 + 1
+            lo, hi = -lane.VEHICLE_LENGTH, lane.length + lane.VEHICLE_LENGTH
+            # StraightLane along +x: longitudinal = x - x0 and lateral = y - y0, exactly.
+            rows = sorted((x - x0, i) for i, (x, y) in enumerate(zip(xs, ys, strict=True))
+                          if abs(y - y0) <= half and lo <= x - x0 < hi)
+            found = lanes[id(lane)] = ([r[0] for r in rows], [r[1] for r in rows])
+        return found
+
+    def neighbour_vehicles(self, vehicle: Vehicle, lane_index: LaneIndex | None = None
+                           ) -> tuple[Vehicle | None, Vehicle | None]:
+        """Preceding and following vehicle on ``lane_index``, exactly as upstream finds them.
+
+        Upstream scans every vehicle in list order: the front one is the smallest s >= the
+        ego's (the LAST in list order among equals), the rear one the largest s below it
+        (the FIRST among equals). A sorted (s, index) list and two bisections give the same.
+        """
+        if self._cache is None or self.neighbour_vehicles_connected_lanes:
+            return super().neighbour_vehicles(vehicle, lane_index)
+        lane_index = lane_index or vehicle.lane_index
+        if not lane_index:
+            return None, None
+        lane = self.network.get_lane(lane_index)
+        s = lane.local_coordinates(vehicle.position)[0]
+        svals, order = self._on_lane(lane)
+        movers = self._cache[0]
+        v_front = v_rear = None
+        p = bisect.bisect_left(svals, s)
+        q = p
+        while q < len(svals):
+            best = svals[q]
+            end = bisect.bisect_right(svals, best, q)
+            for k in range(end - 1, q - 1, -1):  # last in list order among equals
+                if movers[order[k]] is not vehicle:
+                    v_front = movers[order[k]]
+                    break
+            if v_front is not None:
+                break
+            q = end
+        if p > 0:
+            best = svals[p - 1]
+            v_rear = movers[order[bisect.bisect_left(svals, best)]]  # first among equals
+        return v_front, v_rear
+
+    def step(self, dt: float) -> None:
+        """Move every vehicle, then check the collisions that involve a checking vehicle."""
+        for vehicle in self.vehicles:
+            vehicle.step(dt)
+        vehicles = self.vehicles
+        checkers = [i for i, v in enumerate(vehicles) if v.check_collisions]
+        if not checkers:
+            return
+        pos = np.array([v.position for v in vehicles])
+        reach = np.array([v.diagonal / 2 + abs(v.speed) * dt for v in vehicles])
+        for i in checkers:
+            me = vehicles[i]
+            dist = np.hypot(pos[:, 0] - pos[i, 0], pos[:, 1] - pos[i, 1])
+            # Upstream skips a pair beyond (d1 + d2) / 2 + speed1 * dt; this bound is wider.
+            near = np.flatnonzero(dist <= reach + reach[i] + 1e-6)
+            for j in near:
+                other = vehicles[j]
+                if j == i or (other.check_collisions and j < i):
+                    continue  # itself, or a pair already handled from the other side
+                first, second = (me, other) if i < j else (other, me)
+                first.handle_collisions(second, dt)
+            for other in self.objects:
+                me.handle_collisions(other, dt)
+
+
+class _Core(UpstreamHighwayEnv):
+    """highway-v0 whose road and vehicles the twin builds from the scenario."""
+
+    def __init__(self, twin: HighwayEnv, config: dict, render_mode: str | None) -> None:
+        self.twin = twin
+        super().__init__(config=config, render_mode=render_mode)
+
+    def _create_road(self) -> None:
+        self.road = TwinRoad(self.twin.network, np_random=self.np_random,
+                             record_history=self.config["show_trajectories"])
+
+    def _create_vehicles(self) -> None:
+        self.controlled_vehicles = self.twin._populate(self.road)
+
+    def _info(self, obs: Any, action: Any = None) -> dict:
+        return {}  # highway-env's first-vehicle info is never used (and needs a vehicle)
+
+
+# --- the environment ---------------------------------------------------------------------
+
+class HighwayEnv(DrivingEnv):
+    """PettingZoo ParallelEnv over highway-env; see the module docstring for the model.
+
+    ``core`` is the upstream ``highway_env`` environment (``core.road.vehicles`` holds every
+    vehicle); tests place vehicles through it the way SUMO tests use ``sim.conn``.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {
+        "name": "sumo_grid_highway_v0", "render_modes": ["rgb_array"], "render_fps": 1}
+    simulator = "highway"
+
+    def __init__(self, scenario: Scenario, seed: int | None = None,
+                 render_mode: str | None = None) -> None:
+        check_representable(scenario)
+        super().__init__(scenario, seed, render_mode)
+        timing = scenario.timing
+        self.length = route_length(scenario)
+        # Room for the fastest vehicle to drive a whole episode past the route's end, so
+        # no lane ends under anyone; vehicles beyond the route end are removed anyway.
+        road_length = self.length + scenario.population.vtype.max_speed * timing.duration + 100
+        self.network = StraightRoadNetwork(scenario.lanes, scenario.network.lane_width,
+                                           road_length)
+        self._dt = timing.step_length
+        self._vehicles: dict[str, MDPVehicle] = {}
+        self._gone: dict[str, str] = {}
+        on_route = scenario.population.route[0]
+        self._on_route = {a.name: on_route in a.preferred_route
+                          for a in scenario.population.agents}
+        if render_mode == "rgb_array" and "DISPLAY" not in os.environ:
+            # pygame needs a video driver even to draw on surfaces; "offscreen" draws
+            # (highway-env skips drawing altogether under "dummy").
+            os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
+        self._building = True
+        self.core = _Core(self, self._config(), render_mode)
+        self._building = False
+
+    def _config(self) -> dict[str, Any]:
+        s = self.scenario
+        obs, rew = s.observation, s.reward
+        ranges = s.feature_ranges()
+        kinematics = {
+            "type": "Kinematics", "vehicles_count": obs.vehicles,
+            "features": list(obs.features), "see_behind": obs.see_behind,
+            "normalize": obs.normalize, "clip": obs.clip, "absolute": False,
+            "features_range": {k: list(v) for k, v in ranges.items()},
+        }
+        return {
+            "lanes_count": s.lanes,
+            "vehicles_count": background_count(s),
+            "controlled_vehicles": len(self.possible_agents),
+            "duration": s.timing.duration,
+            "simulation_frequency": round(1.0 / s.timing.step_length),
+            "policy_frequency": 1.0 / s.timing.decision_period,
+            "action": {"type": "MultiAgentAction", "action_config": {
+                "type": "DiscreteMetaAction", "target_speeds": list(s.target_speeds)}},
+            # Only used by highway-env's own reset and its renderer; ours come from common.
+            "observation": {"type": "MultiAgentObservation", "observation_config": kinematics},
+            "collision_reward": rew.collision, "high_speed_reward": rew.high_speed,
+            "right_lane_reward": 0.0, "reward_speed_range": [rew.speed_min, rew.speed_max],
+            "normalize_reward": rew.normalize,
+            "offscreen_rendering": True,
+        }
+
+    # --- episode start -----------------------------------------------------------------
+
+    def _start_episode(self, seed: int | None) -> None:
+        core = self.core
+        # highway-env's own generator draws the background, ours (``np_random``) the agents,
+        # so the agents' draws are the very ones SumoEnv makes for the same seed.
+        gym.Env.reset(core, seed=seed)  # seeds highway-env's generator only
+        core.time = core.steps = 0
+        core.done = False
+        core._reset()
+        if core.viewer is not None:
+            core.viewer.observer_vehicle = None
+
+    def _populate(self, road: TwinRoad) -> list[MDPVehicle]:
+        """Place the background, then the agents; return the agents' vehicles."""
+        self._gone = {}
+        self._vehicles = {}
+        if self._building:  # highway-env's constructor resets once; the real one follows
+            return []
+        background = self._background(road)
+        road.vehicles.extend(background)
+        vt = self.scenario.population.vtype
+        taken: dict[int, list[float]] = {k: [] for k in range(self.scenario.lanes)}
+        for v in background:
+            taken[common.from_highway_lane(v.lane_index[2], self.scenario.lanes)].append(
+                float(v.position[0]) + v.LENGTH / 2)
+        agents = []
+        pop = self.scenario.population
+        for agent in self.possible_agents:
+            lane, front = self._spot(self._specs[agent].start_lane, taken)
+            taken[lane].append(front)
+            index = (*NODES, common.to_highway_lane(lane, self.scenario.lanes))
+            position = self.network.get_lane(index).position(front - vt.length / 2, 0)
+            vehicle = MDPVehicle(road, position, heading=0.0, speed=pop.initial_speed,
+                                 target_lane_index=index, target_speed=pop.initial_speed,
+                                 target_speeds=np.array(self.scenario.target_speeds))
+            self._shape(vehicle)
+            self._vehicles[agent] = vehicle
+            agents.append(vehicle)
+        # Agents first, as highway-env orders its controlled vehicles.
+        road.vehicles[:0] = agents
+        return agents
+
+    # SumoEnv's spawn rule, reused verbatim: it reads only ``scenario`` and ``np_random``.
+    _spot = SumoEnv._spot
+
+    def _shape(self, vehicle: MDPVehicle) -> None:
+        vt = self.scenario.population.vtype
+        if (vt.length, vt.width, vt.max_speed) != (Vehicle.LENGTH, Vehicle.WIDTH,
+                                                   Vehicle.MAX_SPEED):
+            vehicle.LENGTH, vehicle.WIDTH, vehicle.MAX_SPEED = vt.length, vt.width, vt.max_speed
+            vehicle.diagonal = float(np.hypot(vt.length, vt.width))
+
+    def _background(self, road: TwinRoad) -> list[IDMVehicle]:
+        """``background_count`` IDM/MOBIL vehicles, jittered evenly over the route."""
+        rng = road.np_random
+        tr, lanes = self.scenario.traffic, self.scenario.lanes
+        count = background_count(self.scenario)
+        per_lane = np.bincount(rng.integers(lanes, size=count), minlength=lanes)
+        out = []
+        for k, m in enumerate(per_lane):
+            if m == 0:
+                continue
+            gap = self.length / m
+            # One vehicle per gap, at most a quarter gap off centre: never closer than half
+            # a gap, so nobody starts inside another's IDM safety distance at 4lane's density.
+            xs = gap * (np.arange(m) + 0.5) + rng.uniform(-0.25, 0.25, m) * gap
+            speeds = rng.uniform(tr.speed_min, tr.speed_max, m)
+            lane = self.network.get_lane((*NODES, k))
+            for x, v in zip(xs, speeds, strict=True):
+                vehicle = IDMVehicle(road, lane.position(float(x), 0), heading=0.0,
+                                     speed=float(v), target_speed=float(v))
+                vehicle.check_collisions = False  # SUMO's background does not crash either
+                out.append(vehicle)
+        out.sort(key=lambda v: v.position[0])
+        return out
+
+    # --- one decision ------------------------------------------------------------------
+
+    def _apply_commands(self, commands: dict[str, Command]) -> None:
+        lanes = self.scenario.lanes
+        for agent, cmd in commands.items():
+            vehicle = self._vehicles[agent]
+            if cmd.lane_changed:
+                vehicle.target_lane_index = (*NODES, common.to_highway_lane(cmd.lane, lanes))
+            if cmd.speed_changed:
+                vehicle.speed_index = self._target_index[agent]
+                vehicle.target_speed = cmd.speed
+
+    def _simulate(self) -> None:
+        road = self.core.road
+        for _ in range(self.scenario.timing.substeps):
+            road.act()
+            road.step(self._dt)
+            self._sweep(road)
+            self.core.steps += 1
+        self.core.time += self.scenario.timing.decision_period
+
+    def _sweep(self, road: TwinRoad) -> None:
+        """Remove crashed vehicles (both sides of a crash, as SUMO) and arrived ones."""
+        end = self.length
+        if not any(v.crashed or v.position[0] + v.LENGTH / 2 >= end for v in road.vehicles):
+            return
+        keep = []
+        for v in road.vehicles:
+            if v.crashed or v.position[0] + v.LENGTH / 2 >= end:
+                continue
+            keep.append(v)
+        road.vehicles[:] = keep
+        for agent, vehicle in self._vehicles.items():
+            if agent not in self._gone and vehicle not in keep:
+                self._gone[agent] = "crashed" if vehicle.crashed else "left"
+        alive = [v for a, v in self._vehicles.items() if a not in self._gone]
+        if alive:  # highway-env's renderer follows controlled_vehicles[0]
+            self.core.controlled_vehicles = alive
+
+    def _snapshot(self, agents: list[str]) -> dict[str, AgentState]:
+        vehicles = self.core.road.vehicles
+        rows = np.array([(*v.position, v.speed, v.heading) for v in vehicles]).reshape(-1, 4)
+        x, y, speed, heading = rows.T
+        kin = np.stack([x, y, speed * np.cos(heading), speed * np.sin(heading)], axis=1)
+        index = {id(v): i for i, v in enumerate(vehicles)}
+        lanes = self.scenario.lanes
+        states: dict[str, AgentState] = {}
+        for agent in agents:
+            vehicle = self._vehicles[agent]
+            if agent in self._gone:
+                prev = self._states.get(agent)
+                states[agent] = AgentState(self._gone[agent],
+                                           lane=prev.lane if prev else -1)
+                continue
+            i = index[id(vehicle)]
+            states[agent] = AgentState(
+                "alive", ego=kin[i].copy(), others=np.delete(kin, i, axis=0),
+                lane=common.from_highway_lane(int(vehicle.target_lane_index[2]), lanes),
+                speed=float(vehicle.speed),
+                forward_speed=float(vehicle.speed * np.cos(vehicle.heading)),
+                on_preferred_route=self._on_route[agent],
+            )
+        return states
+
+    # --- rendering and shutdown ----------------------------------------------------------
+
+    def render(self) -> np.ndarray | None:
+        """An RGB frame (H x W x 3, uint8) of the road around the first live agent."""
+        if self.render_mode != "rgb_array":
+            return None
+        frame = self.core.render()
+        if self.core.viewer is not None and not self.core.viewer.enabled:
+            # Under SDL_VIDEODRIVER=dummy highway-env draws nothing; offscreen drawing on a
+            # surface needs no display, so draw anyway.
+            self.core.viewer.enabled = True
+            frame = self.core.render()
+        return frame
+
+    def _shutdown(self) -> None:
+        self.core.close()
+
+
+def save_frame_strip(frames: list[np.ndarray], path: str | Path) -> Path:
+    """Stack rendered frames top to bottom into one PNG (a "strip" of the episode)."""
+    import matplotlib.image
+
+    if not frames:
+        raise ValueError("no frames to save; render with render_mode='rgb_array' first")
+    path = Path(path)
+    matplotlib.image.imsave(path, np.concatenate(frames, axis=0))
+    return path
+
+
+__all__ = ["HighwayEnv", "StraightRoadNetwork", "TwinRoad", "check_representable",
+           "save_frame_strip"]
