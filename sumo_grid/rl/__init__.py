@@ -1,0 +1,1 @@
+"""Reinforcement learning: Independent PPO over the driving ParallelEnv."""
