@@ -1,0 +1,93 @@
+"""Learner checkpoints: weights only, written atomically, loaded without unpickling.
+
+An SB3 ``.zip`` unpickles part of itself on load (FACTS.md). Here a learner is always built
+from our own config and then given its weights, read with ``torch.load(weights_only=True)``,
+which accepts tensors and plain containers only.
+
+Layout under a training folder::
+
+    checkpoints/update_000010/<agent>.pt   policy state_dict of each learner after 10 updates
+    resume.pt                              everything needed to continue: every learner's
+                                           policy and optimiser state, counters, RNG states
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+
+def checkpoint_name(update: int) -> str:
+    """Folder name of the checkpoint taken after ``update`` updates."""
+    return f"update_{update:06d}"
+
+
+def save_torch_atomic(path: Path, data: Any) -> None:
+    """``torch.save`` to a temporary file beside ``path``, fsync, then rename over it."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".partial")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            torch.save(data, fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load_weights(path: Path) -> Any:
+    """Read a file written by ``save_torch_atomic`` without executing pickled code."""
+    return torch.load(path, map_location="cpu", weights_only=True)
+
+
+def save_policies(root: Path, update: int, policies: dict[str, dict[str, torch.Tensor]]
+                  ) -> Path:
+    """Write one checkpoint folder (a state_dict per agent) atomically; return its path.
+
+    The folder is assembled under a temporary name and renamed into place, so a reader
+    sees every learner's file or no checkpoint at all.
+    """
+    final = root / checkpoint_name(update)
+    root.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=root, prefix=f".{final.name}.", suffix=".partial"))
+    for agent, state in policies.items():
+        save_torch_atomic(tmp / f"{agent}.pt", state)
+    if final.exists():  # a rerun of the same update replaces the old folder
+        shutil.rmtree(final)
+    os.replace(tmp, final)
+    return final
+
+
+def saved_updates(root: Path) -> list[int]:
+    """Update counts of the complete checkpoints under ``root``, ascending."""
+    if not root.is_dir():
+        return []
+    return sorted(int(p.name.split("_")[1]) for p in root.glob("update_*") if p.is_dir())
+
+
+def rng_state() -> dict[str, Any]:
+    """The global RNG states SB3 draws from (torch for actions, numpy for minibatches)."""
+    _kind, keys, pos, has_gauss, gauss = np.random.get_state()
+    return {"torch": torch.get_rng_state(),
+            "numpy_keys": torch.from_numpy(keys.astype(np.int64)),
+            "numpy_pos": int(pos), "numpy_has_gauss": int(has_gauss),
+            "numpy_gauss": float(gauss), "python": list(random.getstate()[1]),
+            "python_version": int(random.getstate()[0])}
+
+
+def set_rng_state(state: dict[str, Any]) -> None:
+    """Restore what ``rng_state`` captured."""
+    torch.set_rng_state(state["torch"])
+    keys = state["numpy_keys"].numpy().astype(np.uint32)
+    np.random.set_state(("MT19937", keys, state["numpy_pos"], state["numpy_has_gauss"],
+                         state["numpy_gauss"]))
+    random.setstate((state["python_version"], tuple(state["python"]), None))

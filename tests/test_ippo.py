@@ -1,0 +1,189 @@
+"""Independent PPO on the real SUMO: learning a trivial preference, determinism, resume,
+per-learner buffers (truncation bootstraps, termination does not; dead agents add
+nothing), and weights-only reloading."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from gymnasium import spaces
+from stable_baselines3.common.buffers import RolloutBuffer
+
+from sumo_grid.conf.schema import IppoConfig
+from sumo_grid.envs import common
+from sumo_grid.rl import checkpoint as ckpt
+from sumo_grid.rl import ippo
+from sumo_grid.rl.env_pool import EnvPool, EnvSpec
+from sumo_grid.rl.episodes import PolicyActor, run_episodes
+from sumo_grid.rl.trajectory import Trajectories
+
+# One agent on an empty road, rewarded only for being in its preferred lane (SUMO lane 3).
+LANE_ONLY = {"agents": 1, "density": 0, "warmup": 0, "duration": 10,
+             "reward_high_speed": 0.0, "reward_lane_preference": 1.0}
+
+
+def tiny(**kw) -> IppoConfig:
+    base = {"updates": 3, "n_steps": 32, "n_envs": 1, "batch_size": 32, "n_epochs": 2,
+            "checkpoints": [0, 1]}
+    return IppoConfig(**(base | kw))
+
+
+@pytest.fixture(scope="module")
+def lane_pool():
+    with EnvPool(EnvSpec("4lane", "sumo", LANE_ONLY), 1) as pool:
+        yield pool
+
+
+def lane_share(pool, folder, update, cfg) -> float:
+    policies = ippo.load_policies(folder, update, cfg, ["agent_0"],
+                                  common.observation_space(pool.scenario), spaces.Discrete(5))
+    actor = PolicyActor(policies["agent_0"])
+    rows = [r for ep in run_episodes(pool, {"agent_0": actor}, list(range(100, 108)))
+            for r in ep]
+    return float(np.mean([r["lane"] == 3 for r in rows]))
+
+
+def test_learns_to_hold_its_lane(lane_pool, tmp_path):
+    cfg = tiny(updates=10, n_steps=100, batch_size=64, n_epochs=5, learning_rate=1e-3,
+               gamma=0.9, checkpoints=[0])
+    ippo.train_population(cfg, lane_pool, tmp_path, seed=0, key="k", progress=False)
+    before, after = (lane_share(lane_pool, tmp_path, u, cfg) for u in (0, cfg.updates))
+    assert after > 0.7 and after > before + 0.3, (before, after)
+
+
+def weights(folder, update):
+    path = folder / "checkpoints" / ckpt.checkpoint_name(update)
+    return {f.name: ckpt.load_weights(f) for f in sorted(path.glob("*.pt"))}
+
+
+def assert_same_weights(a, b):
+    assert a.keys() == b.keys()
+    for name in a:
+        for key in a[name]:
+            assert torch.equal(a[name][key], b[name][key]), (name, key)
+
+
+@pytest.fixture(scope="module")
+def traffic_pool():
+    with EnvPool(EnvSpec("4lane", "sumo", {"duration": 8}), 2) as pool:
+        yield pool
+
+
+def test_deterministic_and_resumes_to_the_same_result(traffic_pool, tmp_path, monkeypatch):
+    cfg = tiny(n_envs=2, updates=3)
+    ippo.train_population(cfg, traffic_pool, tmp_path / "a", seed=3, key="k", progress=False)
+    ippo.train_population(cfg, traffic_pool, tmp_path / "b", seed=3, key="k", progress=False)
+    assert_same_weights(weights(tmp_path / "a", 3), weights(tmp_path / "b", 3))
+    assert ckpt.saved_updates(tmp_path / "a" / "checkpoints") == [0, 1, 3]
+    # Kill after the second update, rerun: resumes there and ends identical.
+    real_learn, calls = ippo.Population.learn, {"n": 0}
+
+    def dies_on_third(self, traj):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt("simulated kill")
+        return real_learn(self, traj)
+
+    monkeypatch.setattr(ippo.Population, "learn", dies_on_third)
+    with pytest.raises(KeyboardInterrupt):
+        ippo.train_population(cfg, traffic_pool, tmp_path / "c", seed=3, key="k",
+                              progress=False)
+    monkeypatch.setattr(ippo.Population, "learn", real_learn)
+    assert ckpt.load_weights(tmp_path / "c" / "resume.pt")["updates_done"] == 2
+    logs = []
+    out = ippo.train_population(cfg, traffic_pool, tmp_path / "c", seed=3, key="k",
+                                progress=False, log=logs.append)
+    assert out["updates"] == 3 and any("resuming after update 2" in m for m in logs)
+    assert_same_weights(weights(tmp_path / "a", 3), weights(tmp_path / "c", 3))
+    # A different key (other training inputs) does not resume.
+    other = ippo.train_population(cfg, traffic_pool, tmp_path / "c", seed=4, key="other",
+                                  progress=False, log=logs.append)
+    assert other["updates"] == 3 and other["env_steps"] == 3 * 2 * cfg.n_steps
+
+
+def test_dead_agents_add_no_transitions(traffic_pool):
+    cfg = tiny(n_envs=2, n_steps=60)
+    pop = ippo.Population(cfg, list(traffic_pool.possible_agents),
+                          common.observation_space(traffic_pool.scenario),
+                          spaces.Discrete(5), seed=0)
+    traj, stats, steps = pop.collect(traffic_pool, update=0)
+    assert steps == 2 * 60
+    for agent in traffic_pool.possible_agents:
+        s = stats[agent]
+        running = len(traj[agent]) - sum(s.lengths)  # the unfinished last episodes
+        assert 0 <= running <= 2 * 8
+        assert len(traj[agent]) <= steps
+    # The untrained policy crashes: crashed agents waited for their episode to end.
+    assert any(sum(stats[a].crashes) > 0 for a in stats)
+    assert any(len(traj[a]) < steps for a in traj)
+    # Every crash ends its stream's episode, with no bootstrap on the terminal reward.
+    for agent, tr in traj.items():
+        for stream in tr.streams:
+            assert stream.starts[:1] in ([True], [])
+            assert all(stream.starts[i + 1] == stream.dones[i] for i in range(len(stream) - 1))
+
+
+def sb3_returns(rewards, values, dones, last_value, last_done, gamma, lam):
+    """SB3's own computation on one environment, for comparison."""
+    obs_space, act_space = spaces.Box(-1, 1, (2,)), spaces.Discrete(2)
+    buf = RolloutBuffer(len(rewards), obs_space, act_space, gamma=gamma, gae_lambda=lam)
+    starts = [True, *dones[:-1]]
+    for r, v, s in zip(rewards, values, starts, strict=True):
+        buf.add(np.zeros((1, 2)), np.zeros((1, 1)), np.array([r]), np.array([s]),
+                torch.tensor([v]), torch.tensor([0.0]))
+    buf.compute_returns_and_advantage(torch.tensor([last_value]), np.array([last_done]))
+    return buf.returns[:, 0], buf.advantages[:, 0]
+
+
+def test_truncation_bootstraps_termination_does_not():
+    gamma, lam = 0.9, 0.8
+    tr = Trajectories(n_envs=1, gamma=gamma, gae_lambda=lam)
+    obs = np.zeros((5, 5), dtype=np.float32)
+    # Episode 1: two steps, truncated (time limit) with V(final obs) = 10.
+    tr.add(0, obs, 1, 0.5, 0.0, 1.0, terminated=False, truncated=False)
+    tr.add(0, obs, 1, 0.6, 0.0, 1.0, terminated=False, truncated=True, final_value=10.0)
+    # Episode 2: one step, crashed: V(final obs) must not count.
+    tr.add(0, obs, 1, 0.7, 0.0, -0.5, terminated=True, truncated=False, final_value=99.0)
+    # Episode 3: still running when the rollout ends, V(next obs) = 2.
+    tr.add(0, obs, 1, 0.8, 0.0, 1.0, terminated=False, truncated=False)
+    tr.set_last_value(0, 2.0)
+    s = tr.streams[0]
+    assert s.rewards == [1.0, 1.0 + gamma * 10.0, -0.5, 1.0]
+    assert s.starts == [True, False, True, True] and s.dones == [False, True, True, False]
+    returns, adv = tr.returns_and_advantages(s)
+    # The crash step's return is its reward alone; the truncated step's is r + gamma*V.
+    assert returns[2] == pytest.approx(-0.5)
+    assert returns[1] == pytest.approx(1.0 + gamma * 10.0)
+    ref_ret, ref_adv = sb3_returns(s.rewards, s.values, s.dones, 2.0, False, gamma, lam)
+    np.testing.assert_allclose(returns, ref_ret, rtol=1e-6)
+    np.testing.assert_allclose(adv, ref_adv, rtol=1e-6)
+
+
+def test_buffer_fills_an_sb3_learner():
+    cfg = tiny()
+    space = spaces.Box(-1, 1, (5, 5), np.float32)
+    model = ippo.build_learner(cfg, space, spaces.Discrete(5), seed=0)
+    tr = Trajectories(n_envs=2, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda)
+    rng = np.random.default_rng(0)
+    for i in range(40):
+        tr.add(i % 2, rng.uniform(-1, 1, (5, 5)).astype(np.float32), i % 5, 0.1, -1.6,
+               1.0, terminated=i == 17, truncated=i == 31, final_value=0.5)
+    model.rollout_buffer = tr.to_buffer(model)
+    before = {k: v.clone() for k, v in model.policy.state_dict().items()}
+    model.train()
+    assert model.rollout_buffer.buffer_size == 40
+    assert any(not torch.equal(before[k], v) for k, v in model.policy.state_dict().items())
+
+
+def test_checkpoints_reload_weights_only(tmp_path):
+    cfg = tiny()
+    space = spaces.Box(-1, 1, (5, 5), np.float32)
+    model = ippo.build_learner(cfg, space, spaces.Discrete(5), seed=1)
+    ckpt.save_policies(tmp_path / "checkpoints", 7, {"agent_0": model.policy.state_dict()})
+    assert not list((tmp_path / "checkpoints").glob(".*"))  # no temporary left behind
+    loaded = ippo.load_policies(tmp_path, 7, cfg, ["agent_0"], space, spaces.Discrete(5))
+    for k, v in model.policy.state_dict().items():
+        assert torch.equal(loaded["agent_0"].state_dict()[k], v)
+    with pytest.raises(FileNotFoundError, match="saved: \\[7\\]"):
+        ippo.load_policies(tmp_path, 8, cfg, ["agent_0"], space, spaces.Discrete(5))
