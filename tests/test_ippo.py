@@ -118,7 +118,7 @@ def test_dead_agents_add_no_transitions(traffic_pool):
     assert any(sum(stats[a].crashes) > 0 for a in stats)
     assert any(len(traj[a]) < steps for a in traj)
     # Every crash ends its stream's episode, with no bootstrap on the terminal reward.
-    for agent, tr in traj.items():
+    for tr in traj.values():
         for stream in tr.streams:
             assert stream.starts[:1] in ([True], [])
             assert all(stream.starts[i + 1] == stream.dones[i] for i in range(len(stream) - 1))
