@@ -257,6 +257,10 @@ class SumoEnv(DrivingEnv):
             )
         return states
 
+    def render(self) -> None:
+        """Nothing to return: with ``render_mode="human"`` sumo-gui draws every step itself."""
+        return None
+
     def _shutdown(self) -> None:
         self.sim.close()
         self._tmp.cleanup()
