@@ -1,0 +1,302 @@
+"""Run the same fixed policies in SUMO and in the highway-env twin and compare what happens.
+
+    python analysis/parity_report.py --scenario 4lane --episodes 10 [--out outputs/parity]
+
+Policies (``sumo_grid.eval.policies``): IDLE, always FASTER, uniformly random, and the
+lane-keeping rule (go to the preferred lane, then hold it at the top of the ladder). Each
+runs ``--episodes`` episodes per simulator from the same seeds; the random policy draws
+each agent's actions from its own generator seeded by (seed, agent index), so both
+simulators see the same action streams. Writes ``parity.md`` (tables, where the two differ
+and why) and ``parity.png`` into ``--out``.
+
+Per agent-episode: return, general and specific return, length (decisions until crash,
+leaving or the end), crashed or not, mean speed, lane occupancy (share of decisions in each
+lane, scenario numbering: 0 = rightmost), and every decision's headway (bumper-to-bumper
+gap to the nearest vehicle ahead in the same lane within perception).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+if __package__ in (None, ""):  # run as a script: make the project importable
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import sumo_grid
+from sumo_grid.envs.base import DrivingEnv
+from sumo_grid.eval.policies import BUILTIN, Policy
+
+SIMULATORS = ("sumo", "highway")
+POLICIES = ("idle", "faster", "random", "lane_keeping")
+METRICS = ("return", "general", "specific", "length", "crashed", "speed")
+LABELS = {"return": "return", "general": "general return", "specific": "specific return",
+          "length": "length", "crashed": "crash rate", "speed": "mean speed (m/s)"}
+WHY = {
+    "crashed": "crashes come from the background's reactions: SUMO's LC2013 lane changes "
+               "and its collision-free IDM versus highway-env's MOBIL (which cuts in with "
+               "up to 2 m/s^2 imposed braking) and its IDM; an agent that never brakes "
+               "(IDLE/FASTER) runs into whichever slower car the traffic model puts ahead",
+    "length": "episodes end at the first crash, so length follows the crash rate",
+    "return": "the return is the sum over the episode's decisions, so it follows length",
+    "general": "the general return (high speed + collision) follows length and speed",
+    "specific": "the specific return (lane preference) follows length and lane occupancy",
+    "speed": "highway-env's speed controller approaches a ladder speed exponentially "
+             "(tau 0.6 s) while SUMO reaches it at 5 m/s^2, and blocked agents slow "
+             "differently behind the two car-following models",
+    "lane": "agents spawn from the same generator draws in both, but a drawn spot that the "
+            "(different) background occupies is redrawn, so spawn lanes part after the first "
+            "rejection; IDLE and FASTER never change lane, so their occupancy is the spawn "
+            "lane (uniform in expectation in both), and the rule-based policies' occupancy "
+            "also depends on how long agents survive",
+    "headway": "highway-env has no inflow: its background is placed once, evenly over the "
+               "road, while SUMO's Poisson flows bunch vehicles and keep the density up",
+}
+
+
+@dataclass
+class AgentRun:
+    """One agent's episode in one simulator."""
+
+    simulator: str
+    policy: str
+    seed: int
+    agent: str
+    ret: float = 0.0
+    general: float = 0.0
+    specific: float = 0.0
+    length: int = 0
+    crashed: bool = False
+    speeds: list[float] = field(default_factory=list)
+    lanes: list[int] = field(default_factory=list)
+    headways: list[float] = field(default_factory=list)
+
+
+def headway(env: DrivingEnv, agent: str) -> float | None:
+    """Bumper gap (m) to the nearest vehicle ahead in the agent's lane, None if none seen."""
+    state = env._states[agent]  # the env's own per-decision state, read, never changed
+    if state.status != "alive" or not len(state.others):
+        return None
+    rel = state.others - state.ego
+    half = env.scenario.network.lane_width / 2
+    ahead = rel[(rel[:, 0] > 0) & (np.abs(rel[:, 1]) < half), 0]
+    ahead = ahead[ahead < env.scenario.observation.perception]
+    if not len(ahead):
+        return None
+    return float(ahead.min() - env.scenario.population.vtype.length)
+
+
+def run_episode(env: DrivingEnv, name: str, policy: Policy, seed: int) -> list[AgentRun]:
+    """One episode from ``reset(seed=seed)``; one record per agent."""
+    obs, infos = env.reset(seed=seed)
+    rngs = {a: np.random.default_rng([seed, k]) for k, a in enumerate(env.possible_agents)}
+    runs = {a: AgentRun(env.simulator, name, seed, a) for a in env.possible_agents}
+    while env.agents:
+        actions = {a: policy(a, obs[a], infos[a], rngs[a]) for a in env.agents}
+        obs, rewards, _, _, infos = env.step(actions)
+        for agent, reward in rewards.items():
+            run, info = runs[agent], infos[agent]
+            run.ret += reward
+            run.general += info["general_reward"]
+            run.specific += info["specific_reward"]
+            run.length += 1
+            run.crashed |= bool(info["crashed"])
+            if not info["crashed"]:
+                run.speeds.append(info["speed"])
+                run.lanes.append(info["lane"])
+                gap = headway(env, agent)
+                if gap is not None:
+                    run.headways.append(gap)
+    return list(runs.values())
+
+
+def collect(scenario: str, episodes: int, seed0: int, policies: tuple[str, ...],
+            **overrides: Any) -> list[AgentRun]:
+    """Every policy in both simulators over seeds ``seed0 .. seed0 + episodes - 1``."""
+    runs: list[AgentRun] = []
+    for sim in SIMULATORS:
+        env = sumo_grid.make_env(scenario, sim, seed=seed0, **overrides)
+        try:
+            for name in policies:
+                for seed in range(seed0, seed0 + episodes):
+                    runs += run_episode(env, name, BUILTIN[name], seed)
+        finally:
+            env.close()  # libsumo holds one simulation per process
+    return runs
+
+
+def _value(run: AgentRun, metric: str) -> float:
+    return {"return": run.ret, "general": run.general, "specific": run.specific,
+            "length": run.length, "crashed": float(run.crashed),
+            "speed": float(np.mean(run.speeds)) if run.speeds else np.nan}[metric]
+
+
+def summarise(runs: list[AgentRun], lanes: int) -> dict[tuple[str, str], dict[str, Any]]:
+    """(policy, simulator) -> mean and standard error of every metric over agent-episodes,
+    lane occupancy, per-agent mean return and pooled headways."""
+    groups: dict[tuple[str, str], list[AgentRun]] = defaultdict(list)
+    for run in runs:
+        groups[(run.policy, run.simulator)].append(run)
+    out = {}
+    for key, items in groups.items():
+        row: dict[str, Any] = {"n": len(items)}
+        for metric in METRICS:
+            values = np.array([_value(r, metric) for r in items], dtype=float)
+            values = values[~np.isnan(values)]
+            row[metric] = float(values.mean()) if len(values) else float("nan")
+            row[f"{metric}_se"] = (float(values.std(ddof=1) / np.sqrt(len(values)))
+                                   if len(values) > 1 else 0.0)
+        steps = np.concatenate([np.asarray(r.lanes, dtype=int) for r in items] or [[]])
+        row["lanes"] = (np.bincount(steps.astype(int), minlength=lanes)[:lanes]
+                        / max(1, len(steps))).tolist()
+        shares = np.array([np.bincount(np.asarray(r.lanes, dtype=int), minlength=lanes)[:lanes]
+                           / len(r.lanes) for r in items if r.lanes]).reshape(-1, lanes)
+        row["lanes_se"] = (shares.std(axis=0, ddof=1) / np.sqrt(len(shares))).tolist() if len(
+            shares) > 1 else [0.0] * lanes
+        per_agent: dict[str, list[float]] = defaultdict(list)
+        for r in items:
+            per_agent[r.agent].append(r.ret)
+        row["per_agent"] = {a: float(np.mean(v)) for a, v in sorted(per_agent.items())}
+        row["headways"] = np.concatenate([np.asarray(r.headways) for r in items] or [[]])
+        out[key] = row
+    return out
+
+
+def differences(summary: dict, policies: tuple[str, ...], lanes: int) -> list[str]:
+    """Lines naming every metric where the simulators differ by more than 2 standard errors
+    (lane occupancy: per lane, over agent-episode shares; headway: medians 20% apart)."""
+    lines = []
+    for name in policies:
+        s, h = summary[(name, "sumo")], summary[(name, "highway")]
+        found = []
+        for metric in METRICS:
+            se = np.hypot(s[f"{metric}_se"], h[f"{metric}_se"])
+            diff = h[metric] - s[metric]
+            if abs(diff) > max(2 * se, 1e-9):
+                found.append((metric, f"{LABELS[metric]} {s[metric]:.2f} (SUMO) vs "
+                              f"{h[metric]:.2f} (highway)"))
+        lane_diffs = [(k, abs(a - b), np.hypot(sa, sb)) for k, (a, b, sa, sb) in enumerate(
+            zip(s["lanes"], h["lanes"], s["lanes_se"], h["lanes_se"], strict=True))]
+        apart = [f"lane {k} {d:.2f}" for k, d, se in lane_diffs if d > max(2 * se, 1e-9)]
+        if apart:
+            found.append(("lane", "lane occupancy apart by " + ", ".join(apart)))
+        ms, mh = (float(np.median(x)) if len(x) else np.nan
+                  for x in (s["headways"], h["headways"]))
+        if np.isfinite(ms) and np.isfinite(mh) and abs(mh - ms) > 0.2 * ms:
+            found.append(("headway", f"median headway {ms:.0f} m (SUMO) vs {mh:.0f} m "
+                          "(highway)"))
+        if found:
+            lines.append(f"- **{name}**: " + "; ".join(text for _, text in found) + ".")
+            for metric, _ in found:
+                lines.append(f"  - {LABELS.get(metric, metric)}: {WHY[metric]}.")
+        else:
+            lines.append(f"- **{name}**: no difference beyond two standard errors.")
+    return lines
+
+
+def markdown(summary: dict, policies: tuple[str, ...], lanes: int, scenario: str,
+             episodes: int, seed0: int) -> str:
+    """The report: two tables and the list of differences with their reasons."""
+    def pm(row: dict, metric: str, digits: int = 2) -> str:
+        return f"{row[metric]:.{digits}f} ± {row[f'{metric}_se']:.{digits}f}"
+
+    agents = sorted(next(iter(summary.values()))["per_agent"])
+    head = ("| policy | sim | return | general | specific | length | crash rate | "
+            "mean speed | median headway (m) |")
+    out = [f"Scenario `{scenario}`, {episodes} episodes per policy and simulator, seeds "
+           f"{seed0}-{seed0 + episodes - 1}; mean ± s.e. over agent-episodes.", "",
+           head, "|" + "---|" * 9]
+    for name in policies:
+        for sim in SIMULATORS:
+            r = summary[(name, sim)]
+            hw = f"{np.median(r['headways']):.0f}" if len(r["headways"]) else "-"
+            out.append(f"| {name} | {sim} | {pm(r, 'return')} | {pm(r, 'general')} | "
+                       f"{pm(r, 'specific')} | {pm(r, 'length', 1)} | {pm(r, 'crashed')} | "
+                       f"{pm(r, 'speed', 1)} | {hw} |")
+    out += ["", "| policy | sim | " + " | ".join(f"lane {k}" for k in range(lanes)) + " | "
+            + " | ".join(f"{a} return" for a in agents) + " |",
+            "|" + "---|" * (2 + lanes + len(agents))]
+    for name in policies:
+        for sim in SIMULATORS:
+            r = summary[(name, sim)]
+            out.append(f"| {name} | {sim} | " + " | ".join(f"{v:.2f}" for v in r["lanes"])
+                       + " | " + " | ".join(f"{r['per_agent'][a]:.1f}" for a in agents) + " |")
+    out += ["", "Lanes in scenario numbering (0 = rightmost). Where the two differ (more "
+            "than two standard errors), and why:", ""]
+    out += differences(summary, policies, lanes)
+    return "\n".join(out) + "\n"
+
+
+def plot(summary: dict, policies: tuple[str, ...], lanes: int, path: Path) -> None:
+    """Bars per metric (SUMO vs highway, per policy), lane occupancy and headway histograms."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(3, 3, figsize=(14, 11))
+    x = np.arange(len(policies))
+    colours = {"sumo": "tab:blue", "highway": "tab:orange"}
+    for ax, metric in zip(axes.flat[:6], METRICS, strict=True):
+        for k, sim in enumerate(SIMULATORS):
+            means = [summary[(p, sim)][metric] for p in policies]
+            errs = [summary[(p, sim)][f"{metric}_se"] for p in policies]
+            ax.bar(x + (k - 0.5) * 0.38, means, 0.38, yerr=errs, label=sim, color=colours[sim])
+        ax.set_xticks(x, policies)
+        ax.set_title(LABELS[metric])
+    axes.flat[0].legend()
+    ax = axes.flat[6]
+    width = 0.8 / (2 * len(policies))
+    for i, p in enumerate(policies):
+        for k, sim in enumerate(SIMULATORS):
+            offset = (2 * i + k - len(policies)) * width
+            ax.bar(np.arange(lanes) + offset, summary[(p, sim)]["lanes"], width,
+                   color=colours[sim], alpha=0.4 + 0.6 * (i + 1) / len(policies))
+    ax.set_xticks(np.arange(lanes), [f"lane {k}" for k in range(lanes)])
+    ax.set_title("lane occupancy (policies left to right)")
+    for ax, sim in zip(axes.flat[7:], SIMULATORS, strict=True):
+        bins = np.linspace(0, 200, 41)
+        for p in policies:
+            gaps = summary[(p, sim)]["headways"]
+            if len(gaps):
+                ax.hist(gaps, bins=bins, histtype="step", density=True, label=p)
+        ax.set_title(f"headway distribution, {sim} (m)")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> Path:
+    """Parse arguments, run both simulators, write ``parity.md`` and ``parity.png``."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default="4lane")
+    parser.add_argument("--episodes", type=int, default=10)
+    parser.add_argument("--seed", type=int, default=0, help="first seed")
+    parser.add_argument("--out", type=Path, default=Path("outputs/parity"))
+    parser.add_argument("--policies", nargs="+", default=list(POLICIES), choices=POLICIES)
+    parser.add_argument("--duration", type=float, default=None,
+                        help="episode length override (s), for quick runs")
+    args = parser.parse_args(argv)
+    overrides = {} if args.duration is None else {"duration": args.duration}
+    policies = tuple(args.policies)
+    runs = collect(args.scenario, args.episodes, args.seed, policies, **overrides)
+    lanes = sumo_grid.load_scenario(args.scenario).lanes
+    summary = summarise(runs, lanes)
+    args.out.mkdir(parents=True, exist_ok=True)
+    report = args.out / "parity.md"
+    report.write_text(markdown(summary, policies, lanes, args.scenario, args.episodes,
+                               args.seed))
+    plot(summary, policies, lanes, args.out / "parity.png")
+    print(report.read_text())
+    return report
+
+
+if __name__ == "__main__":
+    main()
