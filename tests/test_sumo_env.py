@@ -92,6 +92,8 @@ def test_observation_layout(scenario):
             assert o[0, 2] == pytest.approx(expected_y, abs=1e-5)
             assert o[0, 3] == pytest.approx(25.0 / 80.0, abs=1e-5)
             others = o[1:][o[1:, 0] == 1.0]
+            # the ego never observes itself: no other vehicle sits exactly on it
+            assert not np.any(np.all(others[:, 1:] == 0.0, axis=1))
             assert np.all(np.diff(np.abs(others[:, 1])) >= -1e-6)  # sorted by distance
             assert np.all(others[:, 1] * 200.0 > -10.0 - 1e-3)  # nothing far behind
     finally:

@@ -239,6 +239,7 @@ class SumoEnv(DrivingEnv):
                 continue
             alive.append((agent, conn.vehicle.getSubscriptionResults(vid)))
             around = conn.vehicle.getContextSubscriptionResults(vid)
+            around.pop(vid, None)  # a vehicle's context includes the vehicle itself
             values.append(alive[-1][1])
             values.extend(around.values())
             spans.append(len(around))
