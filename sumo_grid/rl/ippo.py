@@ -15,6 +15,7 @@ identical to one that was never interrupted.
 from __future__ import annotations
 
 import os
+import shutil
 import time
 from collections import defaultdict
 from collections.abc import Callable
@@ -248,6 +249,9 @@ def train_population(cfg: Any, pool: EnvPool, folder: Path, seed: int, key: str,
         if state.get("key") == key and state["updates_done"] <= cfg.updates:
             pop.load_state(state)
             log(f"resuming after update {pop.updates_done} of {cfg.updates} ({resume})")
+    if pop.updates_done == 0:  # a fresh start: drop what another configuration left
+        shutil.rmtree(ck_root, ignore_errors=True)
+        shutil.rmtree(folder / "tensorboard", ignore_errors=True)
     if pop.updates_done == 0 and 0 in kept:
         ckpt.save_policies(ck_root, 0, pop.policies())
     writer = SummaryWriter(str(folder / "tensorboard"), purge_step=pop.updates_done + 1)

@@ -3,3 +3,16 @@
 rollout:
   episodes: 1
   duration: 5
+ippo:
+  updates: 2
+  n_steps: 16
+  n_envs: 2
+  batch_size: 16
+  n_epochs: 1
+  duration: 5
+  checkpoints: [0, 1]
+  eval_episodes: 2
+record:
+  episodes: 2
+  episodes_per_shard: 1
+  duration: 5

@@ -1,0 +1,91 @@
+"""Stage ``ippo``: train the heterogeneous population with Independent PPO, then show how
+it drives next to the random policy (lane occupancy table and plot, crashes, speed)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from typing import Any
+
+import pandas as pd
+from gymnasium import spaces
+from omegaconf import OmegaConf
+
+from sumo_grid.envs import common
+from sumo_grid.pipeline import StageContext, stage
+from sumo_grid.rl import ippo
+from sumo_grid.rl.env_pool import EnvPool, EnvSpec
+from sumo_grid.rl.episodes import PolicyActor, RandomActor, run_episodes
+from sumo_grid.rl.evaluation import (
+    episode_table,
+    occupancy_markdown,
+    plot_occupancy,
+    summarise,
+)
+from sumo_grid.seeding import evaluation_seeds
+
+# Settings that change what training does; ``updates`` and ``checkpoints`` are left out so
+# that a longer run continues from a shorter one's ``resume.pt``.
+_NOT_TRAINING = ("updates", "checkpoints", "eval_episodes", "eval_deterministic")
+
+
+def env_spec(cfg, duration: float | None) -> EnvSpec:
+    """The environment every worker of the run builds."""
+    overrides: dict[str, Any] = {}
+    if duration is not None:
+        overrides["duration"] = duration
+    if cfg.simulator == "sumo":
+        overrides["backend"] = cfg.backend
+    return EnvSpec(str(cfg.scenario), str(cfg.simulator), overrides)
+
+
+def training_key(cfg) -> str:
+    """Identifies the inputs a resumed run must share with the interrupted one."""
+    section = {k: v for k, v in OmegaConf.to_container(cfg.ippo, resolve=True).items()
+               if k not in _NOT_TRAINING}
+    section["n_envs"] = ippo.n_processes(cfg.ippo.n_envs)
+    blob = json.dumps({"scenario": cfg.scenario, "simulator": cfg.simulator,
+                       "backend": cfg.backend, "seed": cfg.seed, "ippo": section},
+                      sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+@stage("ippo", inputs=("scenario", "simulator", "backend", "seed", "ippo"))
+def run(ctx: StageContext) -> dict[str, Any]:
+    """Train every learner for ``ippo.updates`` updates, evaluate against random."""
+    cfg, icfg = ctx.cfg, ctx.cfg.ippo
+    n_envs = ippo.n_processes(icfg.n_envs)
+    with EnvPool(env_spec(cfg, icfg.duration), n_envs) as pool:
+        training = ippo.train_population(icfg, pool, ctx.dir, int(cfg.seed),
+                                         training_key(cfg), progress=cfg.progress)
+        agents, lanes = list(pool.possible_agents), pool.scenario.lanes
+        policies = ippo.load_policies(ctx.dir, int(icfg.updates), icfg, agents,
+                                      common.observation_space(pool.scenario),
+                                      spaces.Discrete(len(common.Action)))
+        actors = {"ippo": {a: PolicyActor(policies[a], icfg.eval_deterministic)
+                           for a in agents},
+                  "random": dict.fromkeys(agents, RandomActor())}
+        seeds = evaluation_seeds(int(cfg.seed), int(icfg.eval_episodes))
+        tables = {}
+        for name, team in actors.items():
+            rows = [r for ep in run_episodes(pool, team, seeds) for r in ep]
+            tables[name] = episode_table(rows, lanes).assign(policy=name)
+    episodes = pd.concat([tables["ippo"], tables["random"]], ignore_index=True)
+    episodes.to_csv(ctx.dir / "evaluation.csv", index=False)
+    summaries = {name: summarise(t, lanes) for name, t in tables.items()}
+    table = occupancy_markdown(summaries, lanes)
+    (ctx.dir / "lane_occupancy.md").write_text(table + "\n")
+    plot_occupancy(summaries["ippo"], lanes, ctx.dir / "lane_occupancy.png",
+                   f"IPPO lane occupancy, {cfg.scenario} ({cfg.simulator}), "
+                   f"{icfg.updates} updates")
+    print(table)
+    ours, rnd = summaries["ippo"], summaries["random"]
+    checks = {
+        "own_lane_most": all((m["own_lane_margin"] or 0) > 0 for m in ours.values()),
+        "fewer_crashes_than_random": all(ours[a]["crash_rate"] < rnd[a]["crash_rate"]
+                                         for a in ours),
+        "faster_than_random": all(ours[a]["mean_speed"] > rnd[a]["mean_speed"] for a in ours),
+    }
+    print("population checks: " + ", ".join(f"{k}={v}" for k, v in checks.items()))
+    return {"training": training, "evaluation": summaries, "checks": checks,
+            "eval_seeds": seeds, "n_envs": n_envs, "training_key": training_key(cfg)}

@@ -1,0 +1,96 @@
+"""Stage ``record``: roll out the saved checkpoints and write the recordings GRID learns
+from, as Parquet shards under ``out/record/`` (layout: ``sumo_grid.data.writer``)."""
+
+from __future__ import annotations
+
+import hashlib
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from gymnasium import spaces
+from tqdm import tqdm
+
+from sumo_grid.data import RecordingWriter, plan_shards, read_recordings
+from sumo_grid.envs import common
+from sumo_grid.pipeline import StageContext, stage
+from sumo_grid.rl import ippo
+from sumo_grid.rl.env_pool import EnvPool
+from sumo_grid.rl.episodes import PolicyActor, run_episodes
+from sumo_grid.stages.ippo import env_spec
+
+
+def recorded_checkpoints(cfg) -> list[int]:
+    """The checkpoints to record: ``record.checkpoints``, or every one ``ippo`` kept."""
+    chosen = [int(c) for c in cfg.record.checkpoints] or ippo.kept_checkpoints(cfg.ippo)
+    kept = ippo.kept_checkpoints(cfg.ippo)
+    missing = [c for c in chosen if c not in kept]
+    if missing:
+        raise ValueError(f"record.checkpoints {missing} are not kept by the ippo stage "
+                         f"(kept: {kept}); add them to ippo.checkpoints")
+    return sorted(set(chosen))
+
+
+@stage("record", inputs=("scenario", "simulator", "backend", "seed", "ippo", "record"),
+       after=("ippo",))
+def run(ctx: StageContext) -> dict[str, Any]:
+    """Record ``record.episodes`` episodes from each chosen checkpoint (resumable)."""
+    cfg, rcfg = ctx.cfg, ctx.cfg.record
+    checkpoints = recorded_checkpoints(cfg)
+    train_dir = ctx.upstream("ippo")
+    fingerprint = (train_dir / "fingerprint").read_text().strip()
+    meta = {"run_id": f"{cfg.scenario}-{cfg.simulator}-seed{cfg.seed}-{fingerprint[:8]}",
+            "simulator": str(cfg.simulator), "scenario": str(cfg.scenario),
+            "checkpoints": checkpoints, "episodes_per_checkpoint": int(rcfg.episodes),
+            "deterministic": bool(rcfg.deterministic)}
+    plan = plan_shards(checkpoints, int(rcfg.episodes), int(rcfg.episodes_per_shard),
+                       int(cfg.seed))
+    writer = RecordingWriter(ctx.dir, meta, plan)
+    pending = writer.pending()
+    if pending:
+        with EnvPool(env_spec(cfg, rcfg.duration), ippo.n_processes(cfg.ippo.n_envs)) as pool:
+            agents = list(pool.possible_agents)
+            obs_space = common.observation_space(pool.scenario)
+            act_space = spaces.Discrete(len(common.Action))
+            loaded: dict[int, dict[str, PolicyActor]] = {}
+            for shard in tqdm(pending, desc="record", unit="shard", disable=not cfg.progress):
+                if shard.checkpoint not in loaded:
+                    pols = ippo.load_policies(train_dir, shard.checkpoint, cfg.ippo, agents,
+                                              obs_space, act_space)
+                    loaded = {shard.checkpoint: {a: PolicyActor(pols[a], rcfg.deterministic)
+                                                 for a in agents}}
+                rows = []
+                for ep_rows in run_episodes(pool, loaded[shard.checkpoint], list(shard.seeds),
+                                            rng_salt=shard.checkpoint):
+                    rows += ep_rows
+                for r in rows:  # run_episodes numbers the shard's episodes from 0
+                    r["episode"] = shard.episodes[r["episode"]]
+                writer.write(shard, rows)
+    frame = read_recordings(ctx.dir)
+    lanes = int(frame["lane"].max()) + 1 if len(frame) else 0
+    lanes = max(lanes, 1)
+    sum_error = float(np.abs(frame["general_reward"] + frame["specific_reward"]
+                             - frame["reward"]).max())
+    occupancy = _occupancy_by_checkpoint(frame, lanes)
+    (ctx.dir / "lane_occupancy_by_checkpoint.md").write_text(
+        occupancy.to_markdown(index=False, floatfmt=".2f") + "\n")
+    digest = hashlib.sha256()
+    for f in sorted((ctx.dir / "shards").glob("*.parquet")):
+        digest.update(f.read_bytes())
+    return {"rows": len(frame), "shards": len(plan), "checkpoints": checkpoints,
+            "rows_per_checkpoint": {int(k): int(v) for k, v in
+                                    frame.groupby("checkpoint").size().items()},
+            "episodes_per_checkpoint": int(rcfg.episodes),
+            "max_abs_general_plus_specific_minus_reward": sum_error,
+            "run_id": meta["run_id"], "sha256": digest.hexdigest(),
+            "folder": "record/shards"}
+
+
+def _occupancy_by_checkpoint(frame: pd.DataFrame, lanes: int) -> pd.DataFrame:
+    """Share of on-road steps in each lane, per (checkpoint, agent): where agents overlap."""
+    on_road = frame[~frame["crashed"]]
+    counts = on_road.groupby(["checkpoint", "agent", "lane"]).size().unstack(fill_value=0)
+    counts = counts.reindex(columns=range(lanes), fill_value=0)
+    shares = counts.div(counts.sum(axis=1), axis=0)
+    shares.columns = [f"lane {k}" for k in shares.columns]
+    return shares.reset_index()

@@ -1,0 +1,61 @@
+"""``python -m sumo_grid.run scenario=4lane budget=tiny``: the ippo and record stages in a
+real subprocess, their artefacts, caching, and identical recordings from the same seed."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+
+from sumo_grid.data import read_recordings
+from sumo_grid.run import compose
+
+
+def run_cli(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "sumo_grid.run", *args], capture_output=True,
+                          text=True, timeout=timeout, check=False)
+
+
+def shard_hashes(out):
+    return {f.name: hashlib.sha256(f.read_bytes()).hexdigest()
+            for f in sorted((out / "record" / "shards").glob("*.parquet"))}
+
+
+def test_ippo_and_record_stages(tmp_path):
+    out = tmp_path / "run"
+    args = ("scenario=4lane", "budget=tiny", "stages=[ippo,record]", "progress=false")
+    proc = run_cli(*args, f"out={out}")
+    assert proc.returncode == 0, proc.stderr
+    ippo = json.loads((out / "ippo" / "metrics.json").read_text())
+    assert ippo["training"]["updates"] == 2 and ippo["training"]["checkpoints"] == [0, 1, 2]
+    assert set(ippo["evaluation"]) == {"ippo", "random"}
+    for name in ("lane_occupancy.md", "lane_occupancy.png", "evaluation.csv"):
+        assert (out / "ippo" / name).stat().st_size > 0
+    assert list((out / "ippo" / "tensorboard").glob("events.*"))
+    record = json.loads((out / "record" / "metrics.json").read_text())
+    assert record["checkpoints"] == [0, 1, 2]
+    frame = read_recordings(out / "record")
+    assert sorted(frame["checkpoint"].unique()) == [0, 1, 2]
+    assert np.allclose(frame["general_reward"] + frame["specific_reward"], frame["reward"])
+    assert len(pd.read_parquet(out / "record" / "shards")) == len(frame)
+    manifest = json.loads((out / "record" / "manifest.json").read_text())
+    assert manifest["complete"] and manifest["rows"] == len(frame)
+    # Cached on a rerun; the same seed and budget elsewhere gives byte-identical shards.
+    again = run_cli(*args, f"out={out}")
+    assert again.returncode == 0 and "up to date" in again.stdout
+    twin = tmp_path / "twin"
+    assert run_cli(*args, f"out={twin}").returncode == 0
+    assert shard_hashes(out) == shard_hashes(twin) != {}
+
+
+def test_budgets_compose():
+    for budget in ("default", "paper", "tiny"):
+        cfg = compose([f"budget={budget}"])
+        assert cfg.ippo.updates >= 1 and cfg.record.episodes >= 1
+    paper = compose(["budget=paper"])
+    assert paper.ippo.n_steps == 2048 and paper.ippo.batch_size == 256
+    assert compose(["ippo.learning_rate=1e-4"]).ippo.learning_rate == 1e-4
