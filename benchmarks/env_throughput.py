@@ -8,7 +8,11 @@ One run on one machine measures:
   lane-change modes) and decision clock, but only ``simulationStep`` (no subscriptions, no
   observation or reward work): the ceiling for any wrapper;
 - ``highway_env``: highway-env's own multi-agent highway-v0 with the same agents, lanes
-  and background vehicle count, IDLE, collision checks as upstream ships them.
+  and background vehicle count, IDLE, collision checks as upstream ships them;
+- ``highway_twin``: our highway-env ParallelEnv on 4lane (``simulator="highway"``: the same
+  agents, lanes and background count, IDLE, resets included) with its speed-ups: collision
+  checks for agents only, neighbour search by bisection, no upstream observation/reward
+  work per step (dynamics bit-identical to upstream's road, see tests/test_highway.py).
 The SUMO measurements are interleaved ``--repeats`` times and the medians reported, so
 that a busy second core shifts both alike. Ratios are printed at the end.
 """
@@ -114,6 +118,21 @@ def highway_env_rate(steps: int) -> float:
     return rate
 
 
+def highway_twin_rate(steps: int) -> float:
+    """Decision steps/s of our highway-env twin (all agents IDLE), resets included."""
+    env = sumo_grid.make_env(SCENARIO, "highway", seed=0)
+    env.reset(seed=0)
+    count, start = 0, time.perf_counter()
+    while count < steps:
+        if not env.agents:
+            env.reset()
+        env.step(dict.fromkeys(env.agents, int(Action.IDLE)))
+        count += 1
+    rate = count / (time.perf_counter() - start)
+    env.close()
+    return rate
+
+
 def main() -> None:
     """Measure, print a table and the ratios."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -129,6 +148,7 @@ def main() -> None:
         "raw_libsumo": statistics.median(raw_rates),
         "sumo_env": statistics.median(env_rates),
         "highway_env": highway_env_rate(args.highway_steps),
+        "highway_twin": highway_twin_rate(args.highway_steps),
     }
     print(f"scenario {SCENARIO}, IDLE policy, decision steps/s (median of {args.repeats}):")
     for name, rate in rates.items():
@@ -137,6 +157,9 @@ def main() -> None:
           "   (target >= 0.75)")
     print(f"sumo_env / highway_env = {rates['sumo_env'] / rates['highway_env']:.0f}x"
           "   (target >= 100x)")
+    print(f"highway_twin / highway_env = {rates['highway_twin'] / rates['highway_env']:.1f}x"
+          "   (our speed-ups over upstream)")
+    print(f"sumo_env / highway_twin = {rates['sumo_env'] / rates['highway_twin']:.0f}x")
 
 
 if __name__ == "__main__":
