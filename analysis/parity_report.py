@@ -39,10 +39,13 @@ METRICS = ("return", "general", "specific", "length", "crashed", "speed")
 LABELS = {"return": "return", "general": "general return", "specific": "specific return",
           "length": "length", "crashed": "crash rate", "speed": "mean speed (m/s)"}
 WHY = {
-    "crashed": "crashes come from the background's reactions: SUMO's LC2013 lane changes "
-               "and its collision-free IDM versus highway-env's MOBIL (which cuts in with "
-               "up to 2 m/s^2 imposed braking) and its IDM; an agent that never brakes "
-               "(IDLE/FASTER) runs into whichever slower car the traffic model puts ahead",
+    "crashed": "an agent that never brakes (IDLE, FASTER, the rule at top speed) crashes "
+               "by running into a slower background car in its own lane (every highway-env "
+               "crash over 8 IDLE seeds was such a rear-end); SUMO's LC2013 background "
+               "changes lane for speed gain, keep-right and cooperation, which often opens "
+               "the lane ahead, while highway-env's MOBIL (politeness 0) changes only for "
+               "its own gain (IDLE, 10 seeds: an agent's leader within 60 m went away 78 "
+               "times in SUMO and 2 times in highway-env)",
     "length": "episodes end at the first crash, so length follows the crash rate",
     "return": "the return is the sum over the episode's decisions, so it follows length",
     "general": "the general return (high speed + collision) follows length and speed",
@@ -50,13 +53,17 @@ WHY = {
     "speed": "highway-env's speed controller approaches a ladder speed exponentially "
              "(tau 0.6 s) while SUMO reaches it at 5 m/s^2, and blocked agents slow "
              "differently behind the two car-following models",
-    "lane": "agents spawn from the same generator draws in both, but a drawn spot that the "
-            "(different) background occupies is redrawn, so spawn lanes part after the first "
-            "rejection; IDLE and FASTER never change lane, so their occupancy is the spawn "
-            "lane (uniform in expectation in both), and the rule-based policies' occupancy "
-            "also depends on how long agents survive",
-    "headway": "highway-env has no inflow: its background is placed once, evenly over the "
-               "road, while SUMO's Poisson flows bunch vehicles and keep the density up",
+    "lane": "agents spawn from the same generator draws in both, but a drawn spot that a "
+            "background car occupies is redrawn: SUMO's LC2013 traffic is denser in the "
+            "left lanes (spawn window, per reset: 2.0, 3.0, 4.1, 4.7 cars in lanes 0-3), so "
+            "SUMO agents start in lane 0 more often (38% vs 12% in lane 3, 40 seeds), while "
+            "highway-env's background is even (22-27% per lane); IDLE and FASTER never "
+            "change lane, so their occupancy is the spawn lane, weighted by survival",
+    "headway": "an agent that does not brake closes in on its leader until that car "
+               "leaves the lane (often in SUMO, see crash rate) or it hits it "
+               "(highway-env), so headways are shorter where leaders stay; highway-env "
+               "also has no inflow (its background is placed once, jittered evenly), while "
+               "SUMO's Poisson flows bunch vehicles",
 }
 
 
