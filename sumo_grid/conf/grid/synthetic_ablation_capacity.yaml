@@ -3,5 +3,9 @@ defaults:
   - synthetic
   - _self_
 
-specific: {hidden: 1024, depth: 4}
+# As large as R_g, whatever R_g is set to (relative interpolation: works as a Hydra
+# group option too).
+specific:
+  hidden: ${..general.hidden}
+  depth: ${..general.depth}
 emphasis_weight: 0.0

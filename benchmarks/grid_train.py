@@ -1,0 +1,123 @@
+"""GRID training throughput at the driving preset, against this machine's matmul rate.
+
+Trains the ``driving`` preset (R_g 1024x4, R_s 64x4, q 128x2, batch 256) on random
+driving-shaped rows (25 state features, 5 actions, 3 agents) and reports samples/s.
+It then times bare torch matmuls of exactly the shapes one training step multiplies
+(forward, input gradient, weight gradient of every linear layer) in the same process
+and thread count, and prints the fraction of that dense-matmul rate the trainer reaches.
+The gap is everything else in a step: activations, the loss terms, Adam, Python.
+
+    python benchmarks/grid_train.py [--rows 20000] [--epochs 3] [--threads 0] [--device cpu]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+import torch
+
+from sumo_grid.grid import GridDataset, GridModel, fit, load_preset
+
+
+def linear_shapes(model: GridModel) -> list[tuple[int, int, bool]]:
+    """(in, out, needs input gradient) of every linear layer one training row passes."""
+    shapes = []
+    for net, first_needs_grad in (
+        (model.general, False),  # its input is data
+        (model.specific, True),  # its input holds w_p, a trained parameter
+        (model.embedding_net, True),  # its input holds R_hat, a network output
+    ):
+        linears = [m for m in net if isinstance(m, torch.nn.Linear)]
+        for i, lin in enumerate(linears):
+            shapes.append((lin.in_features, lin.out_features, first_needs_grad or i > 0))
+    return shapes
+
+
+def flops_per_row(shapes: list[tuple[int, int, bool]]) -> float:
+    """Multiply-add FLOPs per row of forward plus backward over those layers."""
+    return float(sum(2 * i * o * (3 if grad_in else 2) for i, o, grad_in in shapes))
+
+
+def matmul_rate(shapes, batch: int, device: torch.device, seconds: float = 3.0) -> float:
+    """FLOP/s of bare torch.mm over one step's matmuls (same shapes, same order)."""
+    mats = []
+    for i, o, grad_in in shapes:
+        x = torch.randn(batch, i, device=device)
+        w = torch.randn(i, o, device=device)
+        g = torch.randn(batch, o, device=device)
+        mats.append((x, w, g, grad_in))
+
+    def one_step() -> None:
+        for x, w, g, grad_in in mats:
+            torch.mm(x, w)  # forward
+            torch.mm(x.t(), g)  # weight gradient
+            if grad_in:
+                torch.mm(g, w.t())  # input gradient
+
+    for _ in range(5):
+        one_step()
+    _sync(device)
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        one_step()
+        steps += 1
+    _sync(device)
+    elapsed = time.perf_counter() - start
+    return flops_per_row(shapes) * batch * steps / elapsed
+
+
+def _sync(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize()
+
+
+def main() -> None:
+    """Run the benchmark and print samples/s and the matmul fraction."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rows", type=int, default=20000)
+    ap.add_argument("--epochs", type=int, default=3)
+    ap.add_argument("--threads", type=int, default=0, help="0: every core")
+    ap.add_argument("--device", default="cpu")
+    args = ap.parse_args()
+    threads = args.threads or (os.cpu_count() or 1)
+    device = torch.device(args.device)
+
+    rng = np.random.default_rng(0)
+    data = GridDataset.from_arrays(
+        rng.integers(0, 3, args.rows),
+        rng.uniform(-1, 1, (args.rows, 25)).astype(np.float32),
+        rng.integers(0, 5, args.rows),
+        rng.normal(size=args.rows),
+        n_agents=3,
+        n_actions=5,
+    )
+    overrides = [
+        f"epochs={args.epochs}",
+        "val_fraction=0.0",
+        "progress=false",
+        f"threads={threads}",
+        f"device={args.device}",
+    ]
+    cfg = load_preset("driving", overrides)
+    fit(data, load_preset("driving", [*overrides[1:], "epochs=1"]))  # warm-up (allocator, kernels)
+    start = time.perf_counter()
+    model = fit(data, cfg)
+    _sync(device)
+    elapsed = time.perf_counter() - start
+    samples_per_s = args.rows * args.epochs / elapsed
+
+    torch.set_num_threads(threads)
+    shapes = linear_shapes(model)
+    achieved = samples_per_s * flops_per_row(shapes)
+    reference = matmul_rate(shapes, cfg.batch_size, device)
+    print(f"device {device}, threads {threads}, driving preset, batch {cfg.batch_size}")
+    print(f"training: {samples_per_s:,.0f} samples/s ({achieved / 1e9:.1f} GFLOP/s in matmuls)")
+    print(f"bare matmuls of the same shapes: {reference / 1e9:.1f} GFLOP/s")
+    print(f"fraction of the matmul rate: {achieved / reference:.2f} (target >= 0.60)")
+
+
+if __name__ == "__main__":
+    main()
