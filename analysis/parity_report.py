@@ -178,7 +178,7 @@ def summarise(runs: list[AgentRun], lanes: int) -> dict[tuple[str, str], dict[st
 def differences(summary: dict, policies: tuple[str, ...], lanes: int) -> list[str]:
     """Lines naming every metric where the simulators differ by more than 2 standard errors
     (lane occupancy: per lane, over agent-episode shares; headway: medians 20% apart)."""
-    lines = []
+    lines, reasons = [], []
     for name in policies:
         s, h = summary[(name, "sumo")], summary[(name, "highway")]
         found = []
@@ -200,10 +200,13 @@ def differences(summary: dict, policies: tuple[str, ...], lanes: int) -> list[st
                           "(highway)"))
         if found:
             lines.append(f"- **{name}**: " + "; ".join(text for _, text in found) + ".")
-            for metric, _ in found:
-                lines.append(f"  - {LABELS.get(metric, metric)}: {WHY[metric]}.")
+            reasons += [m for m, _ in found if m not in reasons]
         else:
             lines.append(f"- **{name}**: no difference beyond two standard errors.")
+    order = [m for m in (*METRICS, "lane", "headway") if m in reasons]
+    if order:
+        lines += ["", "Why:", ""]
+        lines += [f"- {LABELS.get(m, m)}: {WHY[m]}." for m in order]
     return lines
 
 
