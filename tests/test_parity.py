@@ -104,38 +104,9 @@ def settle(env) -> dict[str, np.ndarray]:
     return {a: env._observe(a) for a in env.agents}
 
 
-def without_self_row(env, obs: np.ndarray) -> tuple[np.ndarray, bool]:
-    """SUMO's context subscription of a vehicle includes the vehicle itself; if SumoEnv
-    passes that row on as an 'other', drop it (the row of a car at zero distance) and say so."""
-    state = env._states["agent_0"]
-    if env.simulator != "sumo" or not len(state.others):
-        return obs, False
-    if not np.any(np.all(state.others == state.ego, axis=1)):
-        return obs, False
-    rows = [r for r in obs[1:] if not (r[0] == 1 and not np.any(r[1:]))]
-    out = np.zeros_like(obs)
-    out[0] = obs[0]
-    out[1 : 1 + len(rows)] = rows
-    return out, True
-
-
-SELF_ROW = ("SumoEnv bug: the ego's own context-subscription row is observed as another "
-            "vehicle at distance 0 (sumo.py _snapshot: drop the ego's id from `around`); "
-            "every other entry of the matrices agrees")
-
-
-def compare(envs, obs) -> bool:
-    """Assert the two observation matrices agree, apart from SUMO's self row if SumoEnv
-    still shows it; return whether it did (the test then ends as xfail, see ``SELF_ROW``)."""
-    sumo_obs, seen_self = without_self_row(envs["sumo"], obs["sumo"]["agent_0"])
-    np.testing.assert_allclose(sumo_obs, obs["highway"]["agent_0"], atol=1e-5)
-    return seen_self
-
-
-def done(*seen_self: bool) -> None:
-    """End a test whose every assertion passed: xfail if SUMO observed itself."""
-    if any(seen_self):
-        pytest.xfail(SELF_ROW)
+def compare(envs, obs) -> None:
+    """Assert the two observation matrices of agent_0 agree."""
+    np.testing.assert_allclose(obs["sumo"]["agent_0"], obs["highway"]["agent_0"], atol=1e-5)
 
 
 def situation(pair, extra, step_reward: float, lane: int = 1, specific: float = 0.0):
@@ -174,32 +145,31 @@ def test_spaces_agents_and_info_keys_are_the_same(pair):
 
 def test_ego_alone(pair):
     envs, obs, after = situation(pair, [], step_reward=0.5)
-    seen = compare(envs, obs)
+    compare(envs, obs)
     assert obs["highway"]["agent_0"][1:].sum() == 0  # nobody else
-    done(seen, compare(envs, {sim: {"agent_0": after[sim]} for sim in SIMULATORS}))
+    compare(envs, {sim: {"agent_0": after[sim]} for sim in SIMULATORS})
 
 
 def test_leader_30_m_ahead_in_the_same_lane(pair):
     envs, obs, after = situation(pair, [(1, 30.0, 25.0)], step_reward=0.5)
-    seen = compare(envs, obs)
+    compare(envs, obs)
     row = obs["highway"]["agent_0"][1]
     assert row[0] == 1 and row[1] == pytest.approx(30.0 / 200) and row[2] == 0
-    done(seen, compare(envs, {sim: {"agent_0": after[sim]} for sim in SIMULATORS}))
+    compare(envs, {sim: {"agent_0": after[sim]} for sim in SIMULATORS})
 
 
 def test_vehicle_in_the_left_lane(pair):
     envs, obs, _ = situation(pair, [(2, 10.0, 25.0)], step_reward=0.5)
-    seen = compare(envs, obs)
+    compare(envs, obs)
     row = obs["highway"]["agent_0"][1]
     # y points to the driver's right, so the left lane is 4 m at negative y (range +-16 m).
     assert row[1] == pytest.approx(10.0 / 200) and row[2] == pytest.approx(-4.0 / 16)
-    done(seen)
 
 
 def test_preferred_lane_reward_agrees(pair):
     # agent_0 prefers lane 3: driving there adds the lane-preference component.
     envs, obs, _ = situation(pair, [], step_reward=0.5, lane=3, specific=0.1)
-    done(compare(envs, obs))
+    compare(envs, obs)
 
 
 def test_action_sequence_same_lanes_and_ladder_speeds(pair):
