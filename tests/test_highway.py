@@ -175,3 +175,12 @@ def test_rgb_array_frames_and_strip(scenario, tmp_path):
     assert not np.array_equal(frames[0], frames[1])
     path = save_frame_strip(frames, tmp_path / "strip.png")
     assert path.stat().st_size > 0
+
+
+def test_overrides_reach_the_twin(scenario):
+    env = make(scenario, density=2, vehicles=7, agents=2)
+    obs, _ = env.reset(seed=0)
+    background = [v for v in env.core.road.vehicles if v not in env._vehicles.values()]
+    assert len(background) == round(2 * 2.5 * 4)  # 2 vehicles/km/lane on 2.5 km, 4 lanes
+    assert env.possible_agents == ["agent_0", "agent_1"]
+    assert obs["agent_0"].shape == (7, 5) == env.observation_space("agent_0").shape
