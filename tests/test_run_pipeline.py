@@ -41,6 +41,8 @@ def test_ippo_and_record_stages(tmp_path):
     frame = read_recordings(out / "record")
     assert sorted(frame["checkpoint"].unique()) == [0, 1, 2]
     assert np.allclose(frame["general_reward"] + frame["specific_reward"], frame["reward"])
+    # Trained on a shaped reward (tiny: lane_preference 1.0), recorded on the scenario's.
+    assert np.allclose(frame["specific_reward"], 0.1 * frame["rc_lane_preference"])
     assert len(pd.read_parquet(out / "record" / "shards")) == len(frame)
     manifest = json.loads((out / "record" / "manifest.json").read_text())
     assert manifest["complete"] and manifest["rows"] == len(frame)

@@ -60,6 +60,11 @@ class IppoConfig:
     counts above ``updates`` are ignored and the final update is always kept."""
     duration: float | None = None
     """Training episode length override in seconds (None: the scenario's)."""
+    train_reward: dict[str, float] = field(default_factory=dict)
+    """Reward coefficients used while TRAINING only, e.g. ``{lane_preference: 0.5}``
+    (names of the scenario's <reward> attributes). Evaluation and recordings always use
+    the scenario's own coefficients, so the recorded rewards stay the ground truth; only
+    the behaviour that produces the recordings changes. Empty: the scenario's."""
     eval_episodes: int = 10
     """Evaluation episodes of the final population and of the random policy."""
     eval_deterministic: bool = False

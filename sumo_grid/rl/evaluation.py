@@ -20,24 +20,27 @@ def episode_table(rows: list[dict[str, Any]], lanes: int) -> pd.DataFrame:
     out = []
     for (episode, agent), g in frame.groupby(["episode", "agent"], sort=True):
         on_road = g[~g["crashed"]]
-        occ = np.bincount(on_road["lane"].to_numpy(int), minlength=lanes)[:lanes]
-        occ = occ / max(1, len(on_road))
+        steps = np.bincount(on_road["lane"].to_numpy(int), minlength=lanes)[:lanes]
+        occ = steps / max(1, len(on_road))
         out.append({"episode": episode, "agent": agent, "p": int(g["p"].iloc[0]),
                     "preferred_lane": int(g["preferred_lane"].iloc[0]),
                     "return": float(g["reward"].sum()),
                     "general_return": float(g["general_reward"].sum()),
                     "length": len(g), "crashed": float(g["crashed"].any()),
                     "mean_speed": float(on_road["speed"].mean()) if len(on_road) else 0.0,
-                    **{f"lane_{k}": float(occ[k]) for k in range(lanes)}})
+                    **{f"lane_{k}": float(occ[k]) for k in range(lanes)},
+                    **{f"steps_lane_{k}": int(steps[k]) for k in range(lanes)}})
     return pd.DataFrame(out)
 
 
 def summarise(episodes: pd.DataFrame, lanes: int) -> dict[str, dict[str, Any]]:
-    """Per-agent means over episodes, the return's standard error, and whether the agent's
-    own preferred lane is the one it occupies most."""
+    """Per-agent means over episodes, the return's standard error, lane occupancy (share
+    of all on-road steps, so long episodes weigh more: time spent in each lane), and by
+    how much the agent's own preferred lane leads the others."""
     out = {}
     for agent, g in episodes.groupby("agent", sort=True):
-        occ = [float(g[f"lane_{k}"].mean()) for k in range(lanes)]
+        steps = np.array([g[f"steps_lane_{k}"].sum() for k in range(lanes)], dtype=float)
+        occ = [float(x) for x in steps / max(1.0, steps.sum())]
         pref = int(g["preferred_lane"].iloc[0])
         others = [o for k, o in enumerate(occ) if k != pref]
         out[agent] = {

@@ -29,9 +29,9 @@ from sumo_grid.seeding import evaluation_seeds
 _NOT_TRAINING = ("updates", "checkpoints", "eval_episodes", "eval_deterministic")
 
 
-def env_spec(cfg, duration: float | None) -> EnvSpec:
-    """The environment every worker of the run builds."""
-    overrides: dict[str, Any] = {}
+def env_spec(cfg, duration: float | None, reward: dict[str, float] | None = None) -> EnvSpec:
+    """The environment every worker of the run builds (``reward``: coefficient overrides)."""
+    overrides: dict[str, Any] = {f"reward_{k}": float(v) for k, v in (reward or {}).items()}
     if duration is not None:
         overrides["duration"] = duration
     if cfg.simulator == "sumo":
@@ -55,9 +55,12 @@ def run(ctx: StageContext) -> dict[str, Any]:
     """Train every learner for ``ippo.updates`` updates, evaluate against random."""
     cfg, icfg = ctx.cfg, ctx.cfg.ippo
     n_envs = ippo.n_processes(icfg.n_envs)
-    with EnvPool(env_spec(cfg, icfg.duration), n_envs) as pool:
+    train_reward = dict(icfg.train_reward)
+    with EnvPool(env_spec(cfg, icfg.duration, train_reward), n_envs) as pool:
         training = ippo.train_population(icfg, pool, ctx.dir, int(cfg.seed),
                                          training_key(cfg), progress=cfg.progress)
+    # Evaluated on the scenario's own reward, whatever the training reward was.
+    with EnvPool(env_spec(cfg, icfg.duration), n_envs) as pool:
         agents, lanes = list(pool.possible_agents), pool.scenario.lanes
         policies = ippo.load_policies(ctx.dir, int(icfg.updates), icfg, agents,
                                       common.observation_space(pool.scenario),
