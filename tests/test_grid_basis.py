@@ -1,0 +1,77 @@
+"""The synthetic basis-function task at a reduced setting, and the basis CLI.
+
+Reduced setting: 500 shared x values, R_g 64x2 (the paper: 1024x4), batch 32, the
+presets' 100 epochs. Thresholds come from seeds 0-4 at exactly this setting (measured
+worst in brackets): recommended r2_general 0.913, r2_reconstruction 0.994; ablation A
+general_variance_ratio 0.249 (mean 0.09), r2_reconstruction 0.998; the recommended
+configuration's r2_general beat ablation A's by at least 0.27 on every seed.
+"""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from sumo_grid.grid import fit, load_preset
+from sumo_grid.grid.basis import make_dataset, split_metrics
+
+REDUCED = ["general.hidden=64", "general.depth=2", "batch_size=32", "progress=false", "threads=1"]
+N_SAMPLES = 500
+
+
+def _metrics(preset: str, seed: int = 0) -> dict:
+    data, x = make_dataset(N_SAMPLES, seed)
+    return split_metrics(fit(data, load_preset(preset, [*REDUCED, f"seed={seed}"])), x)
+
+
+@pytest.fixture(scope="module")
+def recommended() -> dict:
+    return _metrics("synthetic_recommended")
+
+
+@pytest.fixture(scope="module")
+def ablation_a() -> dict:
+    return _metrics("synthetic_ablation_capacity")
+
+
+def test_ablation_a_collapses(ablation_a):
+    assert ablation_a["general_variance_ratio"] < 0.3
+    assert ablation_a["r2_reconstruction"] > 0.99
+
+
+def test_recommended_separates_and_beats_ablation_a(recommended, ablation_a):
+    assert recommended["r2_general"] > 0.85
+    assert recommended["r2_reconstruction"] > 0.98
+    assert min(recommended["r2_specific"][0], recommended["r2_specific"][2]) > 0.95
+    assert recommended["r2_general"] - ablation_a["r2_general"] > 0.25
+
+
+def test_cli_writes_metrics_and_plots(tmp_path: Path):
+    out = tmp_path / "basis"
+    args = [
+        f"out={out}",
+        "seeds=[0,1]",
+        "epochs=1",
+        "n_samples=60",
+        "progress=false",
+        "threads=1",
+        "+grid.general.hidden=8",
+        "+grid.general.depth=1",
+        "+grid.embedding_net.hidden=8",
+    ]
+    cmd = [sys.executable, "-m", "sumo_grid.grid.basis", *args]
+    subprocess.run(cmd, check=True, capture_output=True, timeout=300)
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert set(metrics["full"]) == {"r2_general", "r2_specific", "r2_reconstruction"}
+    assert len(metrics["full"]["r2_specific"]) == 3
+    assert set(metrics["ablation_capacity"]) >= {"general_variance_ratio", "r2_reconstruction"}
+    assert set(metrics["ablation_emphasis"]) >= {"r2_general", "leak_into_specific"}
+    block = metrics["variants"]["synthetic_recommended"]["metrics"]["r2_general"]
+    assert len(block["per_seed"]) == 2 and block["worst"] == min(block["per_seed"])
+    for name in ("synthetic", "synthetic_recommended", "synthetic_ablation_capacity"):
+        assert (out / f"{name}.png").stat().st_size > 1000
+    # A typo in an override fails loudly instead of being ignored.
+    bad = subprocess.run([*cmd[:3], f"out={out}", "+grid.emphasis_wieght=1"], capture_output=True)
+    assert bad.returncode != 0 and b"emphasis_wieght" in bad.stderr
