@@ -187,3 +187,18 @@ def test_checkpoints_reload_weights_only(tmp_path):
         assert torch.equal(loaded["agent_0"].state_dict()[k], v)
     with pytest.raises(FileNotFoundError, match="saved: \\[7\\]"):
         ippo.load_policies(tmp_path, 8, cfg, ["agent_0"], space, spaces.Discrete(5))
+
+
+def test_highway_twin_smoke(tmp_path):
+    """The same training and recording path in the highway-env twin (tiny: it is slow)."""
+    cfg = tiny(updates=1, n_steps=6, batch_size=8, n_epochs=1, checkpoints=[0])
+    with EnvPool(EnvSpec("4lane", "highway", {"duration": 3}), 1) as pool:
+        out = ippo.train_population(cfg, pool, tmp_path, seed=0, key="k", progress=False)
+        assert out["updates"] == 1 and out["env_steps"] == 6
+        policies = ippo.load_policies(tmp_path, 1, cfg, list(pool.possible_agents),
+                                      common.observation_space(pool.scenario),
+                                      spaces.Discrete(5))
+        actors = {a: PolicyActor(p) for a, p in policies.items()}
+        rows = [r for ep in run_episodes(pool, actors, [7]) for r in ep]
+    assert rows and {r["agent"] for r in rows} == set(policies)
+    assert all(r["obs"].shape == (25,) for r in rows)
