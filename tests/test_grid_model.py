@@ -105,6 +105,7 @@ def test_save_load_round_trip_is_bit_identical(tmp_path: Path):
     assert again.config == model.config and again.rescaling == model.rescaling
     # Either file inside the folder names the model too.
     load(folder / "grid.json")
+    assert np.array_equal(before, GeneralReward.from_file(folder)(data.s, data.a))
 
 
 def test_not_a_grid_model_gives_a_clear_error(tmp_path: Path):

@@ -14,6 +14,7 @@ the training rows.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -87,6 +88,17 @@ class GeneralReward:
         self.state_dim = model.state_dim
         self.n_actions = model.n_actions
         self._device = next(model.parameters()).device
+
+    @classmethod
+    def from_file(cls, path: str | Path, device: str = "cpu") -> GeneralReward:
+        """Load a saved model (see ``sumo_grid.grid.save``) straight into a reward function.
+
+        Handy in environment worker processes: each loads the files itself, and nothing
+        is pickled between processes.
+        """
+        from sumo_grid.grid.checkpoint import load  # checkpoint imports this module
+
+        return cls(load(path, device=device))
 
     def _tensors(
         self, s: np.ndarray, a: np.ndarray | int | None
