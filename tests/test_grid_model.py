@@ -162,6 +162,15 @@ def test_general_reward_single_and_batch():
         reward(np.zeros((2, 7), np.float32), np.zeros(2, int))
 
 
+def test_decompose_adds_up():
+    model = _fit(["normalise_targets=true"])
+    data = _data(seed=3, rows=20)
+    parts = model.decompose(data.s, data.a, data.p)
+    assert parts["general"].shape == (20,)
+    assert np.allclose(parts["general"] + parts["specific"], parts["total"])
+    assert np.allclose(parts["general"], GeneralReward(model).raw(data.s, data.a), atol=1e-5)
+
+
 def test_dataset_validation():
     with pytest.raises(ValueError, match="one row each"):
         GridDataset.from_arrays(np.zeros(3), np.zeros((2, 1)), None, np.zeros(3))

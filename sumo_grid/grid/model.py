@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -115,6 +116,23 @@ class GridModel(nn.Module):
         # q sees the model's own reconstruction R_hat = R_g + R_s, not the target.
         q_in = torch.cat([self._with_action(s, a), (R_g + R_s).unsqueeze(1)], dim=1)
         return GridOutputs(R_g=R_g, R_s=R_s, w_hat=self.embedding_net(q_in), w_p=w_p)
+
+    @torch.no_grad()
+    def decompose(
+        self, s: np.ndarray, a: np.ndarray | None, p: np.ndarray
+    ) -> dict[str, np.ndarray]:
+        """R_g, R_s and their sum, in the units of R_p, for rows of (s, a, p) as numpy.
+
+        For diagnostics against a known split (e.g. the environment's reward components).
+        """
+        dev = self.target_mean.device
+        s_t = torch.as_tensor(np.asarray(s, np.float32).reshape(len(p), -1), device=dev)
+        a_t = None if a is None else torch.as_tensor(np.asarray(a, np.int64), device=dev)
+        p_t = torch.as_tensor(np.asarray(p, np.int64), device=dev)
+        out = self(s_t, a_t, p_t)
+        R_g, R_s = self.to_reward_units(out.R_g, out.R_s)
+        R_g, R_s = R_g.cpu().numpy(), R_s.cpu().numpy()
+        return {"general": R_g, "specific": R_s, "total": R_g + R_s}
 
     # --- units ------------------------------------------------------------------------
     def to_reward_units(
