@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import sys
 from collections import defaultdict
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -30,8 +29,8 @@ if __package__ in (None, ""):  # run as a script: make the project importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import sumo_grid
-from sumo_grid.envs.base import DrivingEnv
-from sumo_grid.eval.policies import BUILTIN, Policy
+from sumo_grid.eval.policies import BUILTIN
+from sumo_grid.eval.rollout import AgentEpisode, rollout_episode
 
 SIMULATORS = ("sumo", "highway")
 POLICIES = ("idle", "faster", "random", "lane_keeping")
@@ -67,87 +66,32 @@ WHY = {
 }
 
 
-@dataclass
-class AgentRun:
-    """One agent's episode in one simulator."""
-
-    simulator: str
-    policy: str
-    seed: int
-    agent: str
-    ret: float = 0.0
-    general: float = 0.0
-    specific: float = 0.0
-    length: int = 0
-    crashed: bool = False
-    speeds: list[float] = field(default_factory=list)
-    lanes: list[int] = field(default_factory=list)
-    headways: list[float] = field(default_factory=list)
-
-
-def headway(env: DrivingEnv, agent: str) -> float | None:
-    """Bumper gap (m) to the nearest vehicle ahead in the agent's lane, None if none seen."""
-    state = env._states[agent]  # the env's own per-decision state, read, never changed
-    if state.status != "alive" or not len(state.others):
-        return None
-    rel = state.others - state.ego
-    half = env.scenario.network.lane_width / 2
-    ahead = rel[(rel[:, 0] > 0) & (np.abs(rel[:, 1]) < half), 0]
-    ahead = ahead[ahead < env.scenario.observation.perception]
-    if not len(ahead):
-        return None
-    return float(ahead.min() - env.scenario.population.vtype.length)
-
-
-def run_episode(env: DrivingEnv, name: str, policy: Policy, seed: int) -> list[AgentRun]:
-    """One episode from ``reset(seed=seed)``; one record per agent."""
-    obs, infos = env.reset(seed=seed)
-    rngs = {a: np.random.default_rng([seed, k]) for k, a in enumerate(env.possible_agents)}
-    runs = {a: AgentRun(env.simulator, name, seed, a) for a in env.possible_agents}
-    while env.agents:
-        actions = {a: policy(a, obs[a], infos[a], rngs[a]) for a in env.agents}
-        obs, rewards, _, _, infos = env.step(actions)
-        for agent, reward in rewards.items():
-            run, info = runs[agent], infos[agent]
-            run.ret += reward
-            run.general += info["general_reward"]
-            run.specific += info["specific_reward"]
-            run.length += 1
-            run.crashed |= bool(info["crashed"])
-            if not info["crashed"]:
-                run.speeds.append(info["speed"])
-                run.lanes.append(info["lane"])
-                gap = headway(env, agent)
-                if gap is not None:
-                    run.headways.append(gap)
-    return list(runs.values())
-
-
 def collect(scenario: str, episodes: int, seed0: int, policies: tuple[str, ...],
-            **overrides: Any) -> list[AgentRun]:
+            **overrides: Any) -> list[AgentEpisode]:
     """Every policy in both simulators over seeds ``seed0 .. seed0 + episodes - 1``."""
-    runs: list[AgentRun] = []
+    runs: list[AgentEpisode] = []
     for sim in SIMULATORS:
         env = sumo_grid.make_env(scenario, sim, seed=seed0, **overrides)
         try:
             for name in policies:
                 for seed in range(seed0, seed0 + episodes):
-                    runs += run_episode(env, name, BUILTIN[name], seed)
+                    runs += rollout_episode(env, BUILTIN[name], seed, name)
         finally:
             env.close()  # libsumo holds one simulation per process
     return runs
 
 
-def _value(run: AgentRun, metric: str) -> float:
-    return {"return": run.ret, "general": run.general, "specific": run.specific,
+def _value(run: AgentEpisode, metric: str) -> float:
+    return {"return": run.ret, "general": run.general_return,
+            "specific": run.specific_return,
             "length": run.length, "crashed": float(run.crashed),
             "speed": float(np.mean(run.speeds)) if run.speeds else np.nan}[metric]
 
 
-def summarise(runs: list[AgentRun], lanes: int) -> dict[tuple[str, str], dict[str, Any]]:
+def summarise(runs: list[AgentEpisode], lanes: int) -> dict[tuple[str, str], dict[str, Any]]:
     """(policy, simulator) -> mean and standard error of every metric over agent-episodes,
     lane occupancy, per-agent mean return and pooled headways."""
-    groups: dict[tuple[str, str], list[AgentRun]] = defaultdict(list)
+    groups: dict[tuple[str, str], list[AgentEpisode]] = defaultdict(list)
     for run in runs:
         groups[(run.policy, run.simulator)].append(run)
     out = {}

@@ -14,10 +14,12 @@ from sumo_grid.eval.policies import Policy
 
 @dataclass
 class AgentEpisode:
-    """One agent's episode: returns, length, outcome and where it drove."""
+    """One agent's episode: returns, length, outcome, where it drove and how close it followed."""
 
     agent: str
     seed: int
+    policy: str = ""
+    simulator: str = ""
     ret: float = 0.0
     general_return: float = 0.0
     specific_return: float = 0.0
@@ -25,6 +27,8 @@ class AgentEpisode:
     crashed: bool = False
     speeds: list[float] = field(default_factory=list)
     lanes: list[int] = field(default_factory=list)
+    headways: list[float] = field(default_factory=list)
+    """Bumper gap (m) to the vehicle ahead in the same lane, at every decision it saw one."""
 
     def row(self, lanes: int) -> dict[str, Any]:
         """A flat record for tables: occupancy is the share of steps in each lane."""
@@ -39,14 +43,32 @@ class AgentEpisode:
         }
 
 
-def rollout_episode(env: DrivingEnv, policy: Policy, seed: int,
-                    rng: np.random.Generator | None = None) -> list[AgentEpisode]:
-    """Run one episode from ``reset(seed=seed)``; return one record per agent."""
-    rng = rng if rng is not None else np.random.default_rng(seed)
+def headway(env: DrivingEnv, agent: str) -> float | None:
+    """Bumper gap (m) to the nearest vehicle ahead in the agent's lane, None if none seen."""
+    state = env._states[agent]  # the env's own per-decision state, read, never changed
+    if state.status != "alive" or not len(state.others):
+        return None
+    rel = state.others - state.ego
+    half = env.scenario.network.lane_width / 2
+    ahead = rel[(rel[:, 0] > 0) & (np.abs(rel[:, 1]) < half), 0]
+    ahead = ahead[ahead < env.scenario.observation.perception]
+    if not len(ahead):
+        return None
+    return float(ahead.min() - env.scenario.population.vtype.length)
+
+
+def rollout_episode(env: DrivingEnv, policy: Policy, seed: int, name: str = ""
+                    ) -> list[AgentEpisode]:
+    """Run one episode from ``reset(seed=seed)``; return one record per agent.
+
+    Each agent draws from its own generator seeded by (seed, agent index), so a stochastic
+    policy gives an agent the same action stream in either simulator, whoever else is alive.
+    """
     obs, infos = env.reset(seed=seed)
-    records = {a: AgentEpisode(a, seed) for a in env.possible_agents}
+    rngs = {a: np.random.default_rng([seed, k]) for k, a in enumerate(env.possible_agents)}
+    records = {a: AgentEpisode(a, seed, name, env.simulator) for a in env.possible_agents}
     while env.agents:
-        actions = {a: policy(a, obs[a], infos[a], rng) for a in env.agents}
+        actions = {a: policy(a, obs[a], infos[a], rngs[a]) for a in env.agents}
         obs, rewards, _, _, infos = env.step(actions)
         for agent, reward in rewards.items():
             rec, info = records[agent], infos[agent]
@@ -58,6 +80,9 @@ def rollout_episode(env: DrivingEnv, policy: Policy, seed: int,
             if not info["crashed"]:
                 rec.speeds.append(info["speed"])
                 rec.lanes.append(info["lane"])
+                gap = headway(env, agent)
+                if gap is not None:
+                    rec.headways.append(gap)
     return list(records.values())
 
 
