@@ -103,12 +103,6 @@ class Trajectories:
         buf.pos, buf.full = size, True
         return buf
 
-    def reset(self) -> None:
-        """Empty the streams for the next update; open episodes continue as new segments."""
-        for i, s in enumerate(self.streams):
-            keep = s.next_start
-            self.streams[i] = Stream(next_start=keep)
-
 
 def policy_step(policy, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Sample actions for a batch of observations: (actions, values, log_probs)."""
