@@ -17,6 +17,7 @@ from sumo_grid.pipeline import StageContext, stage
 from sumo_grid.rl import ippo
 from sumo_grid.rl.env_pool import EnvPool
 from sumo_grid.rl.episodes import PolicyActor, run_episodes
+from sumo_grid.scenario import load_scenario
 from sumo_grid.stages.ippo import env_spec
 
 
@@ -67,8 +68,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
                     r["episode"] = shard.episodes[r["episode"]]
                 writer.write(shard, rows)
     frame = read_recordings(ctx.dir)
-    lanes = int(frame["lane"].max()) + 1 if len(frame) else 0
-    lanes = max(lanes, 1)
+    lanes = load_scenario(cfg.scenario).lanes
     sum_error = float(np.abs(frame["general_reward"] + frame["specific_reward"]
                              - frame["reward"]).max())
     occupancy = _occupancy_by_checkpoint(frame, lanes)
