@@ -166,11 +166,12 @@ class SumoEnv(DrivingEnv):
         pending = list(self.possible_agents)
         pop = self.scenario.population
         step = self.scenario.timing.step_length
-        for _ in range(20):
+        for attempt in range(20):
             placed = {}
             for agent in pending:
                 lane, x = self._spot(self._specs[agent].start_lane, taken)
-                vid = f"{agent}.{self._episode}.{len(placed)}"
+                # Unique per attempt: a refused vehicle's id may linger until the next step.
+                vid = f"{agent}.{self._episode}.{attempt}"
                 conn.vehicle.add(vid, AGENT_ROUTE, typeID=AGENT_TYPE, depart="now",
                                  departLane=str(lane), departPos=f"{x:.3f}",
                                  departSpeed=f"{pop.initial_speed:.3f}")
@@ -195,7 +196,8 @@ class SumoEnv(DrivingEnv):
                     pending.append(agent)
             if not pending:
                 return
-        raise RuntimeError("SUMO refused to insert the agents 20 times; lower the traffic")
+        raise RuntimeError(f"SUMO refused to insert {', '.join(pending)} 20 times at safe-looking "
+                           "spots; lower the traffic or widen the spawn range")
 
     # --- one decision ------------------------------------------------------------------
 
