@@ -45,7 +45,7 @@ class Stage:
 
 
 STAGES: dict[str, Stage] = {}
-"""Every stage, in pipeline order (registration order)."""
+"""Every stage, in pipeline order (see ``order_stages``)."""
 
 
 def stage(name: str, inputs: tuple[str, ...], after: tuple[str, ...] = ()
@@ -57,6 +57,19 @@ def stage(name: str, inputs: tuple[str, ...], after: tuple[str, ...] = ()
         return fn
 
     return register
+
+
+def order_stages(names: tuple[str, ...]) -> None:
+    """Put the registered stages in pipeline order; every stage must come after its inputs."""
+    if sorted(names) != sorted(STAGES):
+        raise ValueError(f"order {names} must name every stage: {sorted(STAGES)}")
+    for i, name in enumerate(names):
+        late = [u for u in STAGES[name].after if u not in names[:i]]
+        if late:
+            raise ValueError(f"stage {name} needs {late} before it")
+    ordered = {n: STAGES[n] for n in names}
+    STAGES.clear()
+    STAGES.update(ordered)
 
 
 def write_json_atomic(path: Path, data: Any) -> None:

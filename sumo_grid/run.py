@@ -48,11 +48,11 @@ def compose(overrides: list[str]) -> DictConfig:
             cfg = hydra_compose(config_name="config", overrides=overrides)
         OmegaConf.resolve(cfg)
     except (HydraException, OmegaConfBaseException) as err:
-        raise UsageError(_one_line(err)) from None
+        raise UsageError(_one_line(err, tuple(overrides))) from None
     return cfg
 
 
-def _one_line(err: BaseException) -> str:
+def _one_line(err: BaseException, overrides: tuple[str, ...] = ()) -> str:
     """Hydra/OmegaConf errors span several lines and carry internals; keep what helps."""
     parts = [str(err)]
     cause = err.__cause__ or err.__context__
@@ -60,6 +60,11 @@ def _one_line(err: BaseException) -> str:
         parts.append(str(cause))
     text = " ".join(" ".join(p.split()) for p in parts)
     unknown = re.search(r"Could not override '([^']+)'", text)
+    if unknown and "reference_type=Dict" in text:  # a new key of a free-form dict
+        key = unknown.group(1)
+        value = next((o.split("=", 1)[1] for o in overrides if o.startswith(f"{key}=")), "...")
+        return (f"'{key}' is a new key of a dictionary. Fix: add it with a leading plus, "
+                f"+{key}={value}")
     if unknown and "not in" in text:
         key = unknown.group(1)
         return (f"unknown key '{key}'. Fix: check its spelling; every key is listed in "

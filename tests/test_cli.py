@@ -42,6 +42,7 @@ def test_rollout_stage_smoke(tmp_path):
     (["stages=[train]"], "unknown stage(s) train"),
     (["budget=huge"], "budget/huge"),
     (["simulator=carla"], "simulator=carla"),
+    (["ippo.train_reward.speed=1"], "+ippo.train_reward.speed=1"),
 ])
 def test_bad_command_line_is_one_line(tmp_path, args, fragment):
     proc = run_cli(*args, f"out={tmp_path}")

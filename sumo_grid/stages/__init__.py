@@ -1,5 +1,7 @@
-"""The pipeline's stages; importing this package registers them in pipeline order."""
+"""The pipeline's stages; importing this package registers them and fixes their order."""
 
-import sumo_grid.stages.ippo  # registers the stage
-import sumo_grid.stages.record  # noqa: F401  (registers the stage)
-from sumo_grid.stages import rollout  # noqa: F401  (registers the stage)
+from sumo_grid.pipeline import order_stages
+from sumo_grid.stages import ippo, record, rollout  # noqa: F401  (each registers its stage)
+
+# Pipeline order, independent of import order: a cheap baseline first, then the population.
+order_stages(("rollout", "ippo", "record"))
