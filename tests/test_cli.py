@@ -61,3 +61,15 @@ def test_compose_typed_and_budgets():
 def test_sweeps_expand():
     assert expand_sweeps(["seed=0,1", "budget=tiny"]) == [["seed=0", "budget=tiny"],
                                                          ["seed=1", "budget=tiny"]]
+
+
+def test_pipeline_order_is_explicit():
+    import sumo_grid.stages  # noqa: F401
+    from sumo_grid.pipeline import STAGES, order_stages
+
+    assert list(STAGES) == ["rollout", "ippo", "record"]
+    with pytest.raises(ValueError, match="needs"):
+        order_stages(("record", "ippo", "rollout"))
+    with pytest.raises(ValueError, match="every stage"):
+        order_stages(("rollout", "ippo"))
+    assert list(STAGES) == ["rollout", "ippo", "record"]  # a refused order changes nothing
