@@ -21,6 +21,9 @@ import torch
 
 from sumo_grid.grid.model import GridModel
 
+# Batches up to this many rows are evaluated on a single CPU thread (see _general).
+_ONE_THREAD_ROWS = 64
+
 
 @dataclass(frozen=True)
 class Rescaling:
@@ -120,17 +123,30 @@ class GeneralReward:
             raise ValueError(f"{s_t.shape[0]} states but {a_t.shape[0]} actions")
         return s_t, a_t, single
 
+    def _general(self, s_t: torch.Tensor, a_t: torch.Tensor | None) -> torch.Tensor:
+        """R_g in reward units. Small CPU batches run on one thread: a few rows cannot
+        feed two cores, and handing them over cost 10-30x on a busy machine (measured
+        for one driving row: 31 ms on 2 threads against 1-3 ms on 1)."""
+        small = self._device.type == "cpu" and s_t.shape[0] <= _ONE_THREAD_ROWS
+        previous = torch.get_num_threads()
+        if small and previous != 1:
+            torch.set_num_threads(1)
+        try:
+            R_g = self.model.general_reward(s_t, a_t)
+        finally:
+            if small and previous != 1:
+                torch.set_num_threads(previous)
+        return R_g * self.model.target_std + self.model.target_mean
+
     @torch.inference_mode()
     def raw(self, s: np.ndarray, a: np.ndarray | int | None = None) -> np.ndarray:
         """R_g(s, a) in the units of R_p, before rescaling; float32 array (rows,)."""
         s_t, a_t, _ = self._tensors(s, a)
-        R_g = self.model.general_reward(s_t, a_t) * self.model.target_std + self.model.target_mean
-        return R_g.cpu().numpy()
+        return self._general(s_t, a_t).cpu().numpy()
 
     @torch.inference_mode()
     def __call__(self, s: np.ndarray, a: np.ndarray | int | None = None) -> np.ndarray | float:
         """Rescaled general reward in [-1, 1]: array (rows,), or a float for one state."""
         s_t, a_t, single = self._tensors(s, a)
-        R_g = self.model.general_reward(s_t, a_t) * self.model.target_std + self.model.target_mean
-        out = self.rescaling.apply(R_g).cpu().numpy()
+        out = self.rescaling.apply(self._general(s_t, a_t)).cpu().numpy()
         return float(out[0]) if single else out
