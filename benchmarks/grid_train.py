@@ -7,7 +7,7 @@ It then times bare torch matmuls of exactly the shapes one training step multipl
 and thread count, and prints the fraction of that dense-matmul rate the trainer reaches.
 The gap is everything else in a step: activations, the loss terms, Adam, Python.
 
-    python benchmarks/grid_train.py [--rows 20000] [--epochs 3] [--threads 0] [--device cpu]
+    python benchmarks/grid_train.py [--rows 20000] [--epochs 3] [--rounds 20] [--device cpu]
 """
 
 from __future__ import annotations
@@ -81,6 +81,7 @@ def main() -> None:
     ap.add_argument("--epochs", type=int, default=3)
     ap.add_argument("--threads", type=int, default=0, help="0: every core")
     ap.add_argument("--device", default="cpu")
+    ap.add_argument("--rounds", type=int, default=20, help="alternating timing rounds")
     args = ap.parse_args()
     threads = args.threads or (os.cpu_count() or 1)
     device = torch.device(args.device)
@@ -106,17 +107,47 @@ def main() -> None:
     start = time.perf_counter()
     model = fit(data, cfg)
     _sync(device)
-    elapsed = time.perf_counter() - start
-    samples_per_s = args.rows * args.epochs / elapsed
+    samples_per_s = args.rows * args.epochs / (time.perf_counter() - start)
 
+    # The ratio: training steps and bare matmuls timed in alternating short rounds, best
+    # round of each kept, so that bursts of load from other jobs on a shared machine hit
+    # both sides alike instead of whichever happened to run during the burst.
     torch.set_num_threads(threads)
     shapes = linear_shapes(model)
-    achieved = samples_per_s * flops_per_row(shapes)
-    reference = matmul_rate(shapes, cfg.batch_size, device)
+    step_rate, mm_rate = step_and_matmul_rates(model, data, cfg, shapes, device, args.rounds)
+    achieved = step_rate * cfg.batch_size * flops_per_row(shapes)
     print(f"device {device}, threads {threads}, driving preset, batch {cfg.batch_size}")
-    print(f"training: {samples_per_s:,.0f} samples/s ({achieved / 1e9:.1f} GFLOP/s in matmuls)")
-    print(f"bare matmuls of the same shapes: {reference / 1e9:.1f} GFLOP/s")
-    print(f"fraction of the matmul rate: {achieved / reference:.2f} (target >= 0.60)")
+    print(f"fit(): {samples_per_s:,.0f} samples/s end to end ({args.epochs} epochs)")
+    print(
+        f"training steps (best round): {step_rate * cfg.batch_size:,.0f} samples/s, "
+        f"{achieved / 1e9:.1f} GFLOP/s in matmuls"
+    )
+    print(f"bare matmuls of the same shapes (best round): {mm_rate / 1e9:.1f} GFLOP/s")
+    print(f"fraction of the matmul rate: {achieved / mm_rate:.2f} (target >= 0.60)")
+
+
+def step_and_matmul_rates(model, data, cfg, shapes, device, rounds: int, steps: int = 10):
+    """Best-of-rounds training steps/s (the trainer's loss and optimiser) and matmul FLOP/s."""
+    from sumo_grid.grid.train import _take, _to_batch, loss_terms
+
+    model.train()
+    batch = _to_batch(data, np.arange(len(data)), device)
+    optim = torch.optim.Adam(model.parameters(), lr=cfg.lr, fused=True)
+    n = batch.r.shape[0]
+    best_step, best_mm = float("inf"), 0.0
+    for r in range(rounds):
+        t0 = time.perf_counter()
+        for i in range(steps):
+            lo = ((r * steps + i) * cfg.batch_size) % max(1, n - cfg.batch_size)
+            idx = torch.arange(lo, lo + cfg.batch_size, device=device)
+            terms = loss_terms(model, _take(batch, idx), cfg)
+            optim.zero_grad(set_to_none=True)
+            terms["total"].backward()
+            optim.step()
+        _sync(device)
+        best_step = min(best_step, (time.perf_counter() - t0) / steps)
+        best_mm = max(best_mm, matmul_rate(shapes, cfg.batch_size, device, seconds=0.3))
+    return 1.0 / best_step, best_mm
 
 
 if __name__ == "__main__":
