@@ -1,10 +1,12 @@
 """GRID training throughput at the driving preset, against this machine's matmul rate.
 
 Trains the ``driving`` preset (R_g 1024x4, R_s 64x4, q 128x2, batch 256) on random
-driving-shaped rows (25 state features, 5 actions, 3 agents) and reports samples/s.
-It then times bare torch matmuls of exactly the shapes one training step multiplies
-(forward, input gradient, weight gradient of every linear layer) in the same process
-and thread count, and prints the fraction of that dense-matmul rate the trainer reaches.
+driving-shaped rows (25 state features, 5 actions, 3 agents) and reports samples/s of
+``fit()`` end to end. Then, in alternating short rounds (best round of each kept), it
+times the trainer's own steps (loss terms, backward, fused Adam) and bare torch matmuls
+of exactly the shapes one step multiplies (forward, input gradient, weight gradient of
+every linear layer), in the same process and thread count, and prints the fraction of
+that dense-matmul rate the training steps reach.
 The gap is everything else in a step: activations, the loss terms, Adam, Python.
 
     python benchmarks/grid_train.py [--rows 20000] [--epochs 3] [--rounds 20] [--device cpu]
