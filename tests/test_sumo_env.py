@@ -261,3 +261,21 @@ def test_traci_backend_matches_libsumo():
         tra.close()
         other.close()
     assert_same(a, b)
+
+
+def test_agents_never_change_lane_on_their_own():
+    env = sumo_grid.make_env("4lane", seed=0, duration=15)
+    steps = 0
+    try:
+        for seed in range(3):
+            _, infos = env.reset(seed=seed)
+            lanes = {a: i["lane"] for a, i in infos.items()}
+            while env.agents:
+                _, _, _, _, infos = env.step(dict.fromkeys(env.agents, int(Action.FASTER)))
+                for agent, info in infos.items():
+                    if not info["crashed"]:
+                        assert info["lane"] == lanes[agent]  # lane-change mode 0 holds
+                        steps += 1
+    finally:
+        env.close()
+    assert steps > 30
