@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from highway_env.road.road import Road, RoadNetwork
 from pettingzoo.test import parallel_api_test
+from traces import assert_same, random_trace
 
 import sumo_grid
 from sumo_grid.envs import common
@@ -29,34 +30,12 @@ def test_parallel_api(scenario):
         env.close()
 
 
-def rollout(env, seed, steps, actions_seed=1):
-    rng = np.random.default_rng(actions_seed)
-    trace = [env.reset(seed=seed)]
-    for _ in range(steps):
-        if not env.agents:
-            break
-        trace.append(env.step({a: int(rng.integers(5)) for a in env.agents}))
-    return trace
-
-
-def assert_same(a, b):
-    assert len(a) == len(b)
-    for x, y in zip(a, b, strict=True):
-        for u, v in zip(x, y, strict=True):
-            assert u.keys() == v.keys()
-            for k in u:
-                if isinstance(u[k], np.ndarray):
-                    np.testing.assert_array_equal(u[k], v[k])
-                else:
-                    assert u[k] == v[k]
-
-
 def test_same_seed_same_episode_over_many_steps(scenario):
     env, twin = make(scenario, duration=12), make(scenario, duration=12)
-    first = rollout(env, seed=7, steps=12)
-    again = rollout(env, seed=7, steps=12)  # the same env, reset with the same seed
-    fresh = rollout(twin, seed=7, steps=12)  # a second env
-    other = rollout(env, seed=8, steps=12)
+    first = random_trace(env, seed=7, steps=12)
+    again = random_trace(env, seed=7, steps=12)  # the same env, reset with the same seed
+    fresh = random_trace(twin, seed=7, steps=12)  # a second env
+    other = random_trace(env, seed=8, steps=12)
     assert len(first) > 3
     assert_same(first, again)
     assert_same(first, fresh)

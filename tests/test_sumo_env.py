@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test
+from traces import assert_same, random_trace
 
 import sumo_grid
 from sumo_grid.envs import common
@@ -25,38 +26,12 @@ def test_parallel_api(name):
         env.close()
 
 
-def rollout(env, seed, steps, actions_seed=1):
-    rng = np.random.default_rng(actions_seed)
-    obs, infos = env.reset(seed=seed)
-    trace = [(obs, infos)]
-    for _ in range(steps):
-        if not env.agents:
-            break
-        out = env.step({a: int(rng.integers(5)) for a in env.agents})
-        trace.append(out)
-    return trace
-
-
-def assert_same(a, b):
-    assert len(a) == len(b)
-    for x, y in zip(a, b, strict=True):
-        assert x.keys() == y.keys() if isinstance(x, dict) else True
-        if isinstance(x, tuple):
-            for u, v in zip(x, y, strict=True):
-                assert u.keys() == v.keys()
-                for k in u:
-                    if isinstance(u[k], np.ndarray):
-                        np.testing.assert_array_equal(u[k], v[k])
-                    else:
-                        assert u[k] == v[k]
-
-
 def test_same_seed_same_episode_over_many_steps():
     env = sumo_grid.make_env("4lane")
     try:
-        first = rollout(env, seed=7, steps=40)
-        second = rollout(env, seed=7, steps=40)
-        other = rollout(env, seed=8, steps=40)
+        first = random_trace(env, seed=7, steps=40)
+        second = random_trace(env, seed=7, steps=40)
+        other = random_trace(env, seed=8, steps=40)
     finally:
         env.close()
     assert len(first) > 10
@@ -69,8 +44,8 @@ def test_unseeded_reset_continues_deterministically():
     def two_episodes():
         env = sumo_grid.make_env("4lane", seed=3, duration=6)
         try:
-            a = rollout(env, seed=None, steps=6)
-            b = rollout(env, seed=None, steps=6)
+            a = random_trace(env, seed=None, steps=6)
+            b = random_trace(env, seed=None, steps=6)
         finally:
             env.close()
         return a + b
@@ -222,7 +197,7 @@ def test_normalized_reward_keeps_split(scenario):
 def test_rewards_add_up_in_traffic():
     env = sumo_grid.make_env("4lane", seed=0, duration=15)
     try:
-        trace = rollout(env, seed=0, steps=15)
+        trace = random_trace(env, seed=0, steps=15)
     finally:
         env.close()
     for _, rewards, _, _, infos in trace[1:]:
@@ -249,13 +224,13 @@ def test_second_libsumo_simulation_is_refused():
 def test_traci_backend_matches_libsumo():
     lib = sumo_grid.make_env("4lane", seed=0, duration=5, warmup=20)
     try:
-        a = rollout(lib, seed=5, steps=5)
+        a = random_trace(lib, seed=5, steps=5)
     finally:
         lib.close()
     tra = sumo_grid.make_env("4lane", seed=0, duration=5, warmup=20, backend="traci")
     other = sumo_grid.make_env("4lane", seed=0, duration=5, warmup=20, backend="traci")
     try:
-        b = rollout(tra, seed=5, steps=5)
+        b = random_trace(tra, seed=5, steps=5)
         other.reset(seed=1)  # several TraCI simulations in one process are fine
     finally:
         tra.close()
