@@ -145,6 +145,26 @@ class DrivingEnv(ParallelEnv):
         self.agents = [a for a in live if not (terms[a] or truncs[a])]
         return obs, rewards, terms, truncs, infos
 
+    def _spot(self, agent_lane: int | None, taken: dict[int, list[float]]) -> tuple[int, float]:
+        """Where an agent starts: (lane, front-bumper position), the rule of both simulators.
+
+        ``start_lane`` or a random lane, a position uniform in [spawn_min, spawn_max] with
+        ``spacing`` + length clear of every front position in ``taken`` on that lane; the
+        draws come from ``np_random``, so one seed gives the same draws in both.
+        """
+        pop = self.scenario.population
+        clearance = pop.spacing + pop.vtype.length
+        for _ in range(400):
+            lane = agent_lane if agent_lane is not None else int(
+                self.np_random.integers(self.scenario.lanes))
+            x = float(self.np_random.uniform(pop.spawn_min, pop.spawn_max))
+            if all(abs(x - other) >= clearance for other in taken.get(lane, [])):
+                return lane, x
+        raise RuntimeError(
+            f"could not find a free spot for an agent in [{pop.spawn_min}, {pop.spawn_max}] m "
+            f"with {pop.spacing} m clearance: lower the traffic, widen the spawn range or "
+            "reduce the spacing in the scenario's <population>")
+
     def _command(self, agent: str, action: int) -> Command:
         state = self._states[agent]
         lane = common.lane_after(state.lane, action, self.scenario.lanes)

@@ -9,8 +9,8 @@ ourselves (``road.act(); road.step(dt)`` per substep) instead of calling highway
 (upstream issues #597, #273).
 
 What matches SUMO, on purpose:
-- Agents spawn by ``SumoEnv``'s rule (same generator draws: start lane or a random lane,
-  front bumper uniform in [spawn_min, spawn_max], ``spacing + length`` clear of the
+- Agents spawn by the shared rule, ``DrivingEnv._spot`` (same generator draws: start lane
+  or a random lane, front bumper uniform in [spawn_min, spawn_max], ``spacing + length`` clear of the
   vehicles in that lane) at ``initial_speed``.
 - A crash removes every vehicle involved (the agent and what it hit) from the road, like
   SUMO's ``--collision.action remove``; highway-env would leave them standing as obstacles.
@@ -52,7 +52,6 @@ from highway_env.vehicle.objects import Landmark
 
 from sumo_grid.envs import common
 from sumo_grid.envs.base import AgentState, Command, DrivingEnv
-from sumo_grid.envs.sumo import SumoEnv
 from sumo_grid.scenario.errors import ScenarioError
 from sumo_grid.scenario.model import Scenario
 
@@ -362,9 +361,6 @@ class HighwayEnv(DrivingEnv):
         # Agents first, as highway-env orders its controlled vehicles.
         road.vehicles[:0] = agents
         return agents
-
-    # SumoEnv's spawn rule, reused verbatim: it reads only ``scenario`` and ``np_random``.
-    _spot = SumoEnv._spot
 
     def _shape(self, vehicle: MDPVehicle) -> None:
         vt = self.scenario.population.vtype

@@ -147,20 +147,6 @@ class SumoEnv(DrivingEnv):
                 conn.vehicle.getLanePosition(vid))
         return lanes
 
-    def _spot(self, agent_lane: int | None, taken: dict[int, list[float]]) -> tuple[int, float]:
-        pop = self.scenario.population
-        clearance = pop.spacing + pop.vtype.length
-        for _ in range(400):
-            lane = agent_lane if agent_lane is not None else int(
-                self.np_random.integers(self.scenario.lanes))
-            x = float(self.np_random.uniform(pop.spawn_min, pop.spawn_max))
-            if all(abs(x - other) >= clearance for other in taken.get(lane, [])):
-                return lane, x
-        raise RuntimeError(
-            f"could not find a free spot for an agent in [{pop.spawn_min}, {pop.spawn_max}] m "
-            f"with {pop.spacing} m clearance: lower the traffic, widen the spawn range or "
-            "reduce the spacing in the scenario's <population>")
-
     def _place_agents(self, conn) -> None:
         taken = self._occupancy(conn)
         pending = list(self.possible_agents)
