@@ -9,9 +9,9 @@ ourselves (``road.act(); road.step(dt)`` per substep) instead of calling highway
 (upstream issues #597, #273).
 
 What matches SUMO, on purpose:
-- Agents spawn by the shared rule, ``DrivingEnv._spot`` (same generator draws: start lane
-  or a random lane, front bumper uniform in [spawn_min, spawn_max], ``spacing + length`` clear of the
-  vehicles in that lane) at ``initial_speed``.
+- Agents spawn by the shared rule, ``DrivingEnv._spot`` (same generator draws: start
+  lane or a random lane, front bumper uniform in [spawn_min, spawn_max], ``spacing +
+  length`` clear of the vehicles in that lane) at ``initial_speed``.
 - A crash removes every vehicle involved (the agent and what it hit) from the road, like
   SUMO's ``--collision.action remove``; highway-env would leave them standing as obstacles.
 - Collisions are checked only where a controlled vehicle is involved (upstream's own
