@@ -189,6 +189,34 @@ def test_checkpoints_reload_weights_only(tmp_path):
         ippo.load_policies(tmp_path, 8, cfg, ["agent_0"], space, spaces.Discrete(5))
 
 
+def test_obs_scale_is_inside_the_policy(tmp_path):
+    """``obs_scale`` multiplies each feature column inside the policy: None leaves the
+    default flattening, and a reloaded scaled policy acts exactly like the saved one."""
+    space = spaces.Box(-1, 1, (5, 5), np.float32)
+    obs = torch.as_tensor(np.random.default_rng(0).uniform(-1, 1, (16, 5, 5)),
+                          dtype=torch.float32)
+    plain, unscaled = (ippo.build_learner(tiny(**kw), space, spaces.Discrete(5), seed=2)
+                       for kw in ({}, {"obs_scale": None}))
+    assert unscaled.policy.state_dict().keys() == plain.policy.state_dict().keys()
+    assert torch.equal(unscaled.policy.extract_features(obs, unscaled.policy.features_extractor),
+                       torch.flatten(obs, 1))
+    cfg = tiny(obs_scale=[1, 5, 4, 10, 10])
+    model = ippo.build_learner(cfg, space, spaces.Discrete(5), seed=2)
+    scale = torch.tensor([1.0, 5.0, 4.0, 10.0, 10.0])
+    assert torch.equal(model.policy.extract_features(obs, model.policy.features_extractor),
+                       torch.flatten(obs * scale, 1))
+    assert not any("scale" in n for n, _ in model.policy.named_parameters())
+    ckpt.save_policies(tmp_path / "checkpoints", 1, {"agent_0": model.policy.state_dict()})
+    loaded = ippo.load_policies(tmp_path, 1, cfg, ["agent_0"], space, spaces.Discrete(5))
+    model.policy.set_training_mode(False)
+    with torch.no_grad():
+        want, _, _ = model.policy(obs, deterministic=True)
+        got, _, _ = loaded["agent_0"](obs, deterministic=True)
+    assert torch.equal(got, want)
+    with pytest.raises(ValueError, match="feature columns"):
+        ippo.build_learner(tiny(obs_scale=[1, 2]), space, spaces.Discrete(5), seed=2)
+
+
 def test_highway_twin_smoke(tmp_path):
     """The same training and recording path in the highway-env twin (tiny: it is slow)."""
     cfg = tiny(updates=1, n_steps=6, batch_size=8, n_epochs=1, checkpoints=[0])

@@ -65,6 +65,10 @@ class IppoConfig:
     (names of the scenario's <reward> attributes). Evaluation and recordings always use
     the scenario's own coefficients, so the recorded rewards stay the ground truth; only
     the behaviour that produces the recordings changes. Empty: the scenario's."""
+    obs_scale: list[float] | None = None
+    """Per-feature-column factors (presence, x, y, vx, vy) by which the POLICY multiplies
+    its observation before its networks (a fixed, untrained scaling inside the policy);
+    the environment's observation, checkpoints and recordings stay raw. None: unscaled."""
     eval_episodes: int = 10
     """Evaluation episodes of the final population and of the random policy."""
     eval_deterministic: bool = False

@@ -28,6 +28,7 @@ import torch
 from gymnasium import spaces
 from stable_baselines3 import PPO
 from stable_baselines3.common.logger import Logger
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from tqdm import tqdm
 
 from sumo_grid.envs.common import REWARD_COMPONENTS
@@ -40,6 +41,34 @@ from sumo_grid.seeding import seed_everything, training_seed
 def n_processes(requested: int | None) -> int:
     """Environment processes: the configured number, or the machine's CPU count."""
     return int(requested) if requested else max(1, os.cpu_count() or 1)
+
+
+class ScaledFlatten(BaseFeaturesExtractor):
+    """Flattens the observation after multiplying each feature column (the last axis) by
+    a fixed factor: the policy sees rescaled inputs, the environment's observation stays
+    as it is. The factors are a buffer, not parameters: nothing trains them."""
+
+    def __init__(self, observation_space: spaces.Box, scale: list[float]) -> None:
+        super().__init__(observation_space, int(np.prod(observation_space.shape)))
+        factors = torch.as_tensor(np.asarray(scale, dtype=np.float32))
+        if factors.shape != observation_space.shape[-1:]:
+            raise ValueError(f"obs_scale has {factors.numel()} factors; the observation has "
+                             f"{observation_space.shape[-1]} feature columns")
+        self.register_buffer("scale", factors)
+
+    def forward(self, observations: torch.Tensor) -> torch.Tensor:
+        return torch.flatten(observations * self.scale, start_dim=1)
+
+
+def policy_kwargs(cfg: Any) -> dict[str, Any]:
+    """The MlpPolicy's keyword arguments: hidden layers, and the scaling extractor when
+    ``cfg.obs_scale`` is set."""
+    kwargs: dict[str, Any] = {"net_arch": list(cfg.net_arch)}
+    scale = getattr(cfg, "obs_scale", None)
+    if scale is not None:
+        kwargs |= {"features_extractor_class": ScaledFlatten,
+                   "features_extractor_kwargs": {"scale": [float(x) for x in scale]}}
+    return kwargs
 
 
 def build_learner(cfg: Any, obs_space: spaces.Space, act_space: spaces.Space,
@@ -55,7 +84,7 @@ def build_learner(cfg: Any, obs_space: spaces.Space, act_space: spaces.Space,
         n_steps=cfg.batch_size, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
         gamma=cfg.gamma, gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range,
         ent_coef=cfg.ent_coef, vf_coef=cfg.vf_coef, max_grad_norm=cfg.max_grad_norm,
-        policy_kwargs={"net_arch": list(cfg.net_arch)}, seed=seed, device="cpu",
+        policy_kwargs=policy_kwargs(cfg), seed=seed, device="cpu",
         _init_setup_model=False)
     model.observation_space, model.action_space, model.n_envs = obs_space, act_space, 1
     model._setup_model()
