@@ -10,7 +10,7 @@ means the same in both. Background vehicles keep SUMO's normal models.
 Per decision the environment makes one ``simulationStep`` call (all substeps inside SUMO),
 one command per agent whose target changed, and reads state through subscriptions: the
 simulation's colliding/arrived lists (which accumulate over the multi-step call) and, per
-agent, its own variables plus a context subscription of everything within perception.
+agent, one context subscription of everything within perception, the agent included.
 """
 
 from __future__ import annotations
@@ -86,7 +86,7 @@ class SumoEnv(DrivingEnv):
         ]
         tc = constants()
         self._tc = tc
-        self._ego_vars = [tc.VAR_POSITION, tc.VAR_SPEED, tc.VAR_ANGLE, tc.VAR_LANE_INDEX,
+        self._vars = [tc.VAR_POSITION, tc.VAR_SPEED, tc.VAR_ANGLE, tc.VAR_LANE_INDEX,
                           tc.VAR_LENGTH, tc.VAR_ROAD_ID]
         self._sim_vars = [tc.VAR_COLLIDING_VEHICLES_IDS, tc.VAR_ARRIVED_VEHICLES_IDS]
         self._vid: dict[str, str] = {}
@@ -117,8 +117,7 @@ class SumoEnv(DrivingEnv):
         self._time = conn.simulation.getTime()
 
     def _release(self, conn, vid: str) -> None:
-        # Subscriptions of a removed vehicle would make the next step fail.
-        conn.vehicle.unsubscribe(vid)
+        # A subscription of a removed vehicle would make the next step fail.
         conn.vehicle.unsubscribeContext(vid, self._tc.CMD_GET_VEHICLE_VARIABLE,
                                         self.scenario.observation.perception)
         conn.vehicle.remove(vid)
@@ -172,10 +171,9 @@ class SumoEnv(DrivingEnv):
             for agent, (vid, lane, x) in placed.items():
                 if vid in inserted:
                     self._vid[agent] = vid
-                    conn.vehicle.subscribe(vid, self._ego_vars)
                     conn.vehicle.subscribeContext(vid, self._tc.CMD_GET_VEHICLE_VARIABLE,
                                                   self.scenario.observation.perception,
-                                                  self._ego_vars)
+                                                  self._vars)
                 else:  # SUMO refused the insertion (unsafe for a follower): try elsewhere
                     conn.vehicle.remove(vid)
                     taken[lane].remove(x)
@@ -225,10 +223,11 @@ class SumoEnv(DrivingEnv):
                 status = "crashed" if vid in colliding else "left"
                 states[agent] = AgentState(status, lane=self._states[agent].lane)
                 continue
-            alive.append((agent, conn.vehicle.getSubscriptionResults(vid)))
+            # A vehicle's context includes the vehicle itself: one read gives both.
             around = conn.vehicle.getContextSubscriptionResults(vid)
-            around.pop(vid, None)  # a vehicle's context includes the vehicle itself
-            values.append(alive[-1][1])
+            own = around.pop(vid)
+            alive.append((agent, own))
+            values.append(own)
             values.extend(around.values())
             spans.append(len(around))
         # One conversion for every vehicle that any agent sees.
