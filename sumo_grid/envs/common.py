@@ -121,6 +121,7 @@ class KinematicsObserver:
         self._shift = -1.0 - 2.0 * lo / (hi - lo)
         table = {"presence": 0, "x": 1, "y": 2, "vx": 3, "vy": 4}
         self._columns = [table[f] for f in obs.features]
+        self._all_columns = self._columns == [0, 1, 2, 3, 4]
 
     def observe(self, ego: np.ndarray, others: np.ndarray) -> np.ndarray:
         """Observation of a vehicle with state ``ego`` = (x, y, vx, vy) among ``others``.
@@ -134,9 +135,10 @@ class KinematicsObserver:
         present = 1
         if self.count > 1 and len(others):
             rel = others - ego
-            keep = rel[:, 0] ** 2 + rel[:, 1] ** 2 < self.perception2
+            dx = rel[:, 0]
+            keep = dx * dx + rel[:, 1] * rel[:, 1] < self.perception2
             if not self.see_behind:
-                keep &= rel[:, 0] > self.behind
+                keep &= dx > self.behind
             rel = rel[keep]
             if len(rel):
                 # Stable sort keeps ties in the same order in both simulators.
@@ -148,9 +150,12 @@ class KinematicsObserver:
             body = out[:present, 1:]
             body *= self._scale
             body += self._shift
-            if self.clip:
-                np.clip(body, -1.0, 1.0, out=body)
-        return out[:, self._columns].astype(np.float32)
+            if self.clip:  # two ufuncs: np.clip's Python wrapper costs more on tiny arrays
+                np.minimum(body, 1.0, out=body)
+                np.maximum(body, -1.0, out=body)
+        if not self._all_columns:
+            out = out[:, self._columns]
+        return out.astype(np.float32)
 
 
 # --- reward ------------------------------------------------------------------------------
@@ -174,7 +179,7 @@ def reward_components(
                 "route_preference": 0.0}
     scaled = (forward_speed - config.speed_min) / (config.speed_max - config.speed_min)
     return {
-        "high_speed": float(np.clip(scaled, 0.0, 1.0)),
+        "high_speed": min(max(float(scaled), 0.0), 1.0),
         "collision": 0.0,
         "lane_preference": float(agent.preferred_lane is not None and lane == agent.preferred_lane),
         "route_preference": float(bool(agent.preferred_route) and on_preferred_route),
