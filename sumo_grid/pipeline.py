@@ -9,14 +9,14 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
+
+from sumo_grid.atomic import write_json_atomic, write_text_atomic
 
 
 @dataclass(frozen=True)
@@ -60,9 +60,15 @@ def stage(name: str, inputs: tuple[str, ...], after: tuple[str, ...] = ()
 
 
 def order_stages(names: tuple[str, ...]) -> None:
-    """Put the registered stages in pipeline order; every stage must come after its inputs."""
-    if sorted(names) != sorted(STAGES):
-        raise ValueError(f"order {names} must name every stage: {sorted(STAGES)}")
+    """Put the registered stages in pipeline order; every stage must come after its inputs.
+
+    ``names`` must name every registered stage; names of stages not registered (yet) are
+    passed over, so the order can list the whole study while its stages land one by one.
+    """
+    missing = [n for n in STAGES if n not in names]
+    if missing:
+        raise ValueError(f"order {names} must name every stage; it lacks {missing}")
+    names = tuple(n for n in names if n in STAGES)
     for i, name in enumerate(names):
         late = [u for u in STAGES[name].after if u not in names[:i]]
         if late:
@@ -70,17 +76,6 @@ def order_stages(names: tuple[str, ...]) -> None:
     ordered = {n: STAGES[n] for n in names}
     STAGES.clear()
     STAGES.update(ordered)
-
-
-def write_json_atomic(path: Path, data: Any) -> None:
-    """Write JSON to ``path`` so that readers see the old file or the new one, never half."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".partial")
-    with os.fdopen(fd, "w") as fh:
-        json.dump(data, fh, indent=2, sort_keys=True, default=str)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 def fingerprint(cfg: DictConfig, st: Stage, upstream: dict[str, str]) -> str:
@@ -128,6 +123,6 @@ def run_stages(cfg: DictConfig, run_dir: Path, names: list[str], force: bool = F
         metrics = st.run(StageContext(cfg, run_dir, folder))
         write_json_atomic(metrics_file, metrics)
         # The fingerprint is written last: a stage interrupted before it reruns next time.
-        print_file.write_text(prints[st.name] + "\n")
+        write_text_atomic(print_file, prints[st.name] + "\n")
         results[st.name] = metrics
     return results

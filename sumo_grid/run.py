@@ -96,7 +96,8 @@ def expand_sweeps(overrides: list[str]) -> list[list[str]]:
 def run(cfg: DictConfig) -> dict:
     """Run the configured stages into ``cfg.out``; return their metrics."""
     import sumo_grid.stages  # noqa: F401  (registers the stages)
-    from sumo_grid.pipeline import run_stages, select, write_json_atomic
+    from sumo_grid.atomic import write_json_atomic
+    from sumo_grid.pipeline import run_stages, select
     from sumo_grid.scenario import load_scenario
     from sumo_grid.scenario.loader import describe
     from sumo_grid.seeding import seed_everything

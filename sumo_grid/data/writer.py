@@ -14,8 +14,6 @@ the configuration, so a rerun writes exactly the missing shards.
 from __future__ import annotations
 
 import hashlib
-import os
-import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -24,8 +22,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from sumo_grid.atomic import write_json_atomic, write_with_atomic
 from sumo_grid.data.schema import SCHEMA_VERSION, arrow_schema
-from sumo_grid.pipeline import write_json_atomic
 
 RECORD_SEED_OFFSET = 500_000_000
 """Recorded episodes draw seeds from here: apart from training and evaluation seeds."""
@@ -86,20 +84,10 @@ def rows_to_table(rows: list[dict[str, Any]], meta: dict[str, Any]) -> pa.Table:
 
 
 def write_shard_atomic(table: pa.Table, path: Path) -> str:
-    """Write ``table`` to ``path`` via a hidden temporary file and a rename; its sha256."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".partial")
-    os.close(fd)
-    try:
-        pq.write_table(table, tmp, compression="zstd")
-        with open(tmp, "rb") as fh:
-            digest = hashlib.sha256(fh.read()).hexdigest()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return digest
+    """Write ``table`` to ``path`` atomically (hidden temporary file, then a rename);
+    return the file's sha256."""
+    write_with_atomic(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"))
+    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 class RecordingWriter:

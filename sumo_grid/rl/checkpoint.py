@@ -13,15 +13,14 @@ Layout under a training folder::
 
 from __future__ import annotations
 
-import os
 import random
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
+
+from sumo_grid.atomic import atomic_dir, atomic_file
 
 
 def checkpoint_name(update: int) -> str:
@@ -30,18 +29,9 @@ def checkpoint_name(update: int) -> str:
 
 
 def save_torch_atomic(path: Path, data: Any) -> None:
-    """``torch.save`` to a temporary file beside ``path``, fsync, then rename over it."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".partial")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            torch.save(data, fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """``torch.save`` ``data`` to ``path`` atomically."""
+    with atomic_file(path, "wb") as fh:
+        torch.save(data, fh)
 
 
 def load_weights(path: Path) -> Any:
@@ -57,13 +47,9 @@ def save_policies(root: Path, update: int, policies: dict[str, dict[str, torch.T
     sees every learner's file or no checkpoint at all.
     """
     final = root / checkpoint_name(update)
-    root.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=root, prefix=f".{final.name}.", suffix=".partial"))
-    for agent, state in policies.items():
-        save_torch_atomic(tmp / f"{agent}.pt", state)
-    if final.exists():  # a rerun of the same update replaces the old folder
-        shutil.rmtree(final)
-    os.replace(tmp, final)
+    with atomic_dir(final) as tmp:  # a rerun of the same update replaces the old folder
+        for agent, state in policies.items():
+            save_torch_atomic(tmp / f"{agent}.pt", state)
     return final
 
 

@@ -3,5 +3,9 @@
 from sumo_grid.pipeline import order_stages
 from sumo_grid.stages import ippo, record, rollout  # noqa: F401  (each registers its stage)
 
-# Pipeline order, independent of import order: a cheap baseline first, then the population.
-order_stages(("rollout", "ippo", "record"))
+# The study, in order: a cheap baseline, the demonstrators and their recordings, GRID and
+# its generalist, the BC/AIRL baselines, fine-tuning, then every policy evaluated in both
+# simulators. Independent of import order; stages not registered yet are passed over.
+STUDY = ("rollout", "ippo", "record", "grid", "generalist", "baselines", "finetune",
+         "evaluate")
+order_stages(STUDY)
