@@ -20,14 +20,14 @@ def rate(simulator: str, args: argparse.Namespace) -> dict:
     """Train a fresh population for ``args.updates`` updates in ``simulator``."""
     from sumo_grid.conf.schema import IppoConfig
     from sumo_grid.rl.env_pool import EnvPool, EnvSpec
-    from sumo_grid.rl.ippo import train_population
+    from sumo_grid.rl.training import train
 
     cfg = IppoConfig(updates=args.updates, n_steps=args.n_steps, n_envs=args.n_envs,
                      checkpoints=[])
     with tempfile.TemporaryDirectory() as tmp, \
             EnvPool(EnvSpec("4lane", simulator, {}), args.n_envs) as pool:
-        out = train_population(cfg, pool, Path(tmp), seed=0, key=simulator, progress=False,
-                               log=lambda _: None)
+        out = train(cfg, pool, Path(tmp), seed=0, key=simulator, progress=False,
+                    log=lambda _: None)
     return out
 
 

@@ -1,7 +1,24 @@
 """sumo_grid: multi-agent driving in SUMO and highway-env, and GRID reward disentanglement."""
 
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
 from sumo_grid.envs import make_env
 from sumo_grid.scenario import Scenario, ScenarioError, load_scenario
 
-__all__ = ["Scenario", "ScenarioError", "load_scenario", "make_env"]
+if TYPE_CHECKING:
+    from sumo_grid.rl.policy import NeuralPolicy
+
+
+def load_policy(path: str | Path) -> NeuralPolicy:
+    """A saved policy folder as a ``NeuralPolicy`` (``sumo_grid.rl.policy.load_policy``;
+    imported on first use, so ``import sumo_grid`` stays free of torch)."""
+    from sumo_grid.rl.policy import load_policy as load
+
+    return load(path)
+
+
+__all__ = ["Scenario", "ScenarioError", "load_policy", "load_scenario", "make_env"]
 __version__ = "0.1.0"

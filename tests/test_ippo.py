@@ -1,6 +1,6 @@
 """Independent PPO on the real SUMO: learning a trivial preference, determinism, resume,
 per-learner buffers (truncation bootstraps, termination does not; dead agents add
-nothing), and weights-only reloading."""
+nothing), the relabelling hook, and weights-only reloading."""
 
 from __future__ import annotations
 
@@ -13,9 +13,12 @@ from stable_baselines3.common.buffers import RolloutBuffer
 from sumo_grid.conf.schema import IppoConfig
 from sumo_grid.envs import common
 from sumo_grid.rl import checkpoint as ckpt
-from sumo_grid.rl import ippo
+from sumo_grid.rl import training
+from sumo_grid.rl.cohort import Cohort
 from sumo_grid.rl.env_pool import EnvPool, EnvSpec
 from sumo_grid.rl.episodes import PolicyActor, run_episodes
+from sumo_grid.rl.learners import LearnerMap, build_learner
+from sumo_grid.rl.policy import load_policy
 from sumo_grid.rl.trajectory import Trajectories
 
 # One agent on an empty road, rewarded only for being in its preferred lane (SUMO lane 3).
@@ -35,26 +38,55 @@ def lane_pool():
         yield pool
 
 
-def lane_share(pool, folder, update, cfg) -> float:
-    policies = ippo.load_policies(folder, update, cfg, ["agent_0"],
-                                  common.observation_space(pool.scenario), spaces.Discrete(5))
-    actor = PolicyActor(policies["agent_0"])
+def lane_share(pool, folder, update, lane=3) -> float:
+    policies = training.checkpoint_policies(folder, update)
+    actor = PolicyActor(policies["agent_0"].module)
     rows = [r for ep in run_episodes(pool, {"agent_0": actor}, list(range(100, 108)))
             for r in ep]
-    return float(np.mean([r["lane"] == 3 for r in rows]))
+    return float(np.mean([r["lane"] == lane for r in rows]))
+
+
+LANE_CFG = {"updates": 10, "n_steps": 100, "batch_size": 64, "n_epochs": 5,
+            "learning_rate": 1e-3, "gamma": 0.9, "checkpoints": [0]}
 
 
 def test_learns_to_hold_its_lane(lane_pool, tmp_path):
-    cfg = tiny(updates=10, n_steps=100, batch_size=64, n_epochs=5, learning_rate=1e-3,
-               gamma=0.9, checkpoints=[0])
-    ippo.train_population(cfg, lane_pool, tmp_path, seed=0, key="k", progress=False)
-    before, after = (lane_share(lane_pool, tmp_path, u, cfg) for u in (0, cfg.updates))
+    cfg = tiny(**LANE_CFG)
+    out = training.train(cfg, lane_pool, tmp_path, seed=0, key="k", progress=False)
+    before, after = (lane_share(lane_pool, tmp_path, u) for u in (0, cfg.updates))
     assert after > 0.7 and after > before + 0.3, (before, after)
+    # The final policy is also saved as a policy folder that acts like the checkpoint.
+    final = load_policy(out["policies"]["agent_0"])
+    assert final.meta["trainer"] == "ippo" and final.meta["trained_in"] == "sumo"
+    obs = np.random.default_rng(0).uniform(-1, 1, (16, 5, 5)).astype(np.float32)
+    np.testing.assert_array_equal(
+        final.act(obs), training.checkpoint_policies(tmp_path, cfg.updates)["agent_0"].act(obs))
+
+
+def test_the_relabelling_hook_decides_what_is_learnt(lane_pool, tmp_path):
+    """The environment pays lane 3; a hook that pays lane 0 instead is what is learnt, and
+    its rewards are the learner's only rewards (the truncation bootstrap comes after)."""
+    cfg = tiny(**LANE_CFG)
+    seen = []
+
+    def pay_lane_0(learner, batch):
+        assert learner == "agent_0" and batch.agent[0] == "agent_0"
+        seen.append(batch)
+        np.testing.assert_array_equal(batch.rewards, batch.components["lane_preference"])
+        return (batch.lane == 0).astype(float)
+
+    training.train(cfg, lane_pool, tmp_path, seed=0, key="k", relabel=pay_lane_0,
+                   progress=False)
+    assert len(seen) == cfg.updates
+    b = seen[0]
+    assert b.obs.shape == (len(b), 5, 5) and b.next_obs.shape == b.obs.shape
+    assert b.truncated.any() and not b.terminated.any()  # empty road: time limits only
+    assert lane_share(lane_pool, tmp_path, cfg.updates, lane=0) > 0.7
 
 
 def weights(folder, update):
     path = folder / "checkpoints" / ckpt.checkpoint_name(update)
-    return {f.name: ckpt.load_weights(f) for f in sorted(path.glob("*.pt"))}
+    return {f.name: load_policy(f).module.state_dict() for f in sorted(path.iterdir())}
 
 
 def assert_same_weights(a, b):
@@ -72,41 +104,70 @@ def traffic_pool():
 
 def test_deterministic_and_resumes_to_the_same_result(traffic_pool, tmp_path, monkeypatch):
     cfg = tiny(n_envs=2, updates=3)
-    ippo.train_population(cfg, traffic_pool, tmp_path / "a", seed=3, key="k", progress=False)
-    ippo.train_population(cfg, traffic_pool, tmp_path / "b", seed=3, key="k", progress=False)
+    hook = CountingHook()
+    training.train(cfg, traffic_pool, tmp_path / "a", seed=3, key="k", progress=False)
+    # The identity hook (returns the environment's rewards) gives exactly the same run.
+    out = training.train(cfg, traffic_pool, tmp_path / "b", seed=3, key="k", relabel=hook,
+                         progress=False)
     assert_same_weights(weights(tmp_path / "a", 3), weights(tmp_path / "b", 3))
+    assert hook.updates == [1, 2, 3] and out["learners"] == {a: a for a in hook.learners}
     assert ckpt.saved_updates(tmp_path / "a" / "checkpoints") == [0, 1, 3]
     # Kill after the second update, rerun: resumes there and ends identical.
-    real_learn, calls = ippo.Population.learn, {"n": 0}
+    real_learn, calls = Cohort.learn, {"n": 0}
 
-    def dies_on_third(self, traj):
+    def dies_on_third(self, traj, relabel=None):
         calls["n"] += 1
         if calls["n"] == 3:
             raise KeyboardInterrupt("simulated kill")
-        return real_learn(self, traj)
+        return real_learn(self, traj, relabel)
 
-    monkeypatch.setattr(ippo.Population, "learn", dies_on_third)
+    monkeypatch.setattr(Cohort, "learn", dies_on_third)
     with pytest.raises(KeyboardInterrupt):
-        ippo.train_population(cfg, traffic_pool, tmp_path / "c", seed=3, key="k",
-                              progress=False)
-    monkeypatch.setattr(ippo.Population, "learn", real_learn)
+        training.train(cfg, traffic_pool, tmp_path / "c", seed=3, key="k",
+                       relabel=CountingHook(), progress=False)
+    monkeypatch.setattr(Cohort, "learn", real_learn)
     assert ckpt.load_weights(tmp_path / "c" / "resume.pt")["updates_done"] == 2
-    logs = []
-    out = ippo.train_population(cfg, traffic_pool, tmp_path / "c", seed=3, key="k",
-                                progress=False, log=logs.append)
+    logs, resumed = [], CountingHook()
+    out = training.train(cfg, traffic_pool, tmp_path / "c", seed=3, key="k",
+                         relabel=resumed, progress=False, log=logs.append)
     assert out["updates"] == 3 and any("resuming after update 2" in m for m in logs)
+    assert resumed.updates == [1, 2, 3]  # the hook's own state came back from resume.pt
     assert_same_weights(weights(tmp_path / "a", 3), weights(tmp_path / "c", 3))
+    rows = (tmp_path / "c" / "updates.csv").read_text().splitlines()
+    assert len(rows) == 4 and rows[-1].startswith("3,")
     # A different key (other training inputs) does not resume.
-    other = ippo.train_population(cfg, traffic_pool, tmp_path / "c", seed=4, key="other",
-                                  progress=False, log=logs.append)
+    other = training.train(cfg, traffic_pool, tmp_path / "c", seed=4, key="other",
+                           progress=False, log=logs.append)
     assert other["updates"] == 3 and other["env_steps"] == 3 * 2 * cfg.n_steps
+
+
+class CountingHook:
+    """The identity relabelling, with an ``after_update`` step and resumable state."""
+
+    def __init__(self) -> None:
+        self.updates: list[int] = []
+        self.learners: set[str] = set()
+
+    def __call__(self, learner, batch):
+        self.learners.add(learner)
+        return batch.rewards
+
+    def after_update(self, update, batches, policies):
+        assert set(batches) <= set(policies)
+        self.updates.append(update)
+        return {"calls": float(len(self.updates))}
+
+    def state_dict(self):
+        return {"updates": list(self.updates)}
+
+    def load_state_dict(self, state):
+        self.updates = list(state["updates"])
 
 
 def test_dead_agents_add_no_transitions(traffic_pool):
     cfg = tiny(n_envs=2, n_steps=60)
-    pop = ippo.Population(cfg, list(traffic_pool.possible_agents),
-                          common.observation_space(traffic_pool.scenario),
-                          spaces.Discrete(5), seed=0)
+    pop = Cohort(cfg, LearnerMap.per_agent(traffic_pool.possible_agents),
+                 common.observation_space(traffic_pool.scenario), spaces.Discrete(5), seed=0)
     traj, stats, steps = pop.collect(traffic_pool, update=0)
     assert steps == 2 * 60
     for agent in traffic_pool.possible_agents:
@@ -119,7 +180,7 @@ def test_dead_agents_add_no_transitions(traffic_pool):
     assert any(len(traj[a]) < steps for a in traj)
     # Every crash ends its stream's episode, with no bootstrap on the terminal reward.
     for tr in traj.values():
-        for stream in tr.streams:
+        for stream in tr.streams.values():
             assert stream.starts[:1] in ([True], [])
             assert all(stream.starts[i + 1] == stream.dones[i] for i in range(len(stream) - 1))
 
@@ -138,24 +199,28 @@ def sb3_returns(rewards, values, dones, last_value, last_done, gamma, lam):
 
 def test_truncation_bootstraps_termination_does_not():
     gamma, lam = 0.9, 0.8
-    tr = Trajectories(n_envs=1, gamma=gamma, gae_lambda=lam)
+    tr = Trajectories(gamma=gamma, gae_lambda=lam)
     obs = np.zeros((5, 5), dtype=np.float32)
     # Episode 1: two steps, truncated (time limit) with V(final obs) = 10.
-    tr.add(0, obs, 1, 0.5, 0.0, 1.0, terminated=False, truncated=False)
-    tr.add(0, obs, 1, 0.6, 0.0, 1.0, terminated=False, truncated=True, final_value=10.0)
+    tr.add(0, "a", obs, 1, 0.5, 0.0, 1.0, terminated=False, truncated=False)
+    tr.add(0, "a", obs, 1, 0.6, 0.0, 1.0, terminated=False, truncated=True, final_value=10.0)
     # Episode 2: one step, crashed: V(final obs) must not count.
-    tr.add(0, obs, 1, 0.7, 0.0, -0.5, terminated=True, truncated=False, final_value=99.0)
+    tr.add(0, "a", obs, 1, 0.7, 0.0, -0.5, terminated=True, truncated=False, final_value=99.0)
     # Episode 3: still running when the rollout ends, V(next obs) = 2.
-    tr.add(0, obs, 1, 0.8, 0.0, 1.0, terminated=False, truncated=False)
-    tr.set_last_value(0, 2.0)
-    s = tr.streams[0]
-    assert s.rewards == [1.0, 1.0 + gamma * 10.0, -0.5, 1.0]
+    tr.add(0, "a", obs, 1, 0.8, 0.0, 1.0, terminated=False, truncated=False)
+    tr.set_last_value(0, "a", 2.0)
+    s = tr.stream(0, "a")
+    assert s.rewards == [1.0, 1.0, -0.5, 1.0]  # the environment's, as the hook sees them
+    learnt = tr.learning_rewards()
+    assert learnt.tolist() == [1.0, 1.0 + gamma * 10.0, -0.5, 1.0]
+    # A relabelled reward gets the same bootstrap, after relabelling.
+    assert tr.learning_rewards(np.zeros(4)).tolist() == [0.0, gamma * 10.0, 0.0, 0.0]
     assert s.starts == [True, False, True, True] and s.dones == [False, True, True, False]
-    returns, adv = tr.returns_and_advantages(s)
+    returns, adv = tr.returns_and_advantages(s, learnt)
     # The crash step's return is its reward alone; the truncated step's is r + gamma*V.
     assert returns[2] == pytest.approx(-0.5)
     assert returns[1] == pytest.approx(1.0 + gamma * 10.0)
-    ref_ret, ref_adv = sb3_returns(s.rewards, s.values, s.dones, 2.0, False, gamma, lam)
+    ref_ret, ref_adv = sb3_returns(learnt, s.values, s.dones, 2.0, False, gamma, lam)
     np.testing.assert_allclose(returns, ref_ret, rtol=1e-6)
     np.testing.assert_allclose(adv, ref_adv, rtol=1e-6)
 
@@ -163,70 +228,73 @@ def test_truncation_bootstraps_termination_does_not():
 def test_buffer_fills_an_sb3_learner():
     cfg = tiny()
     space = spaces.Box(-1, 1, (5, 5), np.float32)
-    model = ippo.build_learner(cfg, space, spaces.Discrete(5), seed=0)
-    tr = Trajectories(n_envs=2, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda)
+    model = build_learner(cfg, space, spaces.Discrete(5), seed=0)
+    tr = Trajectories(gamma=cfg.gamma, gae_lambda=cfg.gae_lambda)
     rng = np.random.default_rng(0)
     for i in range(40):
-        tr.add(i % 2, rng.uniform(-1, 1, (5, 5)).astype(np.float32), i % 5, 0.1, -1.6,
+        tr.add(i % 2, "a", rng.uniform(-1, 1, (5, 5)).astype(np.float32), i % 5, 0.1, -1.6,
                1.0, terminated=i == 17, truncated=i == 31, final_value=0.5)
-    model.rollout_buffer = tr.to_buffer(model)
+    buffer = tr.to_buffer(space, spaces.Discrete(5))
+    assert buffer.buffer_size == 40
     before = {k: v.clone() for k, v in model.policy.state_dict().items()}
-    model.train()
-    assert model.rollout_buffer.buffer_size == 40
+    losses = model.train_on(buffer, progress_remaining=1.0)
+    assert "losses/policy_gradient_loss" in losses
     assert any(not torch.equal(before[k], v) for k, v in model.policy.state_dict().items())
 
 
-def test_checkpoints_reload_weights_only(tmp_path):
+def test_checkpoints_reload_weights_only(tmp_path, scenario):
     cfg = tiny()
     space = spaces.Box(-1, 1, (5, 5), np.float32)
-    model = ippo.build_learner(cfg, space, spaces.Discrete(5), seed=1)
-    ckpt.save_policies(tmp_path / "checkpoints", 7, {"agent_0": model.policy.state_dict()})
+    model = build_learner(cfg, space, spaces.Discrete(5), seed=1)
+    ckpt.save_checkpoint(tmp_path / "checkpoints", 7, {"shared": model.policy},
+                         scenario=scenario, trained_in="sumo", trainer="test")
+    (tmp_path / "learners.json").write_text(LearnerMap.shared(["a", "b"]).to_json())
     assert not list((tmp_path / "checkpoints").glob(".*"))  # no temporary left behind
-    loaded = ippo.load_policies(tmp_path, 7, cfg, ["agent_0"], space, spaces.Discrete(5))
+    loaded = training.checkpoint_policies(tmp_path, 7)
+    assert loaded["a"] is loaded["b"]  # agents sharing a learner share its policy
     for k, v in model.policy.state_dict().items():
-        assert torch.equal(loaded["agent_0"].state_dict()[k], v)
+        assert torch.equal(loaded["a"].module.state_dict()[k], v)
     with pytest.raises(FileNotFoundError, match="saved: \\[7\\]"):
-        ippo.load_policies(tmp_path, 8, cfg, ["agent_0"], space, spaces.Discrete(5))
+        training.checkpoint_policies(tmp_path, 8)
 
 
-def test_obs_scale_is_inside_the_policy(tmp_path):
+def test_obs_scale_is_inside_the_policy(tmp_path, scenario):
     """``obs_scale`` multiplies each feature column inside the policy: None leaves the
     default flattening, and a reloaded scaled policy acts exactly like the saved one."""
     space = spaces.Box(-1, 1, (5, 5), np.float32)
     obs = torch.as_tensor(np.random.default_rng(0).uniform(-1, 1, (16, 5, 5)),
                           dtype=torch.float32)
-    plain, unscaled = (ippo.build_learner(tiny(**kw), space, spaces.Discrete(5), seed=2)
+    plain, unscaled = (build_learner(tiny(**kw), space, spaces.Discrete(5), seed=2).model
                        for kw in ({}, {"obs_scale": None}))
     assert unscaled.policy.state_dict().keys() == plain.policy.state_dict().keys()
     assert torch.equal(unscaled.policy.extract_features(obs, unscaled.policy.features_extractor),
                        torch.flatten(obs, 1))
     cfg = tiny(obs_scale=[1, 5, 4, 10, 10])
-    model = ippo.build_learner(cfg, space, spaces.Discrete(5), seed=2)
+    model = build_learner(cfg, space, spaces.Discrete(5), seed=2).model
     scale = torch.tensor([1.0, 5.0, 4.0, 10.0, 10.0])
     assert torch.equal(model.policy.extract_features(obs, model.policy.features_extractor),
                        torch.flatten(obs * scale, 1))
     assert not any("scale" in n for n, _ in model.policy.named_parameters())
-    ckpt.save_policies(tmp_path / "checkpoints", 1, {"agent_0": model.policy.state_dict()})
-    loaded = ippo.load_policies(tmp_path, 1, cfg, ["agent_0"], space, spaces.Discrete(5))
+    ckpt.save_checkpoint(tmp_path / "checkpoints", 1, {"agent_0": model.policy},
+                         scenario=scenario, trained_in="sumo", trainer="test")
+    loaded = load_policy(tmp_path / "checkpoints" / ckpt.checkpoint_name(1) / "agent_0")
     model.policy.set_training_mode(False)
     with torch.no_grad():
         want, _, _ = model.policy(obs, deterministic=True)
-        got, _, _ = loaded["agent_0"](obs, deterministic=True)
-    assert torch.equal(got, want)
+    assert np.array_equal(loaded.act(obs.numpy()), want.numpy())
     with pytest.raises(ValueError, match="feature columns"):
-        ippo.build_learner(tiny(obs_scale=[1, 2]), space, spaces.Discrete(5), seed=2)
+        build_learner(tiny(obs_scale=[1, 2]), space, spaces.Discrete(5), seed=2)
 
 
 def test_highway_twin_smoke(tmp_path):
     """The same training and recording path in the highway-env twin (tiny: it is slow)."""
     cfg = tiny(updates=1, n_steps=6, batch_size=8, n_epochs=1, checkpoints=[0])
     with EnvPool(EnvSpec("4lane", "highway", {"duration": 3}), 1) as pool:
-        out = ippo.train_population(cfg, pool, tmp_path, seed=0, key="k", progress=False)
+        out = training.train(cfg, pool, tmp_path, seed=0, key="k", progress=False)
         assert out["updates"] == 1 and out["env_steps"] == 6
-        policies = ippo.load_policies(tmp_path, 1, cfg, list(pool.possible_agents),
-                                      common.observation_space(pool.scenario),
-                                      spaces.Discrete(5))
-        actors = {a: PolicyActor(p) for a, p in policies.items()}
+        policies = training.checkpoint_policies(tmp_path, 1)
+        assert all(p.meta["trained_in"] == "highway" for p in policies.values())
+        actors = {a: PolicyActor(p.module) for a, p in policies.items()}
         rows = [r for ep in run_episodes(pool, actors, [7]) for r in ep]
     assert rows and {r["agent"] for r in rows} == set(policies)
     assert all(r["obs"].shape == (25,) for r in rows)

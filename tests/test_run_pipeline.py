@@ -11,6 +11,7 @@ import sys
 import numpy as np
 import pandas as pd
 
+import sumo_grid
 from sumo_grid.data import read_recordings
 from sumo_grid.run import compose
 
@@ -36,6 +37,8 @@ def test_ippo_and_record_stages(tmp_path):
     for name in ("lane_occupancy.md", "lane_occupancy.png", "evaluation.csv"):
         assert (out / "ippo" / name).stat().st_size > 0
     assert list((out / "ippo" / "tensorboard").glob("events.*"))
+    for agent in ("agent_0", "agent_1", "agent_2"):  # each final learner, loadable
+        assert sumo_grid.load_policy(out / "ippo" / "policies" / agent).meta["trainer"] == "ippo"
     record = json.loads((out / "record" / "metrics.json").read_text())
     assert record["checkpoints"] == [0, 1, 2]
     frame = read_recordings(out / "record")

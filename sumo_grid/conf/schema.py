@@ -69,6 +69,10 @@ class IppoConfig:
     """Per-feature-column factors (presence, x, y, vx, vy) by which the POLICY multiplies
     its observation before its networks (a fixed, untrained scaling inside the policy);
     the environment's observation, checkpoints and recordings stay raw. None: unscaled."""
+    learners: str = "per_agent"
+    """Agent-to-learner mapping (``sumo_grid.rl.learners``): per_agent (Independent PPO,
+    one learner per agent), shared (one learner for all agents) or group (agents with the
+    same preferred lane or route share a learner)."""
     eval_episodes: int = 10
     """Evaluation episodes of the final population and of the random policy."""
     eval_deterministic: bool = False

@@ -1,14 +1,18 @@
-"""Learner checkpoints: weights only, written atomically, loaded without unpickling.
-
-An SB3 ``.zip`` unpickles part of itself on load (FACTS.md). Here a learner is always built
-from our own config and then given its weights, read with ``torch.load(weights_only=True)``,
-which accepts tensors and plain containers only.
+"""Training checkpoints: policy folders, and the resume state; nothing is unpickled.
 
 Layout under a training folder::
 
-    checkpoints/update_000010/<agent>.pt   policy state_dict of each learner after 10 updates
-    resume.pt                              everything needed to continue: every learner's
-                                           policy and optimiser state, counters, RNG states
+    learners.json                            which learner drives which agent
+    checkpoints/update_000010/<learner>/     each learner's policy after 10 updates, a
+                                             policy folder (``rl.policy``: safetensors +
+                                             json), loadable with ``load_policy``
+    resume.pt                                everything needed to continue: every
+                                             learner's weights and optimiser state,
+                                             counters, RNG states (read with
+                                             ``torch.load(weights_only=True)``, which
+                                             accepts tensors and plain containers only)
+
+An SB3 ``.zip`` unpickles part of itself on load, which is why none is read here.
 """
 
 from __future__ import annotations
@@ -39,17 +43,20 @@ def load_weights(path: Path) -> Any:
     return torch.load(path, map_location="cpu", weights_only=True)
 
 
-def save_policies(root: Path, update: int, policies: dict[str, dict[str, torch.Tensor]]
-                  ) -> Path:
-    """Write one checkpoint folder (a state_dict per agent) atomically; return its path.
+def save_checkpoint(root: Path, update: int, policies: dict[str, Any], *, scenario: Any,
+                    trained_in: str, trainer: str) -> Path:
+    """Write one checkpoint folder (a policy folder per learner) atomically; return it.
 
     The folder is assembled under a temporary name and renamed into place, so a reader
-    sees every learner's file or no checkpoint at all.
+    sees every learner's policy or no checkpoint at all.
     """
+    from sumo_grid.rl.policy import save_policy
+
     final = root / checkpoint_name(update)
     with atomic_dir(final) as tmp:  # a rerun of the same update replaces the old folder
-        for agent, state in policies.items():
-            save_torch_atomic(tmp / f"{agent}.pt", state)
+        for learner, policy in policies.items():
+            save_policy(tmp / learner, policy, scenario=scenario, trained_in=trained_in,
+                        trainer=trainer, extra={"update": int(update), "learner": learner})
     return final
 
 

@@ -93,7 +93,7 @@ class EnvPool:
         if n < 1:
             raise ValueError(f"an environment pool needs n >= 1 processes, got {n}")
         ctx = mp.get_context("spawn")
-        self.n = n
+        self.n, self.spec, self.simulator = n, spec, spec.simulator
         self._remotes, self._procs = [], []
         for _ in range(n):
             parent, child = ctx.Pipe()
@@ -118,6 +118,11 @@ class EnvPool:
                 raise RuntimeError(f"environment worker {i} failed:\n{payload}")
             out.append(payload)
         return out
+
+    @property
+    def pids(self) -> list[int]:
+        """Process ids of the workers (for memory accounting)."""
+        return [p.pid for p in self._procs if p.pid is not None]
 
     def reset(self, seeds: dict[int, int | None]) -> dict[int, tuple[dict, dict]]:
         """Reset the environments named in ``seeds`` (index -> seed or None to continue)."""

@@ -1,5 +1,9 @@
 """Stage ``ippo``: train the heterogeneous population with Independent PPO, then show how
-it drives next to the random policy (lane occupancy table and plot, crashes, speed)."""
+it drives next to the random policy (lane occupancy table and plot, crashes, speed).
+
+Writes ``ippo/policies/<agent>/`` (each final learner, a policy folder for
+``sumo_grid.load_policy``), ``ippo/checkpoints/update_NNNNNN/<agent>/`` (the kept
+checkpoints, for the recordings), ``resume.pt``, ``updates.csv`` and ``tensorboard/``."""
 
 from __future__ import annotations
 
@@ -8,12 +12,10 @@ import json
 from typing import Any
 
 import pandas as pd
-from gymnasium import spaces
 from omegaconf import OmegaConf
 
-from sumo_grid.envs import common
 from sumo_grid.pipeline import StageContext, stage
-from sumo_grid.rl import ippo
+from sumo_grid.rl import training as lockstep
 from sumo_grid.rl.env_pool import EnvPool, EnvSpec
 from sumo_grid.rl.episodes import PolicyActor, RandomActor, run_episodes
 from sumo_grid.rl.evaluation import (
@@ -43,7 +45,7 @@ def training_key(cfg) -> str:
     """Identifies the inputs a resumed run must share with the interrupted one."""
     section = {k: v for k, v in OmegaConf.to_container(cfg.ippo, resolve=True).items()
                if k not in _NOT_TRAINING}
-    section["n_envs"] = ippo.n_processes(cfg.ippo.n_envs)
+    section["n_envs"] = lockstep.n_processes(cfg.ippo.n_envs)
     blob = json.dumps({"scenario": cfg.scenario, "simulator": cfg.simulator,
                        "backend": cfg.backend, "seed": cfg.seed, "ippo": section},
                       sort_keys=True)
@@ -54,18 +56,17 @@ def training_key(cfg) -> str:
 def run(ctx: StageContext) -> dict[str, Any]:
     """Train every learner for ``ippo.updates`` updates, evaluate against random."""
     cfg, icfg = ctx.cfg, ctx.cfg.ippo
-    n_envs = ippo.n_processes(icfg.n_envs)
+    n_envs = lockstep.n_processes(icfg.n_envs)
     train_reward = dict(icfg.train_reward)
     with EnvPool(env_spec(cfg, icfg.duration, train_reward), n_envs) as pool:
-        training = ippo.train_population(icfg, pool, ctx.dir, int(cfg.seed),
-                                         training_key(cfg), progress=cfg.progress)
+        training = lockstep.train(icfg, pool, ctx.dir, seed=int(cfg.seed),
+                                  key=training_key(cfg), trainer="ippo",
+                                  progress=cfg.progress)
     # Evaluated on the scenario's own reward, whatever the training reward was.
     with EnvPool(env_spec(cfg, icfg.duration), n_envs) as pool:
         agents, lanes = list(pool.possible_agents), pool.scenario.lanes
-        policies = ippo.load_policies(ctx.dir, int(icfg.updates), icfg, agents,
-                                      common.observation_space(pool.scenario),
-                                      spaces.Discrete(len(common.Action)))
-        actors = {"ippo": {a: PolicyActor(policies[a], icfg.eval_deterministic)
+        policies = lockstep.checkpoint_policies(ctx.dir, int(icfg.updates))
+        actors = {"ippo": {a: PolicyActor(policies[a].module, icfg.eval_deterministic)
                            for a in agents},
                   "random": dict.fromkeys(agents, RandomActor())}
         seeds = evaluation_seeds(int(cfg.seed), int(icfg.eval_episodes))

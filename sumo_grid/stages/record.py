@@ -8,13 +8,11 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from gymnasium import spaces
 from tqdm import tqdm
 
 from sumo_grid.data import RecordingWriter, plan_shards, read_recordings
-from sumo_grid.envs import common
 from sumo_grid.pipeline import StageContext, stage
-from sumo_grid.rl import ippo
+from sumo_grid.rl import training as lockstep
 from sumo_grid.rl.env_pool import EnvPool
 from sumo_grid.rl.episodes import PolicyActor, run_episodes
 from sumo_grid.scenario import load_scenario
@@ -23,8 +21,8 @@ from sumo_grid.stages.ippo import env_spec
 
 def recorded_checkpoints(cfg) -> list[int]:
     """The checkpoints to record: ``record.checkpoints``, or every one ``ippo`` kept."""
-    chosen = [int(c) for c in cfg.record.checkpoints] or ippo.kept_checkpoints(cfg.ippo)
-    kept = ippo.kept_checkpoints(cfg.ippo)
+    chosen = [int(c) for c in cfg.record.checkpoints] or lockstep.kept_checkpoints(cfg.ippo)
+    kept = lockstep.kept_checkpoints(cfg.ippo)
     missing = [c for c in chosen if c not in kept]
     if missing:
         raise ValueError(f"record.checkpoints {missing} are not kept by the ippo stage "
@@ -49,16 +47,14 @@ def run(ctx: StageContext) -> dict[str, Any]:
     writer = RecordingWriter(ctx.dir, meta, plan)
     pending = writer.pending()
     if pending:
-        with EnvPool(env_spec(cfg, rcfg.duration), ippo.n_processes(cfg.ippo.n_envs)) as pool:
+        with EnvPool(env_spec(cfg, rcfg.duration), lockstep.n_processes(cfg.ippo.n_envs)) as pool:
             agents = list(pool.possible_agents)
-            obs_space = common.observation_space(pool.scenario)
-            act_space = spaces.Discrete(len(common.Action))
             loaded: dict[int, dict[str, PolicyActor]] = {}
             for shard in tqdm(pending, desc="record", unit="shard", disable=not cfg.progress):
                 if shard.checkpoint not in loaded:
-                    pols = ippo.load_policies(train_dir, shard.checkpoint, cfg.ippo, agents,
-                                              obs_space, act_space)
-                    loaded = {shard.checkpoint: {a: PolicyActor(pols[a], rcfg.deterministic)
+                    pols = lockstep.checkpoint_policies(train_dir, shard.checkpoint)
+                    loaded = {shard.checkpoint: {a: PolicyActor(pols[a].module,
+                                                                rcfg.deterministic)
                                                  for a in agents}}
                 rows = []
                 for ep_rows in run_episodes(pool, loaded[shard.checkpoint], list(shard.seeds),

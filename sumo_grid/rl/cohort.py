@@ -1,0 +1,180 @@
+"""The learners of one training run, collecting in lockstep and learning apart.
+
+A ``Cohort`` holds one PPO learner per name of a ``LearnerMap``. All environments of an
+``EnvPool`` advance together; at every decision every live agent of every environment
+gets its action from its learner in ONE stacked forward pass (``rl.stacked``), and an
+agent that crashed or left adds nothing more until the next episode. After ``n_steps``
+decisions per environment each learner runs SB3's PPO epochs on exactly the transitions
+its agents collected (``rl.trajectory``), after the run's relabelling hook (if any) has
+chosen the rewards to learn from.
+
+Each update starts every environment from a seed derived from (run seed, worker, update),
+so an update depends only on the learners' state: a resumed run finishes identical to one
+that was never interrupted.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import torch
+from gymnasium import spaces
+
+from sumo_grid.rl import checkpoint as ckpt
+from sumo_grid.rl.env_pool import EnvPool
+from sumo_grid.rl.episode_stats import EpisodeStats
+from sumo_grid.rl.learners import LearnerMap, build_learner
+from sumo_grid.rl.policy import NeuralPolicy
+from sumo_grid.rl.stacked import StackedPolicies
+from sumo_grid.rl.trajectory import RolloutBatch, Trajectories
+from sumo_grid.seeding import seed_everything, training_seed
+
+Relabel = Callable[[str, RolloutBatch], np.ndarray]
+
+
+class Cohort:
+    """Every learner of a run, their lockstep collection and their PPO updates."""
+
+    def __init__(self, cfg: Any, learners: LearnerMap, obs_space: spaces.Space,
+                 act_space: spaces.Space, seed: int,
+                 init: dict[str, NeuralPolicy] | None = None) -> None:
+        self.cfg, self.map, self.seed = cfg, learners, seed
+        self.obs_space, self.act_space = obs_space, act_space
+        self.agents = learners.agents
+        self.names = learners.learners
+        init = init or {}
+        unknown = sorted(set(init) - set(self.names))
+        if unknown:
+            raise ValueError(f"initial policies for unknown learners {unknown}; "
+                             f"learners: {self.names}")
+        torch.set_num_threads(max(1, int(cfg.torch_threads)))
+        # Each learner seeds the global RNGs before building its networks: its initial
+        # weights depend on (seed, learner index) only.
+        self.learners = {name: build_learner(cfg, obs_space, act_space, seed * 1000 + i,
+                                             init.get(name))
+                         for i, name in enumerate(self.names)}
+        seed_everything(seed)
+        self.stack = StackedPolicies([m.policy for m in self.learners.values()])
+        self._index = {a: self.names.index(learners[a]) for a in self.agents}
+        self.updates_done = 0
+        self.timing: dict[str, float] = {}
+        """Seconds spent in each part of the last update (see ``collect``/``learn``)."""
+
+    def policies(self) -> dict[str, Any]:
+        """Every learner's live SB3 policy."""
+        return {name: m.policy for name, m in self.learners.items()}
+
+    def state(self, key: str) -> dict[str, Any]:
+        """Everything ``resume.pt`` holds."""
+        return {"key": key, "updates_done": self.updates_done, "rng": ckpt.rng_state(),
+                "learners": {name: m.state() for name, m in self.learners.items()}}
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        """Continue from a ``state`` written by ``state``."""
+        for name, m in self.learners.items():
+            m.load_state(state["learners"][name])
+        self.updates_done = int(state["updates_done"])
+        ckpt.set_rng_state(state["rng"])
+        self.stack.refresh()
+
+    def collect(self, pool: EnvPool, update: int
+                ) -> tuple[dict[str, Trajectories], dict[str, EpisodeStats], int]:
+        """``n_steps`` lockstep decisions in every environment: each learner's transitions,
+        each agent's episode statistics, and the env steps taken."""
+        cfg, n = self.cfg, pool.n
+        clock = {"policy": 0.0, "env": 0.0, "reset": 0.0, "bookkeeping": 0.0}
+        t0 = time.perf_counter()
+        traj = {name: Trajectories(cfg.gamma, cfg.gae_lambda) for name in self.names}
+        stats = {a: EpisodeStats() for a in self.agents}
+        answers = pool.reset({w: training_seed(self.seed, w, update) for w in range(n)})
+        obs = {w: answers[w][0] for w in range(n)}
+        alive = {w: list(self.agents) for w in range(n)}
+        clock["reset"] += time.perf_counter() - t0
+        steps = 0
+        for _ in range(cfg.n_steps):
+            t = time.perf_counter()
+            rows = [(w, a) for w in range(n) for a in alive[w]]
+            batch = np.stack([obs[w][a] for w, a in rows])
+            index = np.array([self._index[a] for _, a in rows])
+            acts, values, logps = self.stack.step(batch, index)
+            actions: dict[int, dict[str, int]] = {w: {} for w in range(n)}
+            for (w, a), act in zip(rows, acts, strict=True):
+                actions[w][a] = int(act)
+            t1 = time.perf_counter()
+            results = pool.step(actions)
+            t2 = time.perf_counter()
+            steps += n
+            # Truncated agents bootstrap from V(final observation): one batch for all.
+            cut = [(i, w, a) for i, (w, a) in enumerate(rows)
+                   if results[w].truncated[a] and not results[w].terminated[a]]
+            final = np.zeros(len(rows))
+            if cut:
+                final[[i for i, _, _ in cut]] = self.stack.values(
+                    np.stack([results[w].obs[a] for _, w, a in cut]),
+                    np.array([self._index[a] for _, _, a in cut]))
+            t3 = time.perf_counter()
+            for i, (w, a) in enumerate(rows):
+                res = results[w]
+                term, trunc = bool(res.terminated[a]), bool(res.truncated[a])
+                reward = float(res.rewards[a])
+                traj[self.map[a]].add(w, a, obs[w][a], acts[i], values[i], logps[i], reward,
+                                      term, trunc, final[i], res.obs[a], res.infos[a])
+                stats[a].step(reward, res.infos[a], term or trunc)
+            for w in range(n):
+                res = results[w]
+                alive[w] = [a for a in alive[w] if not (res.terminated[a] or res.truncated[a])]
+                obs[w] = res.obs
+            t4 = time.perf_counter()
+            finished = [w for w in range(n) if results[w].done]
+            if finished:  # the next episode continues the flowing traffic
+                for w, (o, _) in pool.reset(dict.fromkeys(finished)).items():
+                    obs[w], alive[w] = o, list(self.agents)
+            t5 = time.perf_counter()
+            clock["policy"] += (t1 - t) + (t3 - t2)
+            clock["env"] += t2 - t1
+            clock["bookkeeping"] += t4 - t3
+            clock["reset"] += t5 - t4
+        # Episodes still running at the end of the rollout bootstrap from V(current obs).
+        rows = [(w, a) for w in range(n) for a in alive[w]]
+        if rows:
+            v = self.stack.values(np.stack([obs[w][a] for w, a in rows]),
+                                  np.array([self._index[a] for _, a in rows]))
+            for (w, a), x in zip(rows, v, strict=True):
+                traj[self.map[a]].set_last_value(w, a, float(x))
+        clock["collect"] = time.perf_counter() - t0
+        self.timing = {f"time/{k}": v for k, v in clock.items()}
+        return traj, stats, steps
+
+    def learn(self, traj: dict[str, Trajectories], relabel: Relabel | None = None
+              ) -> tuple[dict[str, dict[str, float]], dict[str, RolloutBatch]]:
+        """One PPO update of every learner on its own transitions, with the rewards that
+        ``relabel(learner, batch)`` returns (None: the environment's). Returns each
+        learner's training losses and the batches it learnt from."""
+        t0 = time.perf_counter()
+        losses: dict[str, dict[str, float]] = {}
+        batches: dict[str, RolloutBatch] = {}
+        progress = 1.0 - self.updates_done / max(1, int(self.cfg.updates))
+        for name, learner in self.learners.items():
+            tr = traj[name]
+            if not len(tr):
+                losses[name] = {}
+                continue
+            rewards = None
+            batches[name] = batch = tr.batch()
+            if relabel is not None:
+                rewards = np.asarray(relabel(name, batch), dtype=np.float64)
+                if rewards.shape != (len(batch),) or not np.isfinite(rewards).all():
+                    raise ValueError(f"the relabelling hook returned rewards of shape "
+                                     f"{rewards.shape} (finite: {np.isfinite(rewards).all()})"
+                                     f" for learner {name!r}; expected ({len(batch)},) finite")
+            buffer = tr.to_buffer(self.obs_space, self.act_space, rewards)
+            losses[name] = learner.train_on(buffer, progress)
+            losses[name]["rewards/learnt_mean"] = float(
+                np.mean(rewards if rewards is not None else batch.rewards))
+        self.updates_done += 1
+        self.stack.refresh()
+        self.timing["time/learn"] = time.perf_counter() - t0
+        return losses, batches
