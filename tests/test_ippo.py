@@ -21,9 +21,10 @@ from sumo_grid.rl.learners import LearnerMap, build_learner
 from sumo_grid.rl.policy import load_policy
 from sumo_grid.rl.trajectory import Trajectories
 
-# One agent on an empty road, rewarded only for being in its preferred lane (SUMO lane 3).
-LANE_ONLY = {"agents": 1, "density": 0, "warmup": 0, "duration": 10,
-             "reward_high_speed": 0.0, "reward_lane_preference": 1.0}
+# The three agents on an empty road, rewarded only for being in their preferred lanes
+# (SUMO lanes 3, 2, 1).
+LANE_ONLY = {"density": 0, "warmup": 0, "duration": 10, "reward_high_speed": 0.0,
+             "reward_lane_preference": 1.0}
 
 
 def tiny(**kw) -> IppoConfig:
@@ -38,29 +39,33 @@ def lane_pool():
         yield pool
 
 
-def lane_share(pool, folder, update, lane=3) -> float:
+def lane_shares(pool, folder, update, lanes=None) -> dict[str, float]:
+    """Each agent's share of steps in ``lanes[agent]`` (default: its preferred lane)."""
     policies = training.checkpoint_policies(folder, update)
-    actor = PolicyActor(policies["agent_0"].module)
-    rows = [r for ep in run_episodes(pool, {"agent_0": actor}, list(range(100, 108)))
-            for r in ep]
-    return float(np.mean([r["lane"] == lane for r in rows]))
+    actors = {a: PolicyActor(p.module) for a, p in policies.items()}
+    rows = [r for ep in run_episodes(pool, actors, list(range(100, 108))) for r in ep]
+    want = lanes or {r["agent"]: r["preferred_lane"] for r in rows}
+    return {a: float(np.mean([r["lane"] == want[a] for r in rows if r["agent"] == a]))
+            for a in policies}
 
 
 LANE_CFG = {"updates": 10, "n_steps": 100, "batch_size": 64, "n_epochs": 5,
-            "learning_rate": 1e-3, "gamma": 0.9, "checkpoints": [0]}
+            "learning_rate": 1e-3, "gamma": 0.9, "ent_coef": 0.0,
+            "obs_scale": [1.0, 5.0, 4.0, 10.0, 10.0], "checkpoints": [0]}
 
 
-def test_learns_to_hold_its_lane(lane_pool, tmp_path):
+def test_every_agent_learns_its_own_lane(lane_pool, tmp_path):
     cfg = tiny(**LANE_CFG)
     out = training.train(cfg, lane_pool, tmp_path, seed=0, key="k", progress=False)
-    before, after = (lane_share(lane_pool, tmp_path, u) for u in (0, cfg.updates))
-    assert after > 0.7 and after > before + 0.3, (before, after)
-    # The final policy is also saved as a policy folder that acts like the checkpoint.
-    final = load_policy(out["policies"]["agent_0"])
-    assert final.meta["trainer"] == "ippo" and final.meta["trained_in"] == "sumo"
+    before, after = (lane_shares(lane_pool, tmp_path, u) for u in (0, cfg.updates))
+    for agent in before:
+        assert after[agent] > 0.7 and after[agent] > before[agent] + 0.3, (before, after)
+    # The final policies are also saved as policy folders that act like the checkpoint.
     obs = np.random.default_rng(0).uniform(-1, 1, (16, 5, 5)).astype(np.float32)
-    np.testing.assert_array_equal(
-        final.act(obs), training.checkpoint_policies(tmp_path, cfg.updates)["agent_0"].act(obs))
+    for agent, policy in training.checkpoint_policies(tmp_path, cfg.updates).items():
+        final = load_policy(out["policies"][agent])
+        assert final.meta["trainer"] == "ippo" and final.meta["trained_in"] == "sumo"
+        np.testing.assert_array_equal(final.act(obs), policy.act(obs))
 
 
 def test_the_relabelling_hook_decides_what_is_learnt(lane_pool, tmp_path):
@@ -70,18 +75,21 @@ def test_the_relabelling_hook_decides_what_is_learnt(lane_pool, tmp_path):
     seen = []
 
     def pay_lane_0(learner, batch):
-        assert learner == "agent_0" and batch.agent[0] == "agent_0"
+        assert set(batch.agent) == {learner}  # IPPO: each learner sees its own agent
         seen.append(batch)
-        np.testing.assert_array_equal(batch.rewards, batch.components["lane_preference"])
+        np.testing.assert_array_equal(batch.rewards, batch.components["lane_preference"]
+                                      - 0.5 * batch.terminated)  # scenario's collision
         return (batch.lane == 0).astype(float)
 
     training.train(cfg, lane_pool, tmp_path, seed=0, key="k", relabel=pay_lane_0,
                    progress=False)
-    assert len(seen) == cfg.updates
+    assert len(seen) == 3 * cfg.updates
     b = seen[0]
     assert b.obs.shape == (len(b), 5, 5) and b.next_obs.shape == b.obs.shape
-    assert b.truncated.any() and not b.terminated.any()  # empty road: time limits only
-    assert lane_share(lane_pool, tmp_path, cfg.updates, lane=0) > 0.7
+    assert b.truncated.any()
+    after = lane_shares(lane_pool, tmp_path, cfg.updates,
+                        dict.fromkeys(("agent_0", "agent_1", "agent_2"), 0))
+    assert all(share > 0.7 for share in after.values()), after
 
 
 def weights(folder, update):

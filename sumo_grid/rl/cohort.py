@@ -85,7 +85,8 @@ class Cohort:
         """``n_steps`` lockstep decisions in every environment: each learner's transitions,
         each agent's episode statistics, and the env steps taken."""
         cfg, n = self.cfg, pool.n
-        clock = {"policy": 0.0, "env": 0.0, "reset": 0.0, "bookkeeping": 0.0}
+        clock = {"policy": 0.0, "env": 0.0, "env_compute": 0.0, "reset": 0.0,
+                 "bookkeeping": 0.0}
         t0 = time.perf_counter()
         traj = {name: Trajectories(cfg.gamma, cfg.gae_lambda) for name in self.names}
         stats = {a: EpisodeStats() for a in self.agents}
@@ -135,6 +136,8 @@ class Cohort:
             t5 = time.perf_counter()
             clock["policy"] += (t1 - t) + (t3 - t2)
             clock["env"] += t2 - t1
+            # The slowest worker's own stepping; the rest of "env" is IPC and waiting.
+            clock["env_compute"] += max(r.seconds for r in results.values())
             clock["bookkeeping"] += t4 - t3
             clock["reset"] += t5 - t4
         # Episodes still running at the end of the rollout bootstrap from V(current obs).

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing as mp
+import time
 import traceback
 from dataclasses import dataclass, field
 from typing import Any
@@ -37,6 +38,9 @@ class StepResult:
     infos: dict[str, dict]
     done: bool
     """Every agent of the episode has finished."""
+    seconds: float = 0.0
+    """Time the worker spent inside ``env.step`` (the rest of a step's wall time is IPC
+    and waiting)."""
 
 
 def _reset(env, seed: int | None, last: dict[str, int]) -> tuple[dict, dict]:
@@ -70,8 +74,10 @@ def _worker(remote, spec: EnvSpec) -> None:
             if cmd == "reset":
                 remote.send(("ok", _reset(env, arg, last)))
             elif cmd == "step":
+                started = time.perf_counter()
                 obs, rew, term, trunc, infos = env.step(arg)
-                remote.send(("ok", StepResult(obs, rew, term, trunc, infos, not env.agents)))
+                remote.send(("ok", StepResult(obs, rew, term, trunc, infos, not env.agents,
+                                              time.perf_counter() - started)))
             elif cmd == "close":
                 remote.send(("ok", None))
                 break

@@ -103,3 +103,15 @@ def plot_occupancy(summary: dict[str, dict[str, Any]], lanes: int, path: Path,
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def lane_counts_markdown(episodes: pd.DataFrame, lanes: int) -> str:
+    """The paper's appendix table: per agent, on-road steps in each lane summed over all
+    episodes, and the average episode length."""
+    rows = []
+    for agent, g in episodes.groupby("agent", sort=True):
+        pref = int(g["preferred_lane"].iloc[0])
+        rows.append({"agent": agent, "preferred": pref,
+                     **{f"lane {k}": int(g[f"steps_lane_{k}"].sum()) for k in range(lanes)},
+                     "episodes": len(g), "average length": f"{g['length'].mean():.1f}"})
+    return pd.DataFrame(rows).to_markdown(index=False)

@@ -20,10 +20,12 @@ from sumo_grid.rl.env_pool import EnvPool, EnvSpec
 from sumo_grid.rl.episodes import PolicyActor, RandomActor, run_episodes
 from sumo_grid.rl.evaluation import (
     episode_table,
+    lane_counts_markdown,
     occupancy_markdown,
     plot_occupancy,
     summarise,
 )
+from sumo_grid.rl.shaping import HeadwayShaping
 from sumo_grid.seeding import evaluation_seeds
 
 # Settings that change what training does; ``updates`` and ``checkpoints`` are left out so
@@ -59,8 +61,10 @@ def run(ctx: StageContext) -> dict[str, Any]:
     n_envs = lockstep.n_processes(icfg.n_envs)
     train_reward = dict(icfg.train_reward)
     with EnvPool(env_spec(cfg, icfg.duration, train_reward), n_envs) as pool:
+        shaping = HeadwayShaping(pool.scenario, float(icfg.headway_penalty),
+                                 float(icfg.min_headway)) if icfg.headway_penalty else None
         training = lockstep.train(icfg, pool, ctx.dir, seed=int(cfg.seed),
-                                  key=training_key(cfg), trainer="ippo",
+                                  key=training_key(cfg), relabel=shaping, trainer="ippo",
                                   progress=cfg.progress)
     # Evaluated on the scenario's own reward, whatever the training reward was.
     with EnvPool(env_spec(cfg, icfg.duration), n_envs) as pool:
@@ -79,6 +83,8 @@ def run(ctx: StageContext) -> dict[str, Any]:
     summaries = {name: summarise(t, lanes) for name, t in tables.items()}
     table = occupancy_markdown(summaries, lanes)
     (ctx.dir / "lane_occupancy.md").write_text(table + "\n")
+    (ctx.dir / "lane_counts.md").write_text(
+        lane_counts_markdown(tables["ippo"], lanes) + "\n")
     plot_occupancy(summaries["ippo"], lanes, ctx.dir / "lane_occupancy.png",
                    f"IPPO lane occupancy, {cfg.scenario} ({cfg.simulator}), "
                    f"{icfg.updates} updates")
@@ -90,6 +96,16 @@ def run(ctx: StageContext) -> dict[str, Any]:
                                          for a in ours),
         "faster_than_random": all(ours[a]["mean_speed"] > rnd[a]["mean_speed"] for a in ours),
     }
+    # The demonstrators' expert bar (issue 14): every agent in its own lane at least 70% of
+    # its on-road time, crashing in at most 35% of episodes, faster than random.
+    checks |= {
+        "own_lane_share_at_least_0.7": all(m["lane_occupancy"][m["preferred_lane"]] >= 0.7
+                                           for m in ours.values()),
+        "crash_rate_at_most_0.35": all(m["crash_rate"] <= 0.35 for m in ours.values()),
+    }
+    checks["expert"] = all(checks[k] for k in ("own_lane_share_at_least_0.7",
+                                               "crash_rate_at_most_0.35",
+                                               "faster_than_random"))
     print("population checks: " + ", ".join(f"{k}={v}" for k, v in checks.items()))
     return {"training": training, "evaluation": summaries, "checks": checks,
             "eval_seeds": seeds, "n_envs": n_envs, "training_key": training_key(cfg)}
