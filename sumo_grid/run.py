@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import itertools
 import os
-import platform
 import re
 import sys
 import time
@@ -98,6 +97,7 @@ def run(cfg: DictConfig) -> dict:
     import sumo_grid.stages  # noqa: F401  (registers the stages)
     from sumo_grid.atomic import write_json_atomic
     from sumo_grid.pipeline import run_stages, select
+    from sumo_grid.provenance import provenance
     from sumo_grid.scenario import load_scenario
     from sumo_grid.scenario.loader import describe
     from sumo_grid.seeding import seed_everything
@@ -116,7 +116,7 @@ def run(cfg: DictConfig) -> dict:
         "config": OmegaConf.to_container(cfg, resolve=True),
         "scenario": describe(scenario),
         "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        "python": platform.python_version(),
+        "provenance": provenance(),
     })
     return run_stages(cfg, run_dir, list(cfg.stages), force=cfg.force)
 
