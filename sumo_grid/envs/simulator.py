@@ -14,7 +14,7 @@ import os
 import weakref
 from typing import Any
 
-from sumo_grid.scenario.network_build import sumo_binary
+from sumo_grid.sumo_home import sumo_binary
 
 BACKENDS = ("libsumo", "traci")
 _labels = itertools.count()

@@ -27,10 +27,16 @@ from sumo_grid.scenario.model import (
     Traffic,
     VehicleType,
 )
+from sumo_grid.scenario.shipped import (
+    networks_dir,
+    scenarios_dir,
+    shipped_networks,
+    shipped_scenarios,
+)
+from sumo_grid.sumo_home import sumo_xsd
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
-SCENARIOS_DIR = REPO_ROOT / "scenarios"
-NETWORKS_DIR = REPO_ROOT / "networks"
+SCENARIOS_DIR = scenarios_dir()
+NETWORKS_DIR = networks_dir()
 SCHEMA_PATH = Path(__file__).with_name("scenario.xsd")
 SCHEMA_REMEDY = "make the file match sumo_grid/scenario/scenario.xsd (README: 'Writing a scenario')"
 _FORBIDDEN = re.compile(rb"<!(DOCTYPE|ENTITY)", re.IGNORECASE)
@@ -46,13 +52,6 @@ def _parser() -> etree.XMLParser:
 @functools.cache
 def _schema(path: Path) -> etree.XMLSchema:
     return etree.XMLSchema(etree.parse(str(path), _parser()))
-
-
-def sumo_xsd(name: str) -> Path:
-    """Path of one of the XSD schemas that the SUMO wheel ships (``net_file.xsd``...)."""
-    import sumo
-
-    return Path(sumo.SUMO_HOME) / "data" / "xsd" / name
 
 
 def parse_xml(path: Path, schema: Path | None = None, what: str = "file") -> etree._ElementTree:
@@ -86,14 +85,13 @@ def parse_xml(path: Path, schema: Path | None = None, what: str = "file") -> etr
 
 
 def resolve_scenario_path(name_or_path: str | Path) -> Path:
-    """Find a scenario: an existing path, or a name looked up in ``scenarios/``."""
+    """Find a scenario: an existing path, or the name of a shipped one (``scenarios/``)."""
     candidate = Path(name_or_path)
     if candidate.suffix == ".xml" or candidate.exists():
         return candidate.resolve()
     path = SCENARIOS_DIR / f"{name_or_path}.xml"
     if not path.exists():
-        known = ", ".join(sorted(p.stem for p in SCENARIOS_DIR.glob("*.xml")
-                                 if "." not in p.stem)) or "none"
+        known = ", ".join(shipped_scenarios()) or "none"
         raise ScenarioError(path, None, None, f"no scenario named {name_or_path!r}",
                             f"use one of: {known}, or give a path to an .xml file")
     return path
@@ -210,8 +208,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     if net_el.get("name"):
         net_file = NETWORKS_DIR / f"{net_el.get('name')}.net.xml"
         if not net_file.is_file():
-            known = ", ".join(sorted(p.name[: -len(".net.xml")]
-                                     for p in NETWORKS_DIR.glob("*.net.xml")))
+            known = ", ".join(shipped_networks()) or "none"
             raise fail(net_el, f"no shipped network named {net_el.get('name')!r}",
                        f"use one of: {known}, or file= for your own")
     else:

@@ -2,31 +2,17 @@
 
 from __future__ import annotations
 
-import os
 import re
 import subprocess
 import tempfile
 from pathlib import Path
 
 from sumo_grid.scenario.errors import ScenarioError
+from sumo_grid.sumo_home import sumo_binary, sumo_environment
 
 # netconvert writes a comment with the build time and the absolute paths; drop it so that a
 # rebuild is byte-identical and no machine's paths land in the repository.
 _HEADER_COMMENT = re.compile(r"<!-- generated on .*?-->\s*", re.DOTALL)
-
-
-def sumo_binary(name: str) -> str:
-    """Absolute path of a SUMO tool (``sumo``, ``sumo-gui``, ``netconvert``) from the wheel."""
-    import sumo
-
-    return str(Path(sumo.SUMO_HOME) / "bin" / name)
-
-
-def sumo_environment() -> dict[str, str]:
-    """Process environment with SUMO_HOME set, so SUMO's tools find their schemas."""
-    import sumo
-
-    return {**os.environ, "SUMO_HOME": str(sumo.SUMO_HOME)}
 
 
 def build_network(nodes: Path, edges: Path, out: Path) -> Path:

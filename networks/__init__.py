@@ -1,0 +1,1 @@
+"""Shipped networks and their plain-XML sources; installed as ``sumo_grid.networks``."""

@@ -1,0 +1,1 @@
+"""Shipped scenarios; installed as the data package ``sumo_grid.scenarios``."""
