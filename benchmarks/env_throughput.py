@@ -1,18 +1,23 @@
-"""Decision steps per second: the SUMO env, raw libsumo, and highway-env, side by side.
+"""Decision steps per second: the SUMO env, raw libsumo, and highway-env, side by side;
+and what a seeded reset costs, in decision steps.
 
     python benchmarks/env_throughput.py [--episodes 20] [--highway-steps 40] [--repeats 3]
+                                        [--resets 20]
 
 One run on one machine measures:
-- ``sumo_env``: the SUMO ParallelEnv on 4lane, every agent IDLE, resets included;
-- ``raw_libsumo``: the same SUMO command line, warm-up, agents (same vehicle type, speed and
-  lane-change modes) and decision clock, but only ``simulationStep`` (no subscriptions, no
-  observation or reward work): the ceiling for any wrapper;
+- ``sumo_env``: the SUMO ParallelEnv on 4lane, every agent IDLE, unseeded resets included;
+- ``raw_libsumo``: libsumo started with the env's own command line (``SumoEnv.sumo_args``),
+  the road filled by the flows, agents of the same speed and lane-change modes on the same
+  decision clock, but only ``simulationStep`` (no subscriptions, no observation or reward
+  work): the ceiling for any wrapper;
 - ``highway_env``: highway-env's own multi-agent highway-v0 with the same agents, lanes
   and background vehicle count, IDLE, collision checks as upstream ships them;
 - ``highway_twin``: our highway-env ParallelEnv on 4lane (``simulator="highway"``: the same
   agents, lanes and background count, IDLE, resets included) with its speed-ups: collision
   checks for agents only, neighbour search by bisection, no upstream observation/reward
-  work per step (dynamics bit-identical to upstream's road, see tests/test_highway.py).
+  work per step (dynamics bit-identical to upstream's road, see tests/test_highway.py);
+- ``seeded reset``: ``reset(seed=s)`` for ``--resets`` seeds (SUMO reloads with the seed
+  and places the traffic at t = 0), in the env's own decision steps of the same run.
 The SUMO measurements are interleaved ``--repeats`` times and the medians reported, so
 that a busy second core shifts both alike. Ratios are printed at the end.
 """
@@ -27,18 +32,16 @@ import numpy as np
 
 import sumo_grid
 from sumo_grid.envs.common import Action
-from sumo_grid.envs.sumo import (
-    AGENT_ROUTE,
-    LANE_CHANGE_MODE_UNSAFE,
-    SPEED_MODE_UNSAFE,
-    SumoEnv,
-)
+from sumo_grid.envs.simulator import Simulator
+from sumo_grid.envs.sumo import LANE_CHANGE_MODE_UNSAFE, SPEED_MODE_UNSAFE, SumoEnv
 
 SCENARIO = "4lane"
+RAW_WARMUP = 120.0
+"""Seconds of flows that fill raw libsumo's empty road before it is timed."""
 
 
 def sumo_env_rate(episodes: int) -> float:
-    """Decision steps/s of the SUMO env (all agents IDLE), resets included."""
+    """Decision steps/s of the SUMO env (all agents IDLE), unseeded resets included."""
     env = sumo_grid.make_env(SCENARIO, seed=0)
     env.reset(seed=0)
     steps, start = 0, time.perf_counter()
@@ -52,14 +55,28 @@ def sumo_env_rate(episodes: int) -> float:
     return rate
 
 
+def seeded_reset_seconds(resets: int) -> float:
+    """Mean wall time (s) of ``reset(seed=s)`` over ``resets`` seeds."""
+    env = sumo_grid.make_env(SCENARIO, seed=0)
+    env.reset(seed=0)
+    start = time.perf_counter()
+    for seed in range(1, resets + 1):
+        env.reset(seed=seed)
+    cost = (time.perf_counter() - start) / resets
+    env.close()
+    return cost
+
+
 def raw_libsumo_rate(episodes: int) -> float:
     """Decision steps/s of bare ``simulationStep`` calls on the same simulation."""
     env: SumoEnv = sumo_grid.make_env(SCENARIO, seed=0)
-    env.reset(seed=0)  # same command line, warm-up and vehicle type as the env
-    conn, sc = env.sim.conn, env.scenario
-    for vid in env._vid.values():
-        env._release(conn, vid)
-    conn.simulation.unsubscribe("")
+    args, sc = env.sumo_args(0), env.scenario
+    env.close()
+    sim = Simulator("libsumo")
+    sim.start(args)
+    conn = sim.conn
+    conn.route.add("raw", list(sc.population.route))
+    conn.simulationStep(RAW_WARMUP)
     period, max_steps = sc.timing.decision_period, sc.timing.max_steps
     rng = np.random.default_rng(0)
     t = conn.simulation.getTime()
@@ -68,7 +85,7 @@ def raw_libsumo_rate(episodes: int) -> float:
         vids = []
         for k, _ in enumerate(sc.population.agents):
             vid = f"raw{ep}.{k}"
-            conn.vehicle.add(vid, AGENT_ROUTE, typeID="sumo_grid_agent", depart="now",
+            conn.vehicle.add(vid, "raw", depart="now",
                              departLane=str(int(rng.integers(sc.lanes))),
                              departPos=f"{rng.uniform(200, 600):.1f}", departSpeed="25")
             conn.vehicle.setSpeedMode(vid, SPEED_MODE_UNSAFE)
@@ -84,7 +101,7 @@ def raw_libsumo_rate(episodes: int) -> float:
             if vid in alive:
                 conn.vehicle.remove(vid)
     rate = steps / (time.perf_counter() - start)
-    env.close()
+    sim.close()
     return rate
 
 
@@ -139,11 +156,13 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--highway-steps", type=int, default=40)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--resets", type=int, default=20)
     args = parser.parse_args()
-    env_rates, raw_rates = [], []
+    env_rates, raw_rates, reset_costs = [], [], []
     for _ in range(args.repeats):
         raw_rates.append(raw_libsumo_rate(args.episodes))
         env_rates.append(sumo_env_rate(args.episodes))
+        reset_costs.append(seeded_reset_seconds(args.resets))
     rates = {
         "raw_libsumo": statistics.median(raw_rates),
         "sumo_env": statistics.median(env_rates),
@@ -153,8 +172,11 @@ def main() -> None:
     print(f"scenario {SCENARIO}, IDLE policy, decision steps/s (median of {args.repeats}):")
     for name, rate in rates.items():
         print(f"  {name:<12} {rate:10.1f}")
+    reset = statistics.median(reset_costs)
+    print(f"seeded reset (SUMO) = {1000 * reset:.1f} ms = "
+          f"{reset * rates['sumo_env']:.1f} decision steps   (target <= 10)")
     print(f"sumo_env / raw_libsumo = {rates['sumo_env'] / rates['raw_libsumo']:.2f}"
-          "   (target >= 0.75)")
+          "   (target >= 0.9)")
     print(f"sumo_env / highway_env = {rates['sumo_env'] / rates['highway_env']:.0f}x"
           "   (target >= 100x)")
     print(f"highway_twin / highway_env = {rates['highway_twin'] / rates['highway_env']:.1f}x"

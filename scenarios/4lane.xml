@@ -14,10 +14,10 @@
      lane) once warmed up; vehicles="64" tells highway-env to place as many. That is the order
      of highway-v0's 50 other vehicles, at a density that stays constant over the episode
      instead of thinning out as the agents outrun highway-env's initial column. -->
-<scenario name="4lane" version="1">
+<scenario name="4lane" version="2">
   <description>Paper setting: 3 agents prefer lanes 3, 2, 1 (SUMO numbering); lane 0 held out.</description>
   <network name="4lane"/>
-  <timing step_length="0.1" decision_period="1.0" duration="40" warmup="120"/>
+  <timing step_length="0.1" decision_period="1.0" duration="40" warmup="0"/>
   <traffic routes="4lane.rou.xml" vehicles="64"/>
   <population initial_speed="25" spawn_min="200" spawn_max="600" spacing="30">
     <vtype length="5" width="2" accel="5" decel="5" max_speed="40"/>

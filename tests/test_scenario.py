@@ -24,7 +24,7 @@ NET = (NETWORKS_DIR / "4lane.net.xml").read_text()
 
 
 def test_shipped_scenario_types(scenario):
-    assert scenario.name == "4lane" and scenario.version == 1
+    assert scenario.name == "4lane" and scenario.version == 2
     assert scenario.lanes == 4
     assert [a.preferred_lane for a in scenario.population.agents] == [3, 2, 1]
     assert scenario.held_out_lane == 0

@@ -48,12 +48,23 @@ class AgentState:
     on_preferred_route: bool = False
 
 
+def traffic_seed(seed: int | None) -> list[int] | None:
+    """Seed of the background layout's generator: a stream apart from the agents' one."""
+    return None if seed is None else [int(seed), TRAFFIC_STREAM]
+
+
+TRAFFIC_STREAM = 1
+"""Second word of the background generator's seed (the agents' generator takes the seed)."""
+
+
 class DrivingEnv(ParallelEnv):
     """Controlled vehicles with their own preferences among background traffic.
 
     ``reset(seed=s)`` makes the episode deterministic; ``reset()`` without a seed continues
     from the simulator's current state (the background traffic keeps flowing), which is
-    deterministic too, given the seed of the first reset.
+    deterministic too, given the seed of the first reset. Where vehicles start is
+    ``placement``'s rule: ``np_random`` draws the agents' spots, ``traffic_rng`` the
+    background laid out at t = 0 (both seeded from the reset's seed).
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -80,6 +91,7 @@ class DrivingEnv(ParallelEnv):
         self._default_seed = seed
         self._seeded = False
         self.np_random = np.random.default_rng(seed)
+        self.traffic_rng = np.random.default_rng(traffic_seed(seed))
         self._steps = 0
         self._states: dict[str, AgentState] = {}
         self._target_index: dict[str, int] = {}
@@ -104,6 +116,7 @@ class DrivingEnv(ParallelEnv):
             seed = self._default_seed if self._default_seed is not None else 0
         if seed is not None:
             self.np_random = np.random.default_rng(seed)
+            self.traffic_rng = np.random.default_rng(traffic_seed(seed))
             self._seeded = True
         self._start_episode(seed)
         self.agents = list(self.possible_agents)
@@ -116,13 +129,14 @@ class DrivingEnv(ParallelEnv):
         return observations, infos
 
     def step(self, actions: dict[str, int]) -> tuple[dict, dict, dict, dict, dict]:
-        """Advance one decision period; agents that crash or leave drop out of ``agents``."""
-        commands = {}
-        for agent in self.agents:
-            action = int(actions.get(agent, common.Action.IDLE))
-            if not 0 <= action < self._act_space.n:
-                raise ValueError(f"action {action!r} for {agent} is not in {self._act_space}")
-            commands[agent] = self._command(agent, action)
+        """Advance one decision period; agents that crash or leave drop out of ``agents``.
+
+        ``actions`` maps live agents to an integer action (a missing agent IDLEs; an agent
+        that has finished is ignored). The whole step is checked before anything changes:
+        a refused step (``ValueError``/``TypeError``) leaves every agent as it was.
+        """
+        valid = self._validate(actions)
+        commands = self._commands(valid)
         self._apply_commands(commands)
         self._simulate()
         self._steps += 1
@@ -145,34 +159,45 @@ class DrivingEnv(ParallelEnv):
         self.agents = [a for a in live if not (terms[a] or truncs[a])]
         return obs, rewards, terms, truncs, infos
 
-    def _spot(self, agent_lane: int | None, taken: dict[int, list[float]]) -> tuple[int, float]:
-        """Where an agent starts: (lane, front-bumper position), the rule of both simulators.
+    def _validate(self, actions: dict[str, Any]) -> dict[str, int]:
+        """Every live agent's action as an int in [0, n); refuse the step otherwise."""
+        if not isinstance(actions, dict):
+            raise TypeError(f"actions must be a dict of agent name -> action, got "
+                            f"{type(actions).__name__}")
+        unknown = sorted(set(actions) - set(self.possible_agents), key=str)
+        if unknown:
+            raise ValueError(f"actions for unknown agents {unknown}; the agents are "
+                             f"{self.possible_agents}")
+        n = self._act_space.n
+        valid = {}
+        for agent in self.agents:
+            action = actions.get(agent, common.Action.IDLE)
+            # bool is an int subclass and numpy floats/strings must not slip through int().
+            if isinstance(action, bool | np.bool_) or not isinstance(
+                    action, int | np.integer | np.ndarray) or (
+                    isinstance(action, np.ndarray) and (action.shape != ()
+                                                        or action.dtype.kind not in "iu")):
+                raise TypeError(f"action {action!r} for {agent} is not an integer; give one "
+                                f"of 0..{n - 1} ({', '.join(a.name for a in common.Action)})")
+            value = int(action)
+            if not 0 <= value < n:
+                raise ValueError(f"action {value} for {agent} is not in 0..{n - 1} "
+                                 f"({', '.join(a.name for a in common.Action)})")
+            valid[agent] = value
+        return valid
 
-        ``start_lane`` or a random lane, a position uniform in [spawn_min, spawn_max] with
-        ``spacing`` + length clear of every front position in ``taken`` on that lane; the
-        draws come from ``np_random``, so one seed gives the same draws in both.
-        """
-        pop = self.scenario.population
-        clearance = pop.spacing + pop.vtype.length
-        for _ in range(400):
-            lane = agent_lane if agent_lane is not None else int(
-                self.np_random.integers(self.scenario.lanes))
-            x = float(self.np_random.uniform(pop.spawn_min, pop.spawn_max))
-            if all(abs(x - other) >= clearance for other in taken.get(lane, [])):
-                return lane, x
-        raise RuntimeError(
-            f"could not find a free spot for an agent in [{pop.spawn_min}, {pop.spawn_max}] m "
-            f"with {pop.spacing} m clearance: lower the traffic, widen the spawn range or "
-            "reduce the spacing in the scenario's <population>")
-
-    def _command(self, agent: str, action: int) -> Command:
-        state = self._states[agent]
-        lane = common.lane_after(state.lane, action, self.scenario.lanes)
-        old = self._target_index[agent]
-        new = self.ladder.next_index(old, state.speed, action)
-        self._target_index[agent] = new
-        return Command(lane=lane, speed=self.ladder.speeds[new], lane_changed=lane != state.lane,
-                       speed_changed=new != old)
+    def _commands(self, actions: dict[str, int]) -> dict[str, Command]:
+        """Target lane and speed of every agent after its (validated) action."""
+        commands = {}
+        for agent, action in actions.items():
+            state = self._states[agent]
+            lane = common.lane_after(state.lane, action, self.scenario.lanes)
+            old = self._target_index[agent]
+            new = self.ladder.next_index(old, state.speed, action)
+            self._target_index[agent] = new
+            commands[agent] = Command(lane=lane, speed=self.ladder.speeds[new],
+                                      lane_changed=lane != state.lane, speed_changed=new != old)
+        return commands
 
     def _observe(self, agent: str) -> np.ndarray:
         state = self._states[agent]

@@ -9,9 +9,10 @@ ourselves (``road.act(); road.step(dt)`` per substep) instead of calling highway
 (upstream issues #597, #273).
 
 What matches SUMO, on purpose:
-- Agents spawn by the shared rule, ``DrivingEnv._spot`` (same generator draws: start
-  lane or a random lane, front bumper uniform in [spawn_min, spawn_max], ``spacing +
-  length`` clear of the vehicles in that lane) at ``initial_speed``.
+- Vehicles start by the shared rule, ``placement`` (same generator draws): the background
+  laid out along the road at t = 0 at its desired speeds, then each agent in a free gap
+  of its lane(s) in [spawn_min, spawn_max] (``spacing + length`` clear) at
+  ``initial_speed``.
 - A crash removes every vehicle involved (the agent and what it hit) from the road, like
   SUMO's ``--collision.action remove``; highway-env would leave them standing as obstacles.
 - Collisions are checked only where a controlled vehicle is involved (upstream's own
@@ -21,10 +22,10 @@ What matches SUMO, on purpose:
   instantly, so in both it is the lane being driven to).
 
 What differs, and is expected: highway-env has no inflow, so its background (``traffic.
-vehicles`` IDM/MOBIL vehicles at uniform(speed_min, speed_max) desired speeds, jittered
-evenly over the route) is placed once per reset and thins behind the agents; SUMO keeps
-flows running. Agents follow highway-env's speed controller (first order, tau 0.6 s, no
-acceleration cap) rather than SUMO's accel/decel-limited ``setSpeed``.
+vehicles`` IDM/MOBIL vehicles, the same layout SUMO places at t = 0) is placed once per
+reset and thins behind the agents; SUMO's flows keep feeding the start of the road.
+Agents follow highway-env's speed controller (first order, tau 0.6 s, no acceleration cap)
+rather than SUMO's accel/decel-limited ``setSpeed``.
 
 Speed-ups, none of which changes highway-env's dynamics (``tests/test_highway.py`` checks
 bit-identical trajectories against upstream's ``Road``): collision checks only for agents,
@@ -50,7 +51,7 @@ from highway_env.vehicle.controller import MDPVehicle
 from highway_env.vehicle.kinematics import Vehicle
 from highway_env.vehicle.objects import Landmark
 
-from sumo_grid.envs import common
+from sumo_grid.envs import common, placement
 from sumo_grid.envs.base import AgentState, Command, DrivingEnv
 from sumo_grid.scenario.errors import ScenarioError
 from sumo_grid.scenario.model import Scenario
@@ -77,17 +78,6 @@ def check_representable(scenario: Scenario) -> None:
 def route_length(scenario: Scenario) -> float:
     """Length (m) of the population's route: where SUMO's vehicles arrive."""
     return float(sum(scenario.network.edge_lengths[e] for e in scenario.population.route))
-
-
-def background_count(scenario: Scenario) -> int:
-    """Background vehicles to place: the scenario's count, or its density over the route.
-
-    Mirrors ``SumoEnv``: a route file wins; only without one does ``density`` apply.
-    """
-    tr = scenario.traffic
-    if tr.routes_file is None and tr.density is not None:
-        return round(tr.density * route_length(scenario) / 1000.0 * scenario.lanes)
-    return int(tr.vehicles)
 
 
 # --- the road -----------------------------------------------------------------------------
@@ -304,7 +294,7 @@ class HighwayEnv(DrivingEnv):
         }
         return {
             "lanes_count": s.lanes,
-            "vehicles_count": background_count(s),
+            "vehicles_count": s.traffic.vehicles,
             "controlled_vehicles": len(self.possible_agents),
             "duration": s.timing.duration,
             "simulation_frequency": round(1.0 / s.timing.step_length),
@@ -323,9 +313,9 @@ class HighwayEnv(DrivingEnv):
 
     def _start_episode(self, seed: int | None) -> None:
         core = self.core
-        # highway-env's own generator draws the background, ours (``np_random``) the agents,
-        # so the agents' draws are the very ones SumoEnv makes for the same seed.
-        gym.Env.reset(core, seed=seed)  # seeds highway-env's generator only
+        # ``traffic_rng`` lays out the background, ``np_random`` draws the agents' spots:
+        # the very draws SumoEnv makes for the same seed (``placement``).
+        gym.Env.reset(core, seed=seed)  # seeds highway-env's own generator (unused by us)
         core.time = core.steps = 0
         core.done = False
         core._reset()
@@ -333,24 +323,34 @@ class HighwayEnv(DrivingEnv):
             core.viewer.observer_vehicle = None
 
     def _populate(self, road: TwinRoad) -> list[MDPVehicle]:
-        """Place the background, then the agents; return the agents' vehicles."""
+        """Lay out the background, warm it up, then place the agents; return their vehicles."""
         self._gone = {}
         self._vehicles = {}
         if self._building:  # highway-env's constructor resets once; the real one follows
             return []
-        background = self._background(road)
+        lanes = self.scenario.lanes
+        background = [self._background_vehicle(road, p) for p in
+                      placement.background_layout(self.scenario, self.traffic_rng)]
         road.vehicles.extend(background)
+        warmup = round(self.scenario.timing.warmup / self._dt)
+        for _ in range(warmup):
+            road.act()
+            road.step(self._dt)
+            self._sweep(road)
+        taken: dict[int, list] = {k: [] for k in range(lanes)}
+        for v in road.vehicles:
+            taken[common.from_highway_lane(v.lane_index[2], lanes)].append(
+                (float(v.position[0]) + v.LENGTH / 2, id(v)))
+        spots, cleared = placement.place_agents(self.scenario, self.np_random, taken)
+        if cleared:
+            gone = set(cleared)
+            road.vehicles[:] = [v for v in road.vehicles if id(v) not in gone]
         vt = self.scenario.population.vtype
-        taken: dict[int, list[float]] = {k: [] for k in range(self.scenario.lanes)}
-        for v in background:
-            taken[common.from_highway_lane(v.lane_index[2], self.scenario.lanes)].append(
-                float(v.position[0]) + v.LENGTH / 2)
-        agents = []
         pop = self.scenario.population
+        agents = []
         for agent in self.possible_agents:
-            lane, front = self._spot(self._specs[agent].start_lane, taken)
-            taken[lane].append(front)
-            index = (*NODES, common.to_highway_lane(lane, self.scenario.lanes))
+            lane, front = spots[agent]
+            index = (*NODES, common.to_highway_lane(lane, lanes))
             position = self.network.get_lane(index).position(front - vt.length / 2, 0)
             vehicle = MDPVehicle(road, position, heading=0.0, speed=pop.initial_speed,
                                  target_lane_index=index, target_speed=pop.initial_speed,
@@ -369,29 +369,14 @@ class HighwayEnv(DrivingEnv):
             vehicle.LENGTH, vehicle.WIDTH, vehicle.MAX_SPEED = vt.length, vt.width, vt.max_speed
             vehicle.diagonal = float(np.hypot(vt.length, vt.width))
 
-    def _background(self, road: TwinRoad) -> list[IDMVehicle]:
-        """``background_count`` IDM/MOBIL vehicles, jittered evenly over the route."""
-        rng = road.np_random
-        tr, lanes = self.scenario.traffic, self.scenario.lanes
-        count = background_count(self.scenario)
-        per_lane = np.bincount(rng.integers(lanes, size=count), minlength=lanes)
-        out = []
-        for k, m in enumerate(per_lane):
-            if m == 0:
-                continue
-            gap = self.length / m
-            # One vehicle per gap, at most a quarter gap off centre: never closer than half
-            # a gap, so nobody starts inside another's IDM safety distance at 4lane's density.
-            xs = gap * (np.arange(m) + 0.5) + rng.uniform(-0.25, 0.25, m) * gap
-            speeds = rng.uniform(tr.speed_min, tr.speed_max, m)
-            lane = self.network.get_lane((*NODES, k))
-            for x, v in zip(xs, speeds, strict=True):
-                vehicle = IDMVehicle(road, lane.position(float(x), 0), heading=0.0,
-                                     speed=float(v), target_speed=float(v))
-                vehicle.check_collisions = False  # SUMO's background does not crash either
-                out.append(vehicle)
-        out.sort(key=lambda v: v.position[0])
-        return out
+    def _background_vehicle(self, road: TwinRoad, p: placement.Placed) -> IDMVehicle:
+        """An IDM/MOBIL vehicle at a laid-out spot, driving at its desired speed."""
+        lane = self.network.get_lane((*NODES, common.to_highway_lane(p.lane,
+                                                                     self.scenario.lanes)))
+        vehicle = IDMVehicle(road, lane.position(p.front - Vehicle.LENGTH / 2, 0),
+                             heading=0.0, speed=p.speed, target_speed=p.speed)
+        vehicle.check_collisions = False  # SUMO's background does not crash either
+        return vehicle
 
     # --- one decision ------------------------------------------------------------------
 
@@ -456,6 +441,16 @@ class HighwayEnv(DrivingEnv):
                 on_preferred_route=self._on_route[agent],
             )
         return states
+
+    def background(self) -> np.ndarray:
+        """(n, 3) rows of (lane, front position, speed) of every vehicle that is not an
+        agent: the traffic as it is now (``SumoEnv.background``'s twin)."""
+        agents = {id(v) for v in self._vehicles.values()}
+        lanes = self.scenario.lanes
+        rows = [(common.from_highway_lane(v.lane_index[2], lanes),
+                 float(v.position[0]) + v.LENGTH / 2, float(v.speed))
+                for v in self.core.road.vehicles if id(v) not in agents]
+        return np.array(rows, dtype=float).reshape(-1, 3)
 
     # --- rendering and shutdown ----------------------------------------------------------
 

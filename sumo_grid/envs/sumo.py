@@ -7,10 +7,18 @@ SUMO detects the contact (``--collision.mingap-factor 0``) and removes the vehic
 involved (``--collision.action remove``); highway-env's twin removes them too, so a crash
 means the same in both. Background vehicles keep SUMO's normal models.
 
+A seeded reset reloads SUMO with the seed, lays the background out along the road at t = 0
+(``placement.background_layout``: the twin's layout, each car at its own desired speed),
+simulates ``timing.warmup`` seconds (0 in the shipped scenarios) and inserts the agents
+into gaps of that traffic (``placement.place_agents``); the route file's flows keep
+feeding the start of the road. An unseeded reset puts the agents into the traffic as it
+is. Neither ever retries: SUMO takes every placed vehicle at its spot.
+
 Per decision the environment makes one ``simulationStep`` call (all substeps inside SUMO),
 one command per agent whose target changed, and reads state through subscriptions: the
-simulation's colliding/arrived lists (which accumulate over the multi-step call) and, per
-agent, one context subscription of everything within perception, the agent included.
+simulation's colliding/arrived lists (which accumulate over the multi-step call) and one
+context subscription per road edge that returns every vehicle on the road, agents
+included, for all agents at once (the observer keeps those within perception).
 """
 
 from __future__ import annotations
@@ -21,12 +29,15 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from sumo_grid.envs import placement
 from sumo_grid.envs.base import AgentState, Command, DrivingEnv
 from sumo_grid.envs.simulator import Simulator, constants
 from sumo_grid.scenario.model import Scenario
 
 AGENT_TYPE = "sumo_grid_agent"
 AGENT_ROUTE = "sumo_grid_agents"
+BACKGROUND_ROUTE = "sumo_grid_background"
+BACKGROUND_PREFIX = "sumo_grid_init."
 SPEED_MODE_UNSAFE = 0b00110  # regard max accel/decel only: no safe-speed check
 LANE_CHANGE_MODE_UNSAFE = 0  # no autonomous changes; TraCI changes ignore other drivers
 
@@ -81,6 +92,10 @@ class SumoEnv(DrivingEnv):
             "--collision.action", "remove", "--collision.mingap-factor", "0",
             "--time-to-teleport", "-1", "--no-step-log", "true", "--no-warnings", "true",
             "--duration-log.disable", "true", "--xml-validation", "never",
+            # Every vehicle the env places goes in at its spot and speed (the placement
+            # rule keeps the spots clear): no refusal for a tight follower, and no waiting
+            # behind background that is queued at the start of the same edge.
+            "--insertion-checks", "collision", "--eager-insert", "true",
             # One substep of reaction: SUMO's default already; stated so it never drifts.
             "--default.action-step-length", repr(scenario.timing.step_length),
         ]
@@ -95,32 +110,50 @@ class SumoEnv(DrivingEnv):
         self._period = scenario.timing.decision_period
         self._left_y = scenario.network.left_lane_y
         self._preferred = {a.name: set(a.preferred_route) for a in scenario.population.agents}
+        # One context subscription per road edge gives every vehicle on it (and within
+        # ``_reach`` of its centre line, junction lanes included) in one read per decision,
+        # shared by all agents: cheaper than one context subscription per agent.
+        self._watched = list(scenario.network.edges)
+        self._reach = scenario.network.lane_width * max(scenario.network.edges.values())
 
     # --- episode start -----------------------------------------------------------------
 
     def _start_episode(self, seed: int | None) -> None:
         conn = self.sim.conn
+        timing = self.scenario.timing
         if seed is not None or not self.sim.running:
-            sumo_seed = int(seed if seed is not None else 0) % (2**31 - 1)
-            self.sim.start([*self._base_args, "--seed", str(sumo_seed)])
+            self.sim.start(self.sumo_args(seed if seed is not None else 0))
             conn = self.sim.conn
             self._setup_types(conn)
             conn.simulation.subscribe(self._sim_vars)
-            conn.simulationStep(self.scenario.timing.warmup)
+            for edge in self._watched:
+                conn.edge.subscribeContext(edge, self._tc.CMD_GET_VEHICLE_VARIABLE,
+                                           self._reach, self._vars)
+            layout = placement.background_layout(self.scenario, self.traffic_rng)
+            if timing.warmup > 0:
+                self._add_background(conn, layout, skip=set())
+                conn.simulationStep(timing.warmup)
+                taken = self._occupancy(conn)
+            else:  # the agents go in with the layout, as in the twin: no step in between
+                taken = self._layout_occupancy(layout)
         else:
+            layout = None
             known = set(conn.vehicle.getIDList())
             for vid in self._vid.values():
                 if vid in known:
-                    self._release(conn, vid)
+                    conn.vehicle.remove(vid)
+            taken = self._occupancy(conn)
         self._episode += 1
-        self._place_agents(conn)
+        spots, cleared = placement.place_agents(self.scenario, self.np_random, taken)
+        beside: list[str] = []
+        if layout is not None and timing.warmup <= 0:
+            self._add_background(conn, layout, skip=set(cleared))
+        else:
+            for vid in cleared:
+                conn.vehicle.remove(vid)
+            beside = self._beside(taken, spots, set(cleared))
+        self._place_agents(conn, spots, beside)
         self._time = conn.simulation.getTime()
-
-    def _release(self, conn, vid: str) -> None:
-        # A subscription of a removed vehicle would make the next step fail.
-        conn.vehicle.unsubscribeContext(vid, self._tc.CMD_GET_VEHICLE_VARIABLE,
-                                        self.scenario.observation.perception)
-        conn.vehicle.remove(vid)
 
     def _setup_types(self, conn) -> None:
         vt = self.scenario.population.vtype
@@ -136,52 +169,99 @@ class SumoEnv(DrivingEnv):
         conn.vehicletype.setMinGap(AGENT_TYPE, 0.0)
         conn.vehicletype.setColor(AGENT_TYPE, (255, 60, 60, 255))
         conn.route.add(AGENT_ROUTE, list(self.scenario.population.route))
+        route = self.scenario.traffic.route
+        for k in range(len(route)):  # the placed background starts on any edge of its route
+            conn.route.add(f"{BACKGROUND_ROUTE}{k}", list(route[k:]))
 
-    def _occupancy(self, conn) -> dict[int, list[float]]:
-        """Front positions per lane of every vehicle on the first route edge (once a reset)."""
+    def _where(self, front: float) -> tuple[int, str, float]:
+        """(edge index, edge, position) of ``front`` m along the traffic route."""
+        net, route = self.scenario.network, self.scenario.traffic.route
+        for k, edge in enumerate(route):
+            length = net.edge_lengths[edge]
+            if front <= length or k == len(route) - 1:
+                return k, edge, min(front, length)
+            front -= length
+        raise AssertionError("unreachable")
+
+    def _layout_occupancy(self, layout: list[placement.Placed]) -> dict[int, list]:
+        """``taken`` of the layout: front positions on the population's first edge."""
         first = self.scenario.population.route[0]
-        lanes: dict[int, list[float]] = {k: [] for k in range(self.scenario.lanes)}
+        taken: dict[int, list] = {k: [] for k in range(self.scenario.lanes)}
+        for i, p in enumerate(layout):
+            _, edge, pos = self._where(p.front)
+            if edge == first:
+                taken.setdefault(p.lane, []).append((pos, i))
+        return taken
+
+    def _add_background(self, conn, layout: list[placement.Placed], skip: set) -> None:
+        """Insert the layout at its spots, each at its own desired speed (SUMO draws no
+        speed factor for these: the twin's generator chose it)."""
+        vtype = self.scenario.traffic.vtype
+        speeds = self.scenario.network.edge_speeds
+        for i, p in enumerate(layout):
+            if i in skip:
+                continue
+            k, edge, pos = self._where(p.front)
+            vid = f"{BACKGROUND_PREFIX}{i}"
+            conn.vehicle.add(vid, f"{BACKGROUND_ROUTE}{k}", typeID=vtype, depart="now",
+                             departLane=str(p.lane), departPos=f"{pos:.3f}",
+                             departSpeed=f"{p.speed:.3f}")
+            conn.vehicle.setSpeedFactor(vid, p.speed / speeds[edge])
+
+    def _occupancy(self, conn) -> dict[int, list]:
+        """(front position, id) per lane of every vehicle on the first route edge."""
+        first = self.scenario.population.route[0]
+        lanes: dict[int, list] = {k: [] for k in range(self.scenario.lanes)}
         for vid in conn.edge.getLastStepVehicleIDs(first):
             lanes.setdefault(conn.vehicle.getLaneIndex(vid), []).append(
-                conn.vehicle.getLanePosition(vid))
+                (conn.vehicle.getLanePosition(vid), vid))
         return lanes
 
-    def _place_agents(self, conn) -> None:
-        taken = self._occupancy(conn)
-        pending = list(self.possible_agents)
+    def _beside(self, taken: dict[int, list], spots: dict[str, tuple[int, float]],
+                cleared: set) -> list[str]:
+        """Vehicles in a lane next to a spot and within ``spacing + length`` of it."""
         pop = self.scenario.population
-        step = self.scenario.timing.step_length
-        for attempt in range(20):
-            placed = {}
-            for agent in pending:
-                lane, x = self._spot(self._specs[agent].start_lane, taken)
-                # Unique per attempt: a refused vehicle's id may linger until the next step.
-                vid = f"{agent}.{self._episode}.{attempt}"
-                conn.vehicle.add(vid, AGENT_ROUTE, typeID=AGENT_TYPE, depart="now",
-                                 departLane=str(lane), departPos=f"{x:.3f}",
-                                 departSpeed=f"{pop.initial_speed:.3f}")
-                conn.vehicle.setSpeedMode(vid, SPEED_MODE_UNSAFE)
-                conn.vehicle.setLaneChangeMode(vid, LANE_CHANGE_MODE_UNSAFE)
-                conn.vehicle.setSpeed(vid, pop.initial_speed)
-                placed[agent] = (vid, lane, x)
-                taken.setdefault(lane, []).append(x)
-            conn.simulationStep(conn.simulation.getTime() + step)
-            inserted = set(conn.vehicle.getIDList())
-            pending = []
-            for agent, (vid, lane, x) in placed.items():
-                if vid in inserted:
-                    self._vid[agent] = vid
-                    conn.vehicle.subscribeContext(vid, self._tc.CMD_GET_VEHICLE_VARIABLE,
-                                                  self.scenario.observation.perception,
-                                                  self._vars)
-                else:  # SUMO refused the insertion (unsafe for a follower): try elsewhere
-                    conn.vehicle.remove(vid)
-                    taken[lane].remove(x)
-                    pending.append(agent)
-            if not pending:
-                return
-        raise RuntimeError(f"SUMO refused to insert {', '.join(pending)} 20 times at safe-looking "
-                           "spots; lower the traffic or widen the spawn range")
+        clearance = pop.spacing + pop.vtype.length
+        out = []
+        for lane, x in spots.values():
+            for side in (lane - 1, lane + 1):
+                out += [vid for front, vid in taken.get(side, [])
+                        if abs(front - x) < clearance and vid not in cleared]
+        return sorted(set(out))
+
+    def _place_agents(self, conn, spots: dict[str, tuple[int, float]],
+                      beside: list[str]) -> None:
+        """Insert the agents at their spots; one substep puts them (and a t = 0 layout) on
+        the road. With ``--insertion-checks collision`` and ``--eager-insert`` SUMO takes
+        every vehicle at its spot and speed unless it overlaps another (the spots keep
+        ``spacing`` clear). SUMO moves and changes lanes BEFORE it inserts, within the same
+        step, so the vehicles ``beside`` a spot keep their lane for that one substep: one
+        of them changing into the spot would make SUMO refuse the agent."""
+        modes = {vid: conn.vehicle.getLaneChangeMode(vid) for vid in beside}
+        for vid in beside:
+            conn.vehicle.setLaneChangeMode(vid, 0)
+        pop = self.scenario.population
+        vids = {}
+        for agent, (lane, x) in spots.items():
+            vid = f"{agent}.{self._episode}"
+            conn.vehicle.add(vid, AGENT_ROUTE, typeID=AGENT_TYPE, depart="now",
+                             departLane=str(lane), departPos=f"{x:.3f}",
+                             departSpeed=f"{pop.initial_speed:.3f}")
+            conn.vehicle.setSpeedMode(vid, SPEED_MODE_UNSAFE)
+            conn.vehicle.setLaneChangeMode(vid, LANE_CHANGE_MODE_UNSAFE)
+            conn.vehicle.setSpeed(vid, pop.initial_speed)
+            vids[agent] = vid
+        conn.simulationStep(conn.simulation.getTime() + self.scenario.timing.step_length)
+        inserted = set(conn.vehicle.getIDList())
+        for vid, mode in modes.items():
+            if vid in inserted:
+                conn.vehicle.setLaneChangeMode(vid, mode)
+        missing = [f"{a} at lane {spots[a][0]}, {spots[a][1]:.1f} m" for a, v in vids.items()
+                   if v not in inserted]
+        if missing:  # never retried: a refusal here is a bug in the placement rule
+            raise RuntimeError(f"SUMO refused to insert {'; '.join(missing)} although the "
+                               "spot keeps the scenario's spacing clear")
+        self._vid.update(vids)
 
     # --- one decision ------------------------------------------------------------------
 
@@ -216,26 +296,26 @@ class SumoEnv(DrivingEnv):
         colliding = set(sim.get(tc.VAR_COLLIDING_VEHICLES_IDS, ()))
         arrived = set(sim.get(tc.VAR_ARRIVED_VEHICLES_IDS, ()))
         states: dict[str, AgentState] = {}
-        alive, values, spans = [], [], []
+        # Every vehicle on the road in one read: the edge-wide context subscriptions.
+        everyone: dict[str, dict] = {}
+        for edge in self._watched:
+            everyone.update(conn.edge.getContextSubscriptionResults(edge))
+        ids = list(everyone)
+        rows = self._kinematics([everyone[v] for v in ids])  # one conversion for all
+        index = {v: i for i, v in enumerate(ids)}
+        keep = np.ones(len(ids), dtype=bool)
         for agent in agents:
             vid = self._vid[agent]
-            if vid in colliding or vid in arrived:
+            if vid in colliding or vid in arrived or vid not in index:
+                # Not on the watched road any more without a collision: it left.
                 status = "crashed" if vid in colliding else "left"
                 states[agent] = AgentState(status, lane=self._states[agent].lane)
                 continue
-            # A vehicle's context includes the vehicle itself: one read gives both.
-            around = conn.vehicle.getContextSubscriptionResults(vid)
-            own = around.pop(vid)
-            alive.append((agent, own))
-            values.append(own)
-            values.extend(around.values())
-            spans.append(len(around))
-        # One conversion for every vehicle that any agent sees.
-        rows = self._kinematics(values)
-        start = 0
-        for (agent, own), n in zip(alive, spans, strict=True):
-            ego, others = rows[start], rows[start + 1 : start + 1 + n, :4]
-            start += 1 + n
+            i = index[vid]
+            own, ego = everyone[vid], rows[i]
+            keep[i] = False
+            others = rows[keep, :4]  # any superset of the perceived vehicles will do
+            keep[i] = True
             states[agent] = AgentState(
                 "alive", ego=ego[:4], others=others, lane=int(own[tc.VAR_LANE_INDEX]),
                 speed=float(ego[4]),
@@ -244,6 +324,33 @@ class SumoEnv(DrivingEnv):
                 on_preferred_route=own[tc.VAR_ROAD_ID] in self._preferred[agent],
             )
         return states
+
+    # --- public reads (benchmarks and traffic statistics) -------------------------------
+
+    def sumo_args(self, seed: int = 0) -> list[str]:
+        """The SUMO command line (without the binary) of a reset with ``seed``."""
+        return [*self._base_args, "--seed", str(int(seed) % (2**31 - 1))]
+
+    @property
+    def vehicle_ids(self) -> dict[str, str]:
+        """SUMO vehicle id of every agent of the current episode (live or not)."""
+        return dict(self._vid)
+
+    def background(self) -> np.ndarray:
+        """(n, 3) rows of (lane, front position, speed) of every vehicle on the population's
+        route that is not an agent: the traffic as it is now."""
+        conn, agents = self.sim.conn, set(self._vid.values())
+        rows = []
+        for edge in dict.fromkeys(self.scenario.population.route):
+            offset = sum(self.scenario.network.edge_lengths[e] for e in
+                         self.scenario.population.route[: self.scenario.population.route.index(
+                             edge)])
+            for vid in conn.edge.getLastStepVehicleIDs(edge):
+                if vid not in agents:
+                    rows.append((conn.vehicle.getLaneIndex(vid),
+                                 offset + conn.vehicle.getLanePosition(vid),
+                                 conn.vehicle.getSpeed(vid)))
+        return np.array(rows, dtype=float).reshape(-1, 3)
 
     def render(self) -> None:
         """Nothing to return: with ``render_mode="human"`` sumo-gui draws every step itself."""

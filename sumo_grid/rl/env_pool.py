@@ -39,21 +39,6 @@ class StepResult:
     """Every agent of the episode has finished."""
 
 
-def _reset(env, seed: int | None, last: dict[str, int]) -> tuple[dict, dict]:
-    """``env.reset(seed)``; when SUMO cannot insert the agents into the current traffic,
-    start afresh from seeds derived from the last one (deterministic, so runs repeat)."""
-    if seed is not None:
-        last["seed"] = seed
-    for attempt in range(1, 5):
-        try:
-            return env.reset(seed=seed)
-        except RuntimeError:
-            if attempt == 4:
-                raise
-            last["seed"] = seed = (last["seed"] * 7919 + attempt) % 2**31
-    raise AssertionError("unreachable")
-
-
 def _worker(remote, spec: EnvSpec) -> None:
     import warnings
 
@@ -61,14 +46,14 @@ def _worker(remote, spec: EnvSpec) -> None:
     from sumo_grid.envs import make_env
 
     env = None
-    last = {"seed": 0}
     try:
         env = make_env(spec.scenario, simulator=spec.simulator, **spec.overrides)
         remote.send(("ok", (env.possible_agents, env.scenario)))
         while True:
             cmd, arg = remote.recv()
             if cmd == "reset":
-                remote.send(("ok", _reset(env, arg, last)))
+                # A seed means one episode: placement never fails, so nothing is retried.
+                remote.send(("ok", env.reset(seed=arg)))
             elif cmd == "step":
                 obs, rew, term, trunc, infos = env.step(arg)
                 remote.send(("ok", StepResult(obs, rew, term, trunc, infos, not env.agents)))

@@ -26,6 +26,7 @@ from sumo_grid.scenario.model import (
     Timing,
     Traffic,
     VehicleType,
+    background_count,
 )
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -137,6 +138,7 @@ def load_network(net_file: Path) -> Network:
     tree = parse_xml(net_file, sumo_xsd("net_file.xsd"), "network")
     edges: dict[str, int] = {}
     lengths: dict[str, float] = {}
+    speeds: dict[str, float] = {}
     shapes: dict[str, list[list[tuple[float, float]]]] = {}
     for edge in tree.getroot().iter("edge"):
         if edge.get("function") == "internal":
@@ -147,6 +149,7 @@ def load_network(net_file: Path) -> Network:
                                 "has no lanes", "rebuild the network with netconvert")
         edges[edge.get("id")] = len(lanes)
         lengths[edge.get("id")] = float(lanes[0].get("length"))
+        speeds[edge.get("id")] = float(lanes[0].get("speed"))
         shapes[edge.get("id")] = [
             [tuple(map(float, p.split(","))) for p in lane.get("shape").split()]
             for lane in sorted(lanes, key=lambda ln: int(ln.get("index")))
@@ -171,6 +174,7 @@ def load_network(net_file: Path) -> Network:
     return Network(
         net_file=net_file, edges=edges, edge_lengths=lengths, lane_width=widths[0],
         left_lane_y=left_y, straight=not features, features=tuple(features),
+        edge_speeds=speeds,
     )
 
 
@@ -185,6 +189,53 @@ def _route_edges(routes_file: Path) -> list[tuple[int, str]]:
             for edge in _edges(elem.get(attr)):
                 found.append((elem.sourceline, edge))
     return found
+
+
+def _first_flow_type(routes_file: Path) -> str:
+    """The vehicle type of the route file's first flow: what the t = 0 layout uses."""
+    root = parse_xml(routes_file, sumo_xsd("routes_file.xsd"), "route file").getroot()
+    flow = root.find("flow")
+    if flow is None:
+        raise ScenarioError(routes_file, root.sourceline, "routes", "the route file has no "
+                            "<flow>; the background laid out at t = 0 takes the vehicle type "
+                            "of the first flow", "add a <flow> with type= on the route")
+    return flow.get("type", "DEFAULT_VEHTYPE")
+
+
+def check_capacity(pop: Population, lanes: int, path: Path, line: int | None) -> None:
+    """Refuse a population that cannot be placed even on an empty road.
+
+    Each agent keeps ``spacing + length`` clear on both sides of its front, so it blocks at
+    most twice that of its lane's spawn range; agents with a start lane go first (see
+    ``envs.placement``). ``n`` agents fixed to one lane always fit when ``(n - 1) x 2 x
+    clearance`` is below the range's width, and the others when ``(N - 1) x 2 x clearance``
+    is below ``lanes x width`` (N: all agents).
+    """
+    clearance = pop.spacing + pop.vtype.length
+    width = pop.spawn_max - pop.spawn_min
+    fixed: dict[int, int] = {}
+    for agent in pop.agents:
+        if agent.start_lane is not None:
+            fixed[agent.start_lane] = fixed.get(agent.start_lane, 0) + 1
+
+    def fits(n: int, room: float, points: int) -> bool:
+        return n <= points if width == 0 else n <= 1 or (n - 1) * 2 * clearance < room
+
+    for lane, n in sorted(fixed.items()):
+        if not fits(n, width, 1):
+            raise ScenarioError(
+                path, line, "population", f"{n} agents start in lane {lane}, which needs "
+                f"({n} - 1) x 2 x (spacing {pop.spacing:g} + length {pop.vtype.length:g}) = "
+                f"{(n - 1) * 2 * clearance:g} m of spawn range, but [{pop.spawn_min:g}, "
+                f"{pop.spawn_max:g}] is {width:g} m wide",
+                "widen the spawn range, lower spacing or spread the agents over more lanes")
+    n = len(pop.agents)
+    if sum(fixed.values()) < n and not fits(n, lanes * width, lanes):
+            raise ScenarioError(
+                path, line, "population", f"{n} agents need ({n} - 1) x 2 x (spacing "
+                f"{pop.spacing:g} + length {pop.vtype.length:g}) = {(n - 1) * 2 * clearance:g}"
+                f" m of spawn range, but {lanes} lanes x {width:g} m = {lanes * width:g} m",
+                "widen the spawn range, lower spacing or use fewer agents")
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
@@ -248,7 +299,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
                        f"use edges of the network: {', '.join(network.edges)}")
     lanes = min(network.edges[e] for e in route)
     vt_el = p_el.find("vtype")
-    vtype = VehicleType(**{
+    agent_type = VehicleType(**{
         k: _num(vt_el, k, getattr(VehicleType, k), path)
         for k in ("length", "width", "accel", "decel", "max_speed")
     })
@@ -278,7 +329,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
                 preferred_route=pref_route, start_lane=lane_attr(elem, "start_lane"),
             ))
     population = Population(
-        agents=tuple(agents), route=route, vtype=vtype,
+        agents=tuple(agents), route=route, vtype=agent_type,
         initial_speed=_num(p_el, "initial_speed", 25.0, path),
         spawn_min=_num(p_el, "spawn_min", 200.0, path),
         spawn_max=_num(p_el, "spawn_max", 600.0, path),
@@ -289,6 +340,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         raise fail(p_el, f"spawn range [{population.spawn_min}, {population.spawn_max}] must "
                    f"be increasing and lie on the first route edge (length {first_len:.0f} m)",
                    "choose spawn_min < spawn_max <= the edge length")
+
+    check_capacity(population, lanes, path, p_el.sourceline)
 
     # Traffic
     tr_el = node("traffic")
@@ -307,17 +360,17 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     if tr_el.get("vehicles"):
         vehicles = int(tr_el.get("vehicles"))
     elif density is not None:
-        road = sum(network.edge_lengths[e] for e in traffic_route) / 1000.0
-        vehicles = max(1, round(density * road * min(network.edges[e] for e in traffic_route)))
+        vehicles = max(1, background_count(density, network, traffic_route))
     else:
         raise fail(tr_el, "routes= needs vehicles= (how many background vehicles are on the "
                    "road once warmed up; highway-env places that many)",
                    "add vehicles=\"N\", counted from a SUMO run of the route file")
+    vtype = _first_flow_type(routes_file) if routes_file is not None else "background"
     traffic = Traffic(
         routes_file=routes_file, density=density,
         speed_min=_num(tr_el, "speed_min", 21.0, path),
         speed_max=_num(tr_el, "speed_max", 24.0, path),
-        route=traffic_route, vehicles=vehicles,
+        route=traffic_route, vehicles=vehicles, vtype=vtype,
     )
     if traffic.speed_min > traffic.speed_max:
         raise fail(tr_el, "speed_min is above speed_max", "swap them")

@@ -18,6 +18,11 @@ DEFAULT_FEATURE_RANGES: dict[str, tuple[float, float]] = {
 }
 
 
+MAX_DENSITY = 100.0
+"""Background vehicles per km and lane beyond which the road is a standing queue (5 m cars
+with 5 m gaps fill 100 per km)."""
+
+
 @dataclass(frozen=True)
 class Network:
     """The road network a scenario drives on, as read from its ``.net.xml``."""
@@ -34,6 +39,16 @@ class Network:
     """True when the network is one straight multi-lane road without junctions or ramps."""
     features: tuple[str, ...] = ()
     """Features a straight highway does not have (ramps, junctions, lane drops), if any."""
+    edge_speeds: dict[str, float] = field(default_factory=dict)
+    """Speed limit (m/s) of every normal edge."""
+
+    def route_length(self, route: tuple[str, ...]) -> float:
+        """Length (m) of ``route``: the sum of its edges' lengths."""
+        return float(sum(self.edge_lengths[e] for e in route))
+
+    def route_lanes(self, route: tuple[str, ...]) -> int:
+        """Lanes along ``route``: those of its narrowest edge."""
+        return min(self.edges[e] for e in route)
 
 
 @dataclass(frozen=True)
@@ -66,8 +81,17 @@ class Traffic:
     speed_max: float = 24.0
     route: tuple[str, ...] = ()
     vehicles: int = 50
-    """Background vehicles on the road: what highway-env places (it has no flows), and about
-    what SUMO's flows keep on the road after the warm-up."""
+    """Background vehicles on the road: both simulators place this many along ``route`` at
+    t = 0 (highway-env has no flows; SUMO's flows then keep about as many on the road)."""
+    vtype: str = "background"
+    """SUMO vehicle type of the background placed at t = 0: the type of the route file's
+    first flow (``density=`` traffic: the generated ``background`` type)."""
+
+
+def background_count(density: float, network: Network, route: tuple[str, ...]) -> int:
+    """Background vehicles that ``density`` (vehicles/km/lane) puts on ``route``: the one
+    place this count is computed."""
+    return round(density * network.route_length(route) / 1000.0 * network.route_lanes(route))
 
 
 @dataclass(frozen=True)
@@ -198,12 +222,12 @@ def _apply_override(s: Scenario, key: str, value: Any) -> Scenario:
     if key == "density":
         # Replaces the route file: background flows of this many vehicles/km/lane (0: none).
         density = float(value)
-        if density < 0:
-            raise ValueError(f"density={density}: must be >= 0 (0 is an empty road)")
-        road = sum(s.network.edge_lengths[e] for e in s.traffic.route) / 1000.0
+        if not 0 <= density <= MAX_DENSITY:
+            raise ValueError(f"density={density}: must lie in [0, {MAX_DENSITY}] vehicles/km/"
+                             "lane (0 is an empty road)")
         traffic = dataclasses.replace(
-            s.traffic, routes_file=None, density=density,
-            vehicles=round(density * road * min(s.network.edges[e] for e in s.traffic.route)))
+            s.traffic, routes_file=None, density=density, vtype="background",
+            vehicles=background_count(density, s.network, s.traffic.route))
         return dataclasses.replace(s, traffic=traffic)
     if key == "agents":
         n = int(value)
