@@ -2,35 +2,35 @@
 
     python analysis/parity_report.py --scenario 4lane --episodes 10 [--out outputs/parity]
 
-Policies (``sumo_grid.eval.policies``): IDLE, always FASTER, uniformly random, and the
+Policies (``sumo_grid.rollout.policy``): IDLE, always FASTER, uniformly random, and the
 lane-keeping rule (go to the preferred lane, then hold it at the top of the ladder). Each
-runs ``--episodes`` episodes per simulator from the same seeds; the random policy draws
-each agent's actions from its own generator seeded by (seed, agent index), so both
-simulators see the same action streams. Writes ``parity.md`` (tables, where the two differ
-and why) and ``parity.png`` into ``--out``.
+runs ``--episodes`` episodes per simulator from the same seeds with the one episode runner
+(``sumo_grid.rollout.run_episodes``): each agent draws from its own generator seeded by
+(seed, agent index), so both simulators see the same action streams. Writes
+``parity.md`` (tables, where the two differ and why) and ``parity.png`` into ``--out``.
 
 Per agent-episode: return, general and specific return, length (decisions until crash,
 leaving or the end), crashed or not, mean speed, lane occupancy (share of decisions in each
 lane, scenario numbering: 0 = rightmost), and every decision's headway (bumper-to-bumper
-gap to the nearest vehicle ahead in the same lane within perception).
+gap to the nearest vehicle ahead in the same lane within perception, read from the
+observation the decision was made on). Every figure comes from ``sumo_grid.rollout.metrics``.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 if __package__ in (None, ""):  # run as a script: make the project importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import sumo_grid
-from sumo_grid.eval.policies import BUILTIN
-from sumo_grid.eval.rollout import AgentEpisode, rollout_episode
+from sumo_grid.rollout import builtin_team, metrics, run_episodes
 
 SIMULATORS = ("sumo", "highway")
 POLICIES = ("idle", "faster", "random", "lane_keeping")
@@ -67,54 +67,52 @@ WHY = {
 
 
 def collect(scenario: str, episodes: int, seed0: int, policies: tuple[str, ...],
-            **overrides: Any) -> list[AgentEpisode]:
-    """Every policy in both simulators over seeds ``seed0 .. seed0 + episodes - 1``."""
-    runs: list[AgentEpisode] = []
+            **overrides: Any) -> pd.DataFrame:
+    """Every policy in both simulators over seeds ``seed0 .. seed0 + episodes - 1``: one
+    row per agent-episode (``metrics.vehicle_episodes``) with its ``headways`` (an array)."""
+    frames = []
     for sim in SIMULATORS:
         env = sumo_grid.make_env(scenario, sim, seed=seed0, **overrides)
         try:
             for name in policies:
-                for seed in range(seed0, seed0 + episodes):
-                    runs += rollout_episode(env, BUILTIN[name], seed, name)
+                team = builtin_team(name, env.scenario)
+                for rows in run_episodes(env, team, range(seed0, seed0 + episodes),
+                                         deterministic=True):
+                    ep = metrics.vehicle_episodes(rows, env.scenario)
+                    frame = pd.DataFrame(rows)
+                    ep["headways"] = [metrics.headways(frame[frame["agent"] == a],
+                                                       env.scenario) for a in ep["agent"]]
+                    frames.append(ep.assign(policy=name, simulator=sim))
         finally:
             env.close()  # libsumo holds one simulation per process
-    return runs
+    return pd.concat(frames, ignore_index=True)
 
 
-def _value(run: AgentEpisode, metric: str) -> float:
-    return {"return": run.ret, "general": run.general_return,
-            "specific": run.specific_return,
-            "length": run.length, "crashed": float(run.crashed),
-            "speed": float(np.mean(run.speeds)) if run.speeds else np.nan}[metric]
+COLUMNS = {"return": "raw_return", "general": "general_raw_return",
+           "specific": "specific_return", "length": "length", "crashed": "crashed",
+           "speed": "mean_speed"}
 
 
-def summarise(runs: list[AgentEpisode], lanes: int) -> dict[tuple[str, str], dict[str, Any]]:
+def summarise(runs: pd.DataFrame, lanes: int) -> dict[tuple[str, str], dict[str, Any]]:
     """(policy, simulator) -> mean and standard error of every metric over agent-episodes,
-    lane occupancy, per-agent mean return and pooled headways."""
-    groups: dict[tuple[str, str], list[AgentEpisode]] = defaultdict(list)
-    for run in runs:
-        groups[(run.policy, run.simulator)].append(run)
+    lane occupancy (pooled per step), per-agent mean return and pooled headways."""
     out = {}
-    for key, items in groups.items():
+    for key, items in runs.groupby(["policy", "simulator"], sort=False):
         row: dict[str, Any] = {"n": len(items)}
         for metric in METRICS:
-            values = np.array([_value(r, metric) for r in items], dtype=float)
+            values = items[COLUMNS[metric]].to_numpy(float)
             values = values[~np.isnan(values)]
             row[metric] = float(values.mean()) if len(values) else float("nan")
-            row[f"{metric}_se"] = (float(values.std(ddof=1) / np.sqrt(len(values)))
-                                   if len(values) > 1 else 0.0)
-        steps = np.concatenate([np.asarray(r.lanes, dtype=int) for r in items] or [[]])
-        row["lanes"] = (np.bincount(steps.astype(int), minlength=lanes)[:lanes]
-                        / max(1, len(steps))).tolist()
-        shares = np.array([np.bincount(np.asarray(r.lanes, dtype=int), minlength=lanes)[:lanes]
-                           / len(r.lanes) for r in items if r.lanes]).reshape(-1, lanes)
+            se = metrics.standard_error(values)
+            row[f"{metric}_se"] = 0.0 if np.isnan(se) else se
+        row["lanes"] = metrics.pooled_occupancy(items, lanes).tolist()
+        steps = items[[f"steps_lane_{k}" for k in range(lanes)]].to_numpy(float)
+        shares = steps / steps.sum(axis=1, keepdims=True)
         row["lanes_se"] = (shares.std(axis=0, ddof=1) / np.sqrt(len(shares))).tolist() if len(
             shares) > 1 else [0.0] * lanes
-        per_agent: dict[str, list[float]] = defaultdict(list)
-        for r in items:
-            per_agent[r.agent].append(r.ret)
-        row["per_agent"] = {a: float(np.mean(v)) for a, v in sorted(per_agent.items())}
-        row["headways"] = np.concatenate([np.asarray(r.headways) for r in items] or [[]])
+        row["per_agent"] = {a: float(g["raw_return"].mean())
+                            for a, g in items.groupby("agent", sort=True)}
+        row["headways"] = np.concatenate([*items["headways"], np.array([])])
         out[key] = row
     return out
 

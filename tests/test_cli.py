@@ -23,8 +23,9 @@ def test_rollout_stage_smoke(tmp_path):
     assert proc.returncode == 0, proc.stderr
     metrics = json.loads((out / "rollout" / "metrics.json").read_text())
     assert set(metrics["policies"]) == {"idle", "random"}
-    idle = metrics["policies"]["idle"]["agent_0"]
-    assert idle["length"] == 5 and len(idle["lane_occupancy"]) == 4
+    idle = metrics["policies"]["idle"]["per_agent"]["agent_0"]
+    assert idle["length"]["mean"] == 5 and len(idle["lane_occupancy_sumo"]) == 4
+    assert metrics["policies"]["idle"]["all"]["vehicle_episodes"] == 3
     assert (out / "rollout" / "table.md").read_text().startswith("| policy")
     assert json.loads((out / "run.json").read_text())["config"]["seed"] == 0
     again = run_cli("scenario=4lane", "budget=tiny", f"out={out}", "stages=[rollout]",

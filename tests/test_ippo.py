@@ -15,8 +15,8 @@ from sumo_grid.envs import common
 from sumo_grid.rl import checkpoint as ckpt
 from sumo_grid.rl import ippo
 from sumo_grid.rl.env_pool import EnvPool, EnvSpec
-from sumo_grid.rl.episodes import PolicyActor, run_episodes
 from sumo_grid.rl.trajectory import Trajectories
+from sumo_grid.rollout import SB3Policy, run_episodes
 
 # One agent on an empty road, rewarded only for being in its preferred lane (SUMO lane 3).
 LANE_ONLY = {"agents": 1, "density": 0, "warmup": 0, "duration": 10,
@@ -38,9 +38,9 @@ def lane_pool():
 def lane_share(pool, folder, update, cfg) -> float:
     policies = ippo.load_policies(folder, update, cfg, ["agent_0"],
                                   common.observation_space(pool.scenario), spaces.Discrete(5))
-    actor = PolicyActor(policies["agent_0"])
-    rows = [r for ep in run_episodes(pool, {"agent_0": actor}, list(range(100, 108)))
-            for r in ep]
+    actor = SB3Policy(policies["agent_0"])
+    rows = [r for ep in run_episodes(pool, {"agent_0": actor}, list(range(100, 108)),
+                                     deterministic=False) for r in ep]
     return float(np.mean([r["lane"] == 3 for r in rows]))
 
 
@@ -226,7 +226,7 @@ def test_highway_twin_smoke(tmp_path):
         policies = ippo.load_policies(tmp_path, 1, cfg, list(pool.possible_agents),
                                       common.observation_space(pool.scenario),
                                       spaces.Discrete(5))
-        actors = {a: PolicyActor(p) for a, p in policies.items()}
-        rows = [r for ep in run_episodes(pool, actors, [7]) for r in ep]
+        actors = {a: SB3Policy(p) for a, p in policies.items()}
+        rows = [r for ep in run_episodes(pool, actors, [7], deterministic=False) for r in ep]
     assert rows and {r["agent"] for r in rows} == set(policies)
     assert all(r["obs"].shape == (25,) for r in rows)

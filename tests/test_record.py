@@ -16,7 +16,8 @@ from sumo_grid.data.schema import SCHEMA_VERSION
 from sumo_grid.data.writer import RecordingWriter
 from sumo_grid.envs.common import REWARD_COMPONENTS
 from sumo_grid.rl.env_pool import EnvPool, EnvSpec
-from sumo_grid.rl.episodes import RandomActor, run_episodes
+from sumo_grid.rollout import run_episodes
+from sumo_grid.rollout.policy import RandomPolicy
 
 META = {"run_id": "test-run", "simulator": "sumo", "scenario": "4lane"}
 REQUIRED = ["run_id", "simulator", "scenario", "checkpoint", "seed", "episode", "t", "agent",
@@ -34,12 +35,13 @@ def pool():
 def record(pool, root, plan, fail_on=None):
     """Write every pending shard of ``plan``; ``fail_on`` = shard index to crash inside."""
     w = RecordingWriter(root, META, plan)
-    actors = dict.fromkeys(pool.possible_agents, RandomActor())
+    actors = dict.fromkeys(pool.possible_agents, RandomPolicy())
     for i, shard in enumerate(w.pending()):
         if fail_on is not None and i == fail_on:
             raise KeyboardInterrupt("simulated kill")
         rows = []
-        for ep_rows in run_episodes(pool, actors, list(shard.seeds), rng_salt=shard.checkpoint):
+        for ep_rows in run_episodes(pool, actors, list(shard.seeds), deterministic=False,
+                                    rng_salt=shard.checkpoint):
             rows += ep_rows
         for r in rows:  # run_episodes numbers episodes within the shard
             r["episode"] = shard.episodes[r["episode"]]

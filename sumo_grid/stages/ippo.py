@@ -11,17 +11,14 @@ import pandas as pd
 from gymnasium import spaces
 from omegaconf import OmegaConf
 
+from sumo_grid.atomic import write_text_atomic
 from sumo_grid.envs import common
 from sumo_grid.pipeline import StageContext, stage
+from sumo_grid.report.population import agent_table, own_lane_margin, plot_agent_occupancy
 from sumo_grid.rl import ippo
 from sumo_grid.rl.env_pool import EnvPool, EnvSpec
-from sumo_grid.rl.episodes import PolicyActor, RandomActor, run_episodes
-from sumo_grid.rl.evaluation import (
-    episode_table,
-    occupancy_markdown,
-    plot_occupancy,
-    summarise,
-)
+from sumo_grid.rollout import SB3Policy, metrics, run_episodes
+from sumo_grid.rollout.policy import RandomPolicy
 from sumo_grid.seeding import evaluation_seeds
 
 # Settings that change what training does; ``updates`` and ``checkpoints`` are left out so
@@ -61,33 +58,40 @@ def run(ctx: StageContext) -> dict[str, Any]:
                                          training_key(cfg), progress=cfg.progress)
     # Evaluated on the scenario's own reward, whatever the training reward was.
     with EnvPool(env_spec(cfg, icfg.duration), n_envs) as pool:
-        agents, lanes = list(pool.possible_agents), pool.scenario.lanes
+        agents, scenario = list(pool.possible_agents), pool.scenario
         policies = ippo.load_policies(ctx.dir, int(icfg.updates), icfg, agents,
-                                      common.observation_space(pool.scenario),
+                                      common.observation_space(scenario),
                                       spaces.Discrete(len(common.Action)))
-        actors = {"ippo": {a: PolicyActor(policies[a], icfg.eval_deterministic)
-                           for a in agents},
-                  "random": dict.fromkeys(agents, RandomActor())}
+        random = RandomPolicy()
+        teams = {"ippo": {a: SB3Policy(policies[a]) for a in agents},
+                 "random": dict.fromkeys(agents, random)}
         seeds = evaluation_seeds(int(cfg.seed), int(icfg.eval_episodes))
         tables = {}
-        for name, team in actors.items():
-            rows = [r for ep in run_episodes(pool, team, seeds) for r in ep]
-            tables[name] = episode_table(rows, lanes).assign(policy=name)
+        for name, team in teams.items():
+            rows = [r for ep in run_episodes(pool, team, seeds,
+                                             deterministic=bool(icfg.eval_deterministic))
+                    for r in ep]
+            tables[name] = metrics.vehicle_episodes(rows, scenario).assign(policy=name)
+    lanes = scenario.lanes
     episodes = pd.concat([tables["ippo"], tables["random"]], ignore_index=True)
     episodes.to_csv(ctx.dir / "evaluation.csv", index=False)
-    summaries = {name: summarise(t, lanes) for name, t in tables.items()}
-    table = occupancy_markdown(summaries, lanes)
-    (ctx.dir / "lane_occupancy.md").write_text(table + "\n")
-    plot_occupancy(summaries["ippo"], lanes, ctx.dir / "lane_occupancy.png",
-                   f"IPPO lane occupancy, {cfg.scenario} ({cfg.simulator}), "
-                   f"{icfg.updates} updates")
+    summaries = {name: metrics.summarise_by(t, scenario, ["agent"]) for name, t in tables.items()}
+    preferred = {a.name: a.preferred_lane if a.preferred_lane is not None else -1
+                 for a in scenario.population.agents}
+    table = agent_table(summaries, preferred, lanes)
+    write_text_atomic(ctx.dir / "lane_occupancy.md", table + "\n")
+    plot_agent_occupancy(summaries["ippo"], preferred, lanes, ctx.dir / "lane_occupancy.png",
+                         f"IPPO lane occupancy, {cfg.scenario} ({cfg.simulator}), "
+                         f"{icfg.updates} updates")
     print(table)
     ours, rnd = summaries["ippo"], summaries["random"]
     checks = {
-        "own_lane_most": all((m["own_lane_margin"] or 0) > 0 for m in ours.values()),
-        "fewer_crashes_than_random": all(ours[a]["crash_rate"] < rnd[a]["crash_rate"]
-                                         for a in ours),
-        "faster_than_random": all(ours[a]["mean_speed"] > rnd[a]["mean_speed"] for a in ours),
+        "own_lane_most": all((own_lane_margin(m, preferred[a]) or 0) > 0
+                             for a, m in ours.items()),
+        "fewer_crashes_than_random": all(
+            ours[a]["crash_rate"]["mean"] < rnd[a]["crash_rate"]["mean"] for a in ours),
+        "faster_than_random": all((ours[a]["mean_speed"]["mean"] or 0)
+                                  > (rnd[a]["mean_speed"]["mean"] or 0) for a in ours),
     }
     print("population checks: " + ", ".join(f"{k}={v}" for k, v in checks.items()))
     return {"training": training, "evaluation": summaries, "checks": checks,

@@ -16,7 +16,7 @@ from sumo_grid.envs import common
 from sumo_grid.pipeline import StageContext, stage
 from sumo_grid.rl import ippo
 from sumo_grid.rl.env_pool import EnvPool
-from sumo_grid.rl.episodes import PolicyActor, run_episodes
+from sumo_grid.rollout import SB3Policy, run_episodes
 from sumo_grid.scenario import load_scenario
 from sumo_grid.stages.ippo import env_spec
 
@@ -53,15 +53,15 @@ def run(ctx: StageContext) -> dict[str, Any]:
             agents = list(pool.possible_agents)
             obs_space = common.observation_space(pool.scenario)
             act_space = spaces.Discrete(len(common.Action))
-            loaded: dict[int, dict[str, PolicyActor]] = {}
+            loaded: dict[int, dict[str, SB3Policy]] = {}
             for shard in tqdm(pending, desc="record", unit="shard", disable=not cfg.progress):
                 if shard.checkpoint not in loaded:
                     pols = ippo.load_policies(train_dir, shard.checkpoint, cfg.ippo, agents,
                                               obs_space, act_space)
-                    loaded = {shard.checkpoint: {a: PolicyActor(pols[a], rcfg.deterministic)
-                                                 for a in agents}}
+                    loaded = {shard.checkpoint: {a: SB3Policy(pols[a]) for a in agents}}
                 rows = []
                 for ep_rows in run_episodes(pool, loaded[shard.checkpoint], list(shard.seeds),
+                                            deterministic=bool(rcfg.deterministic),
                                             rng_salt=shard.checkpoint):
                     rows += ep_rows
                 for r in rows:  # run_episodes numbers the shard's episodes from 0

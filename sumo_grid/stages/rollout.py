@@ -7,10 +7,11 @@ from typing import Any
 import pandas as pd
 from tqdm import tqdm
 
+from sumo_grid.atomic import write_text_atomic
 from sumo_grid.envs import make_env
-from sumo_grid.eval.policies import builtin
-from sumo_grid.eval.rollout import rollout_episode, summarise
 from sumo_grid.pipeline import StageContext, stage
+from sumo_grid.report.population import agent_table
+from sumo_grid.rollout import builtin_team, metrics, run_episodes
 from sumo_grid.seeding import evaluation_seeds
 
 
@@ -24,42 +25,33 @@ def run(ctx: StageContext) -> dict[str, Any]:
     if cfg.simulator == "sumo":
         overrides["backend"] = cfg.backend
     env = make_env(cfg.scenario, simulator=cfg.simulator, **overrides)
-    lanes = env.scenario.lanes
+    scenario = env.scenario
     seeds = evaluation_seeds(cfg.seed, cfg.rollout.episodes)
-    rows = []
     policies = list(cfg.rollout.policies)
+    tables = []
     try:
         bar = tqdm(total=len(policies) * len(seeds), desc="rollout", unit="ep",
                    disable=not cfg.progress)
         for name in policies:
-            policy = builtin(name)
-            for seed in seeds:
-                for rec in rollout_episode(env, policy, seed):
-                    rows.append({"policy": name, **rec.row(lanes)})
+            rows = []
+            for episode in run_episodes(env, builtin_team(name, scenario), seeds,
+                                        deterministic=True):
+                rows += episode
                 bar.update()
+            tables.append(metrics.vehicle_episodes(rows, scenario).assign(policy=name))
         bar.close()
     finally:
         env.close()
-    frame = pd.DataFrame(rows)
+    frame = pd.concat(tables, ignore_index=True)
     frame.to_csv(ctx.dir / "episodes.csv", index=False)
-    metrics = {name: summarise([r for r in rows if r["policy"] == name], lanes)
-               for name in policies}
-    table = summary_table(metrics, lanes)
-    (ctx.dir / "table.md").write_text(table + "\n")
+    per_policy = {name: metrics.summarise_by(frame[frame["policy"] == name], scenario,
+                                             ["agent"]) for name in policies}
+    preferred = {a.name: a.preferred_lane if a.preferred_lane is not None else -1
+                 for a in scenario.population.agents}
+    table = agent_table(per_policy, preferred, scenario.lanes)
+    write_text_atomic(ctx.dir / "table.md", table + "\n")
     print(table)
-    return {"policies": metrics, "seeds": seeds, "simulator": cfg.simulator}
-
-
-def summary_table(metrics: dict[str, dict[str, dict[str, Any]]], lanes: int) -> str:
-    """Markdown table: one row per (policy, agent), return ± s.e., length, crashes, lanes."""
-    rows = []
-    for policy, agents in metrics.items():
-        for agent, m in agents.items():
-            rows.append({
-                "policy": policy, "agent": agent,
-                "return": f"{m['return']:.2f} ± {m['return_se']:.2f}",
-                "length": f"{m['length']:.1f}", "crash rate": f"{m['crashed']:.2f}",
-                "mean speed": f"{m['mean_speed']:.1f}",
-                **{f"lane {k}": f"{m['lane_occupancy'][k]:.2f}" for k in range(lanes)},
-            })
-    return pd.DataFrame(rows).to_markdown(index=False)
+    return {"policies": {name: {"all": metrics.summarise(frame[frame["policy"] == name],
+                                                        scenario),
+                                "per_agent": per_policy[name]} for name in policies},
+            "seeds": seeds, "simulator": cfg.simulator}

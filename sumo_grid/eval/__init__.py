@@ -1,1 +1,0 @@
-"""Policies, rollouts and the metrics that compare them."""

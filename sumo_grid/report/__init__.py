@@ -1,0 +1,1 @@
+"""Tables, figures and the cross-simulator report, all computed from run outputs."""

@@ -1,0 +1,21 @@
+"""Policies, the one episode runner, and the metrics every reported figure comes from.
+
+- ``policy``: the ``Policy`` protocol, the built-in idle/faster/random/lane_keeping
+  policies and a wrapper for SB3 actor-critic policies;
+- ``runner``: ``run_episodes`` over one environment or an ``EnvPool`` of workers, whose
+  rows are the recording rows;
+- ``metrics``: per vehicle-episode figures and their aggregates (the paper's definitions).
+"""
+
+from sumo_grid.rollout.policy import (
+    BUILTIN,
+    Policy,
+    SB3Policy,
+    builtin,
+    builtin_team,
+    sample_actions,
+)
+from sumo_grid.rollout.runner import LocalPool, run_episodes
+
+__all__ = ["BUILTIN", "LocalPool", "Policy", "SB3Policy", "builtin", "builtin_team",
+           "run_episodes", "sample_actions"]

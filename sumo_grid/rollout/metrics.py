@@ -1,0 +1,210 @@
+"""Every reported figure of a policy, computed from agent-step rows (``run_episodes``
+rows or recordings), with the paper's definitions (Gulino et al., GRID, evaluation
+appendix; highway-env's reward normalisation).
+
+Per vehicle-episode (``vehicle_episodes``): a vehicle's episode ends when it crashes,
+leaves the road or time runs out, and its figures are
+
+- ``return``: the ground-truth GENERAL reward, normalised per step with highway-env's
+  ``normalize_reward`` formula applied to the general part only: the weighted sum
+  ``high_speed * rc_high_speed + collision * rc_collision`` mapped linearly from
+  [collision coefficient, high-speed coefficient] onto [0, 1] (a crash step scores 0, a
+  step at full speed 1), summed over the vehicle's steps. A perfect 40 s episode at 1 Hz
+  returns 40, the paper's scale;
+- ``raw_return``: the sum of the environment's reward R_p (general + specific, unscaled);
+  ``general_raw_return``, ``specific_return``: its two parts;
+- ``length``: decisions the vehicle took; ``crashed``: 1 if its episode ended in a crash;
+- ``mean_speed``: mean speed after its steps, the crash step left out (the two simulators
+  report incomparable speeds there: SUMO removes the car, highway-env skids it to a halt);
+- ``steps_lane_<k>``: steps whose row lane is SUMO lane k (0 = rightmost; on the crash step
+  both simulators report the last lane the car was in), so the counts add up to ``length``;
+- ``held_out_abs``: steps in the scenario's held-out lane / the episode's maximum steps
+  (the paper's "Lane-3 absolute occupancy").
+
+Aggregates (``summarise``), over the vehicle-episodes of one policy in one simulator:
+mean, standard error (ddof 1) and a percentile bootstrap 95% interval
+(``scipy.stats.bootstrap``, seeded) of each figure; LANE OCCUPANCY IS POOLED PER STEP over
+all vehicle-episodes (steps in lane k / all steps, the paper's appendix: long episodes
+weigh more), reported in SUMO numbering (``lane_occupancy_sumo``) and in the paper's
+numbering (``lane_occupancy_paper``: highway-env's, 0 = leftmost); ``entropy_bits`` is
+the entropy of that pooled occupancy in bits (2.0 = uniform over 4 lanes), with a
+bootstrap interval over vehicle-episodes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from sumo_grid.envs.common import to_highway_lane
+from sumo_grid.scenario.model import Scenario
+
+FIGURES: tuple[str, ...] = ("return", "raw_return", "length", "crash_rate", "mean_speed",
+                            "held_out_abs")
+"""Per vehicle-episode figures ``summarise`` reports as mean / s.e. / 95% interval."""
+EPISODE_KEYS: tuple[str, ...] = ("seed", "episode", "agent")
+BOOTSTRAP_RESAMPLES = 2000
+
+
+def as_frame(rows: pd.DataFrame | Iterable[dict[str, Any]]) -> pd.DataFrame:
+    """Rows as a DataFrame (a DataFrame is passed through)."""
+    return rows if isinstance(rows, pd.DataFrame) else pd.DataFrame(list(rows))
+
+
+def normalised_general(rows: pd.DataFrame, scenario: Scenario) -> np.ndarray:
+    """Per-step general reward mapped from [collision, high_speed] onto [0, 1]."""
+    coef = scenario.reward
+    lo, hi = coef.collision, coef.high_speed
+    if hi <= lo:
+        raise ValueError(f"the reward's high_speed ({hi}) must exceed its collision "
+                         f"coefficient ({lo}) to normalise the general reward")
+    general = (coef.high_speed * rows["rc_high_speed"].to_numpy(float)
+               + coef.collision * rows["rc_collision"].to_numpy(float))
+    return (general - lo) / (hi - lo)
+
+
+def vehicle_episodes(rows: pd.DataFrame | Iterable[dict[str, Any]], scenario: Scenario,
+                     by: Sequence[str] = ()) -> pd.DataFrame:
+    """One row per vehicle-episode: grouped by ``by`` (e.g. policy, simulator) and
+    (seed, episode, agent). ``scenario`` is the one the rows were driven in (its reward
+    coefficients, lanes, held-out lane and maximum steps)."""
+    frame = as_frame(rows)
+    keys = [*by, *EPISODE_KEYS]
+    lanes = scenario.lanes
+    if frame.empty:
+        return pd.DataFrame(columns=[*keys, *FIGURES])
+    frame = frame.assign(_norm=normalised_general(frame, scenario),
+                         _speed=frame["speed"].where(~frame["crashed"].astype(bool)))
+    lane = frame["lane"].to_numpy(int)
+    for k in range(lanes):
+        frame[f"steps_lane_{k}"] = (lane == k).astype(np.int64)
+    grouped = frame.groupby(keys, sort=True)
+    out = grouped.agg(
+        p=("p", "first"), preferred_lane=("preferred_lane", "first"),
+        **{"return": ("_norm", "sum")}, raw_return=("reward", "sum"),
+        general_raw_return=("general_reward", "sum"), specific_return=("specific_reward", "sum"),
+        length=("t", "size"), crashed=("crashed", "any"), mean_speed=("_speed", "mean"),
+        **{f"steps_lane_{k}": (f"steps_lane_{k}", "sum") for k in range(lanes)},
+    ).reset_index()
+    out["crashed"] = out["crashed"].astype(float)
+    out["crash_rate"] = out["crashed"]
+    held = scenario.held_out_lane
+    max_steps = scenario.timing.max_steps
+    out["held_out_abs"] = (out[f"steps_lane_{held}"] / max_steps if held is not None
+                           else np.nan)
+    out["max_steps"] = max_steps
+    return out
+
+
+def entropy_bits(occupancy: np.ndarray, axis: int = -1) -> np.ndarray:
+    """Entropy in bits of occupancy shares along ``axis`` (0 log 0 = 0)."""
+    p = np.asarray(occupancy, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        terms = np.where(p > 0, -p * np.log2(np.where(p > 0, p, 1.0)), 0.0)
+    return terms.sum(axis=axis)
+
+
+def pooled_occupancy(episodes: pd.DataFrame, lanes: int) -> np.ndarray:
+    """Steps in each SUMO lane / all steps, pooled over the vehicle-episodes."""
+    steps = np.array([episodes[f"steps_lane_{k}"].sum() for k in range(lanes)], dtype=float)
+    total = steps.sum()
+    return steps / total if total > 0 else np.full(lanes, np.nan)
+
+
+def standard_error(values: np.ndarray) -> float:
+    """Standard error of the mean (ddof 1); NaN for fewer than two values."""
+    values = np.asarray(values, dtype=float)
+    values = values[~np.isnan(values)]
+    return float(values.std(ddof=1) / np.sqrt(len(values))) if len(values) > 1 else np.nan
+
+
+def bootstrap_interval(values: np.ndarray, seed: int = 0) -> tuple[float, float]:
+    """Percentile bootstrap 95% interval of the mean (``scipy.stats.bootstrap``)."""
+    values = np.asarray(values, dtype=float)
+    values = values[~np.isnan(values)]
+    if len(values) < 2:
+        return np.nan, np.nan
+    if np.all(values == values[0]):  # no spread: the interval is the value itself
+        return float(values[0]), float(values[0])
+    res = stats.bootstrap((values,), np.mean, confidence_level=0.95, method="percentile",
+                          n_resamples=BOOTSTRAP_RESAMPLES, rng=np.random.default_rng(seed))
+    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def _entropy_interval(episodes: pd.DataFrame, lanes: int, seed: int = 0
+                      ) -> tuple[float, float]:
+    if len(episodes) < 2:
+        return np.nan, np.nan
+    data = tuple(episodes[f"steps_lane_{k}"].to_numpy(float) for k in range(lanes))
+
+    def pooled_entropy(*steps, axis=-1):
+        totals = np.stack([s.sum(axis=axis) for s in steps], axis=-1)
+        return entropy_bits(totals / totals.sum(axis=-1, keepdims=True))
+
+    res = stats.bootstrap(data, pooled_entropy, paired=True, vectorized=True,
+                          confidence_level=0.95, method="percentile",
+                          n_resamples=BOOTSTRAP_RESAMPLES, rng=np.random.default_rng(seed))
+    low, high = res.confidence_interval
+    return float(low), float(high)
+
+
+def _clean(x: float) -> float | None:
+    return None if x is None or not np.isfinite(x) else float(x)
+
+
+def summarise(episodes: pd.DataFrame, scenario: Scenario) -> dict[str, Any]:
+    """Aggregates over vehicle-episodes (JSON-ready; undefined values are None)."""
+    lanes = scenario.lanes
+    out: dict[str, Any] = {"vehicle_episodes": len(episodes)}
+    for name in FIGURES:
+        values = episodes[name].to_numpy(float) if len(episodes) else np.array([])
+        finite = values[~np.isnan(values)]
+        low, high = bootstrap_interval(finite)
+        out[name] = {"mean": _clean(finite.mean()) if len(finite) else None,
+                     "se": _clean(standard_error(finite)), "ci95": [_clean(low), _clean(high)]}
+    occ = pooled_occupancy(episodes, lanes) if len(episodes) else np.full(lanes, np.nan)
+    out["lane_occupancy_sumo"] = [_clean(v) for v in occ]
+    out["lane_occupancy_paper"] = [_clean(occ[to_highway_lane(k, lanes)])
+                                   for k in range(lanes)]
+    low, high = _entropy_interval(episodes, lanes)
+    out["entropy_bits"] = {"mean": _clean(float(entropy_bits(occ))),
+                           "ci95": [_clean(low), _clean(high)]}
+    out["held_out_lane_sumo"] = scenario.held_out_lane
+    return out
+
+
+def summarise_by(episodes: pd.DataFrame, scenario: Scenario, by: Sequence[str]
+                 ) -> dict[str, Any]:
+    """``summarise`` per group of ``by`` columns, keyed by the values joined with '/'."""
+    return {"/".join(str(v) for v in (key if isinstance(key, tuple) else (key,))):
+            summarise(group, scenario)
+            for key, group in episodes.groupby(list(by), sort=True)}
+
+
+def headways(rows: pd.DataFrame | Iterable[dict[str, Any]], scenario: Scenario) -> np.ndarray:
+    """Bumper gap (m) to the nearest vehicle ahead in the ego's lane, read from each row's
+    observation (the one its action was chosen from), for rows that saw one."""
+    frame = as_frame(rows)
+    obs_cfg = scenario.observation
+    features = list(obs_cfg.features)
+    if frame.empty or not {"presence", "x", "y"} <= set(features):
+        return np.array([])
+    obs = np.stack(frame["obs"].to_numpy()).reshape(len(frame), obs_cfg.vehicles,
+                                                    len(features))
+    ranges = scenario.feature_ranges()
+    cols = {f: features.index(f) for f in ("presence", "x", "y")}
+    rel = {}
+    for f in ("x", "y"):
+        lo, hi = ranges[f]
+        v = obs[:, 1:, cols[f]].astype(float)
+        # The observer maps relative offsets with the same [lo, hi] -> [-1, 1] map.
+        rel[f] = lo + (v + 1.0) * (hi - lo) / 2.0 if obs_cfg.normalize else v
+    present = obs[:, 1:, cols["presence"]] > 0.5
+    ahead = present & (rel["x"] > 0) & (np.abs(rel["y"]) < scenario.network.lane_width / 2)
+    dx = np.where(ahead, rel["x"], np.inf).min(axis=1)
+    seen = np.isfinite(dx) & (dx < obs_cfg.perception)
+    return dx[seen] - scenario.population.vtype.length

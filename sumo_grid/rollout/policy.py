@@ -1,0 +1,163 @@
+"""The policy protocol every rollout uses, and the built-in reference policies.
+
+A policy maps a batch of raw Kinematics observations ``(N, vehicles, features)`` to ``N``
+meta-actions. Stochastic choices use exactly one ``rng.random()`` draw per row, turned into
+an action by the inverse CDF of the action probabilities (``sample_actions``), so every
+policy (built-in or learned) consumes a generator alike and an episode's actions depend
+only on its own generator, not on which rows share a batch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from sumo_grid.envs.common import Action
+from sumo_grid.scenario.model import Scenario
+
+N_ACTIONS = len(Action)
+Rng = np.random.Generator | Sequence[np.random.Generator] | None
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """Chooses one meta-action per observation row."""
+
+    def act(self, obs: np.ndarray, *, deterministic: bool = True, rng: Rng = None
+            ) -> np.ndarray:
+        """(N,) int64 actions for ``obs`` (N, vehicles, features) float32.
+
+        ``rng``: one generator for the batch or one per row; each stochastic row draws
+        ``random()`` exactly once from it.
+        """
+
+
+def uniforms(rng: Rng, n: int) -> np.ndarray:
+    """One ``random()`` draw per row: from row ``i``'s own generator when ``rng`` is a
+    sequence, else ``n`` draws from the one generator (a fresh unseeded one for None)."""
+    if rng is None:
+        rng = np.random.default_rng()
+    if isinstance(rng, np.random.Generator):
+        return rng.random(n)
+    if len(rng) != n:
+        raise ValueError(f"got {len(rng)} generators for {n} observation rows")
+    return np.array([g.random() for g in rng])
+
+
+def sample_actions(probs: np.ndarray, *, deterministic: bool, rng: Rng) -> np.ndarray:
+    """Actions from per-row probabilities (N, n_actions): the most likely one, or the
+    inverse CDF at one uniform draw per row."""
+    probs = np.asarray(probs, dtype=np.float64)
+    if deterministic:
+        return probs.argmax(axis=1).astype(np.int64)
+    cdf = np.cumsum(probs, axis=1)
+    u = uniforms(rng, len(probs)) * cdf[:, -1]
+    return np.minimum((cdf <= u[:, None]).sum(axis=1), probs.shape[1] - 1).astype(np.int64)
+
+
+class Constant:
+    """Always the same meta-action (``idle``: keep lane and target speed; ``faster``)."""
+
+    def __init__(self, action: int) -> None:
+        self.action = int(action)
+
+    def act(self, obs: np.ndarray, *, deterministic: bool = True, rng: Rng = None
+            ) -> np.ndarray:
+        """The constant action for every row (no draws)."""
+        return np.full(len(obs), self.action, dtype=np.int64)
+
+
+class RandomPolicy:
+    """Uniformly random meta-actions, always sampled (``deterministic`` is ignored: a
+    random reference that took its mode would be ``LANE_LEFT`` for ever)."""
+
+    def act(self, obs: np.ndarray, *, deterministic: bool = True, rng: Rng = None
+            ) -> np.ndarray:
+        """One uniform draw per row, mapped onto the five actions."""
+        probs = np.full((len(obs), N_ACTIONS), 1.0 / N_ACTIONS)
+        return sample_actions(probs, deterministic=False, rng=rng)
+
+
+class LaneKeeping:
+    """Move to ``preferred_lane`` (scenario numbering, 0 = rightmost), then hold it at
+    the top of the speed ladder; the ego's lane is read from its observation row."""
+
+    def __init__(self, preferred_lane: int | None, scenario: Scenario) -> None:
+        features = scenario.observation.features
+        if "y" not in features:
+            raise ValueError("lane_keeping reads the ego's lane from the observation's y "
+                             f"feature; the scenario observes only {features}")
+        self.preferred = preferred_lane
+        self.column = features.index("y")
+        lo, hi = scenario.feature_ranges()["y"]
+        self.lo, self.hi = lo, hi
+        self.normalized = scenario.observation.normalize
+        self.width = scenario.network.lane_width
+        self.lanes = scenario.lanes
+
+    def lanes_of(self, obs: np.ndarray) -> np.ndarray:
+        """Ego lane of each row (scenario numbering): its y (common frame: leftmost lane
+        centre at 0, y to the right) is un-normalised and rounded to a lane centre."""
+        y = np.asarray(obs, dtype=np.float64)[:, 0, self.column]
+        if self.normalized:
+            y = self.lo + (y + 1.0) * (self.hi - self.lo) / 2.0
+        from_left = np.clip(np.rint(y / self.width), 0, self.lanes - 1).astype(np.int64)
+        return self.lanes - 1 - from_left
+
+    def act(self, obs: np.ndarray, *, deterministic: bool = True, rng: Rng = None
+            ) -> np.ndarray:
+        """FASTER in the preferred lane (or with none), else one lane change towards it."""
+        lanes = self.lanes_of(obs)
+        out = np.full(len(obs), int(Action.FASTER), dtype=np.int64)
+        if self.preferred is not None:
+            out[lanes < self.preferred] = int(Action.LANE_LEFT)  # left = higher SUMO index
+            out[lanes > self.preferred] = int(Action.LANE_RIGHT)
+        return out
+
+
+class SB3Policy:
+    """An SB3 ``ActorCriticPolicy`` behind the ``Policy`` protocol (its own observation
+    scaling, if any, lives inside it)."""
+
+    def __init__(self, policy) -> None:
+        self.policy = policy
+
+    def probs(self, obs: np.ndarray) -> np.ndarray:
+        """Action probabilities (N, n_actions)."""
+        import torch
+
+        with torch.no_grad():
+            tensor = torch.as_tensor(np.asarray(obs, dtype=np.float32),
+                                     device=self.policy.device)
+            dist = self.policy.get_distribution(tensor)
+            return dist.distribution.probs.cpu().numpy().astype(np.float64)
+
+    def act(self, obs: np.ndarray, *, deterministic: bool = True, rng: Rng = None
+            ) -> np.ndarray:
+        """The mode, or one inverse-CDF draw per row."""
+        return sample_actions(self.probs(obs), deterministic=deterministic, rng=rng)
+
+
+BUILTIN: tuple[str, ...] = ("idle", "faster", "random", "lane_keeping")
+
+
+def builtin(name: str, scenario: Scenario, preferred_lane: int | None = None) -> Policy:
+    """A built-in policy by name; ``lane_keeping`` keeps ``preferred_lane``."""
+    if name == "idle":
+        return Constant(Action.IDLE)
+    if name == "faster":
+        return Constant(Action.FASTER)
+    if name == "random":
+        return RandomPolicy()
+    if name == "lane_keeping":
+        return LaneKeeping(preferred_lane, scenario)
+    raise KeyError(f"unknown policy {name!r}; built-in policies: {', '.join(BUILTIN)}")
+
+
+def builtin_team(name: str, scenario: Scenario) -> dict[str, Policy]:
+    """The built-in policy ``name`` for every agent of ``scenario`` (lane_keeping: each
+    agent keeps its own preferred lane)."""
+    return {a.name: builtin(name, scenario, a.preferred_lane)
+            for a in scenario.population.agents}
