@@ -41,7 +41,8 @@ class Stage:
     inputs: tuple[str, ...]
     """Config keys the stage reads (top-level names or sections)."""
     after: tuple[str, ...] = ()
-    """Stages whose outputs this one reads."""
+    """Stages whose outputs this one reads (names of stages not registered are passed
+    over, so a stage can list the whole study while its stages land one by one)."""
 
 
 STAGES: dict[str, Stage] = {}
@@ -70,7 +71,7 @@ def order_stages(names: tuple[str, ...]) -> None:
         raise ValueError(f"order {names} must name every stage; it lacks {missing}")
     names = tuple(n for n in names if n in STAGES)
     for i, name in enumerate(names):
-        late = [u for u in STAGES[name].after if u not in names[:i]]
+        late = [u for u in STAGES[name].after if u in STAGES and u not in names[:i]]
         if late:
             raise ValueError(f"stage {name} needs {late} before it")
     ordered = {n: STAGES[n] for n in names}
@@ -82,7 +83,7 @@ def fingerprint(cfg: DictConfig, st: Stage, upstream: dict[str, str]) -> str:
     """Hash of the stage's config inputs and its upstream fingerprints."""
     inputs = {k: OmegaConf.to_container(cfg, resolve=True).get(k) for k in st.inputs}
     blob = json.dumps({"stage": st.name, "inputs": inputs,
-                       "upstream": {u: upstream.get(u) for u in st.after}},
+                       "upstream": {u: upstream.get(u) for u in st.after if u in STAGES}},
                       sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
@@ -113,7 +114,8 @@ def run_stages(cfg: DictConfig, run_dir: Path, names: list[str], force: bool = F
             log(f"[{st.name}] up to date, not rerun ({metrics_file})")
             results[st.name] = json.loads(metrics_file.read_text())
             continue
-        missing = [u for u in st.after if not (run_dir / u / "metrics.json").is_file()]
+        missing = [u for u in st.after
+                   if u in STAGES and not (run_dir / u / "metrics.json").is_file()]
         if missing:
             raise RuntimeError(f"stage {st.name} needs the output of {', '.join(missing)}; "
                                f"run it first (stages=[{','.join([*missing, st.name])}])")

@@ -94,6 +94,31 @@ class RecordConfig:
 
 
 @dataclass
+class EvaluateConfig:
+    """The ``evaluate`` stage: every policy of the run in both simulators."""
+
+    episodes: int = 20
+    """Evaluation seeds per policy in SUMO (and in the twin unless ``highway_episodes``);
+    the paper used 50."""
+    highway_episodes: int | None = None
+    """Evaluation seeds per policy in the highway-env twin (about 10x slower than SUMO);
+    None: ``episodes``."""
+    simulators: list[str] = field(default_factory=lambda: ["sumo", "highway"])
+    """Simulators every policy is evaluated in, whichever trained it."""
+    references: list[str] = field(default_factory=lambda: ["random", "idle"])
+    """Built-in policies evaluated beside the learned ones."""
+    single_vehicle: bool = True
+    """Also evaluate each generalist alone (agents=1: one car among the traffic)."""
+    deterministic: bool = False
+    """Take each learned policy's most likely action instead of sampling (sampling uses
+    one draw per vehicle and step from the episode's generators)."""
+    duration: float | None = None
+    """Episode length override in seconds (None: the scenario's)."""
+    n_envs: int | None = None
+    """Environments in parallel, one process each; None: the machine's CPU count."""
+
+
+@dataclass
 class RunConfig:
     """A whole run: which scenario and simulator, where results go, which stages run."""
 
@@ -116,6 +141,7 @@ class RunConfig:
     rollout: RolloutConfig = field(default_factory=RolloutConfig)
     ippo: IppoConfig = field(default_factory=IppoConfig)
     record: RecordConfig = field(default_factory=RecordConfig)
+    evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
 
 
 def register() -> None:

@@ -36,3 +36,9 @@ ippo:
 record:
   episodes: 10
   episodes_per_shard: 5
+# evaluate: every policy in both simulators within about 3 minutes on 2 cores. 20 seeds in
+# SUMO; the highway-env twin is about 10x slower (highway-env's IDMVehicle.act), so it
+# gets 5 seeds per policy at this budget (budget=paper: 50 in both).
+evaluate:
+  episodes: 20
+  highway_episodes: 5

@@ -11,3 +11,7 @@ ippo:
 record:
   episodes: 100
   episodes_per_shard: 10
+# evaluate: the paper's 50 seeds per policy, in both simulators.
+evaluate:
+  episodes: 50
+  highway_episodes: 50

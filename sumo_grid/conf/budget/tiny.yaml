@@ -18,3 +18,8 @@ record:
   episodes: 2
   episodes_per_shard: 1
   duration: 5
+evaluate:
+  episodes: 1
+  highway_episodes: 1
+  duration: 3
+  n_envs: 1

@@ -1,0 +1,60 @@
+"""Stage ``evaluate`` (last): every policy the run produced, and random/idle as
+references, in BOTH simulators whichever trained it, on evaluation seeds disjoint from
+every training and recording seed. Writes ``results.parquet`` (one row per policy,
+simulator, seed and vehicle), ``results.md`` and ``metrics.json`` (the aggregates)."""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+from sumo_grid.atomic import write_text_atomic, write_with_atomic
+from sumo_grid.pipeline import StageContext, stage
+from sumo_grid.report.tables import headline_table
+from sumo_grid.rollout import crosseval
+from sumo_grid.rollout.catalogue import discover
+from sumo_grid.scenario import load_scenario
+from sumo_grid.seeding import evaluation_seeds
+
+
+@stage("evaluate", inputs=("scenario", "simulator", "backend", "seed", "evaluate"),
+       after=("ippo", "generalist", "baselines", "finetune"))
+def run(ctx: StageContext) -> dict[str, Any]:
+    """Evaluate what the run produced; skip (and name) what it did not."""
+    cfg, ecfg = ctx.cfg, ctx.cfg.evaluate
+    scenario = load_scenario(cfg.scenario)
+    entries, skipped = discover(ctx.run_dir, list(scenario.agent_names), str(cfg.simulator),
+                                list(ecfg.references))
+    for line in skipped:
+        print(f"evaluate: skipped {line}")
+    episodes = {"sumo": int(ecfg.episodes),
+                "highway": int(ecfg.highway_episodes if ecfg.highway_episodes is not None
+                               else ecfg.episodes)}
+    simulators = list(ecfg.simulators)
+    overrides: dict[str, dict[str, Any]] = {}
+    for sim in simulators:
+        over: dict[str, Any] = {}
+        if ecfg.duration is not None:
+            over["duration"] = float(ecfg.duration)
+        if sim == "sumo":
+            over["backend"] = cfg.backend
+        overrides[sim] = over
+    plan = crosseval.Plan(
+        scenario=str(cfg.scenario), simulators=simulators,
+        seeds={s: evaluation_seeds(int(cfg.seed), episodes[s]) for s in simulators},
+        overrides=overrides, n_envs=int(ecfg.n_envs or os.cpu_count() or 1),
+        deterministic=bool(ecfg.deterministic), single_vehicle=bool(ecfg.single_vehicle),
+        progress=bool(cfg.progress))
+    results, work = crosseval.evaluate(entries, plan)
+    write_with_atomic(ctx.dir / "results.parquet",
+                      lambda tmp: results.to_parquet(tmp, index=False))
+    aggregates = crosseval.aggregate(results, work["scenarios"]) if len(results) else {
+        "policies": {}, "methods": {}}
+    table = headline_table(aggregates["policies"], simulators)
+    write_text_atomic(ctx.dir / "results.md", table + "\n")
+    print(table)
+    return {**aggregates, "seeds": plan.seeds, "skipped": skipped + work["not_loaded"],
+            "evaluated": sorted(results["policy"].unique()) if len(results) else [],
+            "wall_s": work["wall_s"], "deterministic": plan.deterministic,
+            "rows": len(results), "scenario": {"name": scenario.name,
+                                               "version": scenario.version}}
