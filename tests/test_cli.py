@@ -68,9 +68,12 @@ def test_pipeline_order_is_explicit():
     import sumo_grid.stages  # noqa: F401
     from sumo_grid.pipeline import STAGES, order_stages
 
-    assert list(STAGES) == ["rollout", "ippo", "record"]
+    study = ["rollout", "ippo", "record", "grid", "generalist", "baselines", "finetune",
+             "evaluate"]
+    order = [s for s in study if s in STAGES]  # the stages landed so far, in study order
+    assert list(STAGES) == order and order[0] == "rollout" and order[-1] == "evaluate"
     with pytest.raises(ValueError, match="needs"):
-        order_stages(("record", "ippo", "rollout"))
+        order_stages(tuple(reversed(order)))
     with pytest.raises(ValueError, match="every stage"):
         order_stages(("rollout", "ippo"))
-    assert list(STAGES) == ["rollout", "ippo", "record"]  # a refused order changes nothing
+    assert list(STAGES) == order  # a refused order changes nothing

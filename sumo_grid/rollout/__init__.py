@@ -1,7 +1,7 @@
 """Policies, the one episode runner, and the metrics every reported figure comes from.
 
-- ``policy``: the ``Policy`` protocol, the built-in idle/faster/random/lane_keeping
-  policies and a wrapper for SB3 actor-critic policies;
+- ``policy``: the ``Policy`` protocol and its one sampling rule, and the built-in
+  idle/faster/random/lane_keeping policies (learned policies: ``sumo_grid.load_policy``);
 - ``runner``: ``run_episodes`` over one environment or an ``EnvPool`` of workers, whose
   rows are the recording rows;
 - ``metrics``: per vehicle-episode figures and their aggregates (the paper's definitions).
