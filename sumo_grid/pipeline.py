@@ -1,4 +1,5 @@
-"""Stages of a run: each writes its artefacts and a ``metrics.json`` into ``out/<stage>/``.
+"""Stages of a run: each writes its artefacts, a ``metrics.json`` and a ``timing.json``
+(its wall time) into ``out/<stage>/``.
 
 A stage is skipped when its folder holds a ``metrics.json`` and a fingerprint equal to the
 current one: a hash of the config sections the stage reads and of its upstream stages'
@@ -9,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -122,7 +124,11 @@ def run_stages(cfg: DictConfig, run_dir: Path, names: list[str], force: bool = F
         folder.mkdir(parents=True, exist_ok=True)
         print_file.unlink(missing_ok=True)
         log(f"[{st.name}] running -> {folder}")
+        started = time.perf_counter()
         metrics = st.run(StageContext(cfg, run_dir, folder))
+        write_json_atomic(folder / "timing.json",
+                          {"wall_s": time.perf_counter() - started,
+                           "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
         write_json_atomic(metrics_file, metrics)
         # The fingerprint is written last: a stage interrupted before it reruns next time.
         write_text_atomic(print_file, prints[st.name] + "\n")

@@ -1,0 +1,1 @@
+"""Report scripts: thin command lines over library code in ``sumo_grid``."""

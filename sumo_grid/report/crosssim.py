@@ -1,0 +1,395 @@
+"""Cross-simulator report: runs trained in SUMO and in the highway-env twin, each
+evaluated in both (the ``evaluate`` stage), combined into the paper's tables, the
+transfer matrix, figures and ``report.md``.
+
+``python -m analysis.crosssim RUN_DIR [RUN_DIR ...] --out REPORT_DIR`` (or the
+``sumo-grid-crosssim`` command). Runs trained in the same simulator are pooled: their
+vehicle-episodes (one per policy, simulator, seed and vehicle) are put together before
+any figure is computed, so a sweep ``-m seed=0,1,2`` gives tables over all its seeds.
+Every number in the report is computed here from the runs' files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from sumo_grid.report import paper
+from sumo_grid.report.tables import cell, write_table
+from sumo_grid.rollout import metrics
+from sumo_grid.scenario import load_scenario
+
+SIMULATORS = ("sumo", "highway")
+GENERALISTS = ("generalist", "bc", "airl")
+FINETUNED = ("finetune/grid", "finetune/bc", "finetune/airl", "finetune/right",
+             "finetune/wrong")
+
+
+class ReportError(ValueError):
+    """A run directory the report cannot use (the message names the remedy)."""
+
+
+@dataclass
+class Run:
+    """One run directory's evaluation and what it came from."""
+
+    dir: Path
+    info: dict[str, Any]
+    results: pd.DataFrame
+    evaluation: dict[str, Any]
+    timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def simulator(self) -> str:
+        """The simulator that trained the run's policies."""
+        return str(self.info["config"]["simulator"])
+
+    @property
+    def seed(self) -> int:
+        """The run's seed."""
+        return int(self.info["config"]["seed"])
+
+    @property
+    def scenario(self) -> str:
+        """The scenario name or path the run used."""
+        return str(self.info["config"]["scenario"])
+
+
+def load_run(path: str | Path) -> Run:
+    """Read a run directory; ``ReportError`` when it has no evaluation."""
+    path = Path(path)
+    info_file, results_file = path / "run.json", path / "evaluate" / "results.parquet"
+    if not info_file.is_file():
+        raise ReportError(f"{path} is not a run directory (no run.json); pass the folder "
+                          "`python -m sumo_grid.run` wrote (out=...)")
+    if not results_file.is_file():
+        raise ReportError(f"{path} has no evaluate/results.parquet; run its evaluate stage: "
+                          f"python -m sumo_grid.run out={path} stages=[evaluate] (with the "
+                          "run's other settings)")
+    info = json.loads(info_file.read_text())
+    timings = {}
+    for timing in sorted(path.glob("*/timing.json")):
+        timings[timing.parent.name] = float(json.loads(timing.read_text())["wall_s"])
+    evaluation = json.loads((path / "evaluate" / "metrics.json").read_text())
+    results = pd.read_parquet(results_file).assign(run=path.name)
+    return Run(path, info, results, evaluation, timings)
+
+
+def pooled(runs: list[Run]) -> pd.DataFrame:
+    """Every run's vehicle-episodes in one frame (column ``run`` names the run)."""
+    return pd.concat([r.results for r in runs], ignore_index=True)
+
+
+def _summary(frame: pd.DataFrame, scenario) -> dict[str, Any] | None:
+    return metrics.summarise(frame, scenario) if len(frame) else None
+
+
+def _figure(s: dict[str, Any] | None, name: str) -> tuple[float | None, float | None]:
+    if s is None:
+        return None, None
+    f = s[name]
+    return f.get("mean"), f.get("se")
+
+
+def home(frame: pd.DataFrame, sim: str, vehicles: int) -> pd.DataFrame:
+    """Vehicle-episodes of policies trained and evaluated in ``sim`` (plus the built-in
+    references evaluated there), with ``vehicles`` controlled vehicles."""
+    trained = frame["trained_in"].isin([sim, "none"])
+    return frame[trained & (frame["simulator"] == sim) & (frame["n_vehicles"] == vehicles)]
+
+
+def table1(frame: pd.DataFrame, sim: str, scenario, vehicles: int
+           ) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The paper's Table 1 in ``sim``: generalists (return, length, entropy) and the
+    fine-tuned policies (return, length, held-out-lane absolute), ours beside the paper's.
+    Returns (display, numbers)."""
+    data = home(frame, sim, vehicles)
+    rows, numbers = [], []
+    for gen, tuned in (*zip(GENERALISTS, FINETUNED[:3], strict=True),
+                       (None, "finetune/right"), (None, "finetune/wrong")):
+        g = _summary(data[data["policy"] == gen], scenario) if gen else None
+        t = _summary(data[data["policy"] == tuned], scenario)
+        if g is None and t is None:
+            continue
+        pg, pt = paper.GENERALIST.get(gen or "", {}), paper.FINETUNED[tuned]
+        label = paper.LABELS[tuned]
+        num = {"method": label, "simulator": sim, "vehicles": vehicles}
+        disp = {"method": label}
+        for prefix, s, pub, figs in (("generalist", g, pg, ("return", "length")),
+                                     ("fine-tuned", t, pt, ("return", "length",
+                                                            "held_out_abs"))):
+            for fig in figs:
+                mean, se = _figure(s, fig)
+                digits = 3 if fig == "held_out_abs" else 1
+                pm, ps = pub.get(fig, (None, None))
+                label_fig = "held-out lane abs" if fig == "held_out_abs" else fig
+                disp[f"{prefix} {label_fig}"] = cell(mean, se, digits)
+                disp[f"{prefix} {label_fig} (paper)"] = cell(pm, ps, digits)
+                num |= {f"{prefix}_{fig}": mean, f"{prefix}_{fig}_se": se,
+                        f"paper_{prefix}_{fig}": pm, f"paper_{prefix}_{fig}_se": ps}
+            if prefix == "generalist":
+                ent = None if g is None else g["entropy_bits"]["mean"]
+                pe = pg.get("entropy_bits", (None, None))[0]
+                disp["entropy (bits)"] = cell(ent, None, 2)
+                disp["entropy (paper)"] = cell(pe, None, 2)
+                num |= {"generalist_entropy_bits": ent, "paper_generalist_entropy_bits": pe}
+        rows.append(disp)
+        numbers.append(num)
+    return pd.DataFrame(rows), pd.DataFrame(numbers)
+
+
+def lane_table(frame: pd.DataFrame, sim: str, scenario) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Pooled lane occupancy of the generalists, the experts and the references in ``sim``
+    (home-trained): paper numbering in the display (lane 0 = leftmost), both numberings,
+    labelled, in the numbers."""
+    lanes = scenario.lanes
+    rows, numbers = [], []
+    for method in ("ippo", *GENERALISTS, "random", "idle"):
+        for vehicles in (3, 1):
+            data = home(frame, sim, vehicles)
+            s = _summary(data[data["method"] == method], scenario)
+            if s is None:
+                continue
+            occ_paper, occ_sumo = s["lane_occupancy_paper"], s["lane_occupancy_sumo"]
+            rows.append({"method": paper.LABELS.get(method, method), "vehicles": vehicles,
+                         **{f"paper lane {k}": cell(occ_paper[k], None, 2)
+                            for k in range(lanes)},
+                         "entropy (bits)": cell(s["entropy_bits"]["mean"], None, 2),
+                         "paper entropy": cell(paper.GENERALIST.get(method, {}).get(
+                             "entropy_bits", (None, None))[0], None, 2)})
+            numbers.append({"method": method, "simulator": sim, "vehicles": vehicles,
+                            **{f"paper_lane_{k}": occ_paper[k] for k in range(lanes)},
+                            **{f"sumo_lane_{k}": occ_sumo[k] for k in range(lanes)},
+                            "entropy_bits": s["entropy_bits"]["mean"],
+                            "vehicle_episodes": s["vehicle_episodes"]})
+    return pd.DataFrame(rows), pd.DataFrame(numbers)
+
+
+def finetune_table(frame: pd.DataFrame, sim: str, scenario
+                   ) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The fine-tuned policies in ``sim``: return, length, crash rate, held-out-lane
+    absolute occupancy, with the paper's."""
+    data = home(frame, sim, 3)
+    rows, numbers = [], []
+    for name in FINETUNED:
+        s = _summary(data[data["policy"] == name], scenario)
+        if s is None:
+            continue
+        pub = paper.FINETUNED[name]
+        disp = {"method": paper.LABELS[name]}
+        num = {"method": name, "simulator": sim}
+        for fig, digits in (("return", 1), ("length", 1), ("crash_rate", 2),
+                            ("held_out_abs", 3)):
+            mean, se = _figure(s, fig)
+            disp[fig.replace("_", " ")] = cell(mean, se, digits)
+            num |= {fig: mean, f"{fig}_se": se}
+            if fig in pub:
+                disp[f"{fig.replace('_', ' ')} (paper)"] = cell(*pub[fig], digits)
+                num |= {f"paper_{fig}": pub[fig][0], f"paper_{fig}_se": pub[fig][1]}
+        rows.append(disp)
+        numbers.append(num)
+    return pd.DataFrame(rows), pd.DataFrame(numbers)
+
+
+def transfer_matrix(frame: pd.DataFrame, scenario, vehicles: int = 3) -> pd.DataFrame:
+    """Per learned method: trained-in x evaluated-in mean return (± s.e.) and the
+    retained fraction of its home performance (return there / return at home)."""
+    out = []
+    learned = frame[(frame["trained_in"] != "none") & (frame["n_vehicles"] == vehicles)]
+    for method, g in learned.groupby("method", sort=True):
+        for trained in SIMULATORS:
+            at_home = g[(g["trained_in"] == trained) & (g["simulator"] == trained)]
+            home_mean = _figure(_summary(at_home, scenario), "return")[0]
+            for evaluated in SIMULATORS:
+                cellframe = g[(g["trained_in"] == trained) & (g["simulator"] == evaluated)]
+                if not len(cellframe):
+                    continue
+                mean, se = _figure(_summary(cellframe, scenario), "return")
+                retained = (mean / home_mean if home_mean not in (None, 0) and mean is not None
+                            else None)
+                out.append({"method": method, "trained_in": trained, "evaluated_in": evaluated,
+                            "return": mean, "return_se": se, "home_return": home_mean,
+                            "retained": retained, "vehicle_episodes": len(cellframe),
+                            "runs": cellframe["run"].nunique()})
+    return pd.DataFrame(out, columns=["method", "trained_in", "evaluated_in", "return",
+                                      "return_se", "home_return", "retained",
+                                      "vehicle_episodes", "runs"])
+
+
+def transfer_display(matrix: pd.DataFrame) -> pd.DataFrame:
+    """One row per (method, trained in); a column per evaluated-in simulator."""
+    rows = []
+    for (method, trained), g in matrix.groupby(["method", "trained_in"], sort=True):
+        row = {"method": paper.LABELS.get(method, method), "trained in": trained}
+        for _, r in g.iterrows():
+            retained = "" if r["retained"] is None or r["retained"] != r["retained"] else (
+                f" ({100 * r['retained']:.0f}%)")
+            row[f"in {r['evaluated_in']}"] = cell(r["return"], r["return_se"], 1) + retained
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def cross_pearson_general(runs: list[Run]) -> tuple[pd.DataFrame, str | None]:
+    """R_g of each run's GRID model scored on every run's recordings (its own included):
+    Pearson r with the true general reward. Returns (table, reason when skipped)."""
+    try:
+        from sumo_grid.grid.diagnostics import score_general
+    except ImportError:
+        return pd.DataFrame(), "sumo_grid.grid.diagnostics is not available"
+    models = [r for r in runs if (r.dir / "grid" / "model").is_dir()]
+    records = [r for r in runs if (r.dir / "record" / "manifest.json").is_file()]
+    if not models:
+        return pd.DataFrame(), "no run has a fitted GRID model (DIR/grid/model)"
+    out = []
+    for m in models:
+        for rec in records:
+            score = score_general(m.dir / "grid" / "model", rec.dir / "record")
+            out.append({"model_run": m.dir.name, "model_trained_in": m.simulator,
+                        "recordings_run": rec.dir.name, "recordings_from": rec.simulator,
+                        "pearson_general": score["pearson_general"], "rows": score["rows"]})
+    return pd.DataFrame(out), None
+
+
+def _sentences(matrix: pd.DataFrame) -> list[str]:
+    """Plain statements of the transfer matrix, every number taken from it."""
+    lines = []
+    for _, r in matrix.iterrows():
+        if r["trained_in"] == r["evaluated_in"] or r["retained"] is None or \
+                r["retained"] != r["retained"]:
+            continue
+        lines.append(
+            f"- {paper.LABELS.get(r['method'], r['method'])} trained in {r['trained_in']} "
+            f"returns {r['return']:.1f} in {r['evaluated_in']} against {r['home_return']:.1f} "
+            f"at home: {100 * r['retained']:.0f}% retained ({r['vehicle_episodes']} "
+            f"vehicle-episodes, {r['runs']} run(s)).")
+    return lines
+
+
+def _provenance() -> str:
+    try:
+        from sumo_grid.provenance import provenance_line
+    except ImportError:
+        import sumo_grid
+
+        return f"sumo_grid {getattr(sumo_grid, '__version__', 'unknown')}"
+    return provenance_line()
+
+
+def build_report(run_dirs: list[str | Path], out: str | Path) -> Path:
+    """Write every table, figure and ``report.md`` into ``out``; return report.md."""
+    from sumo_grid.atomic import write_text_atomic
+    from sumo_grid.report import figures
+
+    runs = [load_run(d) for d in run_dirs]
+    if not runs:
+        raise ReportError("no run directories given")
+    names = {r.scenario for r in runs}
+    if len(names) > 1:
+        raise ReportError(f"the runs use different scenarios ({', '.join(sorted(names))}); "
+                          "combine runs of one scenario")
+    scenario = load_scenario(runs[0].scenario)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    frame = pooled(runs)
+    trained = sorted({r.simulator for r in runs})
+    lines = [f"# Cross-simulator report: scenario `{scenario.name}`", "",
+             f"Generated by {_provenance()}.", "",
+             "## Runs", "", _runs_table(runs).to_markdown(index=False), ""]
+    written: dict[str, Any] = {}
+    for sim in trained:
+        for name, (display, numbers), title in (
+                (f"table1_{sim}", table1(frame, sim, scenario, 3),
+                 f"Table 1 ({sim}, trained and evaluated there, 3 vehicles; paper: "
+                 "highway-env): mean ± s.e. over vehicle-episodes"),
+                (f"lanes_{sim}", lane_table(frame, sim, scenario),
+                 f"Lane occupancy ({sim}; pooled per step; paper numbering, lane 0 = "
+                 "leftmost; the CSV also has SUMO numbering)"),
+                (f"finetune_{sim}", finetune_table(frame, sim, scenario),
+                 f"Fine-tuning ({sim}; held-out lane = paper lane "
+                 f"{_paper_lane(scenario)})")):
+            written[name] = write_table(display, numbers, out, name, f"### {title}")
+            lines += [f"### {title}", "",
+                      display.to_markdown(index=False) if len(display) else "(no data)", ""]
+    matrix = transfer_matrix(frame, scenario)
+    written["transfer"] = write_table(transfer_display(matrix), matrix, out, "transfer",
+                                      "### Transfer matrix")
+    lines += ["## Transfer matrix", "",
+              "Mean return per vehicle-episode (3 vehicles) by where the policy was trained "
+              "and where it was evaluated; in brackets the share of its home return.", "",
+              transfer_display(matrix).to_markdown(index=False) if len(matrix) else "(no data)",
+              "", *_sentences(matrix), ""]
+    pearson, why = cross_pearson_general(runs)
+    lines += ["## cross_pearson_general", ""]
+    if why:
+        lines += [f"Skipped: {why}.", ""]
+    else:
+        write_table(pearson, pearson, out, "cross_pearson_general", "### cross_pearson_general")
+        lines += ["Pearson r of each run's learned R_g with the true general reward, on "
+                  "each run's recordings:", "", pearson.to_markdown(index=False), ""]
+    lines += ["## Run configurations", ""]
+    for r in runs:
+        lines += [f"<details><summary>{r.dir.name}: config and scenario</summary>", "",
+                  "```json", json.dumps({"config": r.info.get("config"),
+                                         "scenario": r.info.get("scenario")}, indent=1,
+                                        sort_keys=True), "```", "", "</details>", ""]
+    lines += ["## Figures", ""]
+    for title, made in figures.all_figures(runs, frame, matrix, scenario, out):
+        lines += [f"### {title}", "", made, ""]
+    report = out / "report.md"
+    write_text_atomic(report, "\n".join(lines) + "\n")
+    return report
+
+
+def _paper_lane(scenario) -> str:
+    from sumo_grid.envs.common import to_highway_lane
+
+    held = scenario.held_out_lane
+    return "-" if held is None else f"{to_highway_lane(held, scenario.lanes)} (SUMO lane {held})"
+
+
+def _runs_table(runs: list[Run]) -> pd.DataFrame:
+    rows = []
+    for r in runs:
+        scen = r.info.get("scenario", {})
+        prov = r.info.get("provenance", {})
+        rows.append({
+            "run": r.dir.name, "trained in": r.simulator, "seed": r.seed,
+            "scenario": f"{scen.get('name', r.scenario)} v{scen.get('version', '?')}",
+            "version": prov.get("version", "-"),
+            "commit": (prov.get("commit") or "-")[:10],
+            "wall time (min)": f"{sum(r.timings.values()) / 60:.1f}",
+            "stages (s)": ", ".join(f"{k} {v:.0f}" for k, v in r.timings.items()),
+            "eval seeds": ", ".join(f"{k}: {len(v)}" for k, v in
+                                    r.evaluation.get("seeds", {}).items())})
+    return pd.DataFrame(rows)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The command line: one ``error:`` line and exit 2 on bad input."""
+    parser = argparse.ArgumentParser(prog="sumo-grid-crosssim",
+                                     description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="+", type=Path, help="run directories (out=...)")
+    parser.add_argument("--out", type=Path, default=Path("runs/crosssim"),
+                        help="report folder (default runs/crosssim)")
+    args = parser.parse_args(argv)
+    try:
+        report = build_report(args.runs, args.out)
+    except (ReportError, FileNotFoundError) as err:
+        print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
+        return 2
+    print(f"report: {report}")
+    return 0
+
+
+__all__ = ["Run", "build_report", "cross_pearson_general", "finetune_table", "lane_table",
+           "load_run", "main", "table1", "transfer_matrix"]
+
+
+if __name__ == "__main__":
+    sys.exit(main())
