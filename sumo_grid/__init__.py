@@ -4,9 +4,9 @@
 # before the imports because sumo_grid.provenance reads it.
 __version__ = "0.1.0"
 
-from sumo_grid.envs import make_env
+from sumo_grid.envs import env, make_env, parallel_env
 from sumo_grid.provenance import provenance
 from sumo_grid.scenario import Scenario, ScenarioError, load_scenario
 
-__all__ = ["Scenario", "ScenarioError", "__version__", "load_scenario", "make_env",
-           "provenance"]
+__all__ = ["Scenario", "ScenarioError", "__version__", "env", "load_scenario", "make_env",
+           "parallel_env", "provenance"]

@@ -14,7 +14,8 @@ from traces import assert_same, random_trace
 
 import sumo_grid
 from sumo_grid.envs import common
-from sumo_grid.envs.highway import HighwayEnv, save_frame_strip
+from sumo_grid.envs.highway import HighwayEnv
+from sumo_grid.envs.render import save_strip
 from sumo_grid.scenario import ScenarioError
 
 
@@ -152,7 +153,7 @@ def test_rgb_array_frames_and_strip(scenario, tmp_path):
     assert frames[0].ndim == 3 and frames[0].shape[2] == 3 and frames[0].dtype == np.uint8
     assert frames[0].std() > 0  # something was drawn
     assert not np.array_equal(frames[0], frames[1])
-    path = save_frame_strip(frames, tmp_path / "strip.png")
+    path = save_strip(frames, tmp_path / "strip.png")
     assert path.stat().st_size > 0
 
 

@@ -8,9 +8,10 @@ A simulator fills in only ``_start_episode``, ``_apply_commands``, ``_simulate``
 
 from __future__ import annotations
 
+import functools
 from abc import abstractmethod
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from gymnasium import spaces
@@ -18,6 +19,9 @@ from pettingzoo import ParallelEnv
 
 from sumo_grid.envs import common
 from sumo_grid.scenario.model import Scenario
+
+if TYPE_CHECKING:
+    from sumo_grid.envs.render import Renderer
 
 
 @dataclass
@@ -200,6 +204,7 @@ class DrivingEnv(ParallelEnv):
     def close(self) -> None:
         """End the simulation and free its resources."""
         self._shutdown()
+        self._close_window()
 
     # --- what each simulator fills in --------------------------------------------------
 
@@ -222,3 +227,65 @@ class DrivingEnv(ParallelEnv):
     @abstractmethod
     def _shutdown(self) -> None:
         """Close the simulator (idempotent)."""
+
+    # --- views for users and other modules: rendering, global state, public reads ------
+
+    @functools.cached_property
+    def renderer(self) -> Renderer:
+        """The one renderer, shared by both simulators (``sumo_grid.envs.render``)."""
+        from sumo_grid.envs.render import Renderer
+
+        return Renderer(self.scenario)
+
+    def render(self) -> np.ndarray | None:
+        """Draw the road from the common state: an RGB frame (H x W x 3, uint8) with
+        ``render_mode="rgb_array"``; with ``"human"`` the frame is shown in a window."""
+        if self.render_mode is None:
+            return None
+        seconds = self._steps * self.scenario.timing.decision_period
+        frame = self.renderer.frame(self._states, self.possible_agents,
+                                    title=f"{self.simulator}  t = {seconds:.0f} s")
+        if self.render_mode == "human":
+            self.renderer.show(frame, fps=self.metadata["render_fps"])
+            return None
+        return frame
+
+    def _close_window(self) -> None:
+        if "renderer" in self.__dict__:
+            self.renderer.close()
+
+    @functools.cached_property
+    def state_space(self) -> spaces.Box:
+        """Space of ``state()``: every possible agent's observation, flattened, in order."""
+        n = len(self.possible_agents)
+        low = np.tile(self._obs_space.low.ravel(), n)
+        high = np.tile(self._obs_space.high.ravel(), n)
+        return spaces.Box(low, high, dtype=np.float32)
+
+    def state(self) -> np.ndarray:
+        """Global state for centralised critics, fixed size: the observations of all
+        ``possible_agents`` concatenated (PettingZoo MPE's convention), zeros for an agent
+        that is done."""
+        size = self._obs_space.shape[0] * self._obs_space.shape[1]
+        parts = [self._last_obs[a].ravel() if a in self.agents and a in self._last_obs
+                 else np.zeros(size, np.float32) for a in self.possible_agents]
+        return np.concatenate(parts).astype(np.float32, copy=False)
+
+    def vehicle_state(self, agent: str) -> AgentState:
+        """The agent's vehicle after the last decision, in the common frame (read-only:
+        the environment keeps using this object)."""
+        return self._states[agent]
+
+    def headway(self, agent: str) -> float | None:
+        """Bumper gap (m) to the nearest vehicle ahead in the agent's lane within
+        perception; ``None`` when none is seen or the agent is done."""
+        state = self._states[agent]
+        if state.status != "alive" or not len(state.others):
+            return None
+        rel = state.others - state.ego
+        half = self.scenario.network.lane_width / 2
+        ahead = rel[(rel[:, 0] > 0) & (np.abs(rel[:, 1]) < half), 0]
+        ahead = ahead[ahead < self.scenario.observation.perception]
+        if not len(ahead):
+            return None
+        return float(ahead.min() - self.scenario.population.vtype.length)

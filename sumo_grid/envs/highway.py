@@ -36,8 +36,6 @@ from __future__ import annotations
 
 import bisect
 import math
-import os
-from pathlib import Path
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -264,7 +262,8 @@ class HighwayEnv(DrivingEnv):
     """
 
     metadata: ClassVar[dict[str, Any]] = {
-        "name": "sumo_grid_highway_v0", "render_modes": ["rgb_array"], "render_fps": 1}
+        "name": "sumo_grid_highway_v0", "render_modes": ["rgb_array", "human"],
+        "render_fps": 1}
     simulator = "highway"
 
     def __init__(self, scenario: Scenario, seed: int | None = None,
@@ -284,12 +283,10 @@ class HighwayEnv(DrivingEnv):
         on_route = scenario.population.route[0]
         self._on_route = {a.name: on_route in a.preferred_route
                           for a in scenario.population.agents}
-        if render_mode == "rgb_array" and "DISPLAY" not in os.environ:
-            # pygame needs a video driver even to draw on surfaces; "offscreen" draws
-            # (highway-env skips drawing altogether under "dummy").
-            os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
         self._building = True
-        self.core = _Core(self, self._config(), render_mode)
+        # Frames come from the renderer both simulators share (DrivingEnv.render), never
+        # from highway-env's viewer.
+        self.core = _Core(self, self._config(), None)
         self._building = False
 
     def _config(self) -> dict[str, Any]:
@@ -457,34 +454,10 @@ class HighwayEnv(DrivingEnv):
             )
         return states
 
-    # --- rendering and shutdown ----------------------------------------------------------
-
-    def render(self) -> np.ndarray | None:
-        """An RGB frame (H x W x 3, uint8) of the road around the first live agent."""
-        if self.render_mode != "rgb_array":
-            return None
-        frame = self.core.render()
-        if self.core.viewer is not None and not self.core.viewer.enabled:
-            # Under SDL_VIDEODRIVER=dummy highway-env draws nothing; offscreen drawing on a
-            # surface needs no display, so draw anyway.
-            self.core.viewer.enabled = True
-            frame = self.core.render()
-        return frame
+    # --- shutdown ------------------------------------------------------------------------
 
     def _shutdown(self) -> None:
         self.core.close()
 
 
-def save_frame_strip(frames: list[np.ndarray], path: str | Path) -> Path:
-    """Stack rendered frames top to bottom into one PNG (a "strip" of the episode)."""
-    import matplotlib.image
-
-    if not frames:
-        raise ValueError("no frames to save; render with render_mode='rgb_array' first")
-    path = Path(path)
-    matplotlib.image.imsave(path, np.concatenate(frames, axis=0))
-    return path
-
-
-__all__ = ["HighwayEnv", "StraightRoadNetwork", "TwinRoad", "check_representable",
-           "save_frame_strip"]
+__all__ = ["HighwayEnv", "StraightRoadNetwork", "TwinRoad", "check_representable"]

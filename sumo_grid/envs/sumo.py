@@ -62,7 +62,7 @@ class SumoEnv(DrivingEnv):
     """PettingZoo ParallelEnv over SUMO; see the module docstring for the control model."""
 
     metadata: ClassVar[dict[str, Any]] = {
-        "name": "sumo_grid_sumo_v0", "render_modes": ["human"], "render_fps": 1}
+        "name": "sumo_grid_sumo_v0", "render_modes": ["human", "rgb_array"], "render_fps": 1}
     simulator = "sumo"
 
     def __init__(self, scenario: Scenario, seed: int | None = None,
@@ -245,9 +245,10 @@ class SumoEnv(DrivingEnv):
             )
         return states
 
-    def render(self) -> None:
-        """Nothing to return: with ``render_mode="human"`` sumo-gui draws every step itself."""
-        return None
+    def render(self) -> np.ndarray | None:
+        """With ``render_mode="human"`` sumo-gui draws every step itself; ``"rgb_array"``
+        frames come from the renderer both simulators share (``DrivingEnv.render``)."""
+        return None if self.render_mode == "human" else super().render()
 
     def _shutdown(self) -> None:
         self.sim.close()
