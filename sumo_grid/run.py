@@ -17,20 +17,22 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-USAGE = """usage: python -m sumo_grid.run [-m] [key=value ...]
+USAGE = """usage: sumo-grid [-m] [--cfg job] [key=value ...]   (or: python -m sumo_grid.run ...)
 
-  scenario=NAME|PATH   scenario name in scenarios/ or path to an XML file (default 4lane)
-  simulator=sumo|highway, seed=N, out=DIR, stages=[rollout,...], budget=default|paper|tiny,
-  force=true (rerun finished stages), rollout.episodes=N, ...
-  -m / --multirun      sweep comma-separated values, e.g. -m seed=0,1,2
-Every key is listed with its meaning in sumo_grid/conf/schema.py."""
+Runs the study's stages into out/<stage>/; a stage whose inputs have not changed is skipped.
+
+options:
+  -h, --help      this reference (every key below comes from sumo_grid/conf/schema.py)
+  -m, --multirun  sweep comma-separated values, e.g. -m seed=0,1,2
+  --cfg job       print the resolved config (YAML) of each job and exit
+Errors print one line and exit 2; HYDRA_FULL_ERROR=1 shows the traceback."""
 
 
 class UsageError(ValueError):
     """A bad command line: unknown key, wrong type, bad value."""
 
 
-def compose(overrides: list[str]) -> DictConfig:
+def compose(overrides: list[str], resolve: bool = True) -> DictConfig:
     """Compose the typed config with ``overrides``; raise ``UsageError`` on any mistake."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_module
@@ -45,7 +47,8 @@ def compose(overrides: list[str]) -> DictConfig:
     try:
         with initialize_config_module(config_module="sumo_grid.conf", version_base="1.3"):
             cfg = hydra_compose(config_name="config", overrides=overrides)
-        OmegaConf.resolve(cfg)
+        if resolve:
+            OmegaConf.resolve(cfg)
     except (HydraException, OmegaConfBaseException) as err:
         raise UsageError(_one_line(err, tuple(overrides))) from None
     return cfg
@@ -121,19 +124,53 @@ def run(cfg: DictConfig) -> dict:
     return run_stages(cfg, run_dir, list(cfg.stages), force=cfg.force)
 
 
+def help_text() -> str:
+    """``--help``: usage, config groups, stages, and every key with its docstring."""
+    import sumo_grid.stages  # noqa: F401  (registers the stages)
+    from sumo_grid.conf.reference import reference
+    from sumo_grid.conf.schema import RunConfig
+    from sumo_grid.pipeline import STAGES
+
+    stages = {name: (st.run.__doc__ or "").strip().split("\n")[0]
+              for name, st in STAGES.items()}
+    return f"{USAGE}\n\n{reference(RunConfig, compose([], resolve=False), stages)}"
+
+
+def _cfg_flag(argv: list[str]) -> tuple[str | None, list[str]]:
+    """Hydra's ``--cfg job`` / ``-c job`` / ``--cfg=job``: (what, the other arguments)."""
+    rest, what = [], None
+    args = iter(argv)
+    for a in args:
+        if a in ("--cfg", "-c"):
+            what = next(args, "")
+        elif a.startswith("--cfg="):
+            what = a.split("=", 1)[1]
+        else:
+            rest.append(a)
+    if what is not None and what != "job":
+        raise UsageError(f"--cfg {what or '(nothing)'}: only --cfg job is supported (this "
+                         "command composes Hydra's config API itself, so there is no "
+                         "'hydra' section to print)")
+    return what, rest
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: parse, run, and turn every expected failure into one line."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    if any(a in ("-h", "--help") for a in argv):
-        print(USAGE)
-        return 0
-    multirun = any(a in ("-m", "--multirun") for a in argv)
-    overrides = [a for a in argv if a not in ("-m", "--multirun")]
     try:
+        if any(a in ("-h", "--help") for a in argv):
+            print(help_text())
+            return 0
+        show, argv = _cfg_flag(argv)
+        multirun = any(a in ("-m", "--multirun") for a in argv)
+        overrides = [a for a in argv if a not in ("-m", "--multirun")]
         jobs = expand_sweeps(overrides) if multirun else [overrides]
         for job in jobs:
             if multirun:
                 print(f"== {' '.join(job)}")
+            if show:
+                print(OmegaConf.to_yaml(compose(job)), end="")
+                continue
             run(compose(job))
     except KeyboardInterrupt:
         print("interrupted: finished stages are kept; rerun the same command to resume",

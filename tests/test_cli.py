@@ -73,3 +73,38 @@ def test_pipeline_order_is_explicit():
     with pytest.raises(ValueError, match="every stage"):
         order_stages(("rollout", "ippo"))
     assert list(STAGES) == ["rollout", "ippo", "record"]  # a refused order changes nothing
+
+
+def test_help_lists_groups_stages_and_every_key_with_its_docstring(capsys):
+    from sumo_grid.conf.reference import keys
+    from sumo_grid.conf.schema import RunConfig
+    from sumo_grid.run import main
+
+    assert main(["--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "budget=default|paper|tiny" in text and "rollout " in text
+    for key, doc in keys(RunConfig):
+        if not key.endswith("."):
+            assert f" {key} = " in text, key
+        assert doc and doc in text, key  # every field of the schema has its docstring
+
+
+def test_cfg_job_prints_the_resolved_config(capsys):
+    import yaml
+
+    from sumo_grid.run import main
+
+    assert main(["--cfg", "job", "seed=4", "budget=tiny"]) == 0
+    cfg = yaml.safe_load(capsys.readouterr().out)
+    assert cfg["seed"] == 4 and cfg["out"] == "runs/4lane-sumo-seed4"
+    assert cfg["rollout"]["episodes"] == 1
+    assert main(["--cfg", "hydra"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--cfg job" in err[0]
+
+
+def test_a_scenario_path_names_the_run_directory(tmp_path):
+    path = tmp_path / "roads" / "my_road.xml"
+    assert compose([f"scenario={path}"]).out == "runs/my_road-sumo-seed0"
+    assert compose(["scenario=scenarios/4lane.xml", "seed=2"]).out == "runs/4lane-sumo-seed2"
+    assert compose(["scenario=4lane", "simulator=highway"]).out == "runs/4lane-highway-seed0"

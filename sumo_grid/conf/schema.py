@@ -6,8 +6,10 @@ Stages add their own section here; every field has a docstring, cleanrl-style.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import PurePath
 
 from hydra.core.config_store import ConfigStore
+from omegaconf import OmegaConf
 
 
 @dataclass
@@ -108,8 +110,9 @@ class RunConfig:
     """SUMO backend: libsumo (fast, one per process) or traci."""
     seed: int = 0
     """One seed for everything: random, numpy, torch and SUMO's --seed."""
-    out: str = "runs/${scenario}-${simulator}-seed${seed}"
-    """Run directory; each stage writes into out/<stage>/."""
+    out: str = "runs/${run_name:${scenario}}-${simulator}-seed${seed}"
+    """Run directory; each stage writes into out/<stage>/ (a scenario given as a path
+    names it by its file stem: runs/my_road-sumo-seed0)."""
     stages: list[str] = field(default_factory=list)
     """Stages to run, in pipeline order; empty runs all of them."""
     force: bool = False
@@ -121,6 +124,13 @@ class RunConfig:
     record: RecordConfig = field(default_factory=RecordConfig)
 
 
+def run_name(scenario: str) -> str:
+    """A scenario's name in a run directory: a shipped name as is, a path by its stem."""
+    path = PurePath(scenario)
+    return path.stem if scenario.endswith(".xml") or len(path.parts) > 1 else scenario
+
+
 def register() -> None:
     """Register the schema with Hydra's ConfigStore (idempotent)."""
+    OmegaConf.register_new_resolver("run_name", run_name, replace=True)
     ConfigStore.instance().store(name="run_schema", node=RunConfig)
