@@ -41,7 +41,7 @@ def _data(seed: int) -> GridDataset:
 
 
 def test_discrete_action_split_is_recovered():
-    model = fit(_data(0), load_preset("synthetic_recommended", SETTING))
+    model = fit(_data(0), load_preset("synthetic_recommended", SETTING)).model
     s = torch.from_numpy(np.random.default_rng(9).uniform(-1, 1, (300, 2)).astype(np.float32))
     with torch.no_grad():
         g = {a: model.general_reward(s, torch.full((300,), a)) for a in range(N_ACTIONS)}

@@ -23,7 +23,7 @@ N_SAMPLES = 500
 
 def _metrics(preset: str, seed: int = 0) -> dict:
     data, x = make_dataset(N_SAMPLES, seed)
-    return split_metrics(fit(data, load_preset(preset, [*REDUCED, f"seed={seed}"])), x)
+    return split_metrics(fit(data, load_preset(preset, [*REDUCED, f"seed={seed}"])).model, x)
 
 
 @pytest.fixture(scope="module")

@@ -73,7 +73,8 @@ def test_presets_are_typed_and_compose_with_hydra():
 def test_same_seed_same_result_and_other_seed_differs():
     m1, m2, m3 = _fit(), _fit(), _fit(["seed=1"])
     assert m1.history == m2.history
-    for (k, v1), v2 in zip(m1.state_dict().items(), m2.state_dict().values(), strict=True):
+    for (k, v1), v2 in zip(m1.model.state_dict().items(), m2.model.state_dict().values(),
+                           strict=True):
         assert torch.equal(v1, v2), k
     assert m1.history != m3.history
 
@@ -100,9 +101,11 @@ def test_save_load_round_trip_is_bit_identical(tmp_path: Path):
     again = load(folder)
     assert np.array_equal(before, GeneralReward(again)(data.s, data.a))
     assert np.array_equal(raw_before, GeneralReward(again).raw(data.s, data.a))
-    for (k, v1), v2 in zip(model.state_dict().items(), again.state_dict().values(), strict=True):
+    for (k, v1), v2 in zip(model.model.state_dict().items(), again.model.state_dict().values(),
+                           strict=True):
         assert torch.equal(v1, v2), k
-    assert again.config == model.config and again.rescaling == model.rescaling
+    assert again.model.config == model.model.config and again.rescaling == model.rescaling
+    assert again.history == model.history and again.best_epoch == model.best_epoch
     # Either file inside the folder names the model too.
     load(folder / "grid.json")
     assert np.array_equal(before, GeneralReward.from_file(folder)(data.s, data.a))
@@ -165,7 +168,7 @@ def test_general_reward_single_and_batch():
 def test_decompose_adds_up():
     model = _fit(["normalise_targets=true"])
     data = _data(seed=3, rows=20)
-    parts = model.decompose(data.s, data.a, data.p)
+    parts = model.model.decompose(data.s, data.a, data.p)
     assert parts["general"].shape == (20,)
     assert np.allclose(parts["general"] + parts["specific"], parts["total"])
     assert np.allclose(parts["general"], GeneralReward(model).raw(data.s, data.a), atol=1e-5)

@@ -10,11 +10,12 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
-from sumo_grid.data import columns, grid_arrays, plan_shards, read_recordings
+from sumo_grid.data import columns, plan_shards, read_recordings
 from sumo_grid.data import writer as writer_mod
 from sumo_grid.data.schema import SCHEMA_VERSION
 from sumo_grid.data.writer import RecordingWriter
 from sumo_grid.envs.common import REWARD_COMPONENTS
+from sumo_grid.grid import GridDataset
 from sumo_grid.rl.env_pool import EnvPool, EnvSpec
 from sumo_grid.rl.episodes import RandomActor, run_episodes
 
@@ -63,10 +64,14 @@ def test_round_trip_schema_and_arrays(pool, tmp_path):
     assert int(meta[b"sumo_grid.schema_version"]) == SCHEMA_VERSION
     manifest = (tmp_path / "manifest.json").read_text()
     assert '"complete": true' in manifest
-    arrays = grid_arrays(read_recordings(tmp_path, checkpoints=[3], agents=["agent_1"]))
-    assert arrays.obs.shape[1] == 25 and arrays.obs.dtype == np.float32
-    assert set(arrays.p) == {1} and set(arrays.checkpoint) == {3}
-    assert len(arrays.p) == len(arrays.action) == len(arrays.reward)
+    one = read_recordings(tmp_path, checkpoints=[3], agents=["agent_1"])
+    assert set(one["p"]) == {1} and set(one["checkpoint"]) == {3}
+    # GRID's view of the same rows: one way from recordings to a dataset.
+    data = GridDataset.from_recordings(tmp_path, checkpoints=[3])
+    assert data.s.shape[1] == 25 and data.s.dtype == np.float32
+    assert len(data) == len(read_recordings(tmp_path, checkpoints=[3]))
+    assert np.array_equal(data.r, frame.loc[frame["checkpoint"] == 3, "reward"].astype(np.float32))
+    assert data.n_actions == 5 and len(np.unique(data.groups)) == 2  # 2 episodes
     assert len(read_recordings(tmp_path, simulators=["highway"])) == 0
 
 

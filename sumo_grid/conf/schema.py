@@ -6,6 +6,7 @@ Stages add their own section here; every field has a docstring, cleanrl-style.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 from hydra.core.config_store import ConfigStore
 
@@ -93,6 +94,34 @@ class RecordConfig:
 
 
 @dataclass
+class GridStageConfig:
+    """The ``grid`` stage: GRID fitted to the run's recordings, judged on held-out episodes."""
+
+    preset: str = "driving_recommended"
+    """GRID preset (a file of ``sumo_grid/conf/grid/``) whose best seed is saved to
+    ``DIR/grid/model`` and reported at the top of ``metrics.json``."""
+    compare: list[str] = field(default_factory=list)
+    """More presets fitted on the same split and reported under ``presets``."""
+    seeds: list[int] = field(default_factory=lambda: [0, 1, 2])
+    """GRID seeds of every preset; the best on held-out reconstruction is kept, and
+    mean and worst over seeds are reported."""
+    held_out: float = 0.2
+    """Share of the recorded episodes held out (whole episodes) for the diagnostics."""
+    split_seed: int | None = None
+    """Seed of the episode split; None: the run's ``seed``."""
+    checkpoints: list[int] | None = None
+    """Recorded checkpoints to fit on; None: all of them."""
+    overrides: dict[str, Any] = field(default_factory=dict)
+    """GridConfig overrides applied to every preset (e.g. ``{epochs: 20}``); the budget
+    presets use them to size the stage."""
+    references: bool = True
+    """Also fit the R_g network alone to the true general reward (the ceiling) and to
+    R_p without agent identity (the pooled reference for ``pooled_lane_bias``)."""
+    plots: bool = True
+    """Write the PNG figures."""
+
+
+@dataclass
 class RunConfig:
     """A whole run: which scenario and simulator, where results go, which stages run."""
 
@@ -115,6 +144,7 @@ class RunConfig:
     rollout: RolloutConfig = field(default_factory=RolloutConfig)
     ippo: IppoConfig = field(default_factory=IppoConfig)
     record: RecordConfig = field(default_factory=RecordConfig)
+    grid: GridStageConfig = field(default_factory=GridStageConfig)
 
 
 def register() -> None:

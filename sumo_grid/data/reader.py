@@ -1,4 +1,4 @@
-"""Reading recordings: a pandas DataFrame, filtered, and the arrays GRID trains on.
+"""Reading recordings: a pandas DataFrame, filtered (GRID's view: ``GridDataset.from_recordings``).
 
 The shards are plain Parquet, so no code of ours is needed to read them::
 
@@ -8,10 +8,8 @@ The shards are plain Parquet, so no code of ours is needed to read them::
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import pyarrow.dataset as ds
 
@@ -61,40 +59,3 @@ def read_recordings(root: str | Path, checkpoints: list[int] | None = None,
         columns = list(dict.fromkeys([*columns, *SORT_KEYS]))
     frame = dataset.to_table(columns=columns, filter=expr).to_pandas()
     return frame.sort_values(SORT_KEYS, kind="stable").reset_index(drop=True)
-
-
-@dataclass
-class GridArrays:
-    """What GRID learns from, one entry per agent-step (see ``sumo_grid.grid.dataset``)."""
-
-    p: np.ndarray
-    """(N,) int64 agent index."""
-    obs: np.ndarray
-    """(N, obs_dim) float32 flattened observation the action was chosen from."""
-    action: np.ndarray
-    """(N,) int64 meta-action."""
-    reward: np.ndarray
-    """(N,) float32 the agent's own reward R_p."""
-    general_reward: np.ndarray
-    """(N,) float32 ground-truth general part (for diagnostics only)."""
-    specific_reward: np.ndarray
-    """(N,) float32 ground-truth specific part (for diagnostics only)."""
-    checkpoint: np.ndarray
-    """(N,) int64 checkpoint of the acting policy."""
-
-
-def grid_arrays(frame: pd.DataFrame) -> GridArrays:
-    """Arrays from a frame of ``read_recordings`` (rows in the frame's order)."""
-    obs = np.stack([np.asarray(o, dtype=np.float32) for o in frame["obs"]]) if len(frame) \
-        else np.zeros((0, 0), dtype=np.float32)
-    return GridArrays(
-        p=frame["p"].to_numpy(np.int64), obs=obs, action=frame["action"].to_numpy(np.int64),
-        reward=frame["reward"].to_numpy(np.float32),
-        general_reward=frame["general_reward"].to_numpy(np.float32),
-        specific_reward=frame["specific_reward"].to_numpy(np.float32),
-        checkpoint=frame["checkpoint"].to_numpy(np.int64))
-
-
-def load_grid_arrays(root: str | Path, **filters) -> GridArrays:
-    """``grid_arrays(read_recordings(root, **filters))``."""
-    return grid_arrays(read_recordings(root, **filters))

@@ -5,22 +5,25 @@ everyone, and a specific part R_s(s, a, w_p) carrying agent p's own preference.
 
 Typical use::
 
-    from sumo_grid.grid import GridDataset, GeneralReward, fit, load_preset, save, load
+    from sumo_grid.grid import GridDataset, GeneralReward, fit, load_preset, save
 
-    data = GridDataset.from_arrays(p, s, a, r, n_agents=3, n_actions=5)
-    model = fit(data, load_preset("driving", ["seed=1"]))
-    save(model, "run/grid")
-    reward = GeneralReward(load("run/grid"))   # reward(s, a) in [-1, 1]
+    data = GridDataset.from_recordings("run/record")        # or from_arrays(p, s, a, r)
+    fitted = fit(data, load_preset("driving", ["seed=1"]))  # model, rescaling, history
+    save(fitted, "run/grid/model")
+    reward = GeneralReward.from_file("run/grid/model")       # reward(s, a) in [-1, 1]
 """
 
 from sumo_grid.grid.checkpoint import GridFileError, load, save
 from sumo_grid.grid.config import GridConfig, MLPConfig, load_preset, preset_names
 from sumo_grid.grid.dataset import GridDataset
+from sumo_grid.grid.fitted import FittedGrid
 from sumo_grid.grid.model import GridModel
-from sumo_grid.grid.rescaling import GeneralReward, Rescaling
-from sumo_grid.grid.train import fit
+from sumo_grid.grid.rescaling import Rescaling
+from sumo_grid.grid.reward import GeneralReward
+from sumo_grid.grid.train import fit, fit_general_only
 
 __all__ = [
+    "FittedGrid",
     "GeneralReward",
     "GridConfig",
     "GridDataset",
@@ -29,6 +32,7 @@ __all__ = [
     "MLPConfig",
     "Rescaling",
     "fit",
+    "fit_general_only",
     "load",
     "load_preset",
     "preset_names",

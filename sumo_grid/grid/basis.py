@@ -40,6 +40,7 @@ from omegaconf import OmegaConf
 from sumo_grid.grid.checkpoint import load, save
 from sumo_grid.grid.config import GridConfig, config_to_dict, load_preset
 from sumo_grid.grid.dataset import GridDataset
+from sumo_grid.grid.fitted import FittedGrid
 from sumo_grid.grid.model import GridModel
 from sumo_grid.grid.train import fit
 
@@ -181,7 +182,7 @@ def variant_config(name: str, seed: int, cfg: BasisConfig) -> GridConfig:
     return load_preset(name, OmegaConf.to_container(merged))  # type: ignore[arg-type]
 
 
-def run_variant(name: str, cfg: BasisConfig) -> tuple[dict[str, Any], GridModel, np.ndarray]:
+def run_variant(name: str, cfg: BasisConfig) -> tuple[dict[str, Any], FittedGrid, np.ndarray]:
     """Fit preset ``name`` for every seed; returns (summary, seed-0 model, seed-0 x)."""
     per_seed: list[dict[str, Any]] = []
     first: tuple[GridModel, np.ndarray] | None = None
@@ -190,11 +191,12 @@ def run_variant(name: str, cfg: BasisConfig) -> tuple[dict[str, Any], GridModel,
         data, x = make_dataset(cfg.n_samples, seed)
         grid_cfg = variant_config(name, seed, cfg)
         start = time.perf_counter()
-        model = fit(data, grid_cfg)
+        fitted = fit(data, grid_cfg)
         runtimes.append(time.perf_counter() - start)
-        per_seed.append({"seed": seed, "epochs_run": len(model.history), **split_metrics(model, x)})
+        per_seed.append({"seed": seed, "epochs_run": len(fitted.history),
+                         **split_metrics(fitted.model, x)})
         if first is None:
-            first = (model, x)
+            first = (fitted, x)
     assert first is not None
     summary = {
         "preset": name,
@@ -284,15 +286,15 @@ def run(cfg: BasisConfig) -> dict[str, Any]:
                 if cfg.plots and not (out / f"{name}.png").is_file():
                     x = make_dataset(cfg.n_samples, cfg.seeds[0])[1]
                     title = f"{name} (seed {cfg.seeds[0]})"
-                    plot_variant(load(model_dir), x, title, out / f"{name}.png")
+                    plot_variant(load(model_dir).model, x, title, out / f"{name}.png")
                 continue
-        summary, model, x = run_variant(name, cfg)
+        summary, fitted, x = run_variant(name, cfg)
         summary["settings"] = settings
-        save(model, model_dir)  # the seed-0 fit, so a rerun can redraw the plot
+        save(fitted, model_dir)  # the seed-0 fit, so a rerun can redraw the plot
         cache.write_text(json.dumps(summary, indent=2) + "\n")
         summaries[name] = summary
         if cfg.plots:
-            plot_variant(model, x, f"{name} (seed {cfg.seeds[0]})", out / f"{name}.png")
+            plot_variant(fitted.model, x, f"{name} (seed {cfg.seeds[0]})", out / f"{name}.png")
     full, cap, emp = (summaries[n] for n in names[:1] + names[2:4])
     metrics = {
         "full": _block(full, ["r2_general", "r2_specific", "r2_reconstruction"]),

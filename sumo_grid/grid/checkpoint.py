@@ -10,12 +10,15 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
+from sumo_grid.atomic import atomic_dir
 from sumo_grid.grid.config import config_from_dict, config_to_dict
+from sumo_grid.grid.fitted import FittedGrid
 from sumo_grid.grid.model import GridModel
 from sumo_grid.grid.rescaling import Rescaling
 
@@ -34,25 +37,31 @@ class GridFileError(ValueError):
         self.problem = problem
 
 
-def save(model: GridModel, path: str | Path) -> Path:
-    """Write ``model`` into the folder ``path`` (created if missing); returns the folder."""
+def save(fitted: FittedGrid, path: str | Path) -> Path:
+    """Write ``fitted`` into the folder ``path``, replacing it atomically; returns the folder.
+
+    ``fitted.extra`` (JSON-ready) is stored in ``grid.json`` under ``extra``.
+    """
     folder = Path(path)
-    folder.mkdir(parents=True, exist_ok=True)
+    model = fitted.model
     tensors = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
-    save_file(tensors, str(folder / WEIGHTS_FILE), metadata={"format": FORMAT})
-    meta = {
+    meta: dict[str, Any] = {
         "format": FORMAT,
         "schema_version": SCHEMA_VERSION,
         "state_dim": model.state_dim,
         "n_agents": model.n_agents,
         "n_actions": model.n_actions,
         "config": config_to_dict(model.config),
-        "rescaling": None if model.rescaling is None else model.rescaling.to_dict(),
-        "best_epoch": model.best_epoch,
-        "epochs_run": len(model.history),
-        "final_losses": model.history[-1] if model.history else None,
+        "rescaling": fitted.rescaling.to_dict(),
+        "best_epoch": fitted.best_epoch,
+        "epochs_run": len(fitted.history),
+        "final_losses": fitted.history[-1] if fitted.history else None,
+        "history": fitted.history,
+        "extra": fitted.extra,
     }
-    (folder / META_FILE).write_text(json.dumps(meta, indent=2) + "\n")
+    with atomic_dir(folder) as tmp:
+        save_file(tensors, str(tmp / WEIGHTS_FILE), metadata={"format": FORMAT})
+        (tmp / META_FILE).write_text(json.dumps(meta, indent=2) + "\n")
     return folder
 
 
@@ -74,8 +83,8 @@ def _read_meta(folder: Path) -> dict:
     return meta
 
 
-def load(path: str | Path, device: str | torch.device = "cpu") -> GridModel:
-    """Rebuild a model written by ``save``; its outputs are bit-identical to the saved one.
+def load(path: str | Path, device: str | torch.device = "cpu") -> FittedGrid:
+    """Rebuild a fit written by ``save``; its outputs are bit-identical to the saved one.
 
     ``path`` is the folder, or either file inside it.
     """
@@ -101,6 +110,12 @@ def load(path: str | Path, device: str | torch.device = "cpu") -> GridModel:
     except (KeyError, RuntimeError, ValueError, TypeError) as err:
         problem = f"weights do not match the stored configuration: {err}"
         raise GridFileError(folder, problem) from None
-    model.rescaling = None if meta["rescaling"] is None else Rescaling.from_dict(meta["rescaling"])
-    model.best_epoch = int(meta.get("best_epoch", -1))
-    return model.to(device).eval()
+    if not isinstance(meta.get("rescaling"), dict):
+        raise GridFileError(folder, "grid.json has no rescaling; save a fitted model")
+    return FittedGrid(
+        model=model.to(device).eval(),
+        rescaling=Rescaling.from_dict(meta["rescaling"]),
+        history=list(meta.get("history") or []),
+        best_epoch=int(meta.get("best_epoch", -1)),
+        extra=dict(meta.get("extra") or {}),
+    )

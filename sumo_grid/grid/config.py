@@ -76,10 +76,16 @@ class GridConfig:
     batch_size: int = 256
     """Minibatch size."""
     val_fraction: float = 0.1
-    """Share of the rows held out for early stopping (0 switches early stopping off)."""
+    """Share held out for early stopping (0 switches early stopping off): of the
+    dataset's groups (its episodes, when it has them), else of its rows."""
     patience: int | None = 10
     """Epochs without a held-out improvement before stopping; None never stops early.
     The weights of the best held-out epoch are kept either way."""
+    stop_on: str = "reconstruction"
+    """Held-out loss that early stopping and the kept epoch follow: ``reconstruction``
+    (R_g + R_s against R_p) or ``total`` (the weighted objective). ``total`` includes
+    the emphasis term, which keeps falling while a constant drifts from R_s into R_g,
+    so it judges the split rather than the fit (one driving fit stopped at epoch 25)."""
     seed: int = 0
     """Seeds the embeddings, the weights, the split and the minibatch order."""
     threads: int = 0

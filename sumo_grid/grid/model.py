@@ -3,16 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 from torch import nn
 
 from sumo_grid.grid.config import GridConfig, MLPConfig
-
-if TYPE_CHECKING:
-    from sumo_grid.grid.rescaling import Rescaling
 
 _ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "tanh": nn.Tanh, "silu": nn.SiLU}
 
@@ -71,10 +67,6 @@ class GridModel(nn.Module):
         # Target standardisation (identity unless normalise_targets) travels with the weights.
         self.register_buffer("target_mean", torch.zeros(()))
         self.register_buffer("target_std", torch.ones(()))
-        # Set by fit() (and load()): per-epoch losses, the kept epoch, the [-1, 1] map.
-        self.history: list[dict] = []
-        self.best_epoch: int = -1
-        self.rescaling: Rescaling | None = None
 
     # --- inputs ---------------------------------------------------------------------
     def _with_action(self, s: torch.Tensor, a: torch.Tensor | None) -> torch.Tensor:

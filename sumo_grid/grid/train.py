@@ -1,8 +1,14 @@
-"""Fitting GRID to demonstrations: minibatch Adam, early stopping, logging, rescaling."""
+"""Fitting GRID to demonstrations: minibatch Adam, early stopping, logging, rescaling.
+
+``fit`` trains the whole GRID model; ``fit_general_only`` trains the R_g network alone on
+a given target (the diagnostics' ceiling and pooled references), with the same loop.
+"""
 
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -11,6 +17,7 @@ from tqdm.auto import tqdm
 
 from sumo_grid.grid.config import GridConfig
 from sumo_grid.grid.dataset import GridDataset
+from sumo_grid.grid.fitted import FittedGrid
 from sumo_grid.grid.losses import (
     centring_loss,
     embedding_loss,
@@ -52,15 +59,6 @@ def loss_terms(model: GridModel, batch: _Batch, config: GridConfig) -> dict[str,
     return terms
 
 
-def _split(n: int, fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """Random train / held-out row indices (held-out empty when fraction is 0)."""
-    order = np.random.default_rng(seed).permutation(n)
-    n_val = round(n * fraction) if fraction > 0 else 0
-    if fraction > 0 and (n_val < 1 or n_val >= n):
-        raise ValueError(f"val_fraction {fraction} leaves no train or no held-out rows of {n}")
-    return np.sort(order[n_val:]), np.sort(order[:n_val])
-
-
 def _to_batch(data: GridDataset, rows: np.ndarray, device: torch.device) -> _Batch:
     return _Batch(
         p=torch.from_numpy(data.p[rows]).to(device),
@@ -89,29 +87,45 @@ def _evaluate(model: GridModel, b: _Batch, config: GridConfig, chunk: int = 8192
     return {k: v / n for k, v in sums.items()}
 
 
-def fit(data: GridDataset, config: GridConfig) -> GridModel:
-    """Train a GridModel on ``data`` with ``config``; returns it in eval mode.
+def fit(data: GridDataset, config: GridConfig) -> FittedGrid:
+    """Train a GridModel on ``data`` with ``config``; returns the fitted pieces.
 
-    The returned model carries ``history`` (one dict of train and held-out losses per
-    epoch), ``best_epoch`` and ``rescaling`` (the [-1, 1] map of R_g over the training
-    rows); ``GeneralReward(model)`` turns it into a reward function. Deterministic on
-    CPU for a fixed ``config.seed`` and thread count.
+    ``FittedGrid`` holds the model (eval mode), ``history`` (one dict of train and
+    held-out losses per epoch), ``best_epoch`` and ``rescaling`` (the [-1, 1] map of R_g
+    over the training rows); ``GeneralReward(fitted)`` turns it into a reward function.
+    The early-stopping split holds out ``val_fraction`` of the dataset's groups
+    (episodes) when it has them. Deterministic on CPU for a fixed ``config.seed`` and
+    thread count.
     """
+    device = _device(config)
+    with torch_threads(config.threads):
+        return _fit(data, config, device)
+
+
+def _device(config: GridConfig) -> torch.device:
     device = torch.device(config.device)
     if device.type == "cuda" and not torch.cuda.is_available():
         raise ValueError("config.device is cuda but torch sees no CUDA device")
-    previous_threads = torch.get_num_threads()
-    torch.set_num_threads(config.threads if config.threads > 0 else (os.cpu_count() or 1))
+    if config.stop_on not in ("reconstruction", "total"):
+        raise ValueError(f"stop_on must be reconstruction or total; got {config.stop_on!r}")
+    return device
+
+
+@contextmanager
+def torch_threads(n: int) -> Iterator[None]:
+    """torch's CPU thread count for the duration of a block (0: every core)."""
+    previous = torch.get_num_threads()
+    torch.set_num_threads(n if n > 0 else (os.cpu_count() or 1))
     try:
-        return _fit(data, config, device)
+        yield
     finally:
-        torch.set_num_threads(previous_threads)
+        torch.set_num_threads(previous)
 
 
-def _fit(data: GridDataset, config: GridConfig, device: torch.device) -> GridModel:
+def _fit(data: GridDataset, config: GridConfig, device: torch.device) -> FittedGrid:
     torch.manual_seed(config.seed)
     model = GridModel(config, data.state_dim, data.n_agents, data.n_actions)
-    train_rows, val_rows = _split(len(data), config.val_fraction, config.seed)
+    train_rows, val_rows = data.split(config.val_fraction, config.seed)
     if config.normalise_targets:
         r = data.r[train_rows].astype(np.float64)
         model.target_mean.fill_(float(r.mean()))
@@ -169,8 +183,9 @@ def _fit(data: GridDataset, config: GridConfig, device: torch.device) -> GridMod
                 writer.add_scalar("val/total", record["val/total"], epoch)
         bar.set_postfix(loss=f"{record['train/total']:.4f}")
         if val is not None:
-            if record["val/total"] < best_val:
-                best_val, best_epoch, stale = record["val/total"], epoch, 0
+            watched = record[f"val/{config.stop_on}"]
+            if watched < best_val:
+                best_val, best_epoch, stale = watched, epoch, 0
                 best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
             else:
                 stale += 1
@@ -184,13 +199,11 @@ def _fit(data: GridDataset, config: GridConfig, device: torch.device) -> GridMod
     else:
         best_epoch = len(history) - 1
     model.eval()
-    model.history = history
-    model.best_epoch = best_epoch
-    model.rescaling = Rescaling.fit(
+    rescaling = Rescaling.fit(
         _general_on(model, train),
         tuple(config.rescale_percentiles),  # type: ignore[arg-type]
     )
-    return model
+    return FittedGrid(model=model, rescaling=rescaling, history=history, best_epoch=best_epoch)
 
 
 @torch.no_grad()
@@ -203,3 +216,61 @@ def _general_on(model: GridModel, b: _Batch, chunk: int = 8192) -> np.ndarray:
         R_g, _ = model.to_reward_units(model.general_reward(s, a), torch.zeros(()))
         parts.append(R_g.cpu().numpy())
     return np.concatenate(parts)
+
+
+def fit_general_only(data: GridDataset, target: np.ndarray, config: GridConfig) -> GridModel:
+    """The R_g network of ``config`` alone, fitted by least squares to ``target`` (rows,).
+
+    No R_s, no agent identity, no emphasis: a reference for diagnostics. Fitted to the
+    true general reward it shows what any function of (s, a) of that size reaches (the
+    ceiling); fitted to R_p it is the reward without disentangling. Same optimiser,
+    epochs, batches, target standardisation and early stopping (held-out MSE) as ``fit``;
+    returns a GridModel whose ``general_reward`` is the fitted function.
+    """
+    device = _device(config)
+    with torch_threads(config.threads):
+        torch.manual_seed(config.seed)
+        model = GridModel(config, data.state_dim, 1, data.n_actions).to(device)
+        y = np.array(target, dtype=np.float64).reshape(-1)
+        train_rows, val_rows = data.split(config.val_fraction, config.seed)
+        if config.normalise_targets:
+            model.target_mean.fill_(float(y[train_rows].mean()))
+            model.target_std.fill_(float(max(y[train_rows].std(), 1e-8)))
+        yt = torch.as_tensor(y, dtype=torch.float32, device=device)
+        yt = (yt - model.target_mean) / model.target_std
+        s = torch.from_numpy(data.s).to(device)
+        a = None if data.a is None else torch.from_numpy(data.a).to(device)
+        optim = torch.optim.Adam(model.general.parameters(), lr=config.lr,
+                                 fused=device.type in ("cpu", "cuda"))
+        gen = torch.Generator().manual_seed(config.seed)
+        tr = torch.from_numpy(train_rows).to(device)
+        va = torch.from_numpy(val_rows).to(device)
+
+        def mse(idx: torch.Tensor) -> torch.Tensor:
+            pred = model.general_reward(s[idx], None if a is None else a[idx])
+            return ((pred - yt[idx]) ** 2).mean()
+
+        best, best_state, stale = float("inf"), None, 0
+        for _ in range(config.epochs):
+            model.train()
+            order = tr[torch.randperm(len(tr), generator=gen).to(device)]
+            for start in range(0, len(order), config.batch_size):
+                loss = mse(order[start : start + config.batch_size])
+                optim.zero_grad(set_to_none=True)
+                loss.backward()
+                optim.step()
+            if len(va) == 0:
+                continue
+            with torch.no_grad():
+                model.eval()
+                val = float(mse(va))
+            if val < best:
+                best, stale = val, 0
+                best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+            else:
+                stale += 1
+                if config.patience is not None and stale >= config.patience:
+                    break
+        if best_state is not None:
+            model.load_state_dict(best_state)
+        return model.eval()

@@ -18,3 +18,15 @@ record:
   episodes: 2
   episodes_per_shard: 1
   duration: 5
+# GRID: seconds. Two seeds of a small network for a few epochs, half the episodes held out.
+grid:
+  seeds: [0, 1]
+  held_out: 0.5
+  references: true
+  overrides:
+    epochs: 3
+    patience: null
+    val_fraction: 0.0
+    general: {hidden: 32, depth: 2}
+    specific: {hidden: 8, depth: 2}
+    embedding_net: {hidden: 16, depth: 1}

@@ -1,0 +1,299 @@
+"""How well a fitted GRID model recovers the known split of the recorded driving reward.
+
+The recordings carry the ground truth next to R_p: ``general_reward`` (speed and
+collision terms) and ``specific_reward`` (the agent's lane preference). Every function
+here takes a fitted model (a ``FittedGrid``, a ``GeneralReward``, a bare ``GridModel`` or
+a saved model folder) and recorded rows (a ``GridDataset`` from ``from_recordings`` or a
+recordings folder), so a model fitted on one simulator's recordings can be scored on the
+other's (``score_general``).
+
+Figures (all on the rows given, normally held-out episodes):
+
+- ``pearson_general``: raw R_g against the true general reward.
+- ``pearson_reconstruction``: R_g + R_s against R_p.
+- ``pearson_specific``: R_s against the true specific reward, pooled over agents, and
+  per agent (None where that agent's specific reward is constant on the rows).
+- ``lane_bias``: per lane, mean(R_g - true general) over the rows in that lane; the spread
+  (max - min over lanes) divided by the standard deviation of the true general reward.
+  R_g's constant offset cancels; a lane bonus that stayed in R_g does not.
+- ``collision_gap``: mean R_g on crash rows minus mean R_g elsewhere (negative when the
+  collision penalty was learnt), and the same for the truth.
+- ``state_overlap``: per checkpoint, the share of rows whose (lane, speed, leader gap,
+  action) cell is visited by at least two agents.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import torch
+
+from sumo_grid.grid.checkpoint import load
+from sumo_grid.grid.dataset import GridDataset
+from sumo_grid.grid.fitted import FittedGrid
+from sumo_grid.grid.model import GridModel
+from sumo_grid.grid.reward import GeneralReward
+
+ModelLike = FittedGrid | GeneralReward | GridModel | str | Path
+RowsLike = GridDataset | str | Path
+
+SPEED_BIN = 2.0
+"""Width in m/s of the speed cells of ``state_overlap``."""
+GAP_BIN = 10.0
+"""Width in metres of the leader-gap cells of ``state_overlap`` (no leader: its own cell)."""
+
+
+# --- inputs ---------------------------------------------------------------------------
+
+def as_model(model: ModelLike) -> GridModel:
+    """The GridModel inside any of the accepted forms (a folder is loaded)."""
+    if isinstance(model, GridModel):
+        return model
+    if isinstance(model, (FittedGrid, GeneralReward)):
+        return model.model
+    return load(model).model
+
+
+def as_rows(rows: RowsLike, checkpoints: list[int] | None = None) -> GridDataset:
+    """A dataset with its row table; a folder is read with ``from_recordings``."""
+    if isinstance(rows, GridDataset):
+        if rows.rows is None:
+            raise ValueError("diagnostics need recorded rows (GridDataset.from_recordings): "
+                             "this dataset has no ground-truth table")
+        return rows
+    return GridDataset.from_recordings(rows, checkpoints=checkpoints)
+
+
+@torch.no_grad()
+def decompose(model: ModelLike, data: GridDataset, chunk: int = 8192) -> dict[str, np.ndarray]:
+    """R_g and, for a GRID model with this data's agents, R_s, in reward units, per row."""
+    net = as_model(model).eval()
+    dev = net.target_mean.device
+    general, specific = [], []
+    with_specific = net.n_agents == data.n_agents and net.n_agents > 1
+    for lo in range(0, len(data), chunk):
+        s = torch.from_numpy(data.s[lo:lo + chunk]).to(dev)
+        a = None if data.a is None else torch.from_numpy(data.a[lo:lo + chunk]).to(dev)
+        g = net.general_reward(s, a)
+        if with_specific:
+            p = torch.from_numpy(data.p[lo:lo + chunk]).to(dev)
+            sp = net.specific_reward(s, a, net.embeddings[p])
+        else:
+            sp = torch.zeros_like(g)
+        g, sp = net.to_reward_units(g, sp)
+        general.append(g.cpu().double().numpy())
+        specific.append(sp.cpu().double().numpy())
+    out = {"general": np.concatenate(general)}
+    if with_specific:
+        out["specific"] = np.concatenate(specific)
+    return out
+
+
+# --- figures --------------------------------------------------------------------------
+
+def pearson(x: np.ndarray, y: np.ndarray) -> float | None:
+    """Pearson r, or None where either side is constant (r undefined)."""
+    x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
+    if len(x) < 2 or x.std() == 0 or y.std() == 0:
+        return None
+    return float(np.corrcoef(x, y)[0, 1])
+
+
+def lane_bias(general: np.ndarray, truth: np.ndarray, lane: np.ndarray) -> dict[str, Any]:
+    """Spread over lanes of mean(R_g - truth), over the std of the truth; and per lane."""
+    err = pd.Series(np.asarray(general) - np.asarray(truth)).groupby(np.asarray(lane)).mean()
+    spread = float(err.max() - err.min()) if len(err) > 1 else 0.0
+    scale = float(np.std(truth))
+    return {"lane_bias": spread / scale if scale > 0 else None,
+            "by_lane": {int(k): float(v - err.mean()) for k, v in err.items()}}
+
+
+def collision_gap(values: np.ndarray, crashed: np.ndarray) -> float | None:
+    """mean(values on crash rows) - mean(values elsewhere); None without both kinds."""
+    crashed = np.asarray(crashed, bool)
+    if crashed.all() or not crashed.any():
+        return None
+    return float(np.mean(values[crashed]) - np.mean(values[~crashed]))
+
+
+def leader_gap(data: GridDataset) -> np.ndarray:
+    """Metres to the nearest vehicle ahead in the ego's lane, from each row's observation
+    (NaN: none perceived). Un-normalises with the recorded scenario's feature ranges."""
+    from sumo_grid.scenario import load_scenario  # only for the observation's layout
+
+    scenario = load_scenario(str(data.rows["scenario"].iloc[0]))
+    obs_cfg = scenario.observation
+    features = list(obs_cfg.features)
+    if not {"presence", "x", "y"} <= set(features):
+        return np.full(len(data), np.nan)
+    obs = data.s.reshape(len(data), obs_cfg.vehicles, len(features)).astype(np.float64)
+    ranges = scenario.feature_ranges()
+    cols = {f: obs[:, 1:, features.index(f)] for f in ("presence", "x", "y")}
+    if obs_cfg.normalize:
+        for f in ("x", "y"):
+            lo, hi = ranges[f]
+            cols[f] = (cols[f] + 1.0) / 2.0 * (hi - lo) + lo
+    ahead = (cols["presence"] > 0.5) & (cols["x"] > 0) & (
+        np.abs(cols["y"]) < scenario.network.lane_width / 2)
+    dx = np.where(ahead, cols["x"], np.inf).min(axis=1)
+    return np.where(np.isfinite(dx), dx, np.nan)
+
+
+def state_overlap(data: GridDataset) -> dict[int, float]:
+    """Per checkpoint: share of rows in (lane, speed, leader-gap, action) cells that at
+    least two agents visit (cells of ``SPEED_BIN`` m/s and ``GAP_BIN`` m)."""
+    rows = as_rows(data).rows
+    gap = leader_gap(data)
+    cells = pd.DataFrame({
+        "checkpoint": rows["checkpoint"].to_numpy(), "p": data.p, "lane": rows["lane"],
+        "speed": np.floor(rows["speed"].to_numpy() / SPEED_BIN),
+        "gap": np.where(np.isnan(gap), -1, np.floor(np.nan_to_num(gap) / GAP_BIN)),
+        "action": -1 if data.a is None else data.a})
+    keys = ["checkpoint", "lane", "speed", "gap", "action"]
+    agents = cells.groupby(keys)["p"].transform("nunique")
+    shared = (agents >= 2).groupby(cells["checkpoint"]).mean()
+    return {int(k): float(v) for k, v in shared.items()}
+
+
+def score_general(reward_or_model: ModelLike, recordings: RowsLike,
+                  checkpoints: list[int] | None = None) -> dict[str, Any]:
+    """R_g of a fitted model on any recorded rows (any simulator): pearson_general,
+    collision_gap (with the truth's), lane_bias, rows. The cross-simulator score."""
+    data = as_rows(recordings, checkpoints)
+    rows = data.rows
+    general = decompose(reward_or_model, data)["general"]
+    truth = rows["general_reward"].to_numpy(np.float64)
+    crashed = rows["crashed"].to_numpy(bool)
+    return {
+        "pearson_general": pearson(general, truth),
+        "collision_gap": collision_gap(general, crashed),
+        "collision_gap_truth": collision_gap(truth, crashed),
+        "lane_bias": lane_bias(general, truth, rows["lane"].to_numpy())["lane_bias"],
+        "rows": len(data),
+        "simulators": sorted(set(rows["simulator"])),
+    }
+
+
+def diagnose(fitted: ModelLike, data: GridDataset) -> dict[str, Any]:
+    """Every figure of one GRID fit on ``data``'s rows (see the module docstring)."""
+    data = as_rows(data)
+    rows = data.rows
+    parts = decompose(fitted, data)
+    if "specific" not in parts:
+        raise ValueError("diagnose needs a GRID model fitted on these agents (R_s)")
+    general, specific = parts["general"], parts["specific"]
+    truth_g = rows["general_reward"].to_numpy(np.float64)
+    truth_s = rows["specific_reward"].to_numpy(np.float64)
+    per_agent = {}
+    for p, name in enumerate(data.agents or range(data.n_agents)):
+        mine = data.p == p
+        per_agent[str(name)] = pearson(specific[mine], truth_s[mine])
+    bias = lane_bias(general, truth_g, rows["lane"].to_numpy())
+    return {
+        **score_general(fitted, data),
+        "pearson_reconstruction": pearson(general + specific, data.r),
+        "pearson_specific": pearson(specific, truth_s),
+        "per_agent": per_agent,
+        "lane_bias_by_lane": bias["by_lane"],
+        "general_offset": float(np.mean(general - truth_g)),
+    }
+
+
+# --- plots ----------------------------------------------------------------------------
+
+def plot_diagnostics(fitted: ModelLike, data: GridDataset, folder: str | Path,
+                     title: str = "", ceiling: ModelLike | None = None) -> list[Path]:
+    """Three PNGs in the manner of the paper's figures: learned R_g against speed beside
+    the true general term, R_g on crash rows against elsewhere, and R_s per agent by lane
+    beside the true preference. Returns the files written."""
+    import matplotlib
+
+    matplotlib.use("Agg")  # files only; never needs a display
+    import matplotlib.pyplot as plt
+
+    from sumo_grid.atomic import write_with_atomic
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    data = as_rows(data)
+    rows = data.rows
+    parts = decompose(fitted, data)
+    general, specific = parts["general"], parts.get("specific")
+    truth_g = rows["general_reward"].to_numpy(np.float64)
+    crashed = rows["crashed"].to_numpy(bool)
+    # R_g's constant offset is arbitrary: align its mean with the truth's on road rows.
+    shift = np.mean(truth_g[~crashed]) - np.mean(general[~crashed])
+    written = []
+
+    def save(fig, name: str) -> None:
+        path = folder / name
+        fig.suptitle(title, fontsize=9)
+        write_with_atomic(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+        plt.close(fig)
+        written.append(path)
+
+    # 1. R_g against speed.
+    fig, ax = plt.subplots(figsize=(5.5, 4), constrained_layout=True)
+    speed = rows["speed"].to_numpy()
+    on = ~crashed
+    bins = np.arange(np.floor(speed[on].min()), np.ceil(speed[on].max()) + 1.0, 1.0)
+    idx = np.digitize(speed[on], bins)
+    centres, g_mean, t_mean = [], [], []
+    for k in np.unique(idx):
+        m = idx == k
+        if m.sum() >= 5:
+            centres.append(float(speed[on][m].mean()))
+            g_mean.append(float((general[on][m] + shift).mean()))
+            t_mean.append(float(truth_g[on][m].mean()))
+    ax.plot(centres, t_mean, color="k", lw=4, alpha=0.3, label="true general (speed term)")
+    ax.plot(centres, g_mean, color="tab:blue", lw=1.5, marker="o", ms=3, label="learned R_g")
+    ax.set_xlabel("speed after the step (m/s)")
+    ax.set_ylabel("reward (R_g offset aligned)")
+    ax.legend(fontsize=8)
+    save(fig, "general_vs_speed.png")
+
+    # 2. R_g at collisions.
+    fig, ax = plt.subplots(figsize=(5.5, 4), constrained_layout=True)
+    series = [("truth", truth_g), ("learned R_g", general + shift)]
+    if ceiling is not None:
+        c = decompose(ceiling, data)["general"]
+        series.append(("ceiling R_g", c + np.mean(truth_g[on]) - np.mean(c[on])))
+    pos = np.arange(len(series))
+    for k, (name, v) in enumerate(series):
+        if crashed.any():
+            ax.boxplot([v[~crashed], v[crashed]], positions=[3 * k, 3 * k + 1], widths=0.7,
+                       showfliers=False)
+        ax.text(3 * k + 0.5, ax.get_ylim()[1], name, ha="center", va="bottom", fontsize=8)
+    ax.set_xticks([3 * k + j for k in pos for j in (0, 1)],
+                  ["road", "crash"] * len(series), fontsize=8)
+    ax.set_ylabel("general reward (offset aligned)")
+    ax.set_title(f"{int(crashed.sum())} crash rows of {len(crashed)}", fontsize=8)
+    save(fig, "general_at_collisions.png")
+
+    # 3. R_s per agent by lane.
+    if specific is not None:
+        lanes = sorted(set(rows["lane"]))
+        names = list(data.agents or [str(p) for p in range(data.n_agents)])
+        fig, axes = plt.subplots(1, len(names), figsize=(3.2 * len(names), 3.5),
+                                 constrained_layout=True, sharey=True, squeeze=False)
+        truth_s = rows["specific_reward"].to_numpy(np.float64)
+        for p, ax in enumerate(axes[0]):
+            mine = data.p == p
+            by_lane = pd.DataFrame({"lane": rows["lane"][mine], "learned": specific[mine],
+                                    "truth": truth_s[mine]}).groupby("lane").mean()
+            by_lane = by_lane.reindex(lanes)
+            learned = by_lane["learned"] - np.nanmean(by_lane["learned"])
+            truth = by_lane["truth"] - np.nanmean(by_lane["truth"])
+            x = np.arange(len(lanes))
+            ax.bar(x - 0.2, truth, width=0.4, color="0.7", label="true (centred)")
+            ax.bar(x + 0.2, learned, width=0.4, color="tab:green", label="R_s (centred)")
+            ax.set_xticks(x, [str(k) for k in lanes])
+            ax.set_xlabel("lane")
+            ax.set_title(names[p], fontsize=9)
+        axes[0][0].set_ylabel("mean specific reward in the lane")
+        axes[0][0].legend(fontsize=7)
+        save(fig, "specific_by_lane.png")
+    return written
