@@ -261,14 +261,13 @@ def plot_diagnostics(fitted: ModelLike, data: GridDataset, folder: str | Path,
     if ceiling is not None:
         c = decompose(ceiling, data)["general"]
         series.append(("ceiling R_g", c + np.mean(truth_g[on]) - np.mean(c[on])))
-    pos = np.arange(len(series))
-    for k, (name, v) in enumerate(series):
+    for k, (_, v) in enumerate(series):
         if crashed.any():
             ax.boxplot([v[~crashed], v[crashed]], positions=[3 * k, 3 * k + 1], widths=0.7,
                        showfliers=False)
-        ax.text(3 * k + 0.5, ax.get_ylim()[1], name, ha="center", va="bottom", fontsize=8)
-    ax.set_xticks([3 * k + j for k in pos for j in (0, 1)],
-                  ["road", "crash"] * len(series), fontsize=8)
+    ax.set_xticks([3 * k + j for k in range(len(series)) for j in (0, 1)],
+                  [f"{name}\n{kind}" for name, _ in series for kind in ("road", "crash")],
+                  fontsize=7)
     ax.set_ylabel("general reward (offset aligned)")
     ax.set_title(f"{int(crashed.sum())} crash rows of {len(crashed)}", fontsize=8)
     save(fig, "general_at_collisions.png")
