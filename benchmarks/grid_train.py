@@ -1,4 +1,10 @@
-"""GRID training throughput at the driving preset, against this machine's matmul rate.
+"""GRID training throughput at the driving preset: seeds at once, threads, a busy core,
+and the fraction of this machine's matmul rate.
+
+First a table of samples/s (rows x epochs x seeds per second of ``fit_seeds``) for 1 and
+for 5 seeds fitted at once, with 1 thread and with every core, on the machine as it is
+("as found") and with one core kept busy by a spinning process this script starts (and
+stops), side by side in one run. Then the matmul fraction:
 
 Trains the ``driving`` preset (R_g 1024x4, R_s 64x4, q 128x2, batch 256) on random
 driving-shaped rows (25 state features, 5 actions, 3 agents) and reports samples/s of
@@ -9,19 +15,24 @@ every linear layer), in the same process and thread count, and prints the fracti
 that dense-matmul rate the training steps reach.
 The gap is everything else in a step: activations, the loss terms, Adam, Python.
 
-    python benchmarks/grid_train.py [--rows 20000] [--epochs 3] [--rounds 20] [--device cpu]
+    python benchmarks/grid_train.py [--rows 6000] [--epochs 1] [--seeds 1,5] [--rounds 20]
+        [--device cpu] [--no-busy] [--no-matmul]
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import subprocess
+import sys
 import time
+from dataclasses import replace
 
 import numpy as np
 import torch
 
 from sumo_grid.grid import GridDataset, GridModel, fit, load_preset
+from sumo_grid.grid.train import fit_seeds
 
 
 def linear_shapes(model: GridModel) -> list[tuple[int, int, bool]]:
@@ -76,11 +87,47 @@ def _sync(device: torch.device) -> None:
         torch.cuda.synchronize()
 
 
+def seeds_table(data: GridDataset, epochs: int, seed_counts: list[int], threads: list[int],
+                device: str, busy: bool) -> list[dict]:
+    """samples/s of ``fit_seeds`` for each (condition, threads, seeds), one run."""
+    conditions = ["as found", "one core busy"] if busy else ["as found"]
+    out = []
+    for condition in conditions:
+        spinner = None
+        if condition == "one core busy":
+            spinner = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+            time.sleep(1.0)
+        try:
+            load = os.getloadavg()[0]
+            for th in threads:
+                for k in seed_counts:
+                    cfgs = [load_preset("driving", [f"epochs={epochs}", "val_fraction=0.0",
+                                                    "progress=false", f"threads={th}",
+                                                    f"device={device}", f"seed={s}"])
+                            for s in range(k)]
+                    fit_seeds([data] * k, [replace(c, epochs=1) for c in cfgs])  # warm-up
+                    start = time.perf_counter()
+                    fit_seeds([data] * k, cfgs)
+                    rate = len(data) * epochs * k / (time.perf_counter() - start)
+                    out.append({"condition": condition, "load": load, "threads": th,
+                                "seeds": k, "samples_per_s": rate})
+                    print(f"{condition:14s} load {load:4.1f}  threads {th}  seeds {k}: "
+                          f"{rate:8,.0f} samples/s", flush=True)
+        finally:
+            if spinner is not None:
+                spinner.kill()  # the process this function started, by its handle
+                spinner.wait()
+    return out
+
+
 def main() -> None:
     """Run the benchmark and print samples/s and the matmul fraction."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rows", type=int, default=20000)
-    ap.add_argument("--epochs", type=int, default=3)
+    ap.add_argument("--rows", type=int, default=6000)
+    ap.add_argument("--epochs", type=int, default=1)
+    ap.add_argument("--seeds", default="1,5", help="seeds fitted at once, comma-separated")
+    ap.add_argument("--no-busy", action="store_true", help="skip the one-core-busy rows")
+    ap.add_argument("--no-matmul", action="store_true", help="skip the matmul fraction")
     ap.add_argument("--threads", type=int, default=0, help="0: every core")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--rounds", type=int, default=20, help="alternating timing rounds")
@@ -97,6 +144,11 @@ def main() -> None:
         n_agents=3,
         n_actions=5,
     )
+    cores = os.cpu_count() or 1
+    seeds_table(data, args.epochs, [int(k) for k in args.seeds.split(",")],
+                sorted({1, cores}), args.device, not args.no_busy)
+    if args.no_matmul:
+        return
     overrides = [
         f"epochs={args.epochs}",
         "val_fraction=0.0",
@@ -107,7 +159,7 @@ def main() -> None:
     cfg = load_preset("driving", overrides)
     fit(data, load_preset("driving", [*overrides[1:], "epochs=1"]))  # warm-up (allocator, kernels)
     start = time.perf_counter()
-    model = fit(data, cfg)
+    model = fit(data, cfg).model
     _sync(device)
     samples_per_s = args.rows * args.epochs / (time.perf_counter() - start)
 

@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 
 from sumo_grid.grid import fit, load_preset
 from sumo_grid.grid.basis import make_dataset, split_metrics
@@ -75,3 +76,23 @@ def test_cli_writes_metrics_and_plots(tmp_path: Path):
     # A typo in an override fails loudly instead of being ignored.
     bad = subprocess.run([*cmd[:3], f"out={out}", "+grid.emphasis_wieght=1"], capture_output=True)
     assert bad.returncode != 0 and b"emphasis_wieght" in bad.stderr
+
+
+def test_stacked_seeds_equal_one_seed_fits():
+    """fit_seeds (the seeds' weights stacked, one batched matmul) gives each seed the fit
+    that fit() gives it alone, up to floating-point order."""
+    from sumo_grid.grid.train import fit_seeds
+
+    seeds = [0, 3]
+    over = [*REDUCED, "epochs=3", "general.hidden=32"]
+    data = [make_dataset(200, s)[0] for s in seeds]
+    configs = [load_preset("synthetic_recommended", [*over, f"seed={s}"]) for s in seeds]
+    together = fit_seeds(data, configs)
+    for d, c, t in zip(data, configs, together, strict=True):
+        alone = fit(d, c)
+        for (k, v1), v2 in zip(alone.model.state_dict().items(),
+                               t.model.state_dict().values(), strict=True):
+            assert torch.allclose(v1, v2, atol=1e-5), k
+        assert abs(alone.history[-1]["train/total"] - t.history[-1]["train/total"]) < 1e-5
+    with pytest.raises(ValueError, match="only in their seed"):
+        fit_seeds(data, [configs[0], load_preset("synthetic", [*over, "seed=3"])])

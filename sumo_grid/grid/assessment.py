@@ -47,23 +47,32 @@ def assess(train: GridDataset, held: GridDataset, configs: list[GridConfig],
     block["kept_seed"] = configs[best].seed
     ceiling = None
     if references:
-        gc = replace(configs[0], log_dir=None)
-        truth = held.rows["general_reward"].to_numpy(np.float64)
-        crashed = held.rows["crashed"].to_numpy(bool)
-        lane = held.rows["lane"].to_numpy()
-        ceiling = fit_general_only(train, train.rows["general_reward"].to_numpy(), gc)
-        c = decompose(ceiling, held)["general"]
-        pooled = decompose(fit_general_only(train, train.r, gc), held)["general"]
-        block.update({
-            "ceiling_pearson_general": pearson(c, truth),
-            "collision_gap_ceiling": collision_gap(c, crashed),
-            "ceiling_lane_bias": lane_bias(c, truth, lane)["lane_bias"],
-            "pooled_lane_bias": lane_bias(pooled, truth, lane)["lane_bias"],
-            "pooled_pearson_general": pearson(pooled, truth),
-        })
+        figures, ceiling = reference_figures(train, held, replace(configs[0], log_dir=None))
+        block.update(figures)
         block["targets"] = targets(block)
     block["per_seed"] = per_seed
     return block, fits[best], ceiling
+
+
+def reference_figures(train: GridDataset, held: GridDataset, config: GridConfig
+                      ) -> tuple[dict[str, Any], GridModel]:
+    """The R_g network of ``config`` fitted alone to the true general reward (the
+    ceiling: what any function of (s, a) of that size reaches) and to R_p without agent
+    identity (pooled: the reward without disentangling), judged on ``held``; returns the
+    figures and the ceiling model."""
+    truth = held.rows["general_reward"].to_numpy(np.float64)
+    crashed = held.rows["crashed"].to_numpy(bool)
+    lane = held.rows["lane"].to_numpy()
+    ceiling = fit_general_only(train, train.rows["general_reward"].to_numpy(), config)
+    c = decompose(ceiling, held)["general"]
+    pooled = decompose(fit_general_only(train, train.r, config), held)["general"]
+    return {
+        "ceiling_pearson_general": pearson(c, truth),
+        "collision_gap_ceiling": collision_gap(c, crashed),
+        "ceiling_lane_bias": lane_bias(c, truth, lane)["lane_bias"],
+        "pooled_lane_bias": lane_bias(pooled, truth, lane)["lane_bias"],
+        "pooled_pearson_general": pearson(pooled, truth),
+    }, ceiling
 
 
 def summarise(per_seed: list[dict[str, Any]]) -> dict[str, Any]:

@@ -13,7 +13,11 @@ row's own target.
 CLI (Hydra-style ``key=value`` overrides, typed: a typo fails)::
 
     python -m sumo_grid.grid.basis out=DIR [seeds=[0,1,2,3,4]] [variant=NAME]
-        [extra_variants=[synthetic_centred]] [epochs=20] [+grid.general.hidden=256]
+        [extra_variants=[synthetic_centred]] [epochs=20] [general_hidden=1024]
+        [+grid.specific.hidden=8] [threads=1] [stacked=false]
+
+The default runs the four variants at R_g 256x4 with the seeds of each variant fitted
+together; ``general_hidden=1024`` is the paper's exact width (README: measured times).
 
 writes DIR/metrics.json, DIR/variants/<preset>.json (per-seed figures) with the seed-0
 model beside it (both reused by a rerun with the same settings), and DIR/<preset>.png
@@ -42,7 +46,7 @@ from sumo_grid.grid.config import GridConfig, config_to_dict, load_preset
 from sumo_grid.grid.dataset import GridDataset
 from sumo_grid.grid.fitted import FittedGrid
 from sumo_grid.grid.model import GridModel
-from sumo_grid.grid.train import fit
+from sumo_grid.grid.train import fit, fit_seeds
 
 SLOPES = (1.0, 0.0, -1.0)
 """The specific linear terms of the three agents."""
@@ -159,6 +163,11 @@ class BasisConfig:
     (checked against the GridConfig schema, so a typo still fails)."""
     threads: int = 0
     """torch CPU threads; 0 uses every core."""
+    general_hidden: int = 256
+    """Width of R_g in every variant (the ablations' R_s follows it). The paper's is
+    1024: ``general_hidden=1024`` runs the full paper-width set (README: its time)."""
+    stacked: bool = True
+    """Fit the seeds of a variant together (stacked weights, batched matmuls)."""
     device: str = "cpu"
     """torch device."""
     progress: bool = True
@@ -178,35 +187,45 @@ def variant_config(name: str, seed: int, cfg: BasisConfig) -> GridConfig:
     extra.append(f"progress={str(cfg.progress).lower()}")
     if cfg.epochs is not None:
         extra.append(f"epochs={cfg.epochs}")
-    merged = OmegaConf.merge(OmegaConf.create(dict(cfg.grid)), OmegaConf.from_dotlist(extra))
+    # general_hidden first, so that an explicit +grid.general.hidden still wins.
+    width = OmegaConf.create({"general": {"hidden": cfg.general_hidden}})
+    merged = OmegaConf.merge(width, OmegaConf.create(dict(cfg.grid)),
+                             OmegaConf.from_dotlist(extra))
     return load_preset(name, OmegaConf.to_container(merged))  # type: ignore[arg-type]
 
 
 def run_variant(name: str, cfg: BasisConfig) -> tuple[dict[str, Any], FittedGrid, np.ndarray]:
-    """Fit preset ``name`` for every seed; returns (summary, seed-0 model, seed-0 x)."""
-    per_seed: list[dict[str, Any]] = []
-    first: tuple[GridModel, np.ndarray] | None = None
-    runtimes = []
-    for seed in cfg.seeds:
-        data, x = make_dataset(cfg.n_samples, seed)
-        grid_cfg = variant_config(name, seed, cfg)
-        start = time.perf_counter()
-        fitted = fit(data, grid_cfg)
-        runtimes.append(time.perf_counter() - start)
-        per_seed.append({"seed": seed, "epochs_run": len(fitted.history),
-                         **split_metrics(fitted.model, x)})
-        if first is None:
-            first = (fitted, x)
-    assert first is not None
+    """Fit preset ``name`` for every seed; returns (summary, seed-0 model, seed-0 x).
+
+    The seeds are fitted together (``fit_seeds``: stacked weights, one batched matmul
+    for all seeds) unless ``stacked`` is off or the preset holds rows out."""
+    data = [make_dataset(cfg.n_samples, seed) for seed in cfg.seeds]
+    configs = [variant_config(name, seed, cfg) for seed in cfg.seeds]
+    start = time.perf_counter()
+    if cfg.stacked and configs[0].val_fraction == 0:
+        fits = fit_seeds([d for d, _ in data], configs)
+        runtimes = [(time.perf_counter() - start) / len(fits)] * len(fits)
+    else:
+        fits, runtimes = [], []
+        for (d, _), gc in zip(data, configs, strict=True):
+            t0 = time.perf_counter()
+            fits.append(fit(d, gc))
+            runtimes.append(time.perf_counter() - t0)
+    wall = time.perf_counter() - start
+    per_seed = [{"seed": seed, "epochs_run": len(f.history), **split_metrics(f.model, x)}
+                for seed, f, (_, x) in zip(cfg.seeds, fits, data, strict=True)]
     summary = {
         "preset": name,
-        "config": config_to_dict(variant_config(name, cfg.seeds[0], cfg)),
+        "config": config_to_dict(configs[0]),
         "seeds": list(cfg.seeds),
         "runtime_s_per_seed": runtimes,
+        "runtime_s": wall,
+        "threads": configs[0].threads,
+        "stacked": bool(cfg.stacked and configs[0].val_fraction == 0),
         "metrics": summarise(per_seed),
         "per_seed": per_seed,
     }
-    return summary, first[0], first[1]
+    return summary, fits[0], data[0][1]
 
 
 def summarise(per_seed: list[dict[str, Any]]) -> dict[str, Any]:

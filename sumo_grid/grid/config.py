@@ -60,6 +60,10 @@ class GridConfig:
     centring_weight: float = 0.0
     """Not in the paper: weight of (mean_p R_s(s, a, w_p))^2, the specific rewards of all
     agents at the same (s, a) pushed to average 0. Pins the general/specific split."""
+    centring: str = "mean"
+    """Which centre of the agents' specific rewards the centring penalty pins to 0:
+    ``mean`` or ``median``. The mean moves the agents' average preference into R_g; the
+    median leaves it in R_s while fewer than half of the agents share a preference."""
 
     # --- targets --------------------------------------------------------------------
     normalise_targets: bool = False
@@ -89,7 +93,9 @@ class GridConfig:
     seed: int = 0
     """Seeds the embeddings, the weights, the split and the minibatch order."""
     threads: int = 0
-    """torch CPU threads while training; 0 uses every core of the machine."""
+    """torch CPU threads while training; 0: the cores not busy when the fit starts (CPU
+    count minus the load average, at least 1), so a busy machine costs a fit its fair
+    share rather than spinning threads against another process."""
     device: str = "cpu"
     """torch device to train on, e.g. cpu or cuda."""
     progress: bool = True

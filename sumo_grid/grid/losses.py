@@ -28,11 +28,21 @@ def embedding_loss(w_hat: torch.Tensor, w_p: torch.Tensor) -> torch.Tensor:
     return ((w_hat - w_p) ** 2).mean()
 
 
-def centring_loss(R_s_all: torch.Tensor) -> torch.Tensor:
-    """Mean over rows of (mean_p R_s(s, a, w_p))^2, with R_s_all of shape (rows, agents).
+def centring_loss(R_s_all: torch.Tensor, statistic: str = "mean") -> torch.Tensor:
+    """Mean over rows of (centre_p R_s(s, a, w_p))^2, with R_s_all of shape (rows, agents)
+    and centre the mean or the median over agents.
 
     Not in the paper. Without it, any function f(s, a) can move from R_g into every R_s
-    (R_g - f, R_s + f) at no cost to the reconstruction; asking the agents' specific
-    rewards to average zero at each (s, a) removes that freedom, constant offsets included.
+    (R_g - f, R_s + f) at no cost to the reconstruction; pinning the agents' specific
+    rewards at each (s, a) to centre on zero removes that freedom, constant offsets
+    included. The mean puts the agents' average preference into R_g (a lane bonus
+    wherever someone prefers the lane); the median does not, as long as fewer than half
+    of the agents share a preference at a state (their bonus is then an outlier).
     """
-    return (R_s_all.mean(dim=1) ** 2).mean()
+    if statistic == "mean":
+        centre = R_s_all.mean(dim=1)
+    elif statistic == "median":
+        centre = R_s_all.median(dim=1).values
+    else:
+        raise ValueError(f"centring statistic must be mean or median; got {statistic!r}")
+    return (centre**2).mean()

@@ -34,7 +34,7 @@ from hydra.core.global_hydra import GlobalHydra
 from omegaconf import OmegaConf
 
 from sumo_grid.atomic import write_json_atomic, write_text_atomic, write_with_atomic
-from sumo_grid.grid.assessment import assess
+from sumo_grid.grid.assessment import assess, reference_figures, targets
 from sumo_grid.grid.config import config_to_dict, load_preset
 from sumo_grid.grid.dataset import GridDataset
 
@@ -54,8 +54,13 @@ VARIANTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "episodes_6_per_checkpoint": ({}, {"episodes": 6}),
     "early_checkpoints_0_1_3": ({}, {"checkpoints": [0, 1, 3]}),
     "late_checkpoints_10_20_40": ({}, {"checkpoints": [10, 20, 40]}),
+    "lr_specific_1e-2": ({"lr_specific": 1e-2}, {}),
+    "median_centring": ({"centring": "median"}, {}),
+    "median_centring_lr_specific_1e-2": ({"centring": "median", "lr_specific": 1e-2}, {}),
     "lane_0.3": ({}, {"lane": 0.3}),
     "lane_1.0": ({}, {"lane": 1.0}),
+    "lane_0.3_lr_specific_1e-2": ({"lr_specific": 1e-2}, {"lane": 0.3}),
+    "lane_1.0_lr_specific_1e-2": ({"lr_specific": 1e-2}, {"lane": 1.0}),
 }
 
 
@@ -125,6 +130,25 @@ def _transform(train: GridDataset, held: GridDataset, change: dict[str, Any]
     return train, held
 
 
+# What the reference fits (ceiling, pooled) depend on: the data and R_g's training.
+_REFERENCE_KEYS = ("general", "activation", "normalise_targets", "lr", "epochs", "batch_size",
+                   "val_fraction", "patience", "seed")
+
+
+def _references(out: Path, train: GridDataset, held: GridDataset, config, change
+                ) -> dict[str, Any]:
+    """reference_figures, cached: most variants change only R_s or the losses."""
+    conf = config_to_dict(config)
+    key = json.dumps({"change": change, **{k: conf[k] for k in _REFERENCE_KEYS}},
+                     sort_keys=True)
+    path = out / "references.json"
+    known = json.loads(path.read_text()) if path.is_file() else {}
+    if key not in known:
+        known[key] = reference_figures(train, held, config)[0]
+        write_json_atomic(path, known)
+    return known[key]
+
+
 def own_lane_share(data: GridDataset) -> dict[str, float]:
     """Per agent: share of its rows in its preferred lane."""
     rows = data.rows
@@ -156,7 +180,9 @@ def run(cfg: SensitivityConfig) -> pd.DataFrame:
             block = json.loads(cache.read_text())["figures"]
         else:
             train, held = _transform(train0, held0, change)
-            block, _, _ = assess(train, held, configs, references=True)
+            block, _, _ = assess(train, held, configs, references=False)
+            block.update(_references(out, train, held, configs[0], change))
+            block["targets"] = targets(block)
             block["train_rows"], block["held_rows"] = len(train), len(held)
             block["own_lane_share"] = own_lane_share(train)
             write_json_atomic(cache, {"settings": settings, "figures": block})

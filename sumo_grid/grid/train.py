@@ -9,7 +9,7 @@ from __future__ import annotations
 import os
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
@@ -47,7 +47,8 @@ def loss_terms(model: GridModel, batch: _Batch, config: GridConfig) -> dict[str,
         "embedding": embedding_loss(out.w_hat, out.w_p),
     }
     if config.centring_weight > 0:
-        terms["centring"] = centring_loss(model.specific_reward_all_agents(batch.s, batch.a))
+        terms["centring"] = centring_loss(model.specific_reward_all_agents(batch.s, batch.a),
+                                          config.centring)
     else:
         terms["centring"] = torch.zeros((), device=batch.r.device)
     terms["total"] = (
@@ -111,11 +112,27 @@ def _device(config: GridConfig) -> torch.device:
     return device
 
 
+def idle_cores() -> int:
+    """Cores not busy with other work (CPU count minus the 1-minute load average,
+    rounded), at least 1: the fair share of a fit that starts now.
+
+    Why not simply every core: torch's threads spin while waiting for each other, so a
+    thread that shares its core with another process stalls the others. With one of two
+    cores busy, a 2-thread driving fit ran 1.7x slower than a 1-thread one (README)."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (
+        os.cpu_count() or 1)
+    try:
+        busy = os.getloadavg()[0]
+    except OSError:  # no load average on this platform
+        return cores
+    return max(1, min(cores, round(cores - busy)))
+
+
 @contextmanager
 def torch_threads(n: int) -> Iterator[None]:
-    """torch's CPU thread count for the duration of a block (0: every core)."""
+    """torch's CPU thread count for the duration of a block (0: ``idle_cores()``)."""
     previous = torch.get_num_threads()
-    torch.set_num_threads(n if n > 0 else (os.cpu_count() or 1))
+    torch.set_num_threads(n if n > 0 else idle_cores())
     try:
         yield
     finally:
@@ -274,3 +291,112 @@ def fit_general_only(data: GridDataset, target: np.ndarray, config: GridConfig) 
         if best_state is not None:
             model.load_state_dict(best_state)
         return model.eval()
+
+
+class _Objective(torch.nn.Module):
+    """Every loss term of one seed's model as one tensor, so torch.func can vmap it."""
+
+    def __init__(self, model: GridModel, config: GridConfig):
+        super().__init__()
+        self.model = model
+        self.config = config
+
+    def forward(self, s: torch.Tensor, a: torch.Tensor | None, p: torch.Tensor,
+                r: torch.Tensor) -> torch.Tensor:
+        terms = loss_terms(self.model, _Batch(p=p, s=s, a=a, r=r), self.config)
+        return torch.stack([terms[k] for k in (*LOSS_NAMES, "total")])
+
+
+def fit_seeds(datasets: list[GridDataset], configs: list[GridConfig]) -> list[FittedGrid]:
+    """Fit several seeds of one configuration at once; the same as ``fit`` per seed.
+
+    ``configs`` differ only in ``seed``; ``datasets`` (one per seed, e.g. the basis task's
+    own x per seed) have the same number of rows. Every seed keeps its own weights,
+    embeddings, target standardisation, minibatch order and Adam state, initialised
+    exactly as ``fit`` would; the seeds' weights are stacked (torch.func) so that one
+    batched matmul serves them all, which keeps the cores busy where one seed's small
+    matmuls cannot. Results equal the one-seed fits up to floating-point order. Without a
+    held-out split only (``val_fraction`` 0): a per-seed early stop would end the batch.
+    """
+    from torch.func import functional_call, stack_module_state, vmap
+
+    if len(datasets) != len(configs) or not configs:
+        raise ValueError("fit_seeds needs one dataset per config, at least one")
+    first = configs[0]
+    if any(replace(c, seed=first.seed) != first for c in configs):
+        raise ValueError("fit_seeds: the configs may differ only in their seed")
+    if first.val_fraction > 0:
+        raise ValueError("fit_seeds fits without a held-out split (val_fraction 0); "
+                         "use fit() per seed for early stopping")
+    n = len(datasets[0])
+    if any(len(d) != n for d in datasets):
+        raise ValueError("fit_seeds: every seed's dataset needs the same number of rows")
+    device = _device(first)
+    with torch_threads(first.threads):
+        models, batches = [], []
+        for data, config in zip(datasets, configs, strict=True):
+            torch.manual_seed(config.seed)
+            model = GridModel(config, data.state_dim, data.n_agents, data.n_actions)
+            if config.normalise_targets:
+                r = data.r.astype(np.float64)
+                model.target_mean.fill_(float(r.mean()))
+                model.target_std.fill_(float(max(r.std(), 1e-8)))
+            model.to(device).train()
+            b = _to_batch(data, np.arange(n), device)
+            b.r = (b.r - model.target_mean) / model.target_std
+            models.append(model)
+            batches.append(b)
+        objectives = [_Objective(m, first) for m in models]
+        params, buffers = stack_module_state(objectives)
+        specific = [k for k in params if k.startswith("model.specific.")]
+        rest = [k for k in params if k not in specific]
+        lr_s = first.lr if first.lr_specific is None else first.lr_specific
+        optim = torch.optim.Adam(
+            [{"params": [params[k] for k in rest], "lr": first.lr},
+             {"params": [params[k] for k in specific], "lr": lr_s}],
+            fused=device.type in ("cpu", "cuda"))
+        template = objectives[0]
+        no_action = batches[0].a is None
+
+        def one_seed(prm, buf, s, a, p, r):
+            return functional_call(template, (prm, buf), (s, None if no_action else a, p, r))
+
+        batched = vmap(one_seed, in_dims=(0, 0, 0, None if no_action else 0, 0, 0))
+        s_all = torch.stack([b.s for b in batches])
+        p_all = torch.stack([b.p for b in batches])
+        r_all = torch.stack([b.r for b in batches])
+        a_all = None if no_action else torch.stack([b.a for b in batches])
+        gens = [torch.Generator().manual_seed(c.seed) for c in configs]
+        histories: list[list[dict]] = [[] for _ in configs]
+        names = (*LOSS_NAMES, "total")
+        bar = tqdm(range(first.epochs), desc=f"GRID x{len(configs)}",
+                   disable=not first.progress, leave=False)
+        for epoch in bar:
+            order = torch.stack([torch.randperm(n, generator=g) for g in gens]).to(device)
+            sums = torch.zeros(len(configs), len(names), device=device)
+            for start in range(0, n, first.batch_size):
+                idx = order[:, start : start + first.batch_size]
+                take = idx.unsqueeze(-1)
+                s = torch.gather(s_all, 1, take.expand(-1, -1, s_all.shape[2]))
+                a = None if a_all is None else torch.gather(a_all, 1, idx)
+                terms = batched(params, buffers, s, a, torch.gather(p_all, 1, idx),
+                                torch.gather(r_all, 1, idx))
+                optim.zero_grad(set_to_none=True)
+                terms[:, -1].sum().backward()  # seeds share no weights: independent grads
+                optim.step()
+                sums += terms.detach() * idx.shape[1]
+            for i, h in enumerate(histories):
+                h.append({"epoch": epoch, **{f"train/{k}": float(sums[i, j]) / n
+                                             for j, k in enumerate(names)}})
+        bar.close()
+        fitted = []
+        for i, (model, b) in enumerate(zip(models, batches, strict=True)):
+            state = {k.removeprefix("model."): v[i].detach().clone()
+                     for k, v in {**params, **buffers}.items()}
+            model.load_state_dict(state)
+            model.eval()
+            rescaling = Rescaling.fit(_general_on(model, b),
+                                      tuple(first.rescale_percentiles))  # type: ignore[arg-type]
+            fitted.append(FittedGrid(model=model, rescaling=rescaling, history=histories[i],
+                                     best_epoch=first.epochs - 1))
+        return fitted
