@@ -1,0 +1,215 @@
+"""Adversarial Inverse Reinforcement Learning (Fu et al. 2018): the discriminator and its reward.
+
+The discriminator is D(s, a, s') = exp(f) / (exp(f) + pi(a|s)) with
+f(s, a, s') = g(s, a) + gamma h(s') - h(s): g is the learnt reward, h a shaping potential.
+So log D - log(1 - D) = f - log pi(a|s), which is both the discriminator's logit (trained
+with binary cross-entropy, expert = 1, generator = 0) and the reward the generator PPO
+learns from. A transition that ends its episode has no h(s') (the potential of the
+absorbing state is 0); the recordings hold no observation after an episode's last step,
+so this applies to expert and generator transitions alike, terminated or truncated, and
+the two are treated the same.
+
+Written here because the ``imitation`` library cannot be installed beside gymnasium 1.x
+and PettingZoo 1.27 (it pins gymnasium ~=0.29 and SB3 ~=2.2).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import torch
+from safetensors.torch import load_file, save_file
+from torch import nn
+
+from sumo_grid.atomic import atomic_dir
+
+REWARD_FORMAT = "sumo_grid.airl_reward"
+REWARD_VERSION = 1
+
+
+@dataclass
+class Transitions:
+    """(s, a, s', episode end) rows; ``next_obs`` is ignored where ``done``."""
+
+    obs: np.ndarray
+    """(rows, *obs_shape) float32."""
+    actions: np.ndarray
+    """(rows,) int64."""
+    next_obs: np.ndarray
+    """(rows, *obs_shape) float32."""
+    done: np.ndarray
+    """(rows,) bool: the transition ends its episode (terminated or truncated)."""
+
+    def __len__(self) -> int:
+        return len(self.actions)
+
+    def take(self, rows: np.ndarray) -> Transitions:
+        """The transitions at ``rows``."""
+        return Transitions(self.obs[rows], self.actions[rows], self.next_obs[rows],
+                           self.done[rows])
+
+
+def transitions_from_rows(frame: pd.DataFrame, obs_shape: tuple[int, ...]) -> Transitions:
+    """Transitions of recorded rows (``sumo_grid.data.read_recordings``): s' of a row is the
+    observation of the same agent's next row in the same episode."""
+    keys = [k for k in ("simulator", "checkpoint", "episode") if k in frame.columns]
+    frame = frame.sort_values([*keys, "agent", "t"], kind="stable").reset_index(drop=True)
+    obs = np.stack([np.asarray(o, dtype=np.float32) for o in frame["obs"]]).reshape(
+        (len(frame), *obs_shape))
+    same = np.ones(len(frame), dtype=bool)
+    for k in [*keys, "agent"]:
+        col = frame[k].to_numpy()
+        same[:-1] &= col[1:] == col[:-1]
+    same[-1] = False
+    done = (frame["terminated"].to_numpy(bool) | frame["truncated"].to_numpy(bool)
+            | ~same)
+    next_obs = np.zeros_like(obs)
+    next_obs[:-1][~done[:-1]] = obs[1:][~done[:-1]]
+    return Transitions(obs, frame["action"].to_numpy(np.int64), next_obs, done)
+
+
+def _mlp(inputs: int, hidden: list[int]) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for width in hidden:
+        layers += [nn.Linear(inputs, width), nn.ReLU()]
+        inputs = width
+    return nn.Sequential(*layers, nn.Linear(inputs, 1))
+
+
+class AirlDiscriminator(nn.Module):
+    """g(s, a) (the learnt reward) and h(s) (the shaping potential), with AIRL's logit.
+
+    ``obs_scale``: per feature column factors applied to the raw observation before both
+    networks, as the policies do (``ippo.obs_scale``); None leaves it unscaled.
+    """
+
+    def __init__(self, obs_shape: tuple[int, ...], n_actions: int, gamma: float,
+                 hidden: list[int], obs_scale: list[float] | None = None) -> None:
+        super().__init__()
+        self.obs_shape, self.n_actions, self.gamma = tuple(obs_shape), int(n_actions), gamma
+        self.hidden = [int(h) for h in hidden]
+        dim = int(np.prod(obs_shape))
+        scale = np.ones(obs_shape[-1]) if obs_scale is None else np.asarray(obs_scale)
+        self.register_buffer("scale", torch.as_tensor(scale, dtype=torch.float32))
+        self.g = _mlp(dim + self.n_actions, self.hidden)
+        self.h = _mlp(dim, self.hidden)
+
+    def _flat(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.flatten(obs * self.scale, start_dim=1)
+
+    def reward_g(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """g(s, a), (rows,)."""
+        one_hot = nn.functional.one_hot(actions.long(), self.n_actions).float()
+        return self.g(torch.cat([self._flat(obs), one_hot], dim=1)).squeeze(1)
+
+    def f(self, t: dict[str, torch.Tensor]) -> torch.Tensor:
+        """f(s, a, s') = g(s, a) + gamma h(s') - h(s); no h(s') where the episode ends."""
+        keep = 1.0 - t["done"].float()
+        return (self.reward_g(t["obs"], t["actions"])
+                + self.gamma * keep * self.h(self._flat(t["next_obs"])).squeeze(1)
+                - self.h(self._flat(t["obs"])).squeeze(1))
+
+    def logit(self, t: dict[str, torch.Tensor], log_pi: torch.Tensor) -> torch.Tensor:
+        """log D - log(1 - D) = f - log pi(a|s)."""
+        return self.f(t) - log_pi
+
+    def config(self) -> dict[str, Any]:
+        """What rebuilds the networks (for the saved reward's JSON)."""
+        return {"obs_shape": list(self.obs_shape), "n_actions": self.n_actions,
+                "gamma": self.gamma, "hidden": self.hidden,
+                "obs_scale": [float(x) for x in self.scale.tolist()]}
+
+
+def _tensors(t: Transitions, device: torch.device | str = "cpu") -> dict[str, torch.Tensor]:
+    return {"obs": torch.as_tensor(t.obs, dtype=torch.float32, device=device),
+            "actions": torch.as_tensor(t.actions, dtype=torch.int64, device=device),
+            "next_obs": torch.as_tensor(t.next_obs, dtype=torch.float32, device=device),
+            "done": torch.as_tensor(t.done, dtype=torch.bool, device=device)}
+
+
+class Airl:
+    """The discriminator with its optimiser: ``update`` trains it, ``reward`` relabels.
+
+    ``log_pi`` arguments are the CURRENT generator's log pi(a|s) of the given transitions
+    (the expert's too): AIRL's D is defined through the policy being trained.
+    """
+
+    def __init__(self, disc: AirlDiscriminator, learning_rate: float = 3e-4,
+                 batch_size: int = 256, seed: int = 0) -> None:
+        self.disc, self.batch_size = disc, int(batch_size)
+        self.optimiser = torch.optim.Adam(disc.parameters(), lr=learning_rate)
+        self.rng = np.random.default_rng(seed)
+
+    def update(self, expert: Transitions, expert_log_pi: np.ndarray,
+               generator: Transitions, generator_log_pi: np.ndarray,
+               steps: int) -> dict[str, float]:
+        """``steps`` minibatch steps of binary cross-entropy, half expert, half generator
+        rows per minibatch; returns the last step's loss and accuracies."""
+        bce = nn.BCEWithLogitsLoss()
+        half = max(1, self.batch_size // 2)
+        stats: dict[str, float] = {}
+        self.disc.train()
+        for _ in range(int(steps)):
+            ie = self.rng.integers(len(expert), size=half)
+            ig = self.rng.integers(len(generator), size=half)
+            le = self.disc.logit(_tensors(expert.take(ie)),
+                                 torch.as_tensor(expert_log_pi[ie], dtype=torch.float32))
+            lg = self.disc.logit(_tensors(generator.take(ig)),
+                                 torch.as_tensor(generator_log_pi[ig], dtype=torch.float32))
+            loss = bce(le, torch.ones_like(le)) + bce(lg, torch.zeros_like(lg))
+            self.optimiser.zero_grad()
+            loss.backward()
+            self.optimiser.step()
+            stats = {"airl/disc_loss": float(loss.detach()),
+                     "airl/expert_accuracy": float((le > 0).float().mean()),
+                     "airl/generator_accuracy": float((lg < 0).float().mean())}
+        self.disc.eval()
+        return stats
+
+    @torch.no_grad()
+    def reward(self, t: Transitions, log_pi: np.ndarray) -> np.ndarray:
+        """The generator's reward log D - log(1 - D) = f - log pi, float64 (rows,)."""
+        self.disc.eval()
+        out = self.disc.logit(_tensors(t), torch.as_tensor(log_pi, dtype=torch.float32))
+        return out.numpy().astype(np.float64)
+
+    @torch.no_grad()
+    def learnt_reward(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """g(s, a): the reward AIRL recovers, without shaping or policy term."""
+        self.disc.eval()
+        return self.disc.reward_g(torch.as_tensor(obs, dtype=torch.float32),
+                                  torch.as_tensor(actions)).numpy().astype(np.float64)
+
+
+def save_reward(folder: str | Path, disc: AirlDiscriminator, extra: dict | None = None
+                ) -> Path:
+    """Write g (and h) as ``reward.safetensors`` plus ``reward.json``, atomically."""
+    folder = Path(folder)
+    with atomic_dir(folder) as tmp:
+        tensors = {k: v.detach().cpu().contiguous() for k, v in disc.state_dict().items()}
+        save_file(tensors, str(tmp / "reward.safetensors"), metadata={"format": REWARD_FORMAT})
+        meta = {"format": REWARD_FORMAT, "version": REWARD_VERSION, **disc.config(),
+                "extra": extra or {}}
+        (tmp / "reward.json").write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
+    return folder
+
+
+def load_reward(folder: str | Path) -> AirlDiscriminator:
+    """Rebuild a discriminator written by ``save_reward`` (nothing unpickled)."""
+    folder = Path(folder)
+    meta_path = folder / "reward.json"
+    if not meta_path.is_file():
+        raise FileNotFoundError(f"{folder}: no reward.json; expected a folder written by "
+                                "sumo_grid.rl.airl.save_reward")
+    meta = json.loads(meta_path.read_text())
+    if meta.get("format") != REWARD_FORMAT or meta.get("version") != REWARD_VERSION:
+        raise ValueError(f"{meta_path}: not an AIRL reward of version {REWARD_VERSION}")
+    disc = AirlDiscriminator(tuple(meta["obs_shape"]), meta["n_actions"], meta["gamma"],
+                             meta["hidden"], meta["obs_scale"])
+    disc.load_state_dict(load_file(str(folder / "reward.safetensors")), strict=True)
+    return disc.eval()

@@ -1,0 +1,104 @@
+"""AIRL's discriminator on a toy problem; transitions from recorded rows; saved reward."""
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from sumo_grid.rl.airl import (
+    Airl,
+    AirlDiscriminator,
+    Transitions,
+    load_reward,
+    save_reward,
+    transitions_from_rows,
+)
+
+
+@pytest.fixture
+def one_torch_thread():
+    """Small networks on a shared machine: one thread, or the threads spin against load."""
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(previous)
+
+
+def expert_action(obs: np.ndarray) -> np.ndarray:
+    return np.digitize(obs[:, 0, 2], [-0.6, -0.2, 0.2, 0.6])
+
+
+def sample(rng, n, expert: bool) -> Transitions:
+    obs = rng.uniform(-1, 1, size=(n, 5, 5)).astype(np.float32)
+    actions = expert_action(obs) if expert else rng.integers(5, size=n)
+    next_obs = rng.uniform(-1, 1, size=(n, 5, 5)).astype(np.float32)
+    return Transitions(obs, actions, next_obs, rng.random(n) < 0.05)
+
+
+def test_discriminator_separates_expert_from_random_and_ranks_the_expert_action(
+        one_torch_thread):
+    rng = np.random.default_rng(0)
+    expert, random = sample(rng, 4000, True), sample(rng, 4000, False)
+    uniform = np.full(4000, np.log(0.2))  # a uniformly random generator policy
+    airl = Airl(AirlDiscriminator((5, 5), 5, gamma=0.95, hidden=[64, 64]),
+                learning_rate=1e-3, batch_size=256, seed=0)
+    stats = airl.update(expert, uniform, random, uniform, steps=1500)
+    assert np.isfinite(stats["airl/disc_loss"])
+    test_e, test_r = sample(rng, 1000, True), sample(rng, 1000, False)
+    logp = np.full(1000, np.log(0.2))
+    # Random rows that happen to take the expert's action are indistinguishable: judge
+    # only those that do not.
+    off = test_r.actions != expert_action(test_r.obs)
+    accuracy = 0.5 * ((airl.reward(test_e, logp) > 0).mean()
+                      + (airl.reward(test_r, logp)[off] < 0).mean())
+    assert accuracy >= 0.9, accuracy
+    obs = test_e.obs
+    g = np.stack([airl.learnt_reward(obs, np.full(len(obs), a)) for a in range(5)], axis=1)
+    ranks_first = (g.argmax(axis=1) == expert_action(obs)).mean()
+    assert ranks_first >= 0.9, ranks_first
+
+
+def test_terminal_transitions_have_no_next_potential():
+    disc = AirlDiscriminator((5, 5), 5, gamma=0.9, hidden=[8])
+    rng = np.random.default_rng(1)
+    t = sample(rng, 10, True)
+    ended = Transitions(t.obs, t.actions, t.next_obs, np.ones(10, bool))
+    other_next = Transitions(t.obs, t.actions, -t.next_obs, np.ones(10, bool))
+    airl = Airl(disc)
+    zero = np.zeros(10)
+    np.testing.assert_array_equal(airl.reward(ended, zero), airl.reward(other_next, zero))
+    with torch.no_grad():
+        s = torch.as_tensor(t.obs)
+        expected = (disc.reward_g(s, torch.as_tensor(t.actions))
+                    - disc.h(torch.flatten(s, 1)).squeeze(1)).numpy()
+    np.testing.assert_allclose(airl.reward(ended, zero), expected, rtol=1e-5, atol=1e-6)
+
+
+def test_transitions_from_rows_links_each_agents_next_observation():
+    rows = []
+    for episode in range(2):
+        for agent in ("agent_0", "agent_1"):
+            steps = 3 if agent == "agent_0" else 2
+            for t in range(steps):
+                rows.append({"checkpoint": 5, "episode": episode, "agent": agent, "t": t,
+                             "obs": np.full(25, 100 * episode + 10 * int(agent[-1]) + t,
+                                            np.float32),
+                             "action": t, "terminated": agent == "agent_1" and t == 1,
+                             "truncated": agent == "agent_0" and t == 2})
+    frame = pd.DataFrame(rows).sample(frac=1.0, random_state=0)
+    tr = transitions_from_rows(frame, (5, 5))
+    assert len(tr) == 10
+    for obs, nxt, done in zip(tr.obs, tr.next_obs, tr.done, strict=True):
+        if not done:
+            assert nxt[0, 0] == obs[0, 0] + 1  # the same agent's next step
+    assert tr.done.sum() == 4  # each (episode, agent) stream ends once
+
+
+def test_saved_reward_round_trips(tmp_path):
+    disc = AirlDiscriminator((5, 5), 5, gamma=0.95, hidden=[16, 16], obs_scale=[1, 5, 4, 10, 10])
+    save_reward(tmp_path / "reward", disc)
+    back = load_reward(tmp_path / "reward")
+    obs = torch.rand(7, 5, 5)
+    acts = torch.randint(5, (7,))
+    with torch.no_grad():
+        torch.testing.assert_close(back.reward_g(obs, acts), disc.reward_g(obs, acts))
