@@ -91,6 +91,10 @@ class RecordConfig:
     """Record the most likely action instead of sampling from the policy."""
     duration: float | None = None
     """Episode length override in seconds (None: the scenario's)."""
+    expert_episodes: int = 20
+    """Episodes of the FINAL population recorded as a separate, tagged set of expert
+    demonstrations (``DIR/record/expert/``) for BC and AIRL; GRID's checkpoint mix is
+    not changed by it. The paper used 1000; 0 records none."""
 
 
 @dataclass
@@ -122,6 +126,142 @@ class GridStageConfig:
 
 
 @dataclass
+class PpoOverrides:
+    """PPO settings of a study stage; a field left None takes the ``ippo`` section's value
+    (the paper trains every PPO learner with the IPPO settings unless it says otherwise)."""
+
+    updates: int | None = None
+    """PPO updates; each follows ``n_steps`` lockstep decisions in every environment."""
+    n_steps: int | None = None
+    """Lockstep decisions per environment between updates."""
+    batch_size: int | None = None
+    """Minibatch size of the PPO update."""
+    n_epochs: int | None = None
+    """Passes over the rollout per update."""
+    learning_rate: float | None = None
+    """Adam learning rate."""
+    ent_coef: float | None = None
+    """Entropy bonus coefficient."""
+    net_arch: list[int] | None = None
+    """Hidden layers of a policy trained from scratch (warm starts keep their prior's)."""
+    checkpoints: list[int] | None = None
+    """Update counts whose weights are kept (the final one always is)."""
+
+
+@dataclass
+class GeneralistConfig:
+    """The ``generalist`` stage: SB3 PPO on GRID's rescaled R_g only, one policy shared
+    by every controlled vehicle, no access to the true rewards."""
+
+    ppo: PpoOverrides = field(default_factory=lambda: PpoOverrides(updates=30))
+    """PPO settings (unset fields: ``ippo``'s)."""
+    duration: float | None = None
+    """Training episode length override in seconds (None: the scenario's)."""
+    eval_deterministic: bool = False
+    """Evaluate with the most likely action instead of sampling."""
+
+
+@dataclass
+class BCConfig:
+    """Behavioural Cloning (GRID paper's baseline: [256, 256], lr 1e-3, batch 2048, 500
+    epochs)."""
+
+    net_arch: list[int] = field(default_factory=lambda: [256, 256])
+    """Hidden layers of the SB3 MlpPolicy whose actor is cloned."""
+    learning_rate: float = 1e-3
+    """Adam learning rate."""
+    batch_size: int = 2048
+    """Minibatch size."""
+    epochs: int = 500
+    """Most epochs; early stopping on held-out episodes usually ends sooner."""
+    patience: int = 20
+    """Epochs without a lower held-out loss before stopping."""
+    val_fraction: float = 0.2
+    """Share of the expert episodes held out for early stopping."""
+
+
+@dataclass
+class AirlConfig:
+    """AIRL (Fu et al. 2018): generator PPO warm-started from BC, discriminator
+    D = exp(f) / (exp(f) + pi), f = g(s, a) + gamma h(s') - h(s)."""
+
+    ppo: PpoOverrides = field(default_factory=lambda: PpoOverrides(updates=20))
+    """The generator's PPO settings (unset fields: ``ippo``'s, the paper's choice)."""
+    hidden: list[int] = field(default_factory=lambda: [256, 256])
+    """Hidden layers of g and of h."""
+    learning_rate: float = 3e-4
+    """Adam learning rate of the discriminator."""
+    batch_size: int = 256
+    """Discriminator minibatch (half expert, half generator rows)."""
+    disc_steps: int = 50
+    """Discriminator minibatch steps after each generator update."""
+
+
+@dataclass
+class BaselinesConfig:
+    """The ``baselines`` stage: BC and AIRL generalists from the expert demonstrations
+    (``record.expert_episodes``), each one policy shared by every controlled vehicle."""
+
+    methods: list[str] = field(default_factory=lambda: ["bc", "airl"])
+    """Which baselines to train (AIRL needs BC: it starts from it)."""
+    bc: BCConfig = field(default_factory=BCConfig)
+    """Behavioural Cloning."""
+    airl: AirlConfig = field(default_factory=AirlConfig)
+    """AIRL."""
+    duration: float | None = None
+    """Training episode length override in seconds (None: the scenario's)."""
+    eval_deterministic: bool = False
+    """Evaluate with the most likely action instead of sampling."""
+
+
+@dataclass
+class PriorConfig:
+    """KL-control settings of one prior (GRID paper: per-prior beta and learning rate)."""
+
+    beta: float = 0.05
+    """Weight of the KL term beta * (log pi_prior - log pi) (task reward: 1 per step in
+    the held-out lane, unnormalised)."""
+    learning_rate: float = 5e-5
+    """Adam learning rate of the fine-tuned policy."""
+
+
+@dataclass
+class FinetuneConfig:
+    """The ``finetune`` stage: KL-control fine-tuning of each prior to the held-out lane,
+    and the Right Specialist from scratch, all with the same step budget."""
+
+    policies: list[str] = field(
+        default_factory=lambda: ["grid", "bc", "airl", "wrong", "right"])
+    """Which of grid, bc, airl, wrong, right to train."""
+    ppo: PpoOverrides = field(default_factory=lambda: PpoOverrides(updates=6))
+    """PPO settings shared by all five (unset fields: ``ippo``'s); the learning rate is
+    the prior's below."""
+    grid: PriorConfig = field(default_factory=lambda: PriorConfig(0.05, 5e-5))
+    """The GRID generalist as prior."""
+    bc: PriorConfig = field(default_factory=lambda: PriorConfig(0.2, 1e-3))
+    """BC as prior."""
+    airl: PriorConfig = field(default_factory=lambda: PriorConfig(0.2, 1e-5))
+    """AIRL as prior."""
+    wrong: PriorConfig = field(default_factory=lambda: PriorConfig(0.05, 5e-3))
+    """The Wrong Specialist as prior."""
+    right_learning_rate: float = 5e-4
+    """The Right Specialist's learning rate (trained from scratch, no KL term)."""
+    wrong_lane: int | None = None
+    """The Wrong Specialist's lane (scenario numbering); None: the leftmost lane, the
+    paper's lane 0."""
+    wrong_updates: int = 20
+    """PPO updates of a Wrong Specialist trained here, when no IPPO agent preferring
+    ``wrong_lane`` passes the expert bar (own lane >= 0.7, crashes <= 0.35, faster than
+    random)."""
+    curve_every: int = 2
+    """Updates between two points of the learning curves (update 0 included)."""
+    curve_episodes: int = 4
+    """Fixed evaluation seeds per curve point."""
+    eval_deterministic: bool = False
+    """Evaluate with the most likely action instead of sampling."""
+
+
+@dataclass
 class RunConfig:
     """A whole run: which scenario and simulator, where results go, which stages run."""
 
@@ -145,6 +285,9 @@ class RunConfig:
     ippo: IppoConfig = field(default_factory=IppoConfig)
     record: RecordConfig = field(default_factory=RecordConfig)
     grid: GridStageConfig = field(default_factory=GridStageConfig)
+    generalist: GeneralistConfig = field(default_factory=GeneralistConfig)
+    baselines: BaselinesConfig = field(default_factory=BaselinesConfig)
+    finetune: FinetuneConfig = field(default_factory=FinetuneConfig)
 
 
 def register() -> None:

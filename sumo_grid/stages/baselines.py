@@ -1,0 +1,169 @@
+"""Stage ``baselines``: the BC and AIRL generalists of the GRID paper, learnt from the
+expert demonstrations (the final IPPO population, ``DIR/record/expert/``, all agents
+pooled, the same rows for both), each one policy shared by every controlled vehicle.
+
+- BC (``sumo_grid.rl.bc``): the actor of an SB3 MlpPolicy [256, 256] fitted by
+  cross-entropy, early stopping on held-out episodes; ``baselines/bc/policy/``.
+- AIRL (``sumo_grid.rl.airl``): the generator PPO (the IPPO settings) starts from BC and
+  learns from log D - log(1 - D); before each generator update the discriminator takes
+  ``disc_steps`` minibatch steps on the expert rows against the transitions just
+  collected. ``baselines/airl/policy/`` and the learnt reward g in
+  ``baselines/airl/reward/`` (safetensors + JSON).
+
+Both train in the run's simulator. ``table.md``: both next to the demonstrators, scored on
+the ground-truth general reward on the evaluation seeds.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+
+from sumo_grid.data import read_recordings
+from sumo_grid.envs import common
+from sumo_grid.pipeline import StageContext, stage
+from sumo_grid.rl import training
+from sumo_grid.rl.airl import Airl, AirlDiscriminator, Transitions, save_reward, \
+    transitions_from_rows
+from sumo_grid.rl.bc import build_policy, train_bc
+from sumo_grid.rl.env_pool import EnvPool
+from sumo_grid.rl.learners import LearnerMap
+from sumo_grid.rl.policy import load_policy, policy_kwargs, save_policy
+from sumo_grid.rl.ppo_settings import ppo_settings
+from sumo_grid.rl.trajectory import RolloutBatch
+from sumo_grid.scenario import load_scenario
+from sumo_grid.stages.generalist import demonstrators, run_key
+from sumo_grid.stages.ippo import env_spec
+from sumo_grid.stages.study_eval import eval_seeds, evaluate, figures_table, write_tables
+
+LEARNER = "airl"
+
+
+def expert_rows(ctx: StageContext):
+    """The expert demonstrations the record stage wrote (``record.expert_episodes``)."""
+    folder = ctx.upstream("record") / "expert"
+    if not (folder / "shards").is_dir():
+        raise RuntimeError(f"no expert demonstrations in {folder}: set record.expert_episodes "
+                           "> 0 and rerun the record stage (stages=[record])")
+    return read_recordings(folder)
+
+
+def _log_pi(policy: Any, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """log pi(a|s) of a live SB3 policy, (rows,) float64, without gradients."""
+    with torch.no_grad():
+        dist = policy.get_distribution(torch.as_tensor(obs, dtype=torch.float32))
+        return dist.log_prob(torch.as_tensor(actions)).double().numpy()
+
+
+class AirlReward:
+    """AIRL as a relabelling hook: discriminator steps on (expert, these transitions),
+    then the generator's reward log D - log(1 - D) = f - log pi for these transitions."""
+
+    def __init__(self, airl: Airl, expert: Transitions, policy: Any, steps: int) -> None:
+        self.airl, self.expert, self.policy, self.steps = airl, expert, policy, int(steps)
+        self.last: dict[str, float] = {}
+
+    def __call__(self, learner: str, batch: RolloutBatch) -> np.ndarray:
+        generated = Transitions(batch.obs, batch.actions, batch.next_obs,
+                                batch.terminated | batch.truncated)
+        # The policy that collected the batch is the current one: its log pi on the
+        # expert rows and the batch's behaviour log pi define D.
+        expert_lp = _log_pi(self.policy, self.expert.obs, self.expert.actions)
+        self.last = self.airl.update(self.expert, expert_lp, generated, batch.log_probs,
+                                     self.steps)
+        return self.airl.reward(generated, batch.log_probs)
+
+    def after_update(self, update: int, batches: dict, policies: dict[str, Any]
+                     ) -> dict[str, float]:
+        """Follow the live policy (the next batch's behaviour policy); log D's figures."""
+        self.policy = policies[LEARNER]
+        return self.last
+
+    def state_dict(self) -> dict[str, Any]:
+        """The discriminator and its optimiser, for ``resume.pt``."""
+        return {"disc": self.airl.disc.state_dict(),
+                "optimiser": self.airl.optimiser.state_dict()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Continue with a saved discriminator."""
+        self.airl.disc.load_state_dict(state["disc"])
+        self.airl.optimiser.load_state_dict(state["optimiser"])
+
+
+@stage("baselines", inputs=("scenario", "simulator", "backend", "seed", "ippo", "baselines",
+                            "eval"), after=("ippo", "record"))
+def run(ctx: StageContext) -> dict[str, Any]:
+    """Fit BC, then AIRL from BC; evaluate both next to the demonstrators."""
+    cfg, bcfg = ctx.cfg, ctx.cfg.baselines
+    methods = [str(m) for m in bcfg.methods]
+    unknown = sorted(set(methods) - {"bc", "airl"})
+    if unknown:
+        raise ValueError(f"baselines.methods: unknown {unknown}; choose from bc, airl")
+    scenario = load_scenario(cfg.scenario)
+    obs_space = common.observation_space(scenario)
+    frame = expert_rows(ctx)
+    obs = np.stack([np.asarray(o, dtype=np.float32) for o in frame["obs"]]).reshape(
+        (len(frame), *obs_space.shape))
+    actions = frame["action"].to_numpy(np.int64)
+    groups = frame["episode"].to_numpy(np.int64)
+    torch.set_num_threads(max(1, int(cfg.ippo.torch_threads)))
+    out: dict[str, Any] = {"expert_rows": len(frame),
+                           "expert_episodes": int(frame["episode"].nunique())}
+    # BC (AIRL starts from it, so it is fitted whenever AIRL is asked for).
+    bc_cfg = bcfg.bc
+    policy = build_policy(obs_space, len(common.Action), list(bc_cfg.net_arch),
+                          policy_kwargs(list(bc_cfg.net_arch), cfg.ippo.obs_scale),
+                          seed=int(cfg.seed))
+    fit = train_bc(obs, actions, policy, groups=groups, learning_rate=float(bc_cfg.learning_rate),
+                   batch_size=int(bc_cfg.batch_size), epochs=int(bc_cfg.epochs),
+                   val_fraction=float(bc_cfg.val_fraction), patience=int(bc_cfg.patience),
+                   seed=int(cfg.seed), progress=bool(cfg.progress))
+    save_policy(ctx.dir / "bc" / "policy", fit.policy, scenario=scenario,
+                trained_in=str(cfg.simulator), trainer="bc", extra=fit.summary())
+    out["bc"] = fit.summary()
+    bc = load_policy(ctx.dir / "bc" / "policy")
+    n_envs = training.n_processes(cfg.ippo.n_envs)
+    policies: dict[str, Any] = {"BC": bc} if "bc" in methods else {}
+    if "airl" in methods:
+        acfg = bcfg.airl
+        ppo = ppo_settings(cfg.ippo, acfg.ppo, learners="shared")
+        disc = AirlDiscriminator(obs_space.shape, len(common.Action), float(ppo.gamma),
+                                 list(acfg.hidden), cfg.ippo.obs_scale)
+        airl = Airl(disc, float(acfg.learning_rate), int(acfg.batch_size), int(cfg.seed))
+        hook = AirlReward(airl, transitions_from_rows(frame, obs_space.shape), bc.module,
+                          int(acfg.disc_steps))
+        record_print = (ctx.upstream("record") / "fingerprint").read_text().strip()
+        with EnvPool(env_spec(cfg, bcfg.duration), n_envs) as pool:
+            agents = list(pool.possible_agents)
+            summary = training.train(ppo, pool, ctx.dir / "airl" / "training",
+                                     seed=int(cfg.seed),
+                                     key=run_key(cfg, ppo, record_print + str(acfg)),
+                                     learners=LearnerMap.shared(agents, LEARNER),
+                                     relabel=hook, init={LEARNER: bc}, trainer="airl",
+                                     progress=bool(cfg.progress),
+                                     policy_dirs={LEARNER: ctx.dir / "airl" / "policy"})
+        save_reward(ctx.dir / "airl" / "reward", disc,
+                    extra={"trained_with": "baselines/airl/policy",
+                           "env_steps": summary["env_steps"]})
+        out["airl"] = {"training": summary, "discriminator": hook.last}
+        policies["AIRL"] = load_policy(ctx.dir / "airl" / "policy")
+    with EnvPool(env_spec(cfg, None), n_envs) as pool:
+        agents = list(pool.possible_agents)
+        teams = {name: dict.fromkeys(agents, p) for name, p in policies.items()}
+        teams["IPPO demonstrators"] = demonstrators(ctx)
+        seeds = eval_seeds(cfg)
+        summaries, episodes = evaluate(pool, teams, pool.scenario, seeds,
+                                       bool(bcfg.eval_deterministic))
+    table = figures_table(summaries, scenario.lanes)
+    caption = (f"BC and AIRL generalists vs the IPPO demonstrators, {cfg.scenario} "
+               f"({cfg.simulator}), {len(seeds)} evaluation seeds, every controlled vehicle "
+               f"driven by the policy; {out['expert_episodes']} expert episodes "
+               f"({len(frame)} agent-steps); return = ground-truth general reward "
+               f"normalised to [0, 1] per step; mean ± s.e. over vehicle-episodes")
+    write_tables(ctx.dir, "table", table, episodes, caption)
+    print(table)
+    return out | {"evaluation": summaries, "eval_seeds": seeds,
+                  "policies": {"bc": "baselines/bc/policy", "airl": "baselines/airl/policy"},
+                  "airl_reward": "baselines/airl/reward"}

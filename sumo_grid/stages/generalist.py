@@ -1,0 +1,97 @@
+"""Stage ``generalist``: PPO on GRID's rescaled general reward R_g only, one policy shared
+by every controlled vehicle (parameter sharing), without access to the true rewards.
+
+Rewards: the learner-side relabelling hook (``sumo_grid.rl.generalist``) evaluates
+``GeneralReward.from_file(DIR/grid/model)`` once per update for all the transitions of
+all vehicles. The run's simulator decides where it trains and which recordings GRID was
+fitted on (``simulator=highway``: the twin, from the twin's recordings).
+
+Writes ``generalist/policy/`` (``sumo_grid.load_policy``), the training folder (resume,
+TensorBoard with env steps on the x-axis, ``updates.csv``) and ``table.md``: the
+generalist next to the IPPO demonstrators and IDLE on the evaluation seeds, all scored on
+the ground-truth general reward.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from typing import Any
+
+from omegaconf import OmegaConf
+
+from sumo_grid.grid import GeneralReward
+from sumo_grid.pipeline import StageContext, stage
+from sumo_grid.rl import training
+from sumo_grid.rl.env_pool import EnvPool
+from sumo_grid.rl.generalist import GeneralRewardRelabel
+from sumo_grid.rl.learners import LearnerMap
+from sumo_grid.rl.policy import load_policy
+from sumo_grid.rl.ppo_settings import ppo_settings
+from sumo_grid.rollout import builtin_team
+from sumo_grid.stages.ippo import env_spec
+from sumo_grid.stages.study_eval import eval_seeds, evaluate, figures_table, write_tables
+
+LEARNER = "generalist"
+
+
+def demonstrators(ctx: StageContext) -> dict[str, Any]:
+    """The final IPPO population, agent -> its own policy (``DIR/ippo/policies``)."""
+    root = ctx.upstream("ippo") / "policies"
+    return {p.name: load_policy(p) for p in sorted(root.iterdir()) if p.is_dir()}
+
+
+def run_key(cfg: Any, section: Any, upstream: str) -> str:
+    """What a resumed training run must share with the interrupted one."""
+    blob = json.dumps({"scenario": cfg.scenario, "simulator": cfg.simulator,
+                       "backend": cfg.backend, "seed": cfg.seed,
+                       "ppo": OmegaConf.to_container(section, resolve=True),
+                       "upstream": upstream}, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+@stage("generalist", inputs=("scenario", "simulator", "backend", "seed", "ippo", "generalist",
+                             "eval"), after=("ippo", "grid"))
+def run(ctx: StageContext) -> dict[str, Any]:
+    """Train the generalist on R_g, then evaluate it, the demonstrators and IDLE."""
+    cfg, gcfg = ctx.cfg, ctx.cfg.generalist
+    ppo = ppo_settings(cfg.ippo, gcfg.ppo, learners="shared")
+    n_envs = training.n_processes(cfg.ippo.n_envs)
+    model_dir = ctx.upstream("grid") / "model"
+    relabel = GeneralRewardRelabel(GeneralReward.from_file(model_dir))
+    grid_print = (ctx.upstream("grid") / "fingerprint").read_text().strip()
+    with EnvPool(env_spec(cfg, gcfg.duration), n_envs) as pool:
+        agents = list(pool.possible_agents)
+        summary = training.train(ppo, pool, ctx.dir / "training", seed=int(cfg.seed),
+                                 key=run_key(cfg, ppo, grid_print),
+                                 learners=LearnerMap.shared(agents, LEARNER),
+                                 relabel=relabel, trainer="generalist",
+                                 progress=bool(cfg.progress),
+                                 policy_dirs={LEARNER: ctx.dir / "policy"})
+    generalist = load_policy(ctx.dir / "policy")
+    with EnvPool(env_spec(cfg, None), n_envs) as pool:
+        scenario = pool.scenario
+        teams = {"GRID generalist": dict.fromkeys(agents, generalist),
+                 "IPPO demonstrators": demonstrators(ctx),
+                 "IDLE": builtin_team("idle", scenario)}
+        seeds = eval_seeds(cfg)
+        summaries, episodes = evaluate(pool, teams, scenario, seeds,
+                                       bool(gcfg.eval_deterministic))
+    table = figures_table(summaries, scenario.lanes)
+    caption = (f"GRID generalist vs the IPPO demonstrators and IDLE, {cfg.scenario} "
+               f"({cfg.simulator}), {len(seeds)} evaluation seeds, every controlled vehicle "
+               f"driven by the policy; return = ground-truth general reward normalised to "
+               f"[0, 1] per step; mean ± s.e. over vehicle-episodes; {summary['env_steps']} "
+               f"training env steps")
+    write_tables(ctx.dir, "table", table, episodes, caption)
+    print(table)
+    g, demo = summaries["GRID generalist"], summaries["IPPO demonstrators"]
+    targets = {
+        "entropy_at_least_1.9_bits": (g["entropy_bits"]["mean"] or 0.0) >= 1.9,
+        "length_at_least_demonstrators": g["length"]["mean"] >= demo["length"]["mean"],
+        "return_at_least_demonstrators": g["return"]["mean"] >= demo["return"]["mean"],
+    }
+    print("generalist targets: " + ", ".join(f"{k}={v}" for k, v in targets.items()))
+    return {"training": summary, "evaluation": summaries, "targets": targets,
+            "eval_seeds": seeds, "grid_calls": relabel.calls, "grid_rows": relabel.rows,
+            "policy": "generalist/policy", "simulator": str(cfg.simulator)}

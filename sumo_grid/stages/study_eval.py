@@ -1,0 +1,74 @@
+"""How the study stages (generalist, baselines, finetune) report a policy: not a stage.
+
+Every figure comes from the one episode runner and the one metrics module
+(``sumo_grid.rollout``): the policy drives every controlled vehicle on the run's
+evaluation seeds, and each figure is a mean +- s.e. over vehicle-episodes (lane occupancy
+pooled per step, entropy in bits), scored on the ground-truth general reward.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+from omegaconf import OmegaConf
+
+from sumo_grid.rollout import metrics, run_episodes
+from sumo_grid.seeding import evaluation_seeds
+
+
+def eval_seeds(cfg: Any) -> list[int]:
+    """The run's evaluation seeds (``eval.episodes``, default 20), apart from training."""
+    episodes = OmegaConf.select(cfg, "eval.episodes", default=20)
+    return evaluation_seeds(int(cfg.seed), int(episodes))
+
+
+def evaluate(pool: Any, teams: dict[str, dict[str, Any]], scenario: Any, seeds: list[int],
+             deterministic: bool) -> tuple[dict[str, dict[str, Any]], pd.DataFrame]:
+    """Run each team (agent -> policy) on ``seeds``; (summary per team, vehicle-episodes)."""
+    frames = []
+    for name, team in teams.items():
+        rows = [r for ep in run_episodes(pool, team, seeds, deterministic=deterministic)
+                for r in ep]
+        frames.append(metrics.vehicle_episodes(rows, scenario).assign(policy=name))
+    episodes = pd.concat(frames, ignore_index=True)
+    summaries = {name: metrics.summarise(episodes[episodes["policy"] == name], scenario)
+                 for name in teams}
+    return summaries, episodes
+
+
+def _pm(block: dict[str, Any], digits: int = 1) -> str:
+    mean, se = block.get("mean"), block.get("se")
+    if mean is None:
+        return "n/a"
+    return f"{mean:.{digits}f} ± {se:.{digits}f}" if se is not None else f"{mean:.{digits}f}"
+
+
+def figures_table(summaries: dict[str, dict[str, Any]], lanes: int,
+                  held_out: bool = False) -> str:
+    """Markdown: one row per policy; return and length on the ground-truth general reward,
+    lane entropy, occupancy per lane (the paper's numbering, 0 = leftmost), crash rate,
+    mean speed, and (``held_out``) the held-out lane's absolute occupancy."""
+    rows = []
+    for name, s in summaries.items():
+        occ = s["lane_occupancy_paper"]
+        row = {"policy": name, "return": _pm(s["return"]), "length": _pm(s["length"]),
+               "entropy (bits)": f"{s['entropy_bits']['mean']:.2f}"
+               if s["entropy_bits"]["mean"] is not None else "n/a"}
+        if held_out:
+            row["held-out lane abs."] = _pm(s["held_out_abs"], 3)
+        row |= {f"paper lane {k}": f"{occ[k]:.2f}" if occ[k] is not None else "n/a"
+                for k in range(lanes)}
+        row |= {"crash rate": _pm(s["crash_rate"], 2), "mean speed": _pm(s["mean_speed"])}
+        rows.append(row)
+    return pd.DataFrame(rows).to_markdown(index=False)
+
+
+def write_tables(folder: Path, name: str, table: str, episodes: pd.DataFrame,
+                 caption: str) -> None:
+    """``folder/<name>.md`` (caption + table) and ``folder/<name>_episodes.csv``."""
+    from sumo_grid.atomic import write_text_atomic
+
+    write_text_atomic(folder / f"{name}.md", f"{caption}\n\n{table}\n")
+    write_text_atomic(folder / f"{name}_episodes.csv", episodes.to_csv(index=False))
