@@ -158,8 +158,6 @@ class GeneralistConfig:
     """PPO settings (unset fields: ``ippo``'s)."""
     duration: float | None = None
     """Training episode length override in seconds (None: the scenario's)."""
-    eval_deterministic: bool = False
-    """Evaluate with the most likely action instead of sampling."""
 
 
 @dataclass
@@ -211,8 +209,6 @@ class BaselinesConfig:
     """AIRL."""
     duration: float | None = None
     """Training episode length override in seconds (None: the scenario's)."""
-    eval_deterministic: bool = False
-    """Evaluate with the most likely action instead of sampling."""
 
 
 @dataclass
@@ -258,8 +254,6 @@ class FinetuneConfig:
     """Updates between two points of the learning curves (update 0 included)."""
     curve_episodes: int = 4
     """Fixed evaluation seeds per curve point."""
-    eval_deterministic: bool = False
-    """Evaluate with the most likely action instead of sampling."""
 
 
 @dataclass

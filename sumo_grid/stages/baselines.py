@@ -36,7 +36,14 @@ from sumo_grid.rl.trajectory import RolloutBatch
 from sumo_grid.scenario import load_scenario
 from sumo_grid.stages.generalist import demonstrators, run_key
 from sumo_grid.stages.ippo import env_spec
-from sumo_grid.stages.study_eval import eval_seeds, evaluate, figures_table, write_tables
+from sumo_grid.stages.study_eval import (
+    eval_deterministic,
+    eval_duration,
+    eval_seeds,
+    evaluate,
+    figures_table,
+    write_tables,
+)
 
 LEARNER = "airl"
 
@@ -93,7 +100,7 @@ class AirlReward:
 
 
 @stage("baselines", inputs=("scenario", "simulator", "backend", "seed", "ippo", "baselines",
-                            "eval"), after=("ippo", "record"))
+                            "evaluate"), after=("ippo", "record"))
 def run(ctx: StageContext) -> dict[str, Any]:
     """Fit BC, then AIRL from BC; evaluate both next to the demonstrators."""
     cfg, bcfg = ctx.cfg, ctx.cfg.baselines
@@ -149,13 +156,13 @@ def run(ctx: StageContext) -> dict[str, Any]:
                            "env_steps": summary["env_steps"]})
         out["airl"] = {"training": summary, "discriminator": hook.last}
         policies["AIRL"] = load_policy(ctx.dir / "airl" / "policy")
-    with EnvPool(env_spec(cfg, None), n_envs) as pool:
+    with EnvPool(env_spec(cfg, eval_duration(cfg)), n_envs) as pool:
         agents = list(pool.possible_agents)
         teams = {name: dict.fromkeys(agents, p) for name, p in policies.items()}
         teams["IPPO demonstrators"] = demonstrators(ctx)
         seeds = eval_seeds(cfg)
         summaries, episodes = evaluate(pool, teams, pool.scenario, seeds,
-                                       bool(bcfg.eval_deterministic))
+                                       eval_deterministic(cfg))
     table = figures_table(summaries, scenario.lanes)
     caption = (f"BC and AIRL generalists vs the IPPO demonstrators, {cfg.scenario} "
                f"({cfg.simulator}), {len(seeds)} evaluation seeds, every controlled vehicle "

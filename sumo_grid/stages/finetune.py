@@ -39,7 +39,14 @@ from sumo_grid.rollout import SB3Policy, builtin_team, metrics, run_episodes
 from sumo_grid.seeding import evaluation_seeds
 from sumo_grid.stages.generalist import demonstrators, run_key
 from sumo_grid.stages.ippo import env_spec
-from sumo_grid.stages.study_eval import eval_seeds, evaluate, figures_table, write_tables
+from sumo_grid.stages.study_eval import (
+    eval_deterministic,
+    eval_duration,
+    eval_seeds,
+    evaluate,
+    figures_table,
+    write_tables,
+)
 
 NAMES = ("grid", "bc", "airl", "wrong", "right")
 LABELS = {"grid": "GRID", "bc": "BC", "airl": "AIRL", "wrong": "Wrong Specialist",
@@ -130,7 +137,7 @@ def ippo_wrong_expert(ctx: StageContext, pool: Any, scenario: Any, lane: int,
 
 
 @stage("finetune", inputs=("scenario", "simulator", "backend", "seed", "ippo", "finetune",
-                           "eval"), after=("ippo", "generalist", "baselines"))
+                           "evaluate"), after=("ippo", "generalist", "baselines"))
 def run(ctx: StageContext) -> dict[str, Any]:
     """Fine-tune every available prior and train the Right Specialist; curves and table."""
     cfg, fcfg = ctx.cfg, ctx.cfg.finetune
@@ -146,7 +153,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
                        for s in ("ippo", "generalist", "baselines"))
     out: dict[str, Any] = {"policies": {}, "skipped": {}}
     curves: list[pd.DataFrame] = []
-    with EnvPool(env_spec(cfg, None), n_envs) as pool:
+    with EnvPool(env_spec(cfg, eval_duration(cfg)), n_envs) as pool:
         scenario, agents = pool.scenario, list(pool.possible_agents)
         held = scenario.held_out_lane
         if held is None:
@@ -154,7 +161,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
                              "fine-tuning needs a held-out lane")
         curve_seeds = evaluation_seeds(int(cfg.seed) + CURVE_SEED_SALT,
                                        int(fcfg.curve_episodes))
-        deterministic = bool(fcfg.eval_deterministic)
+        deterministic = eval_deterministic(cfg)
         priors: dict[str, Any] = {n: load_policy(p) for n, p in priors_at.items()
                                   if n in names and (p / "policy.json").is_file()}
         if "wrong" in names:

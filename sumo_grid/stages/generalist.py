@@ -30,7 +30,14 @@ from sumo_grid.rl.policy import load_policy
 from sumo_grid.rl.ppo_settings import ppo_settings
 from sumo_grid.rollout import builtin_team
 from sumo_grid.stages.ippo import env_spec
-from sumo_grid.stages.study_eval import eval_seeds, evaluate, figures_table, write_tables
+from sumo_grid.stages.study_eval import (
+    eval_deterministic,
+    eval_duration,
+    eval_seeds,
+    evaluate,
+    figures_table,
+    write_tables,
+)
 
 LEARNER = "generalist"
 
@@ -51,7 +58,7 @@ def run_key(cfg: Any, section: Any, upstream: str) -> str:
 
 
 @stage("generalist", inputs=("scenario", "simulator", "backend", "seed", "ippo", "generalist",
-                             "eval"), after=("ippo", "grid"))
+                             "evaluate"), after=("ippo", "grid"))
 def run(ctx: StageContext) -> dict[str, Any]:
     """Train the generalist on R_g, then evaluate it, the demonstrators and IDLE."""
     cfg, gcfg = ctx.cfg, ctx.cfg.generalist
@@ -69,14 +76,14 @@ def run(ctx: StageContext) -> dict[str, Any]:
                                  progress=bool(cfg.progress),
                                  policy_dirs={LEARNER: ctx.dir / "policy"})
     generalist = load_policy(ctx.dir / "policy")
-    with EnvPool(env_spec(cfg, None), n_envs) as pool:
+    with EnvPool(env_spec(cfg, eval_duration(cfg)), n_envs) as pool:
         scenario = pool.scenario
         teams = {"GRID generalist": dict.fromkeys(agents, generalist),
                  "IPPO demonstrators": demonstrators(ctx),
                  "IDLE": builtin_team("idle", scenario)}
         seeds = eval_seeds(cfg)
         summaries, episodes = evaluate(pool, teams, scenario, seeds,
-                                       bool(gcfg.eval_deterministic))
+                                       eval_deterministic(cfg))
     table = figures_table(summaries, scenario.lanes)
     caption = (f"GRID generalist vs the IPPO demonstrators and IDLE, {cfg.scenario} "
                f"({cfg.simulator}), {len(seeds)} evaluation seeds, every controlled vehicle "

@@ -77,13 +77,14 @@ def run(ctx: StageContext) -> dict[str, Any]:
     digest = hashlib.sha256()
     for f in sorted((ctx.dir / "shards").glob("*.parquet")):
         digest.update(f.read_bytes())
+    experts = record_experts(ctx, meta)
     return {"rows": len(frame), "shards": len(plan), "checkpoints": checkpoints,
             "rows_per_checkpoint": {int(k): int(v) for k, v in
                                     frame.groupby("checkpoint").size().items()},
             "episodes_per_checkpoint": int(rcfg.episodes),
             "max_abs_general_plus_specific_minus_reward": sum_error,
             "run_id": meta["run_id"], "sha256": digest.hexdigest(),
-            "folder": "record/shards"}
+            "folder": "record/shards", "expert": experts}
 
 
 def _occupancy_by_checkpoint(frame: pd.DataFrame, lanes: int) -> pd.DataFrame:
@@ -94,3 +95,42 @@ def _occupancy_by_checkpoint(frame: pd.DataFrame, lanes: int) -> pd.DataFrame:
     shares = counts.div(counts.sum(axis=1), axis=0)
     shares.columns = [f"lane {k}" for k in shares.columns]
     return shares.reset_index()
+
+
+EXPERT_SEED_SHIFT = 5_000
+"""Expert episodes use the record seeds of run ``seed + 5000``: traffic apart from the
+recordings GRID learns from (and from every other run seed below 5000)."""
+
+
+def record_experts(ctx: StageContext, meta: dict[str, Any]) -> dict[str, Any]:
+    """The separate, tagged set of expert demonstrations for BC and AIRL: episodes of the
+    FINAL population (``record.expert_episodes``), in ``record/expert/`` with its own
+    manifest, so the checkpoint mix under ``record/shards`` that GRID reads is unchanged."""
+    from sumo_grid.rl.training import checkpoint_policies, kept_checkpoints, n_processes
+
+    cfg, rcfg = ctx.cfg, ctx.cfg.record
+    episodes = int(rcfg.expert_episodes)
+    if episodes < 1:
+        return {"episodes": 0}
+    final = int(kept_checkpoints(cfg.ippo)[-1])
+    folder = ctx.dir / "expert"
+    plan = plan_shards([final], episodes, int(rcfg.episodes_per_shard),
+                       int(cfg.seed) + EXPERT_SEED_SHIFT)
+    writer = RecordingWriter(folder, meta | {"tag": "expert", "checkpoints": [final],
+                                             "episodes_per_checkpoint": episodes}, plan)
+    pending = writer.pending()
+    if pending:
+        team = checkpoint_policies(ctx.upstream("ippo"), final)
+        with EnvPool(env_spec(cfg, rcfg.duration), n_processes(cfg.ippo.n_envs)) as pool:
+            for shard in tqdm(pending, desc="record experts", unit="shard",
+                              disable=not cfg.progress):
+                rows = [r for ep in run_episodes(pool, team, list(shard.seeds),
+                                                 deterministic=bool(rcfg.deterministic),
+                                                 rng_salt=EXPERT_SEED_SHIFT)
+                        for r in ep]
+                for r in rows:
+                    r["episode"] = shard.episodes[r["episode"]]
+                writer.write(shard, rows)
+    frame = read_recordings(folder)
+    return {"episodes": episodes, "rows": len(frame), "checkpoint": final,
+            "folder": "record/expert/shards"}

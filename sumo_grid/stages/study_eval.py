@@ -19,9 +19,19 @@ from sumo_grid.seeding import evaluation_seeds
 
 
 def eval_seeds(cfg: Any) -> list[int]:
-    """The run's evaluation seeds (``eval.episodes``, default 20), apart from training."""
-    episodes = OmegaConf.select(cfg, "eval.episodes", default=20)
+    """The run's evaluation seeds (``evaluate.episodes``, default 20), apart from training."""
+    episodes = OmegaConf.select(cfg, "evaluate.episodes", default=20)
     return evaluation_seeds(int(cfg.seed), int(episodes))
+
+
+def eval_duration(cfg: Any) -> float | None:
+    """Evaluation episode length override (``evaluate.duration``; None: the scenario's)."""
+    return OmegaConf.select(cfg, "evaluate.duration", default=None)
+
+
+def eval_deterministic(cfg: Any) -> bool:
+    """Evaluate the most likely action instead of sampling (``evaluate.deterministic``)."""
+    return bool(OmegaConf.select(cfg, "evaluate.deterministic", default=False))
 
 
 def evaluate(pool: Any, teams: dict[str, dict[str, Any]], scenario: Any, seeds: list[int],

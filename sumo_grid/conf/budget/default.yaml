@@ -36,3 +36,18 @@ ippo:
 record:
   episodes: 10
   episodes_per_shard: 5
+  expert_episodes: 20
+# The study stages, sized for minutes on 2 cores (generalist <= 3, baselines <= 3,
+# finetune <= 4 for all five): 20 generalist updates and 8 AIRL generator updates of
+# 512 lockstep steps x n_envs; BC on 20 expert episodes (paper: 1000) for up to 500
+# epochs with early stopping; fine-tuning 4 updates of 256 steps each (the paper's
+# budget is far larger, see budget=paper), curve points every 2 updates on 3 seeds.
+generalist:
+  ppo: {updates: 20}
+baselines:
+  airl: {ppo: {updates: 8}}
+finetune:
+  ppo: {updates: 4, n_steps: 256}
+  wrong_updates: 20
+  curve_every: 2
+  curve_episodes: 3

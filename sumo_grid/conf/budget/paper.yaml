@@ -11,3 +11,15 @@ ippo:
 record:
   episodes: 100
   episodes_per_shard: 10
+  expert_episodes: 1000
+# The study stages at the paper's settings (FACTS: BC 500 epochs, batch 2048; AIRL and
+# every PPO learner with the IPPO settings; 1000 expert demonstrations).
+generalist:
+  ppo: {updates: 300}
+baselines:
+  airl: {ppo: {updates: 300}}
+finetune:
+  ppo: {updates: 100}
+  wrong_updates: 300
+  curve_every: 10
+  curve_episodes: 10
