@@ -25,8 +25,13 @@ from sumo_grid.data import read_recordings
 from sumo_grid.envs import common
 from sumo_grid.pipeline import StageContext, stage
 from sumo_grid.rl import training
-from sumo_grid.rl.airl import Airl, AirlDiscriminator, Transitions, save_reward, \
-    transitions_from_rows
+from sumo_grid.rl.airl import (
+    Airl,
+    AirlDiscriminator,
+    Transitions,
+    save_reward,
+    transitions_from_rows,
+)
 from sumo_grid.rl.bc import build_policy, train_bc
 from sumo_grid.rl.env_pool import EnvPool
 from sumo_grid.rl.learners import LearnerMap

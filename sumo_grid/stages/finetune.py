@@ -29,8 +29,7 @@ from sumo_grid.atomic import write_text_atomic, write_with_atomic
 from sumo_grid.pipeline import StageContext, stage
 from sumo_grid.rl import training
 from sumo_grid.rl.env_pool import EnvPool
-from sumo_grid.rl.kl_control import GeneralPlusHeldOutLane, HeldOutLane, KLControl, \
-    lane_coefficient
+from sumo_grid.rl.kl_control import GeneralPlusHeldOutLane, HeldOutLane, KLControl, lane_coefficient
 from sumo_grid.rl.learners import LearnerMap
 from sumo_grid.rl.policy import load_policy
 from sumo_grid.rl.ppo_settings import env_steps, ppo_settings

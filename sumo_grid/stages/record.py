@@ -8,23 +8,21 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from gymnasium import spaces
 from tqdm import tqdm
 
 from sumo_grid.data import RecordingWriter, plan_shards, read_recordings
-from sumo_grid.envs import common
 from sumo_grid.pipeline import StageContext, stage
-from sumo_grid.rl import ippo
+from sumo_grid.rl import training as lockstep
 from sumo_grid.rl.env_pool import EnvPool
-from sumo_grid.rollout import SB3Policy, run_episodes
+from sumo_grid.rollout import run_episodes
 from sumo_grid.scenario import load_scenario
 from sumo_grid.stages.ippo import env_spec
 
 
 def recorded_checkpoints(cfg) -> list[int]:
     """The checkpoints to record: ``record.checkpoints``, or every one ``ippo`` kept."""
-    chosen = [int(c) for c in cfg.record.checkpoints] or ippo.kept_checkpoints(cfg.ippo)
-    kept = ippo.kept_checkpoints(cfg.ippo)
+    chosen = [int(c) for c in cfg.record.checkpoints] or lockstep.kept_checkpoints(cfg.ippo)
+    kept = lockstep.kept_checkpoints(cfg.ippo)
     missing = [c for c in chosen if c not in kept]
     if missing:
         raise ValueError(f"record.checkpoints {missing} are not kept by the ippo stage "
@@ -49,16 +47,12 @@ def run(ctx: StageContext) -> dict[str, Any]:
     writer = RecordingWriter(ctx.dir, meta, plan)
     pending = writer.pending()
     if pending:
-        with EnvPool(env_spec(cfg, rcfg.duration), ippo.n_processes(cfg.ippo.n_envs)) as pool:
-            agents = list(pool.possible_agents)
-            obs_space = common.observation_space(pool.scenario)
-            act_space = spaces.Discrete(len(common.Action))
-            loaded: dict[int, dict[str, SB3Policy]] = {}
+        with EnvPool(env_spec(cfg, rcfg.duration), lockstep.n_processes(cfg.ippo.n_envs)) as pool:
+            loaded: dict[int, dict[str, Any]] = {}
             for shard in tqdm(pending, desc="record", unit="shard", disable=not cfg.progress):
                 if shard.checkpoint not in loaded:
-                    pols = ippo.load_policies(train_dir, shard.checkpoint, cfg.ippo, agents,
-                                              obs_space, act_space)
-                    loaded = {shard.checkpoint: {a: SB3Policy(pols[a]) for a in agents}}
+                    loaded = {shard.checkpoint: lockstep.checkpoint_policies(
+                        train_dir, shard.checkpoint)}
                 rows = []
                 for ep_rows in run_episodes(pool, loaded[shard.checkpoint], list(shard.seeds),
                                             deterministic=bool(rcfg.deterministic),
@@ -106,13 +100,11 @@ def record_experts(ctx: StageContext, meta: dict[str, Any]) -> dict[str, Any]:
     """The separate, tagged set of expert demonstrations for BC and AIRL: episodes of the
     FINAL population (``record.expert_episodes``), in ``record/expert/`` with its own
     manifest, so the checkpoint mix under ``record/shards`` that GRID reads is unchanged."""
-    from sumo_grid.rl.training import checkpoint_policies, kept_checkpoints, n_processes
-
     cfg, rcfg = ctx.cfg, ctx.cfg.record
     episodes = int(rcfg.expert_episodes)
     if episodes < 1:
         return {"episodes": 0}
-    final = int(kept_checkpoints(cfg.ippo)[-1])
+    final = int(lockstep.kept_checkpoints(cfg.ippo)[-1])
     folder = ctx.dir / "expert"
     plan = plan_shards([final], episodes, int(rcfg.episodes_per_shard),
                        int(cfg.seed) + EXPERT_SEED_SHIFT)
@@ -120,8 +112,8 @@ def record_experts(ctx: StageContext, meta: dict[str, Any]) -> dict[str, Any]:
                                              "episodes_per_checkpoint": episodes}, plan)
     pending = writer.pending()
     if pending:
-        team = checkpoint_policies(ctx.upstream("ippo"), final)
-        with EnvPool(env_spec(cfg, rcfg.duration), n_processes(cfg.ippo.n_envs)) as pool:
+        team = lockstep.checkpoint_policies(ctx.upstream("ippo"), final)
+        with EnvPool(env_spec(cfg, rcfg.duration), lockstep.n_processes(cfg.ippo.n_envs)) as pool:
             for shard in tqdm(pending, desc="record experts", unit="shard",
                               disable=not cfg.progress):
                 rows = [r for ep in run_episodes(pool, team, list(shard.seeds),
