@@ -1,7 +1,15 @@
 """The pipeline's stages; importing this package registers them and fixes their order."""
 
 from sumo_grid.pipeline import order_stages
-from sumo_grid.stages import grid, ippo, record, rollout  # noqa: F401  (each registers its stage)
+from sumo_grid.stages import (  # noqa: F401  (each registers its stage)
+    baselines,
+    finetune,
+    generalist,
+    grid,
+    ippo,
+    record,
+    rollout,
+)
 
 # The study, in order: a cheap baseline, the demonstrators and their recordings, GRID and
 # its generalist, the BC/AIRL baselines, fine-tuning, then every policy evaluated in both
