@@ -38,3 +38,34 @@ def empty_road(scenario: Scenario):
     yield make
     for env in envs:
         env.close()
+
+
+def run_pipeline(out, *overrides: str, timeout: int = 900):
+    """``python -m sumo_grid.run`` in a subprocess (the user's command), output captured."""
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "sumo_grid.run", *overrides, f"out={out}",
+                           "progress=false"], capture_output=True, text=True,
+                          timeout=timeout, check=False)
+
+
+def _tiny_run(tmp_path_factory, simulator: str):
+    out = tmp_path_factory.mktemp(f"tiny-{simulator}") / "run"
+    proc = run_pipeline(out, "scenario=4lane", f"simulator={simulator}", "budget=tiny")
+    assert proc.returncode == 0, f"tiny {simulator} pipeline failed:\n{proc.stderr[-3000:]}"
+    return out, proc
+
+
+@pytest.fixture(scope="session")
+def tiny_run(tmp_path_factory):
+    """The whole study on ``budget=tiny`` in SUMO, run once per test session by the real
+    CLI: ``(run_dir, completed_process)``. Tests read it; they must not write into it."""
+    return _tiny_run(tmp_path_factory, "sumo")
+
+
+@pytest.fixture(scope="session")
+def tiny_run_highway(tmp_path_factory):
+    """The same tiny study trained in the highway-env twin (slower: only tests that need
+    a twin-trained run, such as the transfer matrix, ask for it)."""
+    return _tiny_run(tmp_path_factory, "highway")
