@@ -41,7 +41,8 @@ def lane_pool():
 def lane_share(pool, folder, update, lane=3) -> float:
     policies = training.checkpoint_policies(folder, update)
     rows = [r for ep in run_episodes(pool, {"agent_0": policies["agent_0"]},
-                                     list(range(100, 108)), deterministic=False) for r in ep]
+                                     list(range(100, 108)), deterministic=False)
+            for r in ep]
     return float(np.mean([r["lane"] == lane for r in rows]))
 
 
@@ -293,6 +294,7 @@ def test_highway_twin_smoke(tmp_path):
         assert out["updates"] == 1 and out["env_steps"] == 6
         policies = training.checkpoint_policies(tmp_path, 1)
         assert all(p.meta["trained_in"] == "highway" for p in policies.values())
-        rows = [r for ep in run_episodes(pool, policies, [7], deterministic=False) for r in ep]
+        rows = [r for ep in run_episodes(pool, policies, [7], deterministic=False)
+                for r in ep]
     assert rows and {r["agent"] for r in rows} == set(policies)
     assert all(r["obs"].shape == (25,) for r in rows)

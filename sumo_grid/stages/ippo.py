@@ -63,8 +63,9 @@ def run(ctx: StageContext) -> dict[str, Any]:
     with EnvPool(env_spec(cfg, icfg.duration), n_envs) as pool:
         agents, scenario = list(pool.possible_agents), pool.scenario
         policies = lockstep.checkpoint_policies(ctx.dir, int(icfg.updates))
+        random = RandomPolicy()
         teams = {"ippo": {a: policies[a] for a in agents},
-                 "random": dict.fromkeys(agents, RandomPolicy())}
+                 "random": dict.fromkeys(agents, random)}
         seeds = evaluation_seeds(int(cfg.seed), int(icfg.eval_episodes))
         tables = {}
         for name, team in teams.items():
