@@ -9,7 +9,7 @@ __version__ = "0.1.0"
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from sumo_grid.envs import make_env
+from sumo_grid.envs import env, make_env, parallel_env
 from sumo_grid.provenance import provenance
 from sumo_grid.scenario import Scenario, ScenarioError, load_scenario
 
@@ -25,5 +25,5 @@ def load_policy(path: str | Path) -> NeuralPolicy:
     return load(path)
 
 
-__all__ = ["Scenario", "ScenarioError", "__version__", "load_policy", "load_scenario",
-           "make_env", "provenance"]
+__all__ = ["Scenario", "ScenarioError", "__version__", "env", "load_policy", "load_scenario",
+           "make_env", "parallel_env", "provenance"]
