@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+# The one place the version is written: pyproject.toml reads it from here, and it comes
+# before the imports because sumo_grid.provenance reads it.
+__version__ = "0.1.0"
+
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from sumo_grid.envs import make_env
+from sumo_grid.envs import env, make_env, parallel_env
+from sumo_grid.provenance import provenance
 from sumo_grid.scenario import Scenario, ScenarioError, load_scenario
 
 if TYPE_CHECKING:
@@ -20,5 +25,5 @@ def load_policy(path: str | Path) -> NeuralPolicy:
     return load(path)
 
 
-__all__ = ["Scenario", "ScenarioError", "load_policy", "load_scenario", "make_env"]
-__version__ = "0.1.0"
+__all__ = ["Scenario", "ScenarioError", "__version__", "env", "load_policy", "load_scenario",
+           "make_env", "parallel_env", "provenance"]

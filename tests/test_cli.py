@@ -23,8 +23,9 @@ def test_rollout_stage_smoke(tmp_path):
     assert proc.returncode == 0, proc.stderr
     metrics = json.loads((out / "rollout" / "metrics.json").read_text())
     assert set(metrics["policies"]) == {"idle", "random"}
-    idle = metrics["policies"]["idle"]["agent_0"]
-    assert idle["length"] == 5 and len(idle["lane_occupancy"]) == 4
+    idle = metrics["policies"]["idle"]["per_agent"]["agent_0"]
+    assert idle["length"]["mean"] == 5 and len(idle["lane_occupancy_sumo"]) == 4
+    assert metrics["policies"]["idle"]["all"]["vehicle_episodes"] == 3
     assert (out / "rollout" / "table.md").read_text().startswith("| policy")
     assert json.loads((out / "run.json").read_text())["config"]["seed"] == 0
     again = run_cli("scenario=4lane", "budget=tiny", f"out={out}", "stages=[rollout]",
@@ -67,9 +68,47 @@ def test_pipeline_order_is_explicit():
     import sumo_grid.stages  # noqa: F401
     from sumo_grid.pipeline import STAGES, order_stages
 
-    assert list(STAGES) == ["rollout", "ippo", "record"]
+    study = ["rollout", "ippo", "record", "grid", "generalist", "baselines", "finetune",
+             "evaluate"]
+    order = [s for s in study if s in STAGES]  # the stages landed so far, in study order
+    assert list(STAGES) == order and order[0] == "rollout" and order[-1] == "evaluate"
     with pytest.raises(ValueError, match="needs"):
-        order_stages(("record", "ippo", "rollout"))
+        order_stages(tuple(reversed(order)))
     with pytest.raises(ValueError, match="every stage"):
         order_stages(("rollout", "ippo"))
-    assert list(STAGES) == ["rollout", "ippo", "record"]  # a refused order changes nothing
+    assert list(STAGES) == order  # a refused order changes nothing
+
+
+def test_help_lists_groups_stages_and_every_key_with_its_docstring(capsys):
+    from sumo_grid.conf.reference import keys
+    from sumo_grid.conf.schema import RunConfig
+    from sumo_grid.run import main
+
+    assert main(["--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "budget=default|paper|tiny" in text and "rollout " in text
+    for key, doc in keys(RunConfig):
+        if not key.endswith("."):
+            assert f" {key} = " in text, key
+        assert doc and doc in text, key  # every field of the schema has its docstring
+
+
+def test_cfg_job_prints_the_resolved_config(capsys):
+    import yaml
+
+    from sumo_grid.run import main
+
+    assert main(["--cfg", "job", "seed=4", "budget=tiny"]) == 0
+    cfg = yaml.safe_load(capsys.readouterr().out)
+    assert cfg["seed"] == 4 and cfg["out"] == "runs/4lane-sumo-seed4"
+    assert cfg["rollout"]["episodes"] == 1
+    assert main(["--cfg", "hydra"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--cfg job" in err[0]
+
+
+def test_a_scenario_path_names_the_run_directory(tmp_path):
+    path = tmp_path / "roads" / "my_road.xml"
+    assert compose([f"scenario={path}"]).out == "runs/my_road-sumo-seed0"
+    assert compose(["scenario=scenarios/4lane.xml", "seed=2"]).out == "runs/4lane-sumo-seed2"
+    assert compose(["scenario=4lane", "simulator=highway"]).out == "runs/4lane-highway-seed0"

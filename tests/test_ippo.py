@@ -16,10 +16,10 @@ from sumo_grid.rl import checkpoint as ckpt
 from sumo_grid.rl import training
 from sumo_grid.rl.cohort import Cohort
 from sumo_grid.rl.env_pool import EnvPool, EnvSpec
-from sumo_grid.rl.episodes import PolicyActor, run_episodes
 from sumo_grid.rl.learners import LearnerMap, build_learner
 from sumo_grid.rl.policy import load_policy
 from sumo_grid.rl.trajectory import Trajectories
+from sumo_grid.rollout import run_episodes
 
 # The three agents on an empty road, rewarded only for being in their preferred lanes
 # (SUMO lanes 3, 2, 1).
@@ -42,8 +42,8 @@ def lane_pool():
 def lane_shares(pool, folder, update, lanes=None) -> dict[str, float]:
     """Each agent's share of steps in ``lanes[agent]`` (default: its preferred lane)."""
     policies = training.checkpoint_policies(folder, update)
-    actors = {a: PolicyActor(p.module) for a, p in policies.items()}
-    rows = [r for ep in run_episodes(pool, actors, list(range(100, 108))) for r in ep]
+    rows = [r for ep in run_episodes(pool, policies, list(range(100, 108)),
+                                     deterministic=False) for r in ep]
     want = lanes or {r["agent"]: r["preferred_lane"] for r in rows}
     return {a: float(np.mean([r["lane"] == want[a] for r in rows if r["agent"] == a]))
             for a in policies}
@@ -302,7 +302,7 @@ def test_highway_twin_smoke(tmp_path):
         assert out["updates"] == 1 and out["env_steps"] == 6
         policies = training.checkpoint_policies(tmp_path, 1)
         assert all(p.meta["trained_in"] == "highway" for p in policies.values())
-        actors = {a: PolicyActor(p.module) for a, p in policies.items()}
-        rows = [r for ep in run_episodes(pool, actors, [7]) for r in ep]
+        rows = [r for ep in run_episodes(pool, policies, [7], deterministic=False)
+                for r in ep]
     assert rows and {r["agent"] for r in rows} == set(policies)
     assert all(r["obs"].shape == (25,) for r in rows)

@@ -60,6 +60,10 @@ class GridConfig:
     centring_weight: float = 0.0
     """Not in the paper: weight of (mean_p R_s(s, a, w_p))^2, the specific rewards of all
     agents at the same (s, a) pushed to average 0. Pins the general/specific split."""
+    centring: str = "mean"
+    """Which centre of the agents' specific rewards the centring penalty pins to 0:
+    ``mean`` or ``median``. The mean moves the agents' average preference into R_g; the
+    median leaves it in R_s while fewer than half of the agents share a preference."""
 
     # --- targets --------------------------------------------------------------------
     normalise_targets: bool = False
@@ -76,14 +80,22 @@ class GridConfig:
     batch_size: int = 256
     """Minibatch size."""
     val_fraction: float = 0.1
-    """Share of the rows held out for early stopping (0 switches early stopping off)."""
+    """Share held out for early stopping (0 switches early stopping off): of the
+    dataset's groups (its episodes, when it has them), else of its rows."""
     patience: int | None = 10
     """Epochs without a held-out improvement before stopping; None never stops early.
     The weights of the best held-out epoch are kept either way."""
+    stop_on: str = "reconstruction"
+    """Held-out loss that early stopping and the kept epoch follow: ``reconstruction``
+    (R_g + R_s against R_p) or ``total`` (the weighted objective). ``total`` includes
+    the emphasis term, which keeps falling while a constant drifts from R_s into R_g,
+    so it judges the split rather than the fit (one driving fit stopped at epoch 25)."""
     seed: int = 0
     """Seeds the embeddings, the weights, the split and the minibatch order."""
     threads: int = 0
-    """torch CPU threads while training; 0 uses every core of the machine."""
+    """torch CPU threads while training; 0: the cores not busy when the fit starts (CPU
+    count minus the load average, at least 1), so a busy machine costs a fit its fair
+    share rather than spinning threads against another process."""
     device: str = "cpu"
     """torch device to train on, e.g. cpu or cuda."""
     progress: bool = True
