@@ -49,8 +49,8 @@ def lane_shares(pool, folder, update, lanes=None) -> dict[str, float]:
             for a in policies}
 
 
-LANE_CFG = {"updates": 10, "n_steps": 100, "batch_size": 64, "n_epochs": 5,
-            "learning_rate": 1e-3, "gamma": 0.9, "ent_coef": 0.0,
+LANE_CFG = {"updates": 10, "n_steps": 200, "batch_size": 100, "n_epochs": 5,
+            "learning_rate": 2e-3, "gamma": 0.9, "ent_coef": 0.0,
             "obs_scale": [1.0, 5.0, 4.0, 10.0, 10.0], "checkpoints": [0]}
 
 
