@@ -93,7 +93,7 @@ def test_split_holds_out_whole_episodes(tmp_path):
 
 
 def test_grid_stage_recovers_a_known_split(tmp_path):
-    run_dir, m = run_grid_stage(tmp_path, preset="driving_recommended", seeds=[0],
+    run_dir, m = run_grid_stage(tmp_path, seeds=[0],
                                 overrides=SMALL)
     # The stage's own held-out figures, on the synthetic ground truth.
     assert m["pearson_general"] >= 0.9, m

@@ -97,7 +97,7 @@ class RecordConfig:
 class GridStageConfig:
     """The ``grid`` stage: GRID fitted to the run's recordings, judged on held-out episodes."""
 
-    preset: str = "driving_recommended"
+    preset: str = "driving_median"
     """GRID preset (a file of ``sumo_grid/conf/grid/``) whose best seed is saved to
     ``DIR/grid/model`` and reported at the top of ``metrics.json``."""
     compare: list[str] = field(default_factory=list)

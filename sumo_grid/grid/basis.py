@@ -12,12 +12,12 @@ row's own target.
 
 CLI (Hydra-style ``key=value`` overrides, typed: a typo fails)::
 
-    python -m sumo_grid.grid.basis out=DIR [seeds=[0,1,2,3,4]] [variant=NAME]
+    python -m sumo_grid.grid.basis out=DIR [seeds=[0,1,2]] [variant=NAME]
         [extra_variants=[synthetic_centred]] [epochs=20] [general_hidden=1024]
         [+grid.specific.hidden=8] [threads=1] [stacked=false]
 
-The default runs the four variants at R_g 256x4 with the seeds of each variant fitted
-together; ``general_hidden=1024`` is the paper's exact width (README: measured times).
+The default runs the four variants on seeds 0-9 at R_g 256x4, the seeds of each variant
+fitted together; ``general_hidden=1024`` is the paper's exact width (README: measured times).
 
 writes DIR/metrics.json, DIR/variants/<preset>.json (per-seed figures) with the seed-0
 model beside it (both reused by a rerun with the same settings), and DIR/<preset>.png
@@ -142,8 +142,9 @@ class BasisConfig:
 
     out: str = "grid_basis"
     """Output folder (metrics.json, plots, per-variant caches)."""
-    seeds: list[int] = field(default_factory=lambda: [0, 1, 2, 3, 4])
-    """Seeds of every variant; each seeds the data, the weights and the minibatches."""
+    seeds: list[int] = field(default_factory=lambda: list(range(10)))
+    """Seeds of every variant; each seeds the data, the weights and the minibatches. Ten,
+    because a few bits of floating-point difference decide the split on some seeds."""
     variant: str = "synthetic_recommended"
     """Preset reported in the "full" block (the recommended configuration)."""
     paper: str = "synthetic"

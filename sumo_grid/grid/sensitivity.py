@@ -42,6 +42,8 @@ from sumo_grid.grid.dataset import GridDataset
 VARIANTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "base": ({}, {}),
     "paper_driving": ({"@preset": "driving"}, {}),
+    "tanh_activation": ({"activation": "tanh"}, {}),
+    "mean_centring": ({"centring": "mean"}, {}),
     "epochs_300_no_early_stop": ({"epochs": 300, "patience": None}, {}),
     "epochs_30": ({"epochs": 30}, {}),
     "lr_1e-3": ({"lr": 1e-3}, {}),
@@ -72,7 +74,7 @@ class SensitivityConfig:
     """Recording folder (a ``record`` stage's output)."""
     out: str = "grid_sensitivity"
     """Output folder."""
-    base: str = "driving_recommended"
+    base: str = "driving_median"
     """Preset every variant starts from."""
     variants: list[str] = field(default_factory=lambda: list(VARIANTS))
     """Which variants to run (names of ``VARIANTS``)."""

@@ -36,3 +36,11 @@ ippo:
 record:
   episodes: 10
   episodes_per_shard: 5
+# GRID on the recordings: 3 GRID seeds of the chosen preset with R_g 256x4 instead of the
+# paper's 1024x4 (a quarter of the width, 1/16 of the matmul work per step), so that the
+# stage stays near 1.5 min on 2 idle cores; the split figures at 256 are in
+# docs/notes/grid-driving.md. budget=paper fits the preset's own width.
+grid:
+  seeds: [0, 1, 2]
+  overrides:
+    general: {hidden: 256}

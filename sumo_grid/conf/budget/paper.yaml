@@ -11,3 +11,8 @@ ippo:
 record:
   episodes: 100
   episodes_per_shard: 10
+# GRID at the paper's sizes (R_g 1024x4, the presets' own), 3 seeds, with the paper's
+# `driving` preset fitted beside the chosen one for comparison.
+grid:
+  seeds: [0, 1, 2]
+  compare: [driving]
