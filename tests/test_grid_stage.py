@@ -18,7 +18,8 @@ from sumo_grid.grid import GeneralReward, GridDataset, fit, load, load_preset, s
 from sumo_grid.grid.diagnostics import score_general, state_overlap
 from sumo_grid.pipeline import StageContext
 from sumo_grid.rl.env_pool import EnvPool, EnvSpec
-from sumo_grid.rl.episodes import RandomActor, run_episodes
+from sumo_grid.rollout import run_episodes
+from sumo_grid.rollout.policy import RandomPolicy
 from sumo_grid.stages import grid as grid_stage
 
 META = {"run_id": "synthetic", "simulator": "sumo", "scenario": "4lane"}
@@ -126,10 +127,11 @@ def test_round_trip_from_sumo_recordings(tmp_path):
     plan = plan_shards([0, 1], episodes=2, per_shard=2, seed=0)
     writer = RecordingWriter(tmp_path / "rec", META, plan)
     with EnvPool(EnvSpec("4lane", "sumo", {"duration": 4}), 1) as pool:
-        actors = dict.fromkeys(pool.possible_agents, RandomActor())
+        actors = dict.fromkeys(pool.possible_agents, RandomPolicy())
         for shard in plan:
             rows = [r for ep in run_episodes(pool, actors, list(shard.seeds),
-                                             rng_salt=shard.checkpoint) for r in ep]
+                                             deterministic=False, rng_salt=shard.checkpoint)
+                    for r in ep]
             writer.write(shard, rows)
     data = GridDataset.from_recordings(tmp_path / "rec")
     assert data.agents == ("agent_0", "agent_1", "agent_2") and data.n_actions == 5

@@ -8,23 +8,21 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from gymnasium import spaces
 from tqdm import tqdm
 
 from sumo_grid.data import RecordingWriter, plan_shards, read_recordings
-from sumo_grid.envs import common
 from sumo_grid.pipeline import StageContext, stage
-from sumo_grid.rl import ippo
+from sumo_grid.rl import training as lockstep
 from sumo_grid.rl.env_pool import EnvPool
-from sumo_grid.rl.episodes import PolicyActor, run_episodes
+from sumo_grid.rollout import run_episodes
 from sumo_grid.scenario import load_scenario
 from sumo_grid.stages.ippo import env_spec
 
 
 def recorded_checkpoints(cfg) -> list[int]:
     """The checkpoints to record: ``record.checkpoints``, or every one ``ippo`` kept."""
-    chosen = [int(c) for c in cfg.record.checkpoints] or ippo.kept_checkpoints(cfg.ippo)
-    kept = ippo.kept_checkpoints(cfg.ippo)
+    chosen = [int(c) for c in cfg.record.checkpoints] or lockstep.kept_checkpoints(cfg.ippo)
+    kept = lockstep.kept_checkpoints(cfg.ippo)
     missing = [c for c in chosen if c not in kept]
     if missing:
         raise ValueError(f"record.checkpoints {missing} are not kept by the ippo stage "
@@ -49,19 +47,15 @@ def run(ctx: StageContext) -> dict[str, Any]:
     writer = RecordingWriter(ctx.dir, meta, plan)
     pending = writer.pending()
     if pending:
-        with EnvPool(env_spec(cfg, rcfg.duration), ippo.n_processes(cfg.ippo.n_envs)) as pool:
-            agents = list(pool.possible_agents)
-            obs_space = common.observation_space(pool.scenario)
-            act_space = spaces.Discrete(len(common.Action))
-            loaded: dict[int, dict[str, PolicyActor]] = {}
+        with EnvPool(env_spec(cfg, rcfg.duration), lockstep.n_processes(cfg.ippo.n_envs)) as pool:
+            loaded: dict[int, dict[str, Any]] = {}
             for shard in tqdm(pending, desc="record", unit="shard", disable=not cfg.progress):
                 if shard.checkpoint not in loaded:
-                    pols = ippo.load_policies(train_dir, shard.checkpoint, cfg.ippo, agents,
-                                              obs_space, act_space)
-                    loaded = {shard.checkpoint: {a: PolicyActor(pols[a], rcfg.deterministic)
-                                                 for a in agents}}
+                    loaded = {shard.checkpoint: lockstep.checkpoint_policies(
+                        train_dir, shard.checkpoint)}
                 rows = []
                 for ep_rows in run_episodes(pool, loaded[shard.checkpoint], list(shard.seeds),
+                                            deterministic=bool(rcfg.deterministic),
                                             rng_salt=shard.checkpoint):
                     rows += ep_rows
                 for r in rows:  # run_episodes numbers the shard's episodes from 0
@@ -77,13 +71,14 @@ def run(ctx: StageContext) -> dict[str, Any]:
     digest = hashlib.sha256()
     for f in sorted((ctx.dir / "shards").glob("*.parquet")):
         digest.update(f.read_bytes())
+    experts = record_experts(ctx, meta)
     return {"rows": len(frame), "shards": len(plan), "checkpoints": checkpoints,
             "rows_per_checkpoint": {int(k): int(v) for k, v in
                                     frame.groupby("checkpoint").size().items()},
             "episodes_per_checkpoint": int(rcfg.episodes),
             "max_abs_general_plus_specific_minus_reward": sum_error,
             "run_id": meta["run_id"], "sha256": digest.hexdigest(),
-            "folder": "record/shards"}
+            "folder": "record/shards", "expert": experts}
 
 
 def _occupancy_by_checkpoint(frame: pd.DataFrame, lanes: int) -> pd.DataFrame:
@@ -94,3 +89,40 @@ def _occupancy_by_checkpoint(frame: pd.DataFrame, lanes: int) -> pd.DataFrame:
     shares = counts.div(counts.sum(axis=1), axis=0)
     shares.columns = [f"lane {k}" for k in shares.columns]
     return shares.reset_index()
+
+
+EXPERT_SEED_SHIFT = 5_000
+"""Expert episodes use the record seeds of run ``seed + 5000``: traffic apart from the
+recordings GRID learns from (and from every other run seed below 5000)."""
+
+
+def record_experts(ctx: StageContext, meta: dict[str, Any]) -> dict[str, Any]:
+    """The separate, tagged set of expert demonstrations for BC and AIRL: episodes of the
+    FINAL population (``record.expert_episodes``), in ``record/expert/`` with its own
+    manifest, so the checkpoint mix under ``record/shards`` that GRID reads is unchanged."""
+    cfg, rcfg = ctx.cfg, ctx.cfg.record
+    episodes = int(rcfg.expert_episodes)
+    if episodes < 1:
+        return {"episodes": 0}
+    final = int(lockstep.kept_checkpoints(cfg.ippo)[-1])
+    folder = ctx.dir / "expert"
+    plan = plan_shards([final], episodes, int(rcfg.episodes_per_shard),
+                       int(cfg.seed) + EXPERT_SEED_SHIFT)
+    writer = RecordingWriter(folder, meta | {"tag": "expert", "checkpoints": [final],
+                                             "episodes_per_checkpoint": episodes}, plan)
+    pending = writer.pending()
+    if pending:
+        team = lockstep.checkpoint_policies(ctx.upstream("ippo"), final)
+        with EnvPool(env_spec(cfg, rcfg.duration), lockstep.n_processes(cfg.ippo.n_envs)) as pool:
+            for shard in tqdm(pending, desc="record experts", unit="shard",
+                              disable=not cfg.progress):
+                rows = [r for ep in run_episodes(pool, team, list(shard.seeds),
+                                                 deterministic=bool(rcfg.deterministic),
+                                                 rng_salt=EXPERT_SEED_SHIFT)
+                        for r in ep]
+                for r in rows:
+                    r["episode"] = shard.episodes[r["episode"]]
+                writer.write(shard, rows)
+    frame = read_recordings(folder)
+    return {"episodes": episodes, "rows": len(frame), "checkpoint": final,
+            "folder": "record/expert/shards"}
