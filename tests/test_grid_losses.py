@@ -2,6 +2,7 @@
 
 import math
 
+import pytest
 import torch
 
 from sumo_grid.grid import GridModel, load_preset
@@ -59,3 +60,14 @@ def test_embedding_loss_moves_w_p():
     before = model.embeddings.detach().clone()
     torch.optim.SGD([model.embeddings], lr=0.1).step()
     assert not torch.equal(before, model.embeddings.detach())
+
+
+def test_median_centring_by_hand():
+    # Rows of three agents' R_s: the median is 0 where only one agent has a bonus.
+    R_s_all = torch.tensor([[0.5, 0.0, 0.0], [0.0, 0.0, 0.5], [1.0, 2.0, 4.0]])
+    # medians 0, 0, 2 -> mean of squares 4/3; the mean centre would penalise rows 1-2 too.
+    assert torch.isclose(centring_loss(R_s_all, "median"), torch.tensor(4.0 / 3.0))
+    assert centring_loss(R_s_all[:2], "median") == 0
+    assert centring_loss(R_s_all[:2], "mean") > 0
+    with pytest.raises(ValueError, match="mean or median"):
+        centring_loss(R_s_all, "mode")

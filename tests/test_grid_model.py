@@ -181,3 +181,13 @@ def test_dataset_validation():
         GridDataset.from_arrays(np.zeros(2), np.array([[0.0], [np.nan]]), None, np.zeros(2))
     d = GridDataset.from_arrays([0, 1], np.zeros((2, 5, 5)), [0, 4], [0.0, 1.0])
     assert d.state_dim == 25 and d.n_actions == 5 and d.n_agents == 2
+
+
+def test_early_stopping_follows_the_chosen_held_out_loss():
+    # The kept epoch is the best held-out value of the chosen loss.
+    for loss in ("reconstruction", "total"):
+        fitted = _fit(["epochs=6", "patience=null", f"stop_on={loss}"])
+        values = [h[f"val/{loss}"] for h in fitted.history]
+        assert fitted.best_epoch == int(np.argmin(values))
+    with pytest.raises(ValueError, match="stop_on"):
+        _fit(["stop_on=emphasis"])
