@@ -41,13 +41,18 @@ try:
     hint = None
 except sumo_grid.ScenarioError as err:
     hint = str(err)
+import gymnasium
+single = gymnasium.make("sumo_grid/4lane-v0", duration=2, render_mode="rgb_array")
+single.reset(seed=0)
+frame = single.render()
+single.close()
 net = networks_dir()
 rebuilt = build_network(net / "4lane.nod.xml", net / "4lane.edg.xml",
                         Path(sys.argv[1]) / "4lane.net.xml")
 print(json.dumps({
     "file": str(where), "agents": sorted(rewards), "shipped": shipped_scenarios(),
     "hint": hint, "rebuilt_same": rebuilt.read_text() == (net / "4lane.net.xml").read_text(),
-    "version": sumo_grid.__version__,
+    "version": sumo_grid.__version__, "frame": list(frame.shape),
 }))
 """
 
@@ -86,6 +91,7 @@ def test_installed_package_runs_from_anywhere(installed, tmp_path):
     assert got["agents"] == ["agent_0", "agent_1", "agent_2"]
     assert "4lane" in got["shipped"] and "use one of: " + ", ".join(got["shipped"]) in got["hint"]
     assert got["rebuilt_same"]  # the authored plain XML ships and rebuilds the network
+    assert got["frame"][2] == 3  # the Gymnasium id is registered and renders
 
 
 def test_console_script_runs_a_tiny_rollout(installed, tmp_path):

@@ -26,7 +26,8 @@ class RolloutConfig:
 
 @dataclass
 class IppoConfig:
-    """The ``ippo`` stage: one SB3 PPO learner per agent, stepped in lockstep (FACTS.md)."""
+    """The ``ippo`` stage: one SB3 PPO learner per agent, stepped in lockstep (the paper's
+    demonstrators)."""
 
     updates: int = 30
     """PPO updates of every learner; each update follows ``n_steps`` lockstep steps."""
@@ -87,7 +88,8 @@ class RecordConfig:
 
     checkpoints: list[int] = field(default_factory=list)
     """Update counts to record from; empty: every checkpoint the ``ippo`` stage kept, the
-    early exploratory ones included (the paper's practice, FACTS.md)."""
+    early exploratory ones included (the paper's practice: data that covers
+    exploration and expert behaviour)."""
     episodes: int = 10
     """Episodes recorded from each checkpoint."""
     episodes_per_shard: int = 5

@@ -3,7 +3,7 @@
 rollout:
   episodes: 3
 # IPPO for a few minutes on 2 cores (40 updates x 512 steps x n_envs). Departures from
-# FACTS.md, all for the budget (measured on 4lane, seed 0; see the README):
+# the paper's IPPO settings, all for the budget (measured on 4lane, seed 0; see the README):
 # - n_steps 512 (not 2048): more updates from the same samples;
 # - learning rate 1e-3 (not 3e-4) and ent_coef 0.01 (not 0.05): at 3e-4 the agents
 #   preferring the middle lanes had not settled after 60 updates;

@@ -1,8 +1,8 @@
 # @package _global_
-# The paper's study size (FACTS.md): 50 evaluation seeds.
+# The paper's study size (Chang et al. 2026, arXiv:2606.18537): 50 evaluation seeds.
 rollout:
   episodes: 50
-# IPPO at FACTS.md's settings (n_steps 2048, batch 256, 10 epochs, ...), long enough for
+# IPPO at the paper's settings (n_steps 2048, batch 256, 10 epochs, ...), long enough for
 # expert drivers; recordings from early exploratory to final checkpoints.
 ippo:
   updates: 300

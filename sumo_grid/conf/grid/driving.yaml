@@ -1,4 +1,4 @@
-# The paper's driving settings (FACTS.md): d = 1, lr 1e-4, 100 epochs, batch 256,
+# The paper's driving settings (Chang et al. 2026, arXiv:2606.18537): d = 1, lr 1e-4, 100 epochs, batch 256,
 # R_g 1024x4, R_s 64x4, q 128x2, lambda_1 = 0.05, lambda_2 = 0.1.
 # Early stopping on a 10% held-out split (patience 10) guards real recordings.
 defaults:

@@ -1,5 +1,5 @@
-# The paper's synthetic basis-function settings, exactly (FACTS.md, "The method this
-# platform serves"): d = 2, lr 1e-3, 100 epochs, batch 128, R_g 1024x4, R_s 4x2,
+# The paper's synthetic basis-function settings, exactly (Chang et al. 2026,
+# arXiv:2606.18537): d = 2, lr 1e-3, 100 epochs, batch 128, R_g 1024x4, R_s 4x2,
 # q 128x2, lambda_1 = 0.05, lambda_2 = 0.1. Trains on every row for all 100 epochs
 # (no held-out split), as the paper does. Measured figures: README, "## GRID".
 defaults:
