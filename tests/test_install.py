@@ -21,8 +21,9 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-NOT_SHIPPED = shutil.ignore_patterns(".git", ".venv", "build", "dist", "*.egg-info",
-                                     "__pycache__", ".pytest_cache", ".ruff_cache", "runs")
+NOT_SHIPPED = shutil.ignore_patterns(".git", ".venv", "build", "dist", "*.egg-info", "outputs",
+                                     "__pycache__", ".pytest_cache", ".ruff_cache", "runs",
+                                     "multirun", ".cache")
 
 INSIDE = """
 import json, sys
