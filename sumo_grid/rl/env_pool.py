@@ -42,7 +42,7 @@ class StepResult:
 def _worker(remote, spec: EnvSpec) -> None:
     import warnings
 
-    warnings.filterwarnings("ignore")  # libsumo's pyarrow version notice (FACTS.md)
+    warnings.filterwarnings("ignore")  # libsumo's pyarrow version notice (harmless here)
     from sumo_grid.envs import make_env
 
     env = None

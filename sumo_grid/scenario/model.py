@@ -10,7 +10,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-# highway-env's Kinematics defaults (MAX_SPEED 40 m/s, lane width 4 m), see FACTS.md.
+# highway-env's Kinematics defaults (highway_env/envs/common/observation.py: x within
+# 5 MAX_SPEED, v within 2 MAX_SPEED; Vehicle.MAX_SPEED 40 m/s, lane width 4 m).
 DEFAULT_FEATURE_RANGES: dict[str, tuple[float, float]] = {
     "x": (-200.0, 200.0),
     "vx": (-80.0, 80.0),
