@@ -1,6 +1,7 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<!-- The paper's driving setting (Chang et al. 2026, arXiv:2606.18537): 3 agents on a 4-lane highway among background
-     traffic, each preferring its own lane; the fourth lane is held out for fine-tuning.
+<!-- The paper's driving setting (Chang et al. 2026, arXiv:2606.18537): 3 agents on a
+     4-lane highway among background traffic, each preferring its own lane; the fourth lane
+     is held out for fine-tuning.
 
      Lane indices here are SUMO's: 0 is the RIGHTMOST lane. highway-env numbers from the left,
      so the paper's lanes 0, 1, 2, 3 (highway-env indices) are SUMO lanes 3, 2, 1, 0:
