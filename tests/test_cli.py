@@ -23,8 +23,9 @@ def test_rollout_stage_smoke(tmp_path):
     assert proc.returncode == 0, proc.stderr
     metrics = json.loads((out / "rollout" / "metrics.json").read_text())
     assert set(metrics["policies"]) == {"idle", "random"}
-    idle = metrics["policies"]["idle"]["agent_0"]
-    assert idle["length"] == 5 and len(idle["lane_occupancy"]) == 4
+    idle = metrics["policies"]["idle"]["per_agent"]["agent_0"]
+    assert idle["length"]["mean"] == 5 and len(idle["lane_occupancy_sumo"]) == 4
+    assert metrics["policies"]["idle"]["all"]["vehicle_episodes"] == 3
     assert (out / "rollout" / "table.md").read_text().startswith("| policy")
     assert json.loads((out / "run.json").read_text())["config"]["seed"] == 0
     again = run_cli("scenario=4lane", "budget=tiny", f"out={out}", "stages=[rollout]",
@@ -67,12 +68,15 @@ def test_pipeline_order_is_explicit():
     import sumo_grid.stages  # noqa: F401
     from sumo_grid.pipeline import STAGES, order_stages
 
-    assert list(STAGES) == ["rollout", "ippo", "record"]
+    study = ["rollout", "ippo", "record", "grid", "generalist", "baselines", "finetune",
+             "evaluate"]
+    order = [s for s in study if s in STAGES]  # the stages landed so far, in study order
+    assert list(STAGES) == order and order[0] == "rollout" and order[-1] == "evaluate"
     with pytest.raises(ValueError, match="needs"):
-        order_stages(("record", "ippo", "rollout"))
+        order_stages(tuple(reversed(order)))
     with pytest.raises(ValueError, match="every stage"):
         order_stages(("rollout", "ippo"))
-    assert list(STAGES) == ["rollout", "ippo", "record"]  # a refused order changes nothing
+    assert list(STAGES) == order  # a refused order changes nothing
 
 
 def test_help_lists_groups_stages_and_every_key_with_its_docstring(capsys):

@@ -213,19 +213,11 @@ class NeuralPolicy:
 def sample_inverse_cdf(probs: np.ndarray,
                        rng: np.random.Generator | Sequence[np.random.Generator] | None
                        ) -> np.ndarray:
-    """One uniform draw per row, inverted through the row's cumulative probabilities."""
-    n = len(probs)
-    if rng is None:
-        rng = np.random.default_rng()
-    if isinstance(rng, np.random.Generator):
-        u = np.array([rng.random() for _ in range(n)])
-    else:
-        if len(rng) != n:
-            raise ValueError(f"{len(rng)} generators for {n} observations")
-        u = np.array([g.random() for g in rng])
-    cdf = np.cumsum(probs, axis=1)
-    u = u * cdf[:, -1]
-    return np.minimum((cdf < u[:, None]).sum(axis=1), probs.shape[1] - 1).astype(np.int64)
+    """One uniform draw per row, inverted through the row's cumulative probabilities (the
+    Policy protocol's one sampling rule, ``sumo_grid.rollout.policy.sample_actions``)."""
+    from sumo_grid.rollout.policy import sample_actions
+
+    return sample_actions(probs, deterministic=False, rng=rng)
 
 
 def load_policy(path: str | Path) -> NeuralPolicy:
