@@ -12,7 +12,7 @@ record:
   episodes: 100
   episodes_per_shard: 10
   expert_episodes: 1000
-# The study stages at the paper's settings (FACTS: BC 500 epochs, batch 2048; AIRL and
+# The study stages at the paper's settings (Chang et al. 2026: BC 500 epochs, batch 2048; AIRL and
 # every PPO learner with the IPPO settings; 1000 expert demonstrations).
 generalist:
   ppo: {updates: 300}
