@@ -197,7 +197,43 @@ def run(cfg: SensitivityConfig) -> pd.DataFrame:
     write_text_atomic(out / "sensitivity.md", frame.to_markdown(index=False, floatfmt=".3f")
                       + "\n")
     plot(frame, out / "sensitivity.png", f"base {cfg.base}, seeds {list(cfg.seeds)}")
+    strength = {"base": 0.1, "lane_0.3": 0.3, "lane_1.0": 1.0}
+    if set(strength) <= set(frame["variant"]):
+        plot_preference_strength(frame, data, strength, out / "preference_strength.png")
     return frame
+
+
+def preference_share(data: GridDataset, coefficient: float) -> float:
+    """Share of R_p's variance the lane preference carries at ``coefficient``."""
+    d = relabel_lane(data, coefficient)
+    return float(np.var(d.rows["specific_reward"]) / np.var(d.r))
+
+
+def plot_preference_strength(frame: pd.DataFrame, data: GridDataset,
+                             strength: dict[str, float], path: Path) -> None:
+    """Split quality against the share of the reward the lane preference carries."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = frame.set_index("variant").loc[list(strength)]
+    share = [preference_share(data, c) for c in strength.values()]
+    fig, ax = plt.subplots(figsize=(5.5, 4), constrained_layout=True)
+    ax.plot(share, rows["pearson_specific"], "o-", label="pearson_specific")
+    ax.plot(share, rows["pearson_general"] / rows["ceiling_pearson_general"], "s-",
+            label="pearson_general / ceiling")
+    ax.plot(share, rows["lane_bias"] / rows["pooled_lane_bias"], "^-",
+            label="lane_bias / pooled_lane_bias")
+    for x, c in zip(share, strength.values(), strict=True):
+        ax.annotate(f"lane coef {c}", (x, 0.02), fontsize=7, ha="center")
+    ax.set_xscale("log")
+    ax.set_xlabel("share of R_p's variance carried by the lane preference")
+    ax.set_ylim(0, 1.2)
+    ax.axhline(0.8, color="k", ls=":", lw=0.8)
+    ax.legend(fontsize=8)
+    write_with_atomic(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    plt.close(fig)
 
 
 def _row(name: str, preset: str, b: dict[str, Any]) -> dict[str, Any]:
