@@ -9,11 +9,14 @@
        agent_2 prefers SUMO lane 1 (paper lane 2)
        held out: SUMO lane 0 = the paper's "lane 3", highway-env's rightmost lane.
 
-     Background traffic: 4 Poisson flows of 500 veh/h (one per lane) at 21-24 m/s, which keeps
-     64 vehicles on the 2.5 km road on average (52-77; measured over 5 seeds, about 6 per km and
-     lane) once warmed up; vehicles="64" tells highway-env to place as many. That is the order
-     of highway-v0's 50 other vehicles, at a density that stays constant over the episode
-     instead of thinning out as the agents outrun highway-env's initial column. -->
+     Background traffic: 4 Poisson flows of 500 veh/h (one per lane) at 21-24 m/s, which keep
+     about 64 vehicles on the 2.5 km road (about 6 per km and lane; 52-77 over 5 seeds of a
+     120 s warm-up). A seeded reset lays vehicles="64" of them out along the road at t = 0 in
+     both simulators (the same spots and speeds in SUMO and highway-env); SUMO's flows then
+     keep the density constant, highway-env's background thins behind the agents. That is the
+     order of highway-v0's 50 other vehicles. Version 2: traffic laid out at t = 0 instead of
+     a 120 s warm-up, agents placed in the gaps of the traffic, and LC2013 background drivers
+     set towards highway-env's MOBIL (see 4lane.rou.xml). -->
 <scenario name="4lane" version="2">
   <description>Paper setting: 3 agents prefer lanes 3, 2, 1 (SUMO numbering); lane 0 held out.</description>
   <network name="4lane"/>

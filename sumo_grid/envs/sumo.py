@@ -42,19 +42,25 @@ SPEED_MODE_UNSAFE = 0b00110  # regard max accel/decel only: no safe-speed check
 LANE_CHANGE_MODE_UNSAFE = 0  # no autonomous changes; TraCI changes ignore other drivers
 
 
+MOBIL_LIKE = 'lcCooperative="0" lcKeepRight="0" lcSpeedGain="0.3"'
+"""LC2013 settings of the background that bring it towards highway-v0's MOBIL drivers
+(politeness 0, own gain only, no keep-right rule); see scenarios/4lane.rou.xml."""
+
+
 def density_routes(scenario: Scenario) -> str:
     """A SUMO route file with one Poisson flow per lane for a ``density`` traffic spec.
 
     Flow per lane = density x mean speed; desired speeds span [speed_min, speed_max]. The
-    vehicle type copies highway-env's IDMVehicle parameters. Density 0 is an empty road.
+    vehicle type copies highway-env's IDMVehicle parameters and drives ``MOBIL_LIKE``
+    lane changes. Density 0 is an empty road.
     """
     tr = scenario.traffic
     if not tr.density:
         return "<routes/>\n"
-    lanes = min(scenario.network.edges[e] for e in tr.route)
+    lanes = scenario.network.route_lanes(tr.route)
     mean = 0.5 * (tr.speed_min + tr.speed_max)
     per_hour = tr.density * mean * 3.6
-    limit = 30.0
+    limit = min(scenario.network.edge_speeds[e] for e in tr.route)
     lo, hi = tr.speed_min / limit, tr.speed_max / limit
     flows = "\n".join(
         f'  <flow id="bg{k}" route="bg" type="background" begin="0" end="1e9" '
@@ -65,7 +71,7 @@ def density_routes(scenario: Scenario) -> str:
         f'  <vType id="background" carFollowModel="IDM" accel="3.0" decel="5.0" '
         f'emergencyDecel="9.0" tau="1.5" minGap="5.0" delta="4" length="5.0" width="2.0" '
         f'sigma="0" speedFactor="normc({(lo + hi) / 2:.4f},{(hi - lo) / 4:.4f},{lo:.4f},'
-        f'{hi:.4f})"/>\n'
+        f'{hi:.4f})" {MOBIL_LIKE}/>\n'
         f'  <route id="bg" edges="{" ".join(tr.route)}"/>\n{flows}\n</routes>\n')
 
 
