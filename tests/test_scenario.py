@@ -45,13 +45,13 @@ def test_groups_expand_to_named_agents(tmp_path):
     text = GOOD.replace(
         '<agent preferred_lane="3"/>\n    <agent preferred_lane="2"/>\n'
         '    <agent preferred_lane="1"/>',
-        '<group count="4" preferred_lane="2"/>\n    <agent preferred_lane="0"/>')
+        '<group count="4" preferred_lane="2"/>\n    <agent preferred_lane="3"/>')
     (tmp_path / "4lane.rou.xml").write_text(ROUTES)
     path = tmp_path / "groups.xml"
     path.write_text(text)
     s = sumo_grid.load_scenario(path)
     assert s.agent_names == tuple(f"agent_{i}" for i in range(5))
-    assert [a.preferred_lane for a in s.population.agents] == [2, 2, 2, 2, 0]
+    assert [a.preferred_lane for a in s.population.agents] == [2, 2, 2, 2, 3]
 
 
 def test_overrides(scenario):
@@ -124,6 +124,82 @@ BROKEN: dict[str, tuple[str, dict[str, str], str, bool]] = {
     "speeds_not_increasing": (edit('target_speeds="20 25 30"', 'target_speeds="30 25 20"'), {},
                               "strictly increasing", True),
     "wrong_root": ('<?xml version="1.0"?>\n<routes/>\n', {}, "routes", True),
+    # Values without an upper bound would hang a reset or exhaust memory.
+    "warmup_huge": (edit('warmup="0"', 'warmup="1e12"'), {}, "outside [0, 3600]", True),
+    "group_count_huge": (edit('<agent preferred_lane="1"/>',
+                              '<group count="100000000" preferred_lane="1"/>'), {},
+                         "outside [1, 1000]", True),
+    "vehicles_huge": (edit('vehicles="64"', 'vehicles="100000000"'), {}, "outside", True),
+    "vehicles_beyond_road": (edit('vehicles="64"', 'vehicles="5000"'), {}, "do not fit",
+                             True),
+    "density_huge": (edit('routes="4lane.rou.xml" vehicles="64"', 'density="1e6"'), {},
+                     "outside [0, 100]", True),
+    "perception_huge": (edit('perception="200"', 'perception="1e9"'), {}, "outside", True),
+    "observed_vehicles_huge": (edit('vehicles="5"', 'vehicles="100000"'), {}, "outside", True),
+    "decel_huge": (edit('decel="5"', 'decel="1000"'), {}, "outside [0.1, 20]", True),
+    "step_below_sumo_minimum": (edit('step_length="0.1"', 'step_length="0.0001"'), {},
+                                "outside [0.001, 1]", True),
+    "too_many_target_speeds": (edit('target_speeds="20 25 30"', 'target_speeds="' + " ".join(
+        str(v) for v in range(11)) + '"'), {}, "has 11 speeds", True),
+    # Values SUMO would refuse only at reset.
+    "initial_speed_above_max_speed": (edit('initial_speed="25"', 'initial_speed="35"').replace(
+        'max_speed="40"', 'max_speed="32"'), {}, "above the agents' max_speed 32", True),
+    "initial_speed_above_limit": (edit('initial_speed="25"', 'initial_speed="35"'), {},
+                                  "speed limit 30", True),
+    "target_speed_above_max_speed": (edit('target_speeds="20 25 30"',
+                                          'target_speeds="20 25 50"'), {}, "max_speed 40",
+                                     True),
+    "route_file_undefined_route": (GOOD, {"4lane.rou.xml": ROUTES.replace(
+        'id="lane2" route="main"', 'id="lane2" route="nope"')}, "uses route 'nope'", True),
+    "route_file_undefined_type": (GOOD, {"4lane.rou.xml": ROUTES.replace(
+        'id="lane1" route="main" type="background"', 'id="lane1" route="main" type="truck"')},
+                                  "has type 'truck'", True),
+    "route_file_depart_lane_beyond_road": (GOOD, {"4lane.rou.xml": ROUTES.replace(
+        'departLane="3"', 'departLane="7"')}, "departLane='7'", True),
+    "route_file_type_clash": (GOOD, {"4lane.rou.xml": ROUTES.replace(
+        '<vType id="background"', '<vType id="sumo_grid_agent"').replace(
+        'type="background"', 'type="sumo_grid_agent"')}, "reserves", True),
+    "route_file_route_repeats_edge": (GOOD, {"4lane.rou.xml": ROUTES.replace(
+        'edges="highway"', 'edges="highway highway"')}, "repeats an edge", True),
+    "route_file_without_flow": (GOOD, {"4lane.rou.xml": re.sub(
+        r"\s*<flow [^>]*/>", "", ROUTES)}, "has no <flow>", True),
+    "density_route_missing_edge": (edit('routes="4lane.rou.xml" vehicles="64"',
+                                        'density="5" route="nowhere"'), {},
+                                   "traffic route edge 'nowhere'", True),
+    "normalize_with_all_coefficients_zero": (edit(
+        'high_speed="1.0" collision="-0.5" lane_preference="0.1"',
+        'high_speed="0" collision="0" lane_preference="0"').replace(
+        'normalize="false"', 'normalize="true"'), {}, "an empty range", True),
+    # Accepted today but meaningless.
+    "empty_target_speeds": (edit('target_speeds="20 25 30"', 'target_speeds=""'), {},
+                            "has 0 speeds", True),
+    "held_out_lane_is_preferred": (edit('held_out_lane="0"', 'held_out_lane="1"'), {},
+                                   "preferred lane of agent_2", True),
+    "population_route_repeats_edge": (edit('<population ', '<population route="highway '
+                                           'highway" '), {}, "repeats edge", True),
+    "impossible_capacity": (edit('<agent preferred_lane="1"/>',
+                                 '<group count="30" preferred_lane="1"/>'), {},
+                            "m of spawn range", True),
+    "range_given_twice": (edit('<range feature="x" min="-200" max="200"/>',
+                               '<range feature="x" min="-200" max="200"/>\n    '
+                               '<range feature="x" min="-100" max="100"/>'), {},
+                          "a second range for x", True),
+    "feature_twice": (edit('features="presence x y vx vy"', 'features="presence x x"'), {},
+                      "names a feature twice", True),
+    "spawn_range_reversed": (edit('spawn_min="200"', 'spawn_min="700"'), {}, "spawn range",
+                             True),
+    "traffic_speeds_reversed": (edit('<traffic ', '<traffic speed_min="25" speed_max="21" '),
+                                {}, "speed_min is above speed_max", True),
+    "reward_speed_range_reversed": (edit('speed_min="20" speed_max="30"',
+                                         'speed_min="30" speed_max="20"'), {},
+                                    "reward speed_min must be below", True),
+    "duration_below_period": (edit('duration="40"', 'duration="0.5"'), {},
+                              "shorter than one decision period", True),
+    "routes_without_vehicles": (edit(' vehicles="64"', ''), {}, "routes= needs vehicles=",
+                                True),
+    "start_lane_crowded": (edit('<agent preferred_lane="1"/>',
+                                '<group count="7" start_lane="1"/>'), {},
+                           "7 agents start in lane 1", True),
 }
 
 
@@ -159,7 +235,39 @@ def test_broken_scenario_names_file_and_line(tmp_path, name):
 
 
 def test_corpus_is_large_enough():
-    assert len(BROKEN) >= 15
+    assert len(BROKEN) >= 40
+
+
+def test_xsd_boolean_whitespace_is_read_as_xsd_reads_it(tmp_path):
+    path = tmp_path / "s.xml"
+    (tmp_path / "4lane.rou.xml").write_text(ROUTES)
+    path.write_text(edit('normalize="false"', 'normalize=" true "'))
+    assert sumo_grid.load_scenario(path).reward.normalize is True
+
+
+def test_defaults_come_from_the_dataclasses(tmp_path):
+    from sumo_grid.scenario.model import ObservationConfig, RewardConfig, Timing
+
+    text = re.sub(r"\s*<reward[^>]*/>", "", GOOD)
+    text = re.sub(r"\s*<observation.*?</observation>", "", text, flags=re.DOTALL)
+    text = re.sub(r"\s*<actions[^>]*/>", "", text).replace(' warmup="0"', "")
+    (tmp_path / "4lane.rou.xml").write_text(ROUTES)
+    path = tmp_path / "s.xml"
+    path.write_text(text)
+    s = sumo_grid.load_scenario(path)
+    assert s.reward == RewardConfig() and s.observation == ObservationConfig()
+    assert s.timing.warmup == Timing.warmup and s.target_speeds == (20.0, 25.0, 30.0)
+
+
+def test_limits_allow_a_large_population_on_a_long_road(tmp_path):
+    text = edit('<agent preferred_lane="3"/>\n    <agent preferred_lane="2"/>\n'
+                '    <agent preferred_lane="1"/>', '<group count="150" preferred_lane="2"/>')
+    text = text.replace('spawn_min="200" spawn_max="600" spacing="30"',
+                        'spawn_min="0" spawn_max="2500" spacing="5"')
+    (tmp_path / "4lane.rou.xml").write_text(ROUTES)
+    path = tmp_path / "s.xml"
+    path.write_text(text)
+    assert len(sumo_grid.load_scenario(path).agent_names) == 150
 
 
 def test_entity_is_never_expanded(tmp_path):
@@ -169,13 +277,14 @@ def test_entity_is_never_expanded(tmp_path):
     assert "root:" not in str(info.value)  # nothing of /etc/passwd leaked into the message
 
 
-@pytest.mark.parametrize("name", ["entity_bomb", "lane_out_of_range", "missing_network_file"])
+@pytest.mark.parametrize("name", ["entity_bomb", "lane_out_of_range", "missing_network_file",
+                                  "route_file_depart_lane_beyond_road"])
 def test_cli_prints_one_line_and_fails(tmp_path, name):
     path = materialise(tmp_path, name)
     proc = subprocess.run(
         [sys.executable, "-m", "sumo_grid.run", f"scenario={path}", f"out={tmp_path / 'run'}"],
         capture_output=True, text=True, timeout=120, check=False)
-    assert proc.returncode != 0
+    assert proc.returncode == 2
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1, proc.stderr
     assert lines[0].startswith("error:") and path.name in lines[0]

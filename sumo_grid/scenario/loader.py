@@ -6,6 +6,7 @@ declares a DOCTYPE or an entity is refused before it is parsed at all.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import itertools
 import math
@@ -17,6 +18,8 @@ from lxml import etree
 
 from sumo_grid.scenario.errors import ScenarioError
 from sumo_grid.scenario.model import (
+    MAX_AGENTS,
+    MAX_DENSITY,
     AgentSpec,
     Network,
     ObservationConfig,
@@ -113,24 +116,457 @@ def _inside(base: Path, ref: str, file: Path, elem: etree._Element, attr: str) -
     return target
 
 
-def _num(elem: etree._Element | None, attr: str, default: float, file: Path) -> float:
-    if elem is None or elem.get(attr) is None:
-        return default
-    value = float(elem.get(attr))
-    if not math.isfinite(value):
-        raise ScenarioError(file, elem.sourceline, elem.tag, f"{attr}={elem.get(attr)!r} is "
-                            "not a finite number", f"give {attr} a finite number")
-    return value
+# --- limits ------------------------------------------------------------------------------
+
+LIMITS: dict[str, tuple[float, float]] = {
+    "timing.step_length": (0.001, 1.0),  # SUMO's smallest step is 1 ms
+    "timing.decision_period": (0.001, 60.0),
+    "timing.duration": (0.001, 3600.0),
+    "timing.warmup": (0.0, 3600.0),
+    "traffic.density": (0.0, MAX_DENSITY),
+    "traffic.speed_min": (0.0, 70.0),
+    "traffic.speed_max": (0.0, 70.0),
+    "traffic.vehicles": (1, 100_000),
+    "vtype.length": (0.5, 30.0),
+    "vtype.width": (0.5, 5.0),
+    "vtype.accel": (0.1, 20.0),
+    "vtype.decel": (0.1, 20.0),
+    "vtype.max_speed": (1.0, 100.0),
+    "population.initial_speed": (0.0, 100.0),
+    "population.spawn_min": (0.0, 1e6),
+    "population.spawn_max": (0.0, 1e6),
+    "population.spacing": (0.0, 1000.0),
+    "group.count": (1, MAX_AGENTS),
+    "reward.high_speed": (-1000.0, 1000.0),
+    "reward.collision": (-1000.0, 1000.0),
+    "reward.lane_preference": (-1000.0, 1000.0),
+    "reward.route_preference": (-1000.0, 1000.0),
+    "reward.speed_min": (0.0, 100.0),
+    "reward.speed_max": (0.0, 100.0),
+    "observation.vehicles": (1, 100),
+    "observation.perception": (1.0, 2000.0),
+    "range.min": (-1e5, 1e5),
+    "range.max": (-1e5, 1e5),
+    "actions.target_speeds": (0.0, 100.0),
+}
+"""Accepted range of every numeric attribute (``element.attribute``: (min, max)), enforced
+at load. Generous for real use (1000 agents, 100 vehicles/km/lane, an hour per episode),
+but a value beyond it would hang a reset or exhaust memory."""
+MAX_TARGET_SPEEDS = 10
+"""Rungs of the speed ladder at most."""
+RESERVED = "sumo_grid"
+"""Prefix of the ids the SUMO environment gives its own types, routes and vehicles."""
+SUMO_TYPES = frozenset({"DEFAULT_VEHTYPE", "DEFAULT_PEDTYPE", "DEFAULT_BIKETYPE",
+                        "DEFAULT_CONTAINERTYPE", "DEFAULT_TAXITYPE", "DEFAULT_RAILTYPE"})
+"""Vehicle types every SUMO simulation defines."""
+DEPART_LANE_WORDS = frozenset({"random", "free", "allowed", "best", "first", "random_free"})
 
 
-def _bool(elem: etree._Element | None, attr: str, default: bool) -> bool:
-    if elem is None or elem.get(attr) is None:
-        return default
-    return elem.get(attr) in ("true", "1")
+# --- reading attributes -------------------------------------------------------------------
+
+def _default(cls: type, name: str) -> Any:
+    """The default of dataclass field ``name``: the one place a scenario default lives."""
+    f = next(f for f in dataclasses.fields(cls) if f.name == name)
+    return f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
 
 
-def _edges(value: str | None) -> tuple[str, ...]:
-    return tuple(value.split()) if value else ()
+class _Reader:
+    """Typed, bounded attribute reads that fail with the file, line and element."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def fail(self, elem: etree._Element, problem: str, remedy: str) -> ScenarioError:
+        """The error for ``elem`` of this file."""
+        return ScenarioError(self.path, elem.sourceline, elem.tag, problem, remedy)
+
+    def _bounded(self, elem: etree._Element, attr: str, value: float, key: str) -> float:
+        lo, hi = LIMITS[key]
+        if not math.isfinite(value):
+            raise self.fail(elem, f"{attr}={elem.get(attr)!r} is not a finite number",
+                            f"give {attr} a finite number in [{lo:g}, {hi:g}]")
+        if not lo <= value <= hi:
+            raise self.fail(elem, f"{attr}={elem.get(attr)!r} is outside [{lo:g}, {hi:g}]",
+                            f"give {attr} a value in [{lo:g}, {hi:g}] (the documented limits, "
+                            "sumo_grid/scenario/loader.py LIMITS)")
+        return value
+
+    def num(self, elem: etree._Element | None, attr: str, default: float) -> float:
+        """A float attribute within ``LIMITS``, or ``default`` when absent."""
+        if elem is None or elem.get(attr) is None:
+            return default
+        return self._bounded(elem, attr, float(elem.get(attr)), f"{_tag(elem)}.{attr}")
+
+    def count(self, elem: etree._Element | None, attr: str, default: int) -> int:
+        """An integer attribute within ``LIMITS``, or ``default`` when absent."""
+        if elem is None or elem.get(attr) is None:
+            return default
+        return int(self._bounded(elem, attr, int(elem.get(attr)), f"{_tag(elem)}.{attr}"))
+
+    @staticmethod
+    def boolean(elem: etree._Element | None, attr: str, default: bool) -> bool:
+        """An xs:boolean (XSD collapses whitespace: ``" true "`` is true)."""
+        if elem is None or elem.get(attr) is None:
+            return default
+        return elem.get(attr).strip() in ("true", "1")
+
+    def edges(self, elem: etree._Element, attr: str, network: Network,
+              what: str) -> tuple[str, ...]:
+        """A space-separated edge list: every edge in the network, none repeated."""
+        edges = tuple(elem.get(attr, "").split())
+        for edge in edges:
+            if edge not in network.edges:
+                raise self.fail(elem, f"{what} edge {edge!r} is not in {network.net_file.name}",
+                                f"use edges of the network: {', '.join(network.edges)}")
+        repeated = sorted({e for e in edges if edges.count(e) > 1})
+        if repeated:
+            raise self.fail(elem, f"{what} repeats edge(s) {', '.join(repeated)}: SUMO's "
+                            "vehicles would leave where the twin drives the road twice",
+                            "name every edge of the route once, in driving order")
+        return edges
+
+    def lane(self, elem: etree._Element | None, attr: str, lanes: int) -> int | None:
+        """A lane index of the population's route (0 = rightmost), or None."""
+        if elem is None or elem.get(attr) is None:
+            return None
+        lane = int(elem.get(attr))
+        if lane >= lanes:
+            raise self.fail(elem, f"{attr}={lane} does not exist: the route has lanes "
+                            f"0..{lanes - 1} (0 is the rightmost)",
+                            f"use a lane index below {lanes}")
+        return lane
+
+
+def _tag(elem: etree._Element) -> str:
+    return elem.tag if isinstance(elem.tag, str) else ""
+
+
+# --- one reader per element ----------------------------------------------------------------
+
+def _network(r: _Reader, el: etree._Element) -> Network:
+    if (el.get("name") is None) == (el.get("file") is None):
+        raise r.fail(el, "give exactly one of name= or file=",
+                     "write name=\"4lane\" for a shipped network or file=\"my.net.xml\"")
+    if el.get("name"):
+        net_file = NETWORKS_DIR / f"{el.get('name')}.net.xml"
+        if not net_file.is_file():
+            known = ", ".join(sorted(p.name[: -len(".net.xml")]
+                                     for p in NETWORKS_DIR.glob("*.net.xml")))
+            raise r.fail(el, f"no shipped network named {el.get('name')!r}",
+                         f"use one of: {known}, or file= for your own")
+    else:
+        net_file = _inside(r.path.parent, el.get("file"), r.path, el, "file")
+    return load_network(net_file)
+
+
+def _timing(r: _Reader, el: etree._Element) -> Timing:
+    timing = Timing(**{f.name: r.num(el, f.name, f.default) for f in dataclasses.fields(Timing)})
+    ratio = timing.decision_period / timing.step_length
+    if abs(ratio - round(ratio)) > 1e-6:
+        raise r.fail(el, f"decision_period {timing.decision_period} is not a whole number of "
+                     f"steps of {timing.step_length}",
+                     "make decision_period a multiple of step_length")
+    if timing.duration < timing.decision_period:
+        raise r.fail(el, "duration is shorter than one decision period",
+                     "make duration at least decision_period")
+    return timing
+
+
+def _vtype(r: _Reader, el: etree._Element | None) -> VehicleType:
+    return VehicleType(**{f.name: r.num(el, f.name, f.default)
+                          for f in dataclasses.fields(VehicleType)})
+
+
+def _agents(r: _Reader, el: etree._Element, network: Network, lanes: int
+            ) -> tuple[AgentSpec, ...]:
+    agents: list[AgentSpec] = []
+    for elem in el:
+        if not isinstance(elem.tag, str) or elem.tag not in ("agent", "group"):
+            continue
+        preferred = r.edges(elem, "preferred_route", network, "preferred_route")
+        count = r.count(elem, "count", 1)
+        if len(agents) + count > MAX_AGENTS:
+            raise r.fail(elem, f"the population would have more than {MAX_AGENTS} agents",
+                         f"use at most {MAX_AGENTS} agents in all")
+        for _ in range(count):
+            agents.append(AgentSpec(
+                name=f"agent_{len(agents)}", index=len(agents),
+                preferred_lane=r.lane(elem, "preferred_lane", lanes),
+                preferred_route=preferred, start_lane=r.lane(elem, "start_lane", lanes)))
+    return tuple(agents)
+
+
+def _population(r: _Reader, el: etree._Element, network: Network) -> Population:
+    route = r.edges(el, "route", network, "route")
+    if not route:
+        if len(network.edges) > 1:
+            raise r.fail(el, "the network has several edges and no route is given",
+                         "add route=\"edge1 edge2 ...\" to <population>")
+        route = (next(iter(network.edges)),)
+    lanes = network.route_lanes(route)
+    vtype = _vtype(r, el.find("vtype"))
+    pop = Population(
+        agents=_agents(r, el, network, lanes), route=route, vtype=vtype,
+        **{k: r.num(el, k, _default(Population, k))
+           for k in ("initial_speed", "spawn_min", "spawn_max", "spacing")})
+    first = network.edge_lengths[route[0]]
+    if not pop.spawn_min <= pop.spawn_max <= first:
+        raise r.fail(el, f"spawn range [{pop.spawn_min:g}, {pop.spawn_max:g}] must be "
+                     f"increasing and lie on the first route edge (length {first:.0f} m)",
+                     "choose spawn_min <= spawn_max <= the edge length")
+    limit = min(network.edge_speeds[e] for e in route)
+    if pop.initial_speed > min(vtype.max_speed, limit):
+        raise r.fail(el, f"initial_speed {pop.initial_speed:g} m/s is above the agents' "
+                     f"max_speed {vtype.max_speed:g} or the route's speed limit {limit:g} m/s",
+                     f"use an initial_speed of at most {min(vtype.max_speed, limit):g}")
+    check_capacity(pop, lanes, r.path, el.sourceline)
+    return pop
+
+
+def _traffic(r: _Reader, el: etree._Element, network: Network, pop: Population) -> Traffic:
+    if (el.get("routes") is None) == (el.get("density") is None):
+        raise r.fail(el, "give exactly one of routes= or density=",
+                     "name a SUMO route file with flows, or a density in vehicles/km/lane")
+    route = r.edges(el, "route", network, "traffic route") or pop.route
+    routes_file, vtype = None, "background"
+    density = r.num(el, "density", 0.0) or None
+    if el.get("routes"):
+        routes_file = _inside(r.path.parent, el.get("routes"), r.path, el, "routes")
+        vtype = check_route_file(routes_file, network)
+    if el.get("vehicles") is not None:
+        vehicles = r.count(el, "vehicles", 0)
+    elif density is not None:
+        vehicles = max(1, background_count(density, network, route))
+    else:
+        raise r.fail(el, "routes= needs vehicles= (how many background vehicles are on the "
+                     "road once warmed up; both simulators lay out that many at t = 0)",
+                     "add vehicles=\"N\", counted from a SUMO run of the route file")
+    room = background_count(MAX_DENSITY, network, route)
+    if vehicles > room:
+        raise r.fail(el, f"vehicles={vehicles} do not fit on the {network.route_length(route):g}"
+                     f" m x {network.route_lanes(route)} lanes of the traffic route (at most "
+                     f"{room}, {MAX_DENSITY:g} per km and lane)", f"use at most {room}")
+    traffic = Traffic(routes_file=routes_file, density=density, route=route, vehicles=vehicles,
+                      vtype=vtype, speed_min=r.num(el, "speed_min", _default(Traffic,
+                                                                          "speed_min")),
+                      speed_max=r.num(el, "speed_max", _default(Traffic, "speed_max")))
+    if traffic.speed_min > traffic.speed_max:
+        raise r.fail(el, "speed_min is above speed_max", "swap them")
+    return traffic
+
+
+def _reward(r: _Reader, el: etree._Element | None) -> RewardConfig:
+    reward = RewardConfig(**{
+        f.name: (r.boolean(el, f.name, f.default) if f.name == "normalize"
+                 else r.num(el, f.name, f.default)) for f in dataclasses.fields(RewardConfig)})
+    where = el if el is not None else etree.Element("reward")
+    if reward.speed_min >= reward.speed_max:
+        raise r.fail(where, "reward speed_min must be below speed_max", "fix the speed range")
+    span = reward.high_speed + reward.lane_preference + reward.route_preference - reward.collision
+    if reward.normalize and span <= 0:
+        raise r.fail(where, f"normalize=\"true\" maps [collision, high_speed + lane_preference "
+                     f"+ route_preference] = [{reward.collision:g}, {span + reward.collision:g}]"
+                     " onto [0, 1], an empty range", "give the coefficients a positive span or "
+                     "set normalize=\"false\"")
+    return reward
+
+
+def _observation(r: _Reader, el: etree._Element | None) -> ObservationConfig:
+    if el is None:
+        return ObservationConfig()
+    ranges: dict[str, tuple[float, float]] = {}
+    for rng in el.findall("range"):
+        lo, hi = r.num(rng, "min", 0.0), r.num(rng, "max", 0.0)
+        if lo >= hi:
+            raise r.fail(rng, f"range of {rng.get('feature')} has min >= max", "make min < max")
+        if rng.get("feature") in ranges:
+            raise r.fail(rng, f"a second range for {rng.get('feature')}", "keep one")
+        ranges[rng.get("feature")] = (lo, hi)
+    features = tuple(el.get("features").split()) if el.get("features") else _default(
+        ObservationConfig, "features")
+    if len(set(features)) != len(features):
+        raise r.fail(el, f"features={el.get('features')!r} names a feature twice",
+                     "name each feature once")
+    return ObservationConfig(
+        vehicles=r.count(el, "vehicles", _default(ObservationConfig, "vehicles")),
+        features=features, ranges=ranges,
+        perception=r.num(el, "perception", _default(ObservationConfig, "perception")),
+        **{k: r.boolean(el, k, _default(ObservationConfig, k))
+           for k in ("see_behind", "normalize", "clip")})
+
+
+def _target_speeds(r: _Reader, el: etree._Element | None, vtype: VehicleType
+                   ) -> tuple[float, ...]:
+    if el is None or el.get("target_speeds") is None:
+        return _default(Scenario, "target_speeds")
+    text = el.get("target_speeds")
+    speeds = tuple(float(v) for v in text.split())
+    lo, hi = LIMITS["actions.target_speeds"]
+    if not speeds or len(speeds) > MAX_TARGET_SPEEDS:
+        raise r.fail(el, f"target_speeds={text!r} has {len(speeds)} speeds",
+                     f"give 1 to {MAX_TARGET_SPEEDS} speeds, e.g. target_speeds=\"20 25 30\"")
+    if any(b <= a for a, b in itertools.pairwise(speeds)) or not all(
+            math.isfinite(v) and lo <= v <= min(hi, vtype.max_speed) for v in speeds):
+        raise r.fail(el, f"target_speeds={text!r} must be strictly increasing, in [{lo:g}, "
+                     f"max_speed {vtype.max_speed:g}] m/s", "write e.g. target_speeds=\"20 25 30\"")
+    return speeds
+
+
+def _held_out(r: _Reader, el: etree._Element | None, pop: Population, lanes: int
+              ) -> int | None:
+    held_out = r.lane(el, "held_out_lane", lanes)
+    if held_out is not None and any(a.preferred_lane == held_out for a in pop.agents):
+        who = [a.name for a in pop.agents if a.preferred_lane == held_out]
+        raise r.fail(el, f"held_out_lane={held_out} is the preferred lane of {', '.join(who)}: "
+                     "fine-tuning towards it would not be towards an unseen lane",
+                     "hold out a lane no agent prefers")
+    return held_out
+
+
+def check_route_file(routes_file: Path, network: Network) -> str:
+    """Check a SUMO route file against the network; return the layout's vehicle type.
+
+    Read with sumolib (vehicle types, routes, flows, vehicles and trips); lines come from
+    the XSD-validated tree. Refused: edges outside the network or repeated in a route, a
+    flow/vehicle naming an undefined route or type, a numeric ``departLane`` beyond its
+    first edge, ids that clash with the environment's own (prefix ``sumo_grid``), and a
+    file without a flow (the background laid out at t = 0 takes the first flow's type).
+    """
+    import sumolib
+
+    tree = parse_xml(routes_file, sumo_xsd("routes_file.xsd"), "route file")
+
+    def fail(kind: str, ident: str | None, problem: str, remedy: str) -> ScenarioError:
+        hits = tree.getroot().xpath(f"//{kind}[@id=$i]", i=ident) if ident else []
+        line = hits[0].sourceline if hits else None
+        return ScenarioError(routes_file, line, kind, problem, remedy)
+
+    kinds = ["vType", "vTypeDistribution", "route", "routeDistribution", "flow", "vehicle",
+             "trip"]
+    found: dict[str, list[Any]] = {k: [] for k in kinds}
+    for elem in sumolib.xml.parse(str(routes_file), kinds, heterogeneous=True):
+        found[elem.name].append(elem)
+    types = {t.id for t in found["vType"] + found["vTypeDistribution"]} | SUMO_TYPES
+    routes: dict[str, tuple[str, ...]] = {}
+    for route in found["route"]:
+        routes[route.id] = tuple(route.edges.split())
+    for kind in kinds:
+        for elem in found[kind]:
+            ident = getattr(elem, "id", None)
+            if ident and ident.startswith(RESERVED):
+                raise fail(kind, ident, f"id {ident!r} starts with {RESERVED!r}, which the "
+                           "environment reserves for its own types, routes and vehicles",
+                           "rename it")
+    for route_id, edges in routes.items():
+        for edge in edges:
+            if edge not in network.edges:
+                raise fail("route", route_id, f"edge {edge!r} is not in "
+                           f"{network.net_file.name}", "use edges of the scenario's network")
+        if len(set(edges)) != len(edges):
+            raise fail("route", route_id, f"route {route_id!r} repeats an edge",
+                       "name every edge once, in driving order")
+    for kind in ("flow", "vehicle", "trip"):
+        for elem in found[kind]:
+            ident = elem.id
+            nested = elem.route[0].edges.split() if elem.hasChild("route") else None
+            if nested is not None:
+                edges = tuple(nested)
+            elif elem.hasAttribute("route"):
+                if elem.route not in routes:
+                    raise fail(kind, ident, f"{kind} {ident!r} uses route {elem.route!r}, "
+                               "which the file does not define",
+                               f"define <route id=\"{elem.route}\" edges=\"...\"/> first")
+                edges = routes[elem.route]
+            else:
+                edges = tuple(e for a in ("from", "to") if elem.hasAttribute(a)
+                              for e in [getattr(elem, a)])
+            for edge in edges:
+                if edge not in network.edges:
+                    raise fail(kind, ident, f"edge {edge!r} of {kind} {ident!r} is not in "
+                               f"{network.net_file.name}", "use edges of the scenario's network")
+            if len(set(edges)) != len(edges):
+                raise fail(kind, ident, f"the route of {kind} {ident!r} repeats an edge",
+                           "name every edge once, in driving order")
+            vtype = elem.type if elem.hasAttribute("type") else "DEFAULT_VEHTYPE"
+            if vtype not in types:
+                raise fail(kind, ident, f"{kind} {ident!r} has type {vtype!r}, which the file "
+                           "does not define", f"define <vType id=\"{vtype}\" .../> first")
+            lane = elem.departLane if elem.hasAttribute("departLane") else "first"
+            if lane not in DEPART_LANE_WORDS and edges:
+                lanes = network.edges[edges[0]]
+                if not lane.isdigit() or int(lane) >= lanes:
+                    raise fail(kind, ident, f"departLane={lane!r} of {kind} {ident!r}: edge "
+                               f"{edges[0]!r} has lanes 0..{lanes - 1}",
+                               f"use a lane below {lanes} or one of "
+                               f"{', '.join(sorted(DEPART_LANE_WORDS))}")
+    if not found["flow"]:
+        raise ScenarioError(routes_file, tree.getroot().sourceline, "routes", "the route file "
+                            "has no <flow>; the background laid out at t = 0 takes the vehicle"
+                            " type of the first flow", "add a <flow> with type= and a route")
+    first = found["flow"][0]
+    return first.type if first.hasAttribute("type") else "DEFAULT_VEHTYPE"
+
+
+def check_capacity(pop: Population, lanes: int, path: Path, line: int | None) -> None:
+    """Refuse a population that cannot be placed even on an empty road.
+
+    Each agent keeps ``spacing + length`` clear on both sides of its front, so it blocks at
+    most twice that of its lane's spawn range; agents with a start lane go first (see
+    ``envs.placement``). ``n`` agents fixed to one lane always fit when ``(n - 1) x 2 x
+    clearance`` is below the range's width, and the others when ``(N - 1) x 2 x clearance``
+    is below ``lanes x width`` (N: all agents; a range of width 0 holds one agent a lane).
+    """
+    clearance = pop.spacing + pop.vtype.length
+    width = pop.spawn_max - pop.spawn_min
+    fixed: dict[int, int] = {}
+    for agent in pop.agents:
+        if agent.start_lane is not None:
+            fixed[agent.start_lane] = fixed.get(agent.start_lane, 0) + 1
+
+    def fits(n: int, room: float, points: int) -> bool:
+        return n <= points if width == 0 else n <= 1 or (n - 1) * 2 * clearance < room
+
+    for lane, n in sorted(fixed.items()):
+        if not fits(n, width, 1):
+            raise ScenarioError(
+                path, line, "population", f"{n} agents start in lane {lane}, which needs "
+                f"({n} - 1) x 2 x (spacing {pop.spacing:g} + length {pop.vtype.length:g}) = "
+                f"{(n - 1) * 2 * clearance:g} m of spawn range, but [{pop.spawn_min:g}, "
+                f"{pop.spawn_max:g}] is {width:g} m wide",
+                "widen the spawn range, lower spacing or spread the agents over more lanes")
+    n = len(pop.agents)
+    if sum(fixed.values()) < n and not fits(n, lanes * width, lanes):
+        raise ScenarioError(
+            path, line, "population", f"{n} agents need ({n} - 1) x 2 x (spacing "
+            f"{pop.spacing:g} + length {pop.vtype.length:g}) = {(n - 1) * 2 * clearance:g}"
+            f" m of spawn range, but {lanes} lanes x {width:g} m = {lanes * width:g} m",
+            "widen the spawn range, lower spacing or use fewer agents")
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load, validate and type a scenario by name (``scenarios/NAME.xml``) or by path.
+
+    Every problem raises ``ScenarioError`` naming the file, the line, the element and the
+    fix; defaults are the dataclasses' (``scenario.model``), limits are ``LIMITS``.
+    """
+    path = resolve_scenario_path(name_or_path)
+    root = parse_xml(path, SCHEMA_PATH, "scenario").getroot()
+    r = _Reader(path)
+    network = _network(r, root.find("network"))
+    timing = _timing(r, root.find("timing"))
+    population = _population(r, root.find("population"), network)
+    lanes = network.route_lanes(population.route)
+    traffic = _traffic(r, root.find("traffic"), network, population)
+    desc = root.find("description")
+    return Scenario(
+        name=root.get("name"), version=int(root.get("version")), path=path, network=network,
+        timing=timing, traffic=traffic, population=population,
+        reward=_reward(r, root.find("reward")), observation=_observation(r, root.find(
+            "observation")),
+        target_speeds=_target_speeds(r, root.find("actions"), population.vtype),
+        held_out_lane=_held_out(r, root.find("finetune"), population, lanes),
+        description=(desc.text or "").strip() if desc is not None else "",
+    )
 
 
 def load_network(net_file: Path) -> Network:
@@ -175,254 +611,6 @@ def load_network(net_file: Path) -> Network:
         net_file=net_file, edges=edges, edge_lengths=lengths, lane_width=widths[0],
         left_lane_y=left_y, straight=not features, features=tuple(features),
         edge_speeds=speeds,
-    )
-
-
-def _route_edges(routes_file: Path) -> list[tuple[int, str]]:
-    """(line, edge) for every edge a route file mentions, to check them against the net."""
-    tree = parse_xml(routes_file, sumo_xsd("routes_file.xsd"), "route file")
-    found = []
-    for elem in tree.getroot().iter():
-        if not isinstance(elem.tag, str):
-            continue
-        for attr in ("edges", "from", "to", "via"):
-            for edge in _edges(elem.get(attr)):
-                found.append((elem.sourceline, edge))
-    return found
-
-
-def _first_flow_type(routes_file: Path) -> str:
-    """The vehicle type of the route file's first flow: what the t = 0 layout uses."""
-    root = parse_xml(routes_file, sumo_xsd("routes_file.xsd"), "route file").getroot()
-    flow = root.find("flow")
-    if flow is None:
-        raise ScenarioError(routes_file, root.sourceline, "routes", "the route file has no "
-                            "<flow>; the background laid out at t = 0 takes the vehicle type "
-                            "of the first flow", "add a <flow> with type= on the route")
-    return flow.get("type", "DEFAULT_VEHTYPE")
-
-
-def check_capacity(pop: Population, lanes: int, path: Path, line: int | None) -> None:
-    """Refuse a population that cannot be placed even on an empty road.
-
-    Each agent keeps ``spacing + length`` clear on both sides of its front, so it blocks at
-    most twice that of its lane's spawn range; agents with a start lane go first (see
-    ``envs.placement``). ``n`` agents fixed to one lane always fit when ``(n - 1) x 2 x
-    clearance`` is below the range's width, and the others when ``(N - 1) x 2 x clearance``
-    is below ``lanes x width`` (N: all agents).
-    """
-    clearance = pop.spacing + pop.vtype.length
-    width = pop.spawn_max - pop.spawn_min
-    fixed: dict[int, int] = {}
-    for agent in pop.agents:
-        if agent.start_lane is not None:
-            fixed[agent.start_lane] = fixed.get(agent.start_lane, 0) + 1
-
-    def fits(n: int, room: float, points: int) -> bool:
-        return n <= points if width == 0 else n <= 1 or (n - 1) * 2 * clearance < room
-
-    for lane, n in sorted(fixed.items()):
-        if not fits(n, width, 1):
-            raise ScenarioError(
-                path, line, "population", f"{n} agents start in lane {lane}, which needs "
-                f"({n} - 1) x 2 x (spacing {pop.spacing:g} + length {pop.vtype.length:g}) = "
-                f"{(n - 1) * 2 * clearance:g} m of spawn range, but [{pop.spawn_min:g}, "
-                f"{pop.spawn_max:g}] is {width:g} m wide",
-                "widen the spawn range, lower spacing or spread the agents over more lanes")
-    n = len(pop.agents)
-    if sum(fixed.values()) < n and not fits(n, lanes * width, lanes):
-            raise ScenarioError(
-                path, line, "population", f"{n} agents need ({n} - 1) x 2 x (spacing "
-                f"{pop.spacing:g} + length {pop.vtype.length:g}) = {(n - 1) * 2 * clearance:g}"
-                f" m of spawn range, but {lanes} lanes x {width:g} m = {lanes * width:g} m",
-                "widen the spawn range, lower spacing or use fewer agents")
-
-
-def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Load, validate and type a scenario by name (``scenarios/NAME.xml``) or by path.
-
-    Every problem raises ``ScenarioError`` naming the file, the line, the element and the fix.
-    """
-    path = resolve_scenario_path(name_or_path)
-    root = parse_xml(path, SCHEMA_PATH, "scenario").getroot()
-    base = path.parent
-
-    def node(tag: str) -> etree._Element | None:
-        return root.find(tag)
-
-    def fail(elem: etree._Element, problem: str, remedy: str) -> ScenarioError:
-        return ScenarioError(path, elem.sourceline, elem.tag, problem, remedy)
-
-    # Network
-    net_el = node("network")
-    if (net_el.get("name") is None) == (net_el.get("file") is None):
-        raise fail(net_el, "give exactly one of name= or file=",
-                   "write name=\"4lane\" for a shipped network or file=\"my.net.xml\"")
-    if net_el.get("name"):
-        net_file = NETWORKS_DIR / f"{net_el.get('name')}.net.xml"
-        if not net_file.is_file():
-            known = ", ".join(sorted(p.name[: -len(".net.xml")]
-                                     for p in NETWORKS_DIR.glob("*.net.xml")))
-            raise fail(net_el, f"no shipped network named {net_el.get('name')!r}",
-                       f"use one of: {known}, or file= for your own")
-    else:
-        net_file = _inside(base, net_el.get("file"), path, net_el, "file")
-    network = load_network(net_file)
-
-    # Timing
-    t_el = node("timing")
-    timing = Timing(
-        step_length=_num(t_el, "step_length", 0.1, path),
-        decision_period=_num(t_el, "decision_period", 1.0, path),
-        duration=_num(t_el, "duration", 40.0, path),
-        warmup=_num(t_el, "warmup", 60.0, path),
-    )
-    ratio = timing.decision_period / timing.step_length
-    if abs(ratio - round(ratio)) > 1e-6:
-        raise fail(t_el, f"decision_period {timing.decision_period} is not a whole number of "
-                   f"steps of {timing.step_length}", "make decision_period a multiple of "
-                   "step_length")
-    if timing.duration < timing.decision_period:
-        raise fail(t_el, "duration is shorter than one decision period",
-                   "make duration at least decision_period")
-
-    # Population
-    p_el = node("population")
-    route = _edges(p_el.get("route")) or ((next(iter(network.edges)),)
-                                          if len(network.edges) == 1 else ())
-    if not route:
-        raise fail(p_el, "the network has several edges and no route is given",
-                   "add route=\"edge1 edge2 ...\" to <population>")
-    for edge in route:
-        if edge not in network.edges:
-            raise fail(p_el, f"route edge {edge!r} is not in {net_file.name}",
-                       f"use edges of the network: {', '.join(network.edges)}")
-    lanes = min(network.edges[e] for e in route)
-    vt_el = p_el.find("vtype")
-    agent_type = VehicleType(**{
-        k: _num(vt_el, k, getattr(VehicleType, k), path)
-        for k in ("length", "width", "accel", "decel", "max_speed")
-    })
-
-    def lane_attr(elem: etree._Element, attr: str) -> int | None:
-        if elem.get(attr) is None:
-            return None
-        lane = int(elem.get(attr))
-        if lane >= lanes:
-            raise fail(elem, f"{attr}={lane} does not exist: the route has lanes 0..{lanes - 1} "
-                       "(0 is the rightmost)", f"use a lane index below {lanes}")
-        return lane
-
-    agents: list[AgentSpec] = []
-    for elem in p_el:
-        if not isinstance(elem.tag, str) or elem.tag not in ("agent", "group"):
-            continue
-        pref_route = _edges(elem.get("preferred_route"))
-        for edge in pref_route:
-            if edge not in network.edges:
-                raise fail(elem, f"preferred_route edge {edge!r} is not in {net_file.name}",
-                           f"use edges of the network: {', '.join(network.edges)}")
-        for _ in range(int(elem.get("count", 1))):
-            agents.append(AgentSpec(
-                name=f"agent_{len(agents)}", index=len(agents),
-                preferred_lane=lane_attr(elem, "preferred_lane"),
-                preferred_route=pref_route, start_lane=lane_attr(elem, "start_lane"),
-            ))
-    population = Population(
-        agents=tuple(agents), route=route, vtype=agent_type,
-        initial_speed=_num(p_el, "initial_speed", 25.0, path),
-        spawn_min=_num(p_el, "spawn_min", 200.0, path),
-        spawn_max=_num(p_el, "spawn_max", 600.0, path),
-        spacing=_num(p_el, "spacing", 30.0, path),
-    )
-    first_len = network.edge_lengths[route[0]]
-    if not population.spawn_min < population.spawn_max <= first_len:
-        raise fail(p_el, f"spawn range [{population.spawn_min}, {population.spawn_max}] must "
-                   f"be increasing and lie on the first route edge (length {first_len:.0f} m)",
-                   "choose spawn_min < spawn_max <= the edge length")
-
-    check_capacity(population, lanes, path, p_el.sourceline)
-
-    # Traffic
-    tr_el = node("traffic")
-    if (tr_el.get("routes") is None) == (tr_el.get("density") is None):
-        raise fail(tr_el, "give exactly one of routes= or density=",
-                   "name a SUMO route file with flows, or a density in vehicles/km/lane")
-    routes_file = None
-    if tr_el.get("routes"):
-        routes_file = _inside(base, tr_el.get("routes"), path, tr_el, "routes")
-        for line, edge in _route_edges(routes_file):
-            if edge not in network.edges:
-                raise ScenarioError(routes_file, line, None, f"edge {edge!r} is not in "
-                                    f"{net_file.name}", "use edges of the scenario's network")
-    density = _num(tr_el, "density", 0.0, path) or None
-    traffic_route = _edges(tr_el.get("route")) or route
-    if tr_el.get("vehicles"):
-        vehicles = int(tr_el.get("vehicles"))
-    elif density is not None:
-        vehicles = max(1, background_count(density, network, traffic_route))
-    else:
-        raise fail(tr_el, "routes= needs vehicles= (how many background vehicles are on the "
-                   "road once warmed up; highway-env places that many)",
-                   "add vehicles=\"N\", counted from a SUMO run of the route file")
-    vtype = _first_flow_type(routes_file) if routes_file is not None else "background"
-    traffic = Traffic(
-        routes_file=routes_file, density=density,
-        speed_min=_num(tr_el, "speed_min", 21.0, path),
-        speed_max=_num(tr_el, "speed_max", 24.0, path),
-        route=traffic_route, vehicles=vehicles, vtype=vtype,
-    )
-    if traffic.speed_min > traffic.speed_max:
-        raise fail(tr_el, "speed_min is above speed_max", "swap them")
-
-    # Reward
-    r_el = node("reward")
-    reward = RewardConfig(
-        **{k: _num(r_el, k, getattr(RewardConfig, k), path) for k in
-           ("high_speed", "collision", "lane_preference", "route_preference", "speed_min",
-            "speed_max")},
-        normalize=_bool(r_el, "normalize", False),
-    )
-    if reward.speed_min >= reward.speed_max:
-        raise fail(r_el, "reward speed_min must be below speed_max", "fix the speed range")
-
-    # Observation
-    o_el = node("observation")
-    ranges: dict[str, tuple[float, float]] = {}
-    if o_el is not None:
-        for r in o_el.findall("range"):
-            lo, hi = _num(r, "min", 0, path), _num(r, "max", 0, path)
-            if lo >= hi:
-                raise fail(r, f"range of {r.get('feature')} has min >= max", "make min < max")
-            ranges[r.get("feature")] = (lo, hi)
-    features = tuple(o_el.get("features").split()) if o_el is not None and o_el.get(
-        "features") else ObservationConfig.features
-    observation = ObservationConfig(
-        vehicles=int(o_el.get("vehicles", 5)) if o_el is not None else 5,
-        features=features, ranges=ranges,
-        perception=_num(o_el, "perception", 200.0, path),
-        see_behind=_bool(o_el, "see_behind", False),
-        normalize=_bool(o_el, "normalize", True), clip=_bool(o_el, "clip", True),
-    )
-
-    # Actions and fine-tuning
-    a_el = node("actions")
-    speeds: tuple[float, ...] = (20.0, 25.0, 30.0)
-    if a_el is not None and a_el.get("target_speeds"):
-        speeds = tuple(float(v) for v in a_el.get("target_speeds").split())
-        if len(speeds) < 1 or any(b <= a for a, b in itertools.pairwise(speeds)) or not all(
-                math.isfinite(v) and v >= 0 for v in speeds):
-            raise fail(a_el, "target_speeds must be non-negative and strictly increasing",
-                       "write e.g. target_speeds=\"20 25 30\"")
-    f_el = node("finetune")
-    held_out = lane_attr(f_el, "held_out_lane") if f_el is not None else None
-
-    desc = node("description")
-    return Scenario(
-        name=root.get("name"), version=int(root.get("version")), path=path, network=network,
-        timing=timing, traffic=traffic, population=population, reward=reward,
-        observation=observation, target_speeds=speeds, held_out_lane=held_out,
-        description=(desc.text or "").strip() if desc is not None else "",
     )
 
 

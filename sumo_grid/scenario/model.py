@@ -18,6 +18,8 @@ DEFAULT_FEATURE_RANGES: dict[str, tuple[float, float]] = {
 }
 
 
+MAX_AGENTS = 1000
+"""Controlled vehicles per scenario at most."""
 MAX_DENSITY = 100.0
 """Background vehicles per km and lane beyond which the road is a standing queue (5 m cars
 with 5 m gaps fill 100 per km)."""
