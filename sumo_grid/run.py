@@ -129,6 +129,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     multirun = any(a in ("-m", "--multirun") for a in argv)
     overrides = [a for a in argv if a not in ("-m", "--multirun")]
+    from sumo_grid.console import error_line, survive_closed_pipe
+
+    survive_closed_pipe()
     try:
         jobs = expand_sweeps(overrides) if multirun else [overrides]
         for job in jobs:
@@ -145,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
         from sumo_grid.scenario import ScenarioError
 
         kind = "" if isinstance(err, ScenarioError | UsageError) else f"{type(err).__name__}: "
-        print(f"error: {kind}{' '.join(str(err).split())}", file=sys.stderr)
+        error_line(f"error: {kind}{' '.join(str(err).split())}")  # never after a bar
         return 2
     return 0
 

@@ -287,5 +287,8 @@ def test_cli_prints_one_line_and_fails(tmp_path, name):
     assert proc.returncode == 2
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1, proc.stderr
-    assert lines[0].startswith("error:") and path.name in lines[0]
+    with pytest.raises(ScenarioError) as info:  # the file at fault: scenario or route file
+        sumo_grid.load_scenario(path)
+    assert lines[0].startswith("error:") and Path(info.value.file).name in lines[0]
+    assert f":{info.value.line}:" in lines[0]
     assert "Traceback" not in proc.stderr + proc.stdout

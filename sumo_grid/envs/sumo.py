@@ -23,6 +23,8 @@ included, for all agents at once (the observer keeps those within perception).
 
 from __future__ import annotations
 
+import os
+import sys
 import tempfile
 from pathlib import Path
 from typing import Any, ClassVar
@@ -86,6 +88,13 @@ class SumoEnv(DrivingEnv):
                  render_mode: str | None = None, backend: str = "libsumo") -> None:
         super().__init__(scenario, seed, render_mode)
         gui = render_mode == "human"
+        if gui and sys.platform.startswith("linux") and not (
+                os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            # sumo-gui would exit at once and TraCI would keep retrying to connect.
+            raise RuntimeError(
+                "render_mode='human' opens sumo-gui, which needs a display, and neither "
+                "DISPLAY nor WAYLAND_DISPLAY is set. Fix: run in a desktop session or under "
+                "xvfb-run, or leave render_mode unset")
         self.sim = Simulator("traci" if gui else backend, gui=gui)
         self._tmp = tempfile.TemporaryDirectory(prefix="sumo_grid_")
         routes = scenario.traffic.routes_file
