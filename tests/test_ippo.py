@@ -16,10 +16,10 @@ from sumo_grid.rl import checkpoint as ckpt
 from sumo_grid.rl import training
 from sumo_grid.rl.cohort import Cohort
 from sumo_grid.rl.env_pool import EnvPool, EnvSpec
-from sumo_grid.rl.episodes import PolicyActor, run_episodes
 from sumo_grid.rl.learners import LearnerMap, build_learner
 from sumo_grid.rl.policy import load_policy
 from sumo_grid.rl.trajectory import Trajectories
+from sumo_grid.rollout import run_episodes
 
 # One agent on an empty road, rewarded only for being in its preferred lane (SUMO lane 3).
 LANE_ONLY = {"agents": 1, "density": 0, "warmup": 0, "duration": 10,
@@ -40,8 +40,8 @@ def lane_pool():
 
 def lane_share(pool, folder, update, lane=3) -> float:
     policies = training.checkpoint_policies(folder, update)
-    actor = PolicyActor(policies["agent_0"].module)
-    rows = [r for ep in run_episodes(pool, {"agent_0": actor}, list(range(100, 108)))
+    rows = [r for ep in run_episodes(pool, {"agent_0": policies["agent_0"]},
+                                     list(range(100, 108)), deterministic=False)
             for r in ep]
     return float(np.mean([r["lane"] == lane for r in rows]))
 
@@ -294,7 +294,7 @@ def test_highway_twin_smoke(tmp_path):
         assert out["updates"] == 1 and out["env_steps"] == 6
         policies = training.checkpoint_policies(tmp_path, 1)
         assert all(p.meta["trained_in"] == "highway" for p in policies.values())
-        actors = {a: PolicyActor(p.module) for a, p in policies.items()}
-        rows = [r for ep in run_episodes(pool, actors, [7]) for r in ep]
+        rows = [r for ep in run_episodes(pool, policies, [7], deterministic=False)
+                for r in ep]
     assert rows and {r["agent"] for r in rows} == set(policies)
     assert all(r["obs"].shape == (25,) for r in rows)
