@@ -7,7 +7,9 @@ lane-keeping rule (go to the preferred lane, then hold it at the top of the ladd
 runs ``--episodes`` episodes per simulator from the same seeds with the one episode runner
 (``sumo_grid.rollout.run_episodes``): each agent draws from its own generator seeded by
 (seed, agent index), so both simulators see the same action streams. Writes
-``parity.md`` (tables, where the two differ and why) and ``parity.png`` into ``--out``.
+``parity.md`` (tables, the background-parity verdict against the margins, where the two
+differ and why), ``parity.json`` (the summary, for a later ``--before``) and ``parity.png``
+into ``--out``. ``--before OLD/parity.json`` adds a before/after table of the gaps.
 
 Per agent-episode: return, general and specific return, length (decisions until crash,
 leaving or the end), crashed or not, mean speed, lane occupancy (share of decisions in each
@@ -19,6 +21,7 @@ observation the decision was made on). Every figure comes from ``sumo_grid.rollo
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -30,6 +33,7 @@ if __package__ in (None, ""):  # run as a script: make the project importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import sumo_grid
+from sumo_grid.atomic import write_json_atomic, write_text_atomic
 from sumo_grid.rollout import builtin_team, metrics, run_episodes
 
 SIMULATORS = ("sumo", "highway")
@@ -37,32 +41,31 @@ POLICIES = ("idle", "faster", "random", "lane_keeping")
 METRICS = ("return", "general", "specific", "length", "crashed", "speed")
 LABELS = {"return": "return", "general": "general return", "specific": "specific return",
           "length": "length", "crashed": "crash rate", "speed": "mean speed (m/s)"}
+CRASH_MARGIN = 0.1
+"""Largest crash-rate gap between the simulators that counts as alike (issue 11)."""
+RETURN_MARGIN = 0.10
+"""Largest relative general-return gap: |highway - SUMO| / mean(|highway|, |SUMO|)."""
 WHY = {
     "crashed": "an agent that never brakes (IDLE, FASTER, the rule at top speed) crashes "
-               "by running into a slower background car in its own lane (every highway-env "
-               "crash over 8 IDLE seeds was such a rear-end); SUMO's LC2013 background "
-               "changes lane for speed gain, keep-right and cooperation, which often opens "
-               "the lane ahead, while highway-env's MOBIL (politeness 0) changes only for "
-               "its own gain (IDLE, 10 seeds: an agent's leader within 60 m went away 78 "
-               "times in SUMO and 2 times in highway-env)",
+               "by running into a slower background car in its own lane unless that car "
+               "changes lane first; the background's lane changes are SUMO's LC2013 "
+               "(with the scenario's lcCooperative/lcKeepRight/lcSpeedGain) in one and "
+               "highway-env's MOBIL (politeness 0) in the other, so how often the lane ahead "
+               "opens differs with them",
     "length": "episodes end at the first crash, so length follows the crash rate",
     "return": "the return is the sum over the episode's decisions, so it follows length",
     "general": "the general return (high speed + collision) follows length and speed",
     "specific": "the specific return (lane preference) follows length and lane occupancy",
     "speed": "highway-env's speed controller approaches a ladder speed exponentially "
-             "(tau 0.6 s) while SUMO reaches it at 5 m/s^2, and blocked agents slow "
-             "differently behind the two car-following models",
-    "lane": "agents spawn from the same generator draws in both, but a drawn spot that a "
-            "background car occupies is redrawn: SUMO's LC2013 traffic is denser in the "
-            "left lanes (spawn window, per reset: 2.0, 3.0, 4.1, 4.7 cars in lanes 0-3), so "
-            "SUMO agents start in lane 0 more often (38% vs 12% in lane 3, 40 seeds), while "
-            "highway-env's background is even (22-27% per lane); IDLE and FASTER never "
-            "change lane, so their occupancy is the spawn lane, weighted by survival",
-    "headway": "an agent that does not brake closes in on its leader until that car "
-               "leaves the lane (often in SUMO, see crash rate) or it hits it "
-               "(highway-env), so headways are shorter where leaders stay; highway-env "
-               "also has no inflow (its background is placed once, jittered evenly), while "
-               "SUMO's Poisson flows bunch vehicles",
+             "(tau 0.6 s) while SUMO reaches it at the agents' acceleration, and blocked "
+             "agents slow differently behind the two car-following models",
+    "lane": "agents start at the same spots in both (one placement rule, the same draws), "
+            "so occupancy parts through survival (IDLE and FASTER never change lane) and "
+            "through lane changes that end in a crash sooner in one simulator",
+    "headway": "an agent that does not brake closes in on its leader until that car leaves "
+               "the lane or it hits it, so headways follow the background's lane changes; "
+               "highway-env also has no inflow (its background thins behind the agents), "
+               "while SUMO's flows keep the density",
 }
 
 
@@ -152,6 +155,81 @@ def differences(summary: dict, policies: tuple[str, ...], lanes: int) -> list[st
     return lines
 
 
+def margins(summary: dict, policies: tuple[str, ...]) -> dict[str, dict[str, float]]:
+    """Per policy: the crash-rate gap, the relative general-return gap and whether each is
+    within its margin (``CRASH_MARGIN``, ``RETURN_MARGIN``)."""
+    out = {}
+    for name in policies:
+        s, h = summary[(name, "sumo")], summary[(name, "highway")]
+        crash = abs(h["crashed"] - s["crashed"])
+        scale = 0.5 * (abs(h["general"]) + abs(s["general"]))
+        general = abs(h["general"] - s["general"]) / scale if scale > 0 else 0.0
+        out[name] = {"crash_gap": crash, "general_gap": general,
+                     "crash_ok": crash <= CRASH_MARGIN, "general_ok": general <= RETURN_MARGIN}
+    return out
+
+
+def margin_lines(summary: dict, policies: tuple[str, ...], episodes: int) -> list[str]:
+    """The background-parity verdict, one sentence per policy and one overall, computed."""
+    found = margins(summary, policies)
+    within = [p for p, m in found.items() if m["crash_ok"] and m["general_ok"]]
+    lines = [f"Background parity: {len(within)} of {len(policies)} policies within both "
+             f"margins (crash rate at most {CRASH_MARGIN:g} apart, general return at most "
+             f"{100 * RETURN_MARGIN:g}% apart) over {episodes} seeds.", ""]
+    for name, m in found.items():
+        s, h = summary[(name, "sumo")], summary[(name, "highway")]
+        lines.append(
+            f"- {name}: crash rate {s['crashed']:.2f} (SUMO) vs {h['crashed']:.2f} (highway), "
+            f"gap {m['crash_gap']:.2f} ({'within' if m['crash_ok'] else 'outside'}); general "
+            f"return {s['general']:.1f} vs {h['general']:.1f}, gap "
+            f"{100 * m['general_gap']:.0f}% ({'within' if m['general_ok'] else 'outside'}).")
+    return lines
+
+
+def to_json(summary: dict, scenario: sumo_grid.Scenario, episodes: int, seed0: int) -> dict:
+    """The summary as JSON (headways as their median), for a later before/after report."""
+    rows = []
+    for (policy, sim), row in summary.items():
+        hw = row["headways"]
+        rows.append({"policy": policy, "simulator": sim,
+                     **{k: v for k, v in row.items() if k != "headways"},
+                     "headways": float(np.median(hw)) if len(hw) else None})
+    return {"scenario": scenario.name, "version": scenario.version, "episodes": episodes,
+            "seed0": seed0, "rows": rows}
+
+
+def from_json(data: dict) -> dict:
+    """``to_json``'s inverse: the summary keyed by (policy, simulator)."""
+    return {(r["policy"], r["simulator"]): {**r, "headways": np.array(
+        [] if r["headways"] is None else [r["headways"]])} for r in data["rows"]}
+
+
+def before_after(before: dict, after: dict, policies: tuple[str, ...]) -> list[str]:
+    """A table of the simulator gaps before and after, with a computed sentence."""
+    b_meta, a_meta = before["meta"], after["meta"]
+    b, a = margins(before["summary"], policies), margins(after["summary"], policies)
+    out = [f"Before: `{b_meta['scenario']}` version {b_meta['version']}, {b_meta['episodes']} "
+           f"seeds; after: version {a_meta['version']}, {a_meta['episodes']} seeds.", "",
+           "| policy | crash SUMO / highway, before | after | crash gap before -> after | "
+           "general SUMO / highway, before | after | general gap before -> after |",
+           "|" + "---|" * 7]
+    for name in policies:
+        sb, hb = before["summary"][(name, "sumo")], before["summary"][(name, "highway")]
+        sa, ha = after["summary"][(name, "sumo")], after["summary"][(name, "highway")]
+        out.append(f"| {name} | {sb['crashed']:.2f} / {hb['crashed']:.2f} | "
+                   f"{sa['crashed']:.2f} / {ha['crashed']:.2f} | {b[name]['crash_gap']:.2f} -> "
+                   f"{a[name]['crash_gap']:.2f} | {sb['general']:.1f} / {hb['general']:.1f} | "
+                   f"{sa['general']:.1f} / {ha['general']:.1f} | "
+                   f"{100 * b[name]['general_gap']:.0f}% -> {100 * a[name]['general_gap']:.0f}% |")
+    count = {k: sum(m["crash_ok"] and m["general_ok"] for m in v.values())
+             for k, v in (("before", b), ("after", a))}
+    narrowed = [p for p in policies if a[p]["crash_gap"] < b[p]["crash_gap"]]
+    out += ["", f"Policies within both margins: {count['before']} of {len(policies)} before, "
+            f"{count['after']} after; the crash-rate gap narrowed for "
+            f"{', '.join(narrowed) or 'none'}."]
+    return out
+
+
 def markdown(summary: dict, policies: tuple[str, ...], lanes: int, scenario: str,
              episodes: int, seed0: int) -> str:
     """The report: two tables and the list of differences with their reasons."""
@@ -179,6 +257,7 @@ def markdown(summary: dict, policies: tuple[str, ...], lanes: int, scenario: str
             r = summary[(name, sim)]
             out.append(f"| {name} | {sim} | " + " | ".join(f"{v:.2f}" for v in r["lanes"])
                        + " | " + " | ".join(f"{r['per_agent'][a]:.1f}" for a in agents) + " |")
+    out += ["", *margin_lines(summary, policies, episodes)]
     out += ["", "Lanes in scenario numbering (0 = rightmost). Where the two differ (more "
             "than two standard errors), and why:", ""]
     out += differences(summary, policies, lanes)
@@ -235,16 +314,27 @@ def main(argv: list[str] | None = None) -> Path:
     parser.add_argument("--policies", nargs="+", default=list(POLICIES), choices=POLICIES)
     parser.add_argument("--duration", type=float, default=None,
                         help="episode length override (s), for quick runs")
+    parser.add_argument("--before", type=Path, default=None,
+                        help="parity.json of an earlier run (e.g. an older scenario version): "
+                             "adds a before/after table")
     args = parser.parse_args(argv)
     overrides = {} if args.duration is None else {"duration": args.duration}
     policies = tuple(args.policies)
     runs = collect(args.scenario, args.episodes, args.seed, policies, **overrides)
     lanes = sumo_grid.load_scenario(args.scenario).lanes
     summary = summarise(runs, lanes)
+    scenario = sumo_grid.load_scenario(args.scenario)
+    now = to_json(summary, scenario, args.episodes, args.seed)
+    text = markdown(summary, policies, lanes, args.scenario, args.episodes, args.seed)
+    if args.before is not None:
+        old = json.loads(args.before.read_text())
+        text += "\n" + "\n".join(before_after(
+            {"meta": old, "summary": from_json(old)}, {"meta": now, "summary": summary},
+            policies)) + "\n"
     args.out.mkdir(parents=True, exist_ok=True)
     report = args.out / "parity.md"
-    report.write_text(markdown(summary, policies, lanes, args.scenario, args.episodes,
-                               args.seed))
+    write_text_atomic(report, text)
+    write_json_atomic(args.out / "parity.json", now)
     plot(summary, policies, lanes, args.out / "parity.png")
     print(report.read_text())
     return report
