@@ -44,9 +44,9 @@ SPEED_MODE_UNSAFE = 0b00110  # regard max accel/decel only: no safe-speed check
 LANE_CHANGE_MODE_UNSAFE = 0  # no autonomous changes; TraCI changes ignore other drivers
 
 
-MOBIL_LIKE = 'lcCooperative="0" lcKeepRight="0" lcSpeedGain="0.3"'
-"""LC2013 settings of the background that bring it towards highway-v0's MOBIL drivers
-(politeness 0, own gain only, no keep-right rule); see scenarios/4lane.rou.xml."""
+MOBIL_LIKE = 'lcCooperative="0" lcSpeedGain="0.1" lcKeepRight="0.25"'
+"""LC2013 settings with which the background changes lanes as often, and to each side, as
+highway-v0's MOBIL drivers (measured in scenarios/4lane.rou.xml's comment)."""
 
 
 def density_routes(scenario: Scenario) -> str:
