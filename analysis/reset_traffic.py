@@ -9,13 +9,16 @@ For each seed this reads the background (``env.background()``) right after
 ``reset(seed)`` in three set-ups: ``warmed-up`` (SUMO, no layout, flows only, then the
 long warm-up: the old reset and the reference), ``layout`` (SUMO as shipped) and ``twin``
 (highway-env as shipped), and reports vehicles on the road, per-lane density and the speed
-distribution, pooled over the seeds. It prints a markdown table and writes it to ``--out``.
+distribution, pooled over the seeds. ``--before`` adds the row of an older version's
+resets (the same quantities, read from that version's SUMO after each ``reset(seed)``).
+It prints a markdown table and writes it to ``--out``.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import sys
 import time
 from pathlib import Path
@@ -93,17 +96,27 @@ def main(argv: list[str] | None = None) -> str:
     parser.add_argument("--warmup", type=float, default=120.0,
                         help="seconds of flows that fill the empty road of the reference")
     parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument("--before", type=Path, default=None,
+                        help="JSON {'rows': [per seed: [[lane, position, speed], ...]], "
+                             "'cost': seconds} read from an older version's resets: its row")
     args = parser.parse_args(argv)
     scenario = sumo_grid.load_scenario(args.scenario)
     seeds = range(args.seeds)
     stats, costs = {}, {}
+    if args.before is not None:
+        old = json.loads(args.before.read_text())
+        stats["before"] = statistics([np.array(r, dtype=float).reshape(-1, 3)
+                                      for r in old["rows"]], scenario)
+        costs["before"] = float(old["cost"])
     for setup in SETUPS:
         rows, costs[setup] = snapshots(scenario, setup, seeds, args.warmup)
         stats[setup] = statistics(rows, scenario)
     text = (f"Background right after `reset(seed)`, scenario `{scenario.name}` version "
             f"{scenario.version}, seeds 0-{args.seeds - 1}; warmed-up = the old reset "
             f"(empty road, {args.warmup:g} s of flows); reset times on a shared, loaded "
-            "machine.\n\n" + table(stats, costs, scenario.lanes) + "\n")
+            "machine." + (" before = the resets of an older version (--before)."
+                          if args.before is not None else "") + "\n\n"
+            + table(stats, costs, scenario.lanes) + "\n")
     print(text)
     if args.out is not None:
         write_text_atomic(args.out, text)
