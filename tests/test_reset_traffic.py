@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "analysis"))
-import reset_traffic  # noqa: E402
+import reset_traffic
 
 
 @pytest.fixture(scope="module")
