@@ -145,3 +145,14 @@ def test_a_population_that_just_fits_always_places(tmp_path):
             assert len(obs) == 8
     finally:
         env.close()
+
+
+@pytest.mark.parametrize("simulator", ["sumo", "highway"])
+def test_a_warm_up_before_the_agents_still_places_them(dense, simulator):
+    env = sumo_grid.make_env(dense, simulator, seed=0, warmup=2)
+    try:
+        for seed in range(5):
+            obs, _ = env.reset(seed=seed)
+            assert len(obs) == 6
+    finally:
+        env.close()

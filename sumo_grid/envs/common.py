@@ -64,7 +64,8 @@ from_highway_lane = to_highway_lane
 class SpeedLadder:
     """highway-env's MDPVehicle target speeds: FASTER/SLOWER step from the CURRENT speed."""
 
-    speeds: tuple[float, ...] = (20.0, 25.0, 30.0)
+    speeds: tuple[float, ...]
+    """The scenario's target speeds (``Scenario.target_speeds``), increasing."""
 
     def index_of(self, speed: float) -> int:
         """Nearest ladder index of ``speed`` (highway-env's ``speed_to_index``)."""

@@ -60,7 +60,9 @@ class Timing:
     step_length: float = 0.1
     decision_period: float = 1.0
     duration: float = 40.0
-    warmup: float = 60.0
+    warmup: float = 0.0
+    """Seconds the background laid out at t = 0 drives before a seeded reset places the
+    agents (both simulators); 0 puts everyone on the road at once."""
 
     @property
     def substeps(self) -> int:
