@@ -96,6 +96,32 @@ COLUMNS = {"return": "raw_return", "general": "general_raw_return",
            "speed": "mean_speed"}
 
 
+def lane_changes(scenario: str, seeds: range, **overrides: Any) -> dict[str, tuple[float, float]]:
+    """Background lane changes per vehicle-minute to the left and to the right, per simulator,
+    with IDLE agents (lanes compared decision to decision, scenario numbering)."""
+    out = {}
+    for sim in SIMULATORS:
+        env = sumo_grid.make_env(scenario, sim, seed=seeds[0], **overrides)
+        left = right = minutes = 0.0
+        try:
+            for seed in seeds:
+                env.reset(seed=seed)
+                before = env.background_lanes()
+                while env.agents:
+                    env.step(dict.fromkeys(env.agents, 1))
+                    now = env.background_lanes()
+                    for vid, lane in now.items():
+                        if vid in before:
+                            minutes += env.scenario.timing.decision_period / 60.0
+                            left += lane > before[vid]
+                            right += lane < before[vid]
+                    before = now
+        finally:
+            env.close()
+        out[sim] = (left / minutes, right / minutes) if minutes else (0.0, 0.0)
+    return out
+
+
 def summarise(runs: pd.DataFrame, lanes: int) -> dict[tuple[str, str], dict[str, Any]]:
     """(policy, simulator) -> mean and standard error of every metric over agent-episodes,
     lane occupancy (pooled per step), per-agent mean return and pooled headways."""
@@ -231,8 +257,9 @@ def before_after(before: dict, after: dict, policies: tuple[str, ...]) -> list[s
 
 
 def markdown(summary: dict, policies: tuple[str, ...], lanes: int, scenario: str,
-             episodes: int, seed0: int) -> str:
-    """The report: two tables and the list of differences with their reasons."""
+             episodes: int, seed0: int,
+             changes: dict[str, tuple[float, float]] | None = None) -> str:
+    """The report: two tables, the parity verdict and the differences with their reasons."""
     def pm(row: dict, metric: str, digits: int = 2) -> str:
         return f"{row[metric]:.{digits}f} ± {row[f'{metric}_se']:.{digits}f}"
 
@@ -258,6 +285,10 @@ def markdown(summary: dict, policies: tuple[str, ...], lanes: int, scenario: str
             out.append(f"| {name} | {sim} | " + " | ".join(f"{v:.2f}" for v in r["lanes"])
                        + " | " + " | ".join(f"{r['per_agent'][a]:.1f}" for a in agents) + " |")
     out += ["", *margin_lines(summary, policies, episodes)]
+    if changes:
+        out += ["", "Background lane changes per vehicle-minute (IDLE agents), left / right: "
+                + "; ".join(f"{sim} {lt:.2f} / {rt:.2f}" for sim, (lt, rt) in changes.items())
+                + "."]
     out += ["", "Lanes in scenario numbering (0 = rightmost). Where the two differ (more "
             "than two standard errors), and why:", ""]
     out += differences(summary, policies, lanes)
@@ -314,6 +345,8 @@ def main(argv: list[str] | None = None) -> Path:
     parser.add_argument("--policies", nargs="+", default=list(POLICIES), choices=POLICIES)
     parser.add_argument("--duration", type=float, default=None,
                         help="episode length override (s), for quick runs")
+    parser.add_argument("--lane-change-seeds", type=int, default=10,
+                        help="IDLE episodes that count the background's lane changes (0: skip)")
     parser.add_argument("--before", type=Path, default=None,
                         help="parity.json of an earlier run (e.g. an older scenario version): "
                              "adds a before/after table")
@@ -325,7 +358,9 @@ def main(argv: list[str] | None = None) -> Path:
     summary = summarise(runs, lanes)
     scenario = sumo_grid.load_scenario(args.scenario)
     now = to_json(summary, scenario, args.episodes, args.seed)
-    text = markdown(summary, policies, lanes, args.scenario, args.episodes, args.seed)
+    changes = (lane_changes(args.scenario, range(args.seed, args.seed + args.lane_change_seeds),
+                            **overrides) if args.lane_change_seeds > 0 else None)
+    text = markdown(summary, policies, lanes, args.scenario, args.episodes, args.seed, changes)
     if args.before is not None:
         old = json.loads(args.before.read_text())
         text += "\n" + "\n".join(before_after(

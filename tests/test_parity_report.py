@@ -30,10 +30,12 @@ def test_parity_report_writes_table_and_figure(tmp_path):
 def test_report_has_the_parity_verdict_and_a_before_after_table(tmp_path):
     out = tmp_path / "parity"
     args = [sys.executable, str(ROOT / "analysis" / "parity_report.py"), "--scenario", "4lane",
-            "--episodes", "1", "--duration", "2", "--policies", "idle", "--out", str(out)]
+            "--episodes", "1", "--duration", "2", "--policies", "idle", "--lane-change-seeds", "1",
+            "--out", str(out)]
     first = subprocess.run(args, capture_output=True, text=True, timeout=240, cwd=tmp_path)
     assert first.returncode == 0, first.stderr
     assert "Background parity: " in (out / "parity.md").read_text()
+    assert "Background lane changes per vehicle-minute" in (out / "parity.md").read_text()
     before = tmp_path / "before.json"
     before.write_text((out / "parity.json").read_text())
     again = subprocess.run([*args, "--before", str(before)], capture_output=True, text=True,

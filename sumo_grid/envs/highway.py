@@ -439,6 +439,14 @@ class HighwayEnv(DrivingEnv):
             )
         return states
 
+    def background_lanes(self) -> dict[int, int]:
+        """The lane (scenario numbering) of every vehicle that is not an agent, by object
+        id (``SumoEnv.background_lanes``'s twin)."""
+        agents = {id(v) for v in self._vehicles.values()}
+        lanes = self.scenario.lanes
+        return {id(v): common.from_highway_lane(v.lane_index[2], lanes)
+                for v in self.core.road.vehicles if id(v) not in agents}
+
     def background(self) -> np.ndarray:
         """(n, 3) rows of (lane, front position, speed) of every vehicle that is not an
         agent: the traffic as it is now (``SumoEnv.background``'s twin)."""

@@ -351,6 +351,12 @@ class SumoEnv(DrivingEnv):
         """SUMO vehicle id of every agent of the current episode (live or not)."""
         return dict(self._vid)
 
+    def background_lanes(self) -> dict[str, int]:
+        """The lane of every vehicle on the road that is not an agent, by SUMO id."""
+        conn, agents = self.sim.conn, set(self._vid.values())
+        return {vid: conn.vehicle.getLaneIndex(vid) for vid in conn.vehicle.getIDList()
+                if vid not in agents}
+
     def background(self) -> np.ndarray:
         """(n, 3) rows of (lane, front position, speed) of every vehicle on the population's
         route that is not an agent: the traffic as it is now."""
