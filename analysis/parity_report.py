@@ -347,20 +347,30 @@ def main(argv: list[str] | None = None) -> Path:
                         help="episode length override (s), for quick runs")
     parser.add_argument("--lane-change-seeds", type=int, default=10,
                         help="IDLE episodes that count the background's lane changes (0: skip)")
+    parser.add_argument("--from-json", type=Path, default=None,
+                        help="render the report from a saved parity.json instead of running "
+                             "(no figure: the headways are kept as medians only)")
     parser.add_argument("--before", type=Path, default=None,
                         help="parity.json of an earlier run (e.g. an older scenario version): "
                              "adds a before/after table")
     args = parser.parse_args(argv)
     overrides = {} if args.duration is None else {"duration": args.duration}
     policies = tuple(args.policies)
-    runs = collect(args.scenario, args.episodes, args.seed, policies, **overrides)
-    lanes = sumo_grid.load_scenario(args.scenario).lanes
-    summary = summarise(runs, lanes)
     scenario = sumo_grid.load_scenario(args.scenario)
-    now = to_json(summary, scenario, args.episodes, args.seed)
-    changes = (lane_changes(args.scenario, range(args.seed, args.seed + args.lane_change_seeds),
-                            **overrides) if args.lane_change_seeds > 0 else None)
-    text = markdown(summary, policies, lanes, args.scenario, args.episodes, args.seed, changes)
+    lanes = scenario.lanes
+    if args.from_json is not None:
+        now = json.loads(args.from_json.read_text())
+        summary, changes = from_json(now), now.get("lane_changes")
+        episodes, seed0 = now["episodes"], now["seed0"]
+    else:
+        runs = collect(args.scenario, args.episodes, args.seed, policies, **overrides)
+        summary = summarise(runs, lanes)
+        changes = (lane_changes(args.scenario, range(args.seed,
+                                                     args.seed + args.lane_change_seeds),
+                                **overrides) if args.lane_change_seeds > 0 else None)
+        episodes, seed0 = args.episodes, args.seed
+        now = {**to_json(summary, scenario, episodes, seed0), "lane_changes": changes}
+    text = markdown(summary, policies, lanes, args.scenario, episodes, seed0, changes)
     if args.before is not None:
         old = json.loads(args.before.read_text())
         text += "\n" + "\n".join(before_after(
@@ -370,7 +380,8 @@ def main(argv: list[str] | None = None) -> Path:
     report = args.out / "parity.md"
     write_text_atomic(report, text)
     write_json_atomic(args.out / "parity.json", now)
-    plot(summary, policies, lanes, args.out / "parity.png")
+    if args.from_json is None:
+        plot(summary, policies, lanes, args.out / "parity.png")
     print(report.read_text())
     return report
 
