@@ -17,7 +17,10 @@ One run on one machine measures:
   checks for agents only, neighbour search by bisection, no upstream observation/reward
   work per step (dynamics bit-identical to upstream's road, see tests/test_highway.py);
 - ``seeded reset``: ``reset(seed=s)`` for ``--resets`` seeds (SUMO reloads with the seed
-  and places the traffic at t = 0), in the env's own decision steps of the same run.
+  and places the traffic at t = 0), in the env's own decision steps of the same run;
+- reading the agents' surroundings: raw libsumo per decision with no subscription, one
+  context subscription per agent (what the env does) and one edge-wide context
+  subscription shared by all agents (the alternative, measured and not taken).
 The SUMO measurements are interleaved ``--repeats`` times and the medians reported, so
 that a busy second core shifts both alike. Ratios are printed at the end.
 """
@@ -105,6 +108,51 @@ def raw_libsumo_rate(episodes: int) -> float:
     return rate
 
 
+def subscription_seconds(mode: str, decisions: int) -> float:
+    """Seconds per decision of raw libsumo on 4lane with 3 agents, reading their state as
+    ``mode`` says: ``none``; ``agents`` (one context subscription per agent, what the env
+    does); ``edge`` (one context subscription of the whole edge, shared by all agents)."""
+    from traci import constants as tc
+
+    env: SumoEnv = sumo_grid.make_env(SCENARIO, seed=0)
+    args, sc = env.sumo_args(0), env.scenario
+    env.close()
+    variables = [tc.VAR_POSITION, tc.VAR_SPEED, tc.VAR_ANGLE, tc.VAR_LANE_INDEX,
+                 tc.VAR_LENGTH, tc.VAR_ROAD_ID]
+    sim = Simulator("libsumo")
+    sim.start(args)
+    conn = sim.conn
+    edge = sc.population.route[0]
+    conn.route.add("raw", [edge])
+    conn.simulationStep(RAW_WARMUP)
+    vids = []
+    for k in range(3):
+        vids.append(f"a{k}")
+        conn.vehicle.add(vids[-1], "raw", departLane=str(k), departPos=f"{300 + 100 * k}",
+                         departSpeed="25")
+    conn.simulationStep(conn.simulation.getTime() + sc.timing.step_length)
+    reach = sc.network.lane_width * sc.lanes
+    if mode == "edge":
+        conn.edge.subscribeContext(edge, tc.CMD_GET_VEHICLE_VARIABLE, reach, variables)
+    elif mode == "agents":
+        for vid in vids:
+            conn.vehicle.subscribeContext(vid, tc.CMD_GET_VEHICLE_VARIABLE,
+                                          sc.observation.perception, variables)
+    t = conn.simulation.getTime()
+    start = time.perf_counter()
+    for _ in range(decisions):
+        t = round(t + sc.timing.decision_period, 6)
+        conn.simulationStep(t)
+        if mode == "edge":
+            conn.edge.getContextSubscriptionResults(edge)
+        elif mode == "agents":
+            for vid in vids:
+                conn.vehicle.getContextSubscriptionResults(vid)
+    cost = (time.perf_counter() - start) / decisions
+    sim.close()
+    return cost
+
+
 def highway_env_rate(steps: int) -> float:
     """Decision steps/s of highway-env's multi-agent highway-v0 with the same traffic."""
     import gymnasium as gym
@@ -159,10 +207,13 @@ def main() -> None:
     parser.add_argument("--resets", type=int, default=20)
     args = parser.parse_args()
     env_rates, raw_rates, reset_costs = [], [], []
+    subs: dict[str, list[float]] = {"none": [], "agents": [], "edge": []}
     for _ in range(args.repeats):
         raw_rates.append(raw_libsumo_rate(args.episodes))
         env_rates.append(sumo_env_rate(args.episodes))
         reset_costs.append(seeded_reset_seconds(args.resets))
+        for mode, costs in subs.items():
+            costs.append(subscription_seconds(mode, 40))
     rates = {
         "raw_libsumo": statistics.median(raw_rates),
         "sumo_env": statistics.median(env_rates),
@@ -177,6 +228,9 @@ def main() -> None:
           f"{reset * rates['sumo_env']:.1f} decision steps   (target <= 10)")
     print(f"sumo_env / raw_libsumo = {rates['sumo_env'] / rates['raw_libsumo']:.2f}"
           "   (target >= 0.9)")
+    base = statistics.median(subs["none"])
+    print("reading 3 agents' surroundings, raw libsumo time per decision relative to none: "
+          + ", ".join(f"{mode} {statistics.median(c) / base:.2f}" for mode, c in subs.items()))
     print(f"sumo_env / highway_env = {rates['sumo_env'] / rates['highway_env']:.0f}x"
           "   (target >= 100x)")
     print(f"highway_twin / highway_env = {rates['highway_twin'] / rates['highway_env']:.1f}x"

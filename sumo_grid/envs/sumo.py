@@ -16,9 +16,10 @@ is. Neither ever retries: SUMO takes every placed vehicle at its spot.
 
 Per decision the environment makes one ``simulationStep`` call (all substeps inside SUMO),
 one command per agent whose target changed, and reads state through subscriptions: the
-simulation's colliding/arrived lists (which accumulate over the multi-step call) and one
-context subscription per road edge that returns every vehicle on the road, agents
-included, for all agents at once (the observer keeps those within perception).
+simulation's colliding/arrived lists (which accumulate over the multi-step call) and, per
+agent, one context subscription of everything within perception, the agent included. (One
+edge-wide context subscription shared by all agents was tried: SUMO's geometric search for
+it costs more per step than three agents' contexts save in reads, see the benchmark notes.)
 """
 
 from __future__ import annotations
@@ -125,11 +126,6 @@ class SumoEnv(DrivingEnv):
         self._period = scenario.timing.decision_period
         self._left_y = scenario.network.left_lane_y
         self._preferred = {a.name: set(a.preferred_route) for a in scenario.population.agents}
-        # One context subscription per road edge gives every vehicle on it (and within
-        # ``_reach`` of its centre line, junction lanes included) in one read per decision,
-        # shared by all agents: cheaper than one context subscription per agent.
-        self._watched = list(scenario.network.edges)
-        self._reach = scenario.network.lane_width * max(scenario.network.edges.values())
 
     # --- episode start -----------------------------------------------------------------
 
@@ -141,9 +137,6 @@ class SumoEnv(DrivingEnv):
             conn = self.sim.conn
             self._setup_types(conn)
             conn.simulation.subscribe(self._sim_vars)
-            for edge in self._watched:
-                conn.edge.subscribeContext(edge, self._tc.CMD_GET_VEHICLE_VARIABLE,
-                                           self._reach, self._vars)
             layout = placement.background_layout(self.scenario, self.traffic_rng)
             if timing.warmup > 0:
                 self._add_background(conn, layout, skip=set())
@@ -156,7 +149,7 @@ class SumoEnv(DrivingEnv):
             known = set(conn.vehicle.getIDList())
             for vid in self._vid.values():
                 if vid in known:
-                    conn.vehicle.remove(vid)
+                    self._release(conn, vid)
             taken = self._occupancy(conn)
         self._episode += 1
         spots, cleared = placement.place_agents(self.scenario, self.np_random, taken)
@@ -169,6 +162,12 @@ class SumoEnv(DrivingEnv):
             beside = self._beside(taken, spots, set(cleared))
         self._place_agents(conn, spots, beside)
         self._time = conn.simulation.getTime()
+
+    def _release(self, conn, vid: str) -> None:
+        # A subscription of a removed vehicle would make the next step fail.
+        conn.vehicle.unsubscribeContext(vid, self._tc.CMD_GET_VEHICLE_VARIABLE,
+                                        self.scenario.observation.perception)
+        conn.vehicle.remove(vid)
 
     def _setup_types(self, conn) -> None:
         vt = self.scenario.population.vtype
@@ -276,7 +275,10 @@ class SumoEnv(DrivingEnv):
         if missing:  # never retried: a refusal here is a bug in the placement rule
             raise RuntimeError(f"SUMO refused to insert {'; '.join(missing)} although the "
                                "spot keeps the scenario's spacing clear")
-        self._vid.update(vids)
+        for agent, vid in vids.items():
+            self._vid[agent] = vid
+            conn.vehicle.subscribeContext(vid, self._tc.CMD_GET_VEHICLE_VARIABLE,
+                                          self.scenario.observation.perception, self._vars)
 
     # --- one decision ------------------------------------------------------------------
 
@@ -311,26 +313,26 @@ class SumoEnv(DrivingEnv):
         colliding = set(sim.get(tc.VAR_COLLIDING_VEHICLES_IDS, ()))
         arrived = set(sim.get(tc.VAR_ARRIVED_VEHICLES_IDS, ()))
         states: dict[str, AgentState] = {}
-        # Every vehicle on the road in one read: the edge-wide context subscriptions.
-        everyone: dict[str, dict] = {}
-        for edge in self._watched:
-            everyone.update(conn.edge.getContextSubscriptionResults(edge))
-        ids = list(everyone)
-        rows = self._kinematics([everyone[v] for v in ids])  # one conversion for all
-        index = {v: i for i, v in enumerate(ids)}
-        keep = np.ones(len(ids), dtype=bool)
+        alive, values, spans = [], [], []
         for agent in agents:
             vid = self._vid[agent]
-            if vid in colliding or vid in arrived or vid not in index:
-                # Not on the watched road any more without a collision: it left.
+            if vid in colliding or vid in arrived:
                 status = "crashed" if vid in colliding else "left"
                 states[agent] = AgentState(status, lane=self._states[agent].lane)
                 continue
-            i = index[vid]
-            own, ego = everyone[vid], rows[i]
-            keep[i] = False
-            others = rows[keep, :4]  # any superset of the perceived vehicles will do
-            keep[i] = True
+            # A vehicle's context includes the vehicle itself: one read gives both.
+            around = conn.vehicle.getContextSubscriptionResults(vid)
+            own = around.pop(vid)
+            alive.append((agent, own))
+            values.append(own)
+            values.extend(around.values())
+            spans.append(len(around))
+        # One conversion for every vehicle that any agent sees.
+        rows = self._kinematics(values)
+        start = 0
+        for (agent, own), n in zip(alive, spans, strict=True):
+            ego, others = rows[start], rows[start + 1 : start + 1 + n, :4]
+            start += 1 + n
             states[agent] = AgentState(
                 "alive", ego=ego[:4], others=others, lane=int(own[tc.VAR_LANE_INDEX]),
                 speed=float(ego[4]),
