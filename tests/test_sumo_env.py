@@ -110,7 +110,7 @@ def add_blocker(env, lane, ahead, speed):
     """Put a background vehicle next to/ahead of agent_0 through SUMO itself (real SUMO:
     this only chooses where a vehicle starts)."""
     conn = env.sim.conn
-    ego = env._vid["agent_0"]
+    ego = env.vehicle_ids["agent_0"]
     x = conn.vehicle.getLanePosition(ego) + ahead
     conn.vehicle.add("blocker", "sumo_grid_agents", departLane=str(lane), departPos=f"{x:.2f}",
                      departSpeed=f"{speed:.2f}")
