@@ -82,8 +82,13 @@ def order_stages(names: tuple[str, ...]) -> None:
 
 
 def fingerprint(cfg: DictConfig, st: Stage, upstream: dict[str, str]) -> str:
-    """Hash of the stage's config inputs and its upstream fingerprints."""
+    """Hash of the stage's config inputs and its upstream fingerprints; a scenario input
+    counts with its version, so a scenario whose behaviour changed reruns the stage."""
     inputs = {k: OmegaConf.to_container(cfg, resolve=True).get(k) for k in st.inputs}
+    if "scenario" in inputs:
+        from sumo_grid.scenario import load_scenario
+
+        inputs["scenario_version"] = load_scenario(cfg.scenario).version
     blob = json.dumps({"stage": st.name, "inputs": inputs,
                        "upstream": {u: upstream.get(u) for u in st.after if u in STAGES}},
                       sort_keys=True, default=str)

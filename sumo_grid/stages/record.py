@@ -40,6 +40,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
     fingerprint = (train_dir / "fingerprint").read_text().strip()
     meta = {"run_id": f"{cfg.scenario}-{cfg.simulator}-seed{cfg.seed}-{fingerprint[:8]}",
             "simulator": str(cfg.simulator), "scenario": str(cfg.scenario),
+            "scenario_version": load_scenario(cfg.scenario).version,
             "checkpoints": checkpoints, "episodes_per_checkpoint": int(rcfg.episodes),
             "deterministic": bool(rcfg.deterministic)}
     plan = plan_shards(checkpoints, int(rcfg.episodes), int(rcfg.episodes_per_shard),
