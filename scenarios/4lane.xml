@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<!-- The paper's driving setting (FACTS.md): 3 agents on a 4-lane highway among background
+<!-- The GRID paper's driving setting: 3 agents on a 4-lane highway among background
      traffic, each preferring its own lane; the fourth lane is held out for fine-tuning.
 
      Lane indices here are SUMO's: 0 is the RIGHTMOST lane. highway-env numbers from the left,

@@ -292,3 +292,11 @@ def test_cli_prints_one_line_and_fails(tmp_path, name):
     assert lines[0].startswith("error:") and Path(info.value.file).name in lines[0]
     assert f":{info.value.line}:" in lines[0]
     assert "Traceback" not in proc.stderr + proc.stdout
+
+
+@pytest.mark.parametrize(("key", "value"), [("warmup", 1e12), ("duration", 1e9),
+                                            ("step_length", 1e-5), ("perception", 1e9),
+                                            ("density", 1e8)])
+def test_overrides_are_bounded_too(scenario, key, value):
+    with pytest.raises(ValueError, match="outside|must lie in"):
+        scenario.with_overrides(**{key: value})

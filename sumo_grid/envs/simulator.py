@@ -27,8 +27,8 @@ class SimulatorInUseError(RuntimeError):
 
 def _import_libsumo() -> Any:
     # libsumo warns on stdout about pyarrow's version; Parquet and libsumo work together here
-    # (FACTS.md), so keep the user's console clean. The variable would also make ``import
-    # traci`` load libsumo, so it is set only for this import.
+    # (tried with pyarrow 26), so keep the user's console clean. The variable would also
+    # make ``import traci`` load libsumo, so it is set only for this import.
     previous = os.environ.get("LIBSUMO_AS_TRACI")
     os.environ["LIBSUMO_AS_TRACI"] = "quiet"
     try:

@@ -18,8 +18,10 @@ from lxml import etree
 
 from sumo_grid.scenario.errors import ScenarioError
 from sumo_grid.scenario.model import (
+    LIMITS,
     MAX_AGENTS,
     MAX_DENSITY,
+    MAX_TARGET_SPEEDS,
     AgentSpec,
     Network,
     ObservationConfig,
@@ -116,42 +118,6 @@ def _inside(base: Path, ref: str, file: Path, elem: etree._Element, attr: str) -
 
 # --- limits ------------------------------------------------------------------------------
 
-LIMITS: dict[str, tuple[float, float]] = {
-    "timing.step_length": (0.001, 1.0),  # SUMO's smallest step is 1 ms
-    "timing.decision_period": (0.001, 60.0),
-    "timing.duration": (0.001, 3600.0),
-    "timing.warmup": (0.0, 3600.0),
-    "traffic.density": (0.0, MAX_DENSITY),
-    "traffic.speed_min": (0.0, 70.0),
-    "traffic.speed_max": (0.0, 70.0),
-    "traffic.vehicles": (1, 100_000),
-    "vtype.length": (0.5, 30.0),
-    "vtype.width": (0.5, 5.0),
-    "vtype.accel": (0.1, 20.0),
-    "vtype.decel": (0.1, 20.0),
-    "vtype.max_speed": (1.0, 100.0),
-    "population.initial_speed": (0.0, 100.0),
-    "population.spawn_min": (0.0, 1e6),
-    "population.spawn_max": (0.0, 1e6),
-    "population.spacing": (0.0, 1000.0),
-    "group.count": (1, MAX_AGENTS),
-    "reward.high_speed": (-1000.0, 1000.0),
-    "reward.collision": (-1000.0, 1000.0),
-    "reward.lane_preference": (-1000.0, 1000.0),
-    "reward.route_preference": (-1000.0, 1000.0),
-    "reward.speed_min": (0.0, 100.0),
-    "reward.speed_max": (0.0, 100.0),
-    "observation.vehicles": (1, 100),
-    "observation.perception": (1.0, 2000.0),
-    "range.min": (-1e5, 1e5),
-    "range.max": (-1e5, 1e5),
-    "actions.target_speeds": (0.0, 100.0),
-}
-"""Accepted range of every numeric attribute (``element.attribute``: (min, max)), enforced
-at load. Generous for real use (1000 agents, 100 vehicles/km/lane, an hour per episode),
-but a value beyond it would hang a reset or exhaust memory."""
-MAX_TARGET_SPEEDS = 10
-"""Rungs of the speed ladder at most."""
 RESERVED = "sumo_grid"
 """Prefix of the ids the SUMO environment gives its own types, routes and vehicles."""
 SUMO_TYPES = frozenset({"DEFAULT_VEHTYPE", "DEFAULT_PEDTYPE", "DEFAULT_BIKETYPE",
@@ -186,7 +152,7 @@ class _Reader:
         if not lo <= value <= hi:
             raise self.fail(elem, f"{attr}={elem.get(attr)!r} is outside [{lo:g}, {hi:g}]",
                             f"give {attr} a value in [{lo:g}, {hi:g}] (the documented limits, "
-                            "sumo_grid/scenario/loader.py LIMITS)")
+                            "sumo_grid/scenario/model.py LIMITS)")
         return value
 
     def num(self, elem: etree._Element | None, attr: str, default: float) -> float:

@@ -6,11 +6,13 @@ Lane indices are SUMO's throughout: 0 is the rightmost lane, counting to the dri
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-# highway-env's Kinematics defaults (MAX_SPEED 40 m/s, lane width 4 m), see FACTS.md.
+# highway-env's Kinematics defaults (highway_env/envs/common/observation.py: MAX_SPEED 40 m/s,
+# lane width 4 m).
 DEFAULT_FEATURE_RANGES: dict[str, tuple[float, float]] = {
     "x": (-200.0, 200.0),
     "vx": (-80.0, 80.0),
@@ -23,6 +25,53 @@ MAX_AGENTS = 1000
 MAX_DENSITY = 100.0
 """Background vehicles per km and lane beyond which the road is a standing queue (5 m cars
 with 5 m gaps fill 100 per km)."""
+
+
+LIMITS: dict[str, tuple[float, float]] = {
+    "timing.step_length": (0.001, 1.0),  # SUMO's smallest step is 1 ms
+    "timing.decision_period": (0.001, 60.0),
+    "timing.duration": (0.001, 3600.0),
+    "timing.warmup": (0.0, 3600.0),
+    "traffic.density": (0.0, MAX_DENSITY),
+    "traffic.speed_min": (0.0, 70.0),
+    "traffic.speed_max": (0.0, 70.0),
+    "traffic.vehicles": (1, 100_000),
+    "vtype.length": (0.5, 30.0),
+    "vtype.width": (0.5, 5.0),
+    "vtype.accel": (0.1, 20.0),
+    "vtype.decel": (0.1, 20.0),
+    "vtype.max_speed": (1.0, 100.0),
+    "population.initial_speed": (0.0, 100.0),
+    "population.spawn_min": (0.0, 1e6),
+    "population.spawn_max": (0.0, 1e6),
+    "population.spacing": (0.0, 1000.0),
+    "group.count": (1, MAX_AGENTS),
+    "reward.high_speed": (-1000.0, 1000.0),
+    "reward.collision": (-1000.0, 1000.0),
+    "reward.lane_preference": (-1000.0, 1000.0),
+    "reward.route_preference": (-1000.0, 1000.0),
+    "reward.speed_min": (0.0, 100.0),
+    "reward.speed_max": (0.0, 100.0),
+    "observation.vehicles": (1, 100),
+    "observation.perception": (1.0, 2000.0),
+    "range.min": (-1e5, 1e5),
+    "range.max": (-1e5, 1e5),
+    "actions.target_speeds": (0.0, 100.0),
+}
+"""Accepted range of every numeric attribute (``element.attribute``: (min, max)), enforced
+at load. Generous for real use (1000 agents, 100 vehicles/km/lane, an hour per episode),
+but a value beyond it would hang a reset or exhaust memory."""
+MAX_TARGET_SPEEDS = 10
+"""Rungs of the speed ladder at most."""
+
+
+def check_limit(key: str, value: float) -> float:
+    """``value`` if it lies within ``LIMITS[key]``; ``ValueError`` naming the range if not."""
+    lo, hi = LIMITS[key]
+    if not (math.isfinite(value) and lo <= value <= hi):
+        raise ValueError(f"{key.split('.')[-1]}={value!r} is outside [{lo:g}, {hi:g}] "
+                         "(sumo_grid/scenario/model.py LIMITS)")
+    return value
 
 
 @dataclass(frozen=True)
@@ -216,10 +265,13 @@ def _apply_override(s: Scenario, key: str, value: Any) -> Scenario:
     obs_fields = {f.name for f in dataclasses.fields(ObservationConfig)}
     reward_fields = {f.name for f in dataclasses.fields(RewardConfig)}
     if key in timing_fields:
-        return dataclasses.replace(s, timing=dataclasses.replace(s.timing, **{key: float(value)}))
+        value = check_limit(f"timing.{key}", float(value))
+        return dataclasses.replace(s, timing=dataclasses.replace(s.timing, **{key: value}))
     if key.startswith("reward_") and key[len("reward_") :] in reward_fields:
         reward = dataclasses.replace(s.reward, **{key[len("reward_") :]: value})
         return dataclasses.replace(s, reward=reward)
+    if key in ("vehicles", "perception"):
+        check_limit(f"observation.{key}", float(value))
     if key in obs_fields:
         observation = dataclasses.replace(s.observation, **{key: value})
         return dataclasses.replace(s, observation=observation)
