@@ -298,5 +298,5 @@ def test_cli_prints_one_line_and_fails(tmp_path, name):
                                             ("step_length", 1e-5), ("perception", 1e9),
                                             ("density", 1e8)])
 def test_overrides_are_bounded_too(scenario, key, value):
-    with pytest.raises(ValueError, match="outside|must lie in"):
+    with pytest.raises(ValueError, match=r"outside|must lie in"):
         scenario.with_overrides(**{key: value})
