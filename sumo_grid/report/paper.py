@@ -34,5 +34,6 @@ LABELS: dict[str, str] = {
     "generalist": "GRID", "bc": "BC", "airl": "AIRL", "ippo": "IPPO experts",
     "finetune/grid": "GRID", "finetune/bc": "BC", "finetune/airl": "AIRL",
     "finetune/right": "Right Specialist", "finetune/wrong": "Wrong Specialist",
+    "finetune/wrong_specialist": "wrong-lane expert (the Wrong Specialist's prior)",
     "random": "random", "idle": "idle"}
 """Method names as the paper prints them."""

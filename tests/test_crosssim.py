@@ -1,0 +1,115 @@
+"""The cross-simulator report on tiny runs: tables in markdown/LaTeX/CSV (the LaTeX parsed
+as a booktabs table fragment), the transfer matrix, figures, report.md, the CLI."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+
+from sumo_grid.report.crosssim import load_run, pooled, transfer_matrix
+from sumo_grid.scenario import load_scenario
+
+
+def check_tabular(tex: str) -> int:
+    """Parse a booktabs ``tabular`` fragment; return its body row count or fail."""
+    text = tex.strip()
+    head = re.match(r"\\begin\{tabular\}\{([lcr|]+)\}\n", text)
+    assert head, text[:80]
+    assert text.endswith(r"\end{tabular}")
+    cols = len(head.group(1).replace("|", ""))
+    assert text.count(r"\toprule") == text.count(r"\midrule") == text.count(r"\bottomrule") == 1
+    depth = 0
+    for ch in re.sub(r"\\[{}]", "", text):  # braces balance, escaped ones aside
+        depth += {"{": 1, "}": -1}.get(ch, 0)
+        assert depth >= 0
+    assert depth == 0
+    rows, body_started = 0, False
+    for line in text.splitlines()[1:-1]:
+        if line.strip() in (r"\toprule", r"\midrule", r"\bottomrule"):
+            body_started |= line.strip() == r"\midrule"
+            continue
+        assert line.rstrip().endswith(r"\\"), line
+        body = line.rstrip()[:-2]
+        assert len(re.findall(r"(?<!\\)&", body)) == cols - 1, line
+        assert not re.search(r"(?<!\\)[%#_]", body), line  # specials escaped
+        assert body.count("$") % 2 == 0, line
+        rows += body_started
+    return rows
+
+
+def test_report_from_one_run(tiny_run, tmp_path):
+    run, _ = tiny_run
+    out = tmp_path / "report"
+    proc = subprocess.run([sys.executable, "-m", "analysis.crosssim", str(run), "--out",
+                           str(out)], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    report = (out / "report.md").read_text()
+    for name in ("table1_sumo", "lanes_sumo", "finetune_sumo", "transfer"):
+        tex = (out / f"{name}.tex").read_text()
+        if tex:
+            numbers = pd.read_csv(out / f"{name}.csv")
+            if name == "transfer":  # long in the CSV: one row per (trained, evaluated) cell
+                numbers = numbers.drop_duplicates(["method", "trained_in"])
+            assert check_tabular(tex) == len(numbers), name
+        assert (out / f"{name}.md").is_file()
+    assert "## Transfer matrix" in report and "lane_occupancy.png" in report
+    assert (out / "lane_occupancy.png").stat().st_size > 5000
+    assert (out / "transfer.png").stat().st_size > 5000
+    # Every policy trained in SUMO has its home cell (retained 1) and its SUMO->highway cell.
+    matrix = pd.read_csv(out / "transfer.csv")
+    assert set(matrix["trained_in"]) == {"sumo"}
+    assert set(matrix["evaluated_in"]) == {"sumo", "highway"}
+    home = matrix[matrix["evaluated_in"] == "sumo"]
+    assert (home["retained"] == 1.0).all()
+    away = matrix[matrix["evaluated_in"] == "highway"]
+    assert (away["retained"] - away["return"] / away["home_return"]).abs().max() < 1e-12
+    # The paper's published numbers stand beside ours.
+    lanes = (out / "lanes_sumo.md").read_text()
+    assert "paper lane 0" in lanes
+    if (out / "table1_sumo.csv").stat().st_size > 1:
+        table = pd.read_csv(out / "table1_sumo.csv")
+        grid = table[table["method"] == "GRID"]
+        assert grid["paper_generalist_return"].iloc[0] == pytest.approx(34.7)
+
+
+def test_bad_run_directory_is_one_error_line(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "analysis.crosssim", str(tmp_path),
+                           "--out", str(tmp_path / "r")], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and "run.json" in lines[0]
+
+
+@pytest.mark.expensive
+def test_transfer_matrix_on_a_sumo_and_a_highway_run(tiny_run, tiny_run_highway, tmp_path):
+    runs = [load_run(tiny_run[0]), load_run(tiny_run_highway[0])]
+    frame = pooled(runs)
+    matrix = transfer_matrix(frame, load_scenario("4lane"))
+    for method in ("ippo", "generalist"):
+        cells = matrix[matrix["method"] == method]
+        assert {(t, e) for t, e in zip(cells["trained_in"], cells["evaluated_in"],
+                                       strict=True)} == {
+            ("sumo", "sumo"), ("sumo", "highway"), ("highway", "sumo"),
+            ("highway", "highway")}
+        for trained in ("sumo", "highway"):
+            mine = cells[cells["trained_in"] == trained].set_index("evaluated_in")
+            assert mine.loc[trained, "retained"] == pytest.approx(1.0)
+            other = "highway" if trained == "sumo" else "sumo"
+            assert mine.loc[other, "retained"] == pytest.approx(
+                mine.loc[other, "return"] / mine.loc[trained, "return"])
+    out = tmp_path / "both"
+    proc = subprocess.run([sys.executable, "-m", "analysis.crosssim", str(tiny_run[0]),
+                           str(tiny_run_highway[0]), "--out", str(out)],
+                          capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr
+    for sim in ("sumo", "highway"):
+        check_tabular((out / f"lanes_{sim}.tex").read_text())
+    report = (out / "report.md").read_text()
+    assert "cross_pearson_general" in report and "retained" in report
+    pearson = pd.read_csv(out / "cross_pearson_general.csv")
+    assert set(pearson["recordings_from"]) == {"sumo", "highway"}

@@ -1,0 +1,70 @@
+"""The evaluate stage on the shared tiny study (real SUMO and highway-env): every policy
+the run produced, in both simulators, seeds apart from training and recording."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+
+from sumo_grid.data.writer import record_seeds
+from sumo_grid.rollout.catalogue import discover
+from sumo_grid.seeding import EVALUATION_OFFSET, evaluation_seeds, training_seed
+
+COLUMNS = ["policy", "trained_in", "simulator", "seed", "vehicle", "n_vehicles", "scenario",
+           "scenario_version", "return", "raw_return", "length", "crashed", "mean_speed",
+           "held_out_abs", "steps_lane_0", "steps_lane_3"]
+
+
+def test_evaluation_seeds_are_disjoint_from_training_and_recording_seeds():
+    for seed in (0, 1, 2, 7, 41):
+        evaluation = set(evaluation_seeds(seed, 50))
+        training = {training_seed(seed, w, e) for w in range(16) for e in range(2000)}
+        recorded = set(record_seeds(seed, 1000))
+        assert not evaluation & training and not evaluation & recorded
+        assert min(evaluation) >= EVALUATION_OFFSET > max(training)
+    # Runs of different seeds do not share evaluation seeds either.
+    assert not set(evaluation_seeds(0, 50)) & set(evaluation_seeds(1, 50))
+
+
+def test_every_policy_in_both_simulators(tiny_run):
+    run, _ = tiny_run
+    results = pd.read_parquet(run / "evaluate" / "results.parquet")
+    assert all(c in results.columns for c in COLUMNS)
+    metrics = json.loads((run / "evaluate" / "metrics.json").read_text())
+    found, skipped = discover(run, ["agent_0", "agent_1", "agent_2"], "sumo",
+                              ["random", "idle"])
+    # Exactly the policies discovered, nothing skipped that exists, each in both simulators.
+    assert set(results["policy"]) == {e.name for e in found}
+    assert {"random", "idle", "ippo/agent_0", "ippo/agent_2"} <= set(results["policy"])
+    for _, g in results.groupby("policy"):
+        assert set(g["simulator"]) == {"sumo", "highway"}
+    learned = results[results["trained_in"] != "none"]
+    assert set(learned["trained_in"]) == {"sumo"}
+    assert set(results.loc[results["trained_in"] == "none", "policy"]) == {"random", "idle"}
+    # Each expert drives only its own vehicle; shared policies drive all three.
+    experts = results[results["policy"].str.startswith("ippo/")]
+    assert (experts["vehicle"] == experts["policy"].str.removeprefix("ippo/")).all()
+    assert set(results.loc[results["policy"] == "random", "vehicle"]) == {
+        "agent_0", "agent_1", "agent_2"}
+    # Generalists also alone (one vehicle), where they exist.
+    for name in ("generalist", "bc", "airl"):
+        if name in set(results["policy"]):
+            assert set(results.loc[results["policy"] == name, "n_vehicles"]) == {1, 3}
+    # Seeds: the ones reported, none of them a training or recording seed.
+    seeds = {s for v in metrics["seeds"].values() for s in v}
+    assert set(results["seed"]) == seeds and min(seeds) >= EVALUATION_OFFSET
+    manifest = json.loads((run / "record" / "manifest.json").read_text())
+    recorded = {s for shard in manifest["shards"] for s in shard["seeds"]}
+    assert not seeds & recorded
+    assert (results["scenario"] == "4lane").all() and (results["scenario_version"] == 1).all()
+    assert metrics["policies"]["random"]["sumo"]["3"]["vehicle_episodes"] == (
+        3 * len(metrics["seeds"]["sumo"]))
+    # What is absent is skipped and said (nothing failed to load).
+    assert metrics["skipped"] == skipped
+
+
+def test_missing_policies_are_skipped_and_named(tmp_path):
+    found, skipped = discover(tmp_path, ["agent_0"], "sumo", ["random"])
+    assert [e.name for e in found] == ["random"]
+    assert any("ippo experts" in s for s in skipped) and any("generalist" in s for s in skipped)
