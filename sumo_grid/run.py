@@ -121,7 +121,12 @@ def run(cfg: DictConfig) -> dict:
         "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "provenance": provenance(),
     })
-    return run_stages(cfg, run_dir, list(cfg.stages), force=cfg.force)
+    results = run_stages(cfg, run_dir, list(cfg.stages), force=cfg.force)
+    if "evaluate" in results:  # the study's end: the headline and the run's own report
+        from sumo_grid.report.crosssim import finish_run
+
+        print(finish_run(run_dir))
+    return results
 
 
 def help_text() -> str:

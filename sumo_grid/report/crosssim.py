@@ -217,6 +217,8 @@ def transfer_matrix(frame: pd.DataFrame, scenario, vehicles: int = 3) -> pd.Data
                             "return": mean, "return_se": se, "home_return": home_mean,
                             "retained": retained, "vehicle_episodes": len(cellframe),
                             "runs": cellframe["run"].nunique()})
+    out.sort(key=lambda r: (paper.rank(r["method"]), r["method"], r["trained_in"],
+                            r["evaluated_in"] != r["trained_in"]))
     return pd.DataFrame(out, columns=["method", "trained_in", "evaluated_in", "return",
                                       "return_se", "home_return", "retained",
                                       "vehicle_episodes", "runs"])
@@ -225,8 +227,10 @@ def transfer_matrix(frame: pd.DataFrame, scenario, vehicles: int = 3) -> pd.Data
 def transfer_display(matrix: pd.DataFrame) -> pd.DataFrame:
     """One row per (method, trained in); a column per evaluated-in simulator."""
     rows = []
-    for (method, trained), g in matrix.groupby(["method", "trained_in"], sort=True):
-        row = {"method": paper.LABELS.get(method, method), "trained in": trained}
+    groups = sorted(matrix.groupby(["method", "trained_in"], sort=True),
+                    key=lambda item: (paper.rank(item[0][0]), item[0][1]))
+    for (method, trained), g in groups:
+        row = {"method": paper.label(method, qualified=True), "trained in": trained}
         for _, r in g.iterrows():
             retained = "" if r["retained"] is None or r["retained"] != r["retained"] else (
                 f" ({100 * r['retained']:.0f}%)")
@@ -264,7 +268,7 @@ def _sentences(matrix: pd.DataFrame) -> list[str]:
                 r["retained"] != r["retained"]:
             continue
         lines.append(
-            f"- {paper.LABELS.get(r['method'], r['method'])} trained in {r['trained_in']} "
+            f"- {paper.label(r['method'], qualified=True)} trained in {r['trained_in']} "
             f"returns {r['return']:.1f} in {r['evaluated_in']} against {r['home_return']:.1f} "
             f"at home: {100 * r['retained']:.0f}% retained ({r['vehicle_episodes']} "
             f"vehicle-episodes, {r['runs']} run(s)).")
@@ -368,6 +372,27 @@ def _runs_table(runs: list[Run]) -> pd.DataFrame:
             "eval seeds": ", ".join(f"{k}: {len(v)}" for k, v in
                                     r.evaluation.get("seeds", {}).items())})
     return pd.DataFrame(rows)
+
+
+def headline(run: Run) -> str:
+    """The study's headline for one run: Table 1 in its home simulator and its transfer
+    matrix (markdown)."""
+    scenario = load_scenario(run.scenario)
+    display, _ = table1(run.results, run.simulator, scenario, 3)
+    matrix = transfer_matrix(run.results, scenario)
+    parts = [f"Table 1 ({run.simulator}, 3 vehicles; paper: highway-env):",
+             display.to_markdown(index=False) if len(display) else "(no generalist or "
+             "fine-tuned policy in this run)", "",
+             "Transfer (mean return; in brackets the share of the home return):",
+             transfer_display(matrix).to_markdown(index=False) if len(matrix) else "(none)"]
+    return "\n".join(parts)
+
+
+def finish_run(run_dir: str | Path) -> str:
+    """Build ``run_dir/report`` for one finished run; the headline and where it is."""
+    run_dir = Path(run_dir)
+    report = build_report([run_dir], run_dir / "report")
+    return f"{headline(load_run(run_dir))}\n\nreport: {report}"
 
 
 def main(argv: list[str] | None = None) -> int:

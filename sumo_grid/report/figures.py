@@ -134,6 +134,7 @@ def transfer_heatmap(matrix: pd.DataFrame, path: Path) -> str:
     matrix = matrix.assign(pair=matrix["trained_in"] + "→" + matrix["evaluated_in"])
     grid = matrix.pivot_table(index="method", columns="pair", values="retained",
                               aggfunc="first")
+    grid = grid.loc[sorted(grid.index, key=paper.rank)]
     values = grid.to_numpy(dtype=float)
     fig, ax = plt.subplots(figsize=(1.6 * grid.shape[1] + 2.5, 0.5 * grid.shape[0] + 1.6))
     image = ax.imshow(values, cmap="RdYlGn", vmin=0, vmax=max(1.2, np.nanmax(values)))
@@ -142,7 +143,7 @@ def transfer_heatmap(matrix: pd.DataFrame, path: Path) -> str:
             if np.isfinite(values[i, j]):
                 ax.text(j, i, f"{values[i, j]:.2f}", ha="center", va="center")
     ax.set_xticks(range(grid.shape[1]), list(grid.columns))
-    ax.set_yticks(range(grid.shape[0]), [paper.LABELS.get(m, m) for m in grid.index])
+    ax.set_yticks(range(grid.shape[0]), [paper.label(m, qualified=True) for m in grid.index])
     ax.set_title("return retained relative to the home simulator")
     fig.colorbar(image, ax=ax, fraction=0.046)
     fig.tight_layout()

@@ -37,3 +37,22 @@ LABELS: dict[str, str] = {
     "finetune/wrong_specialist": "wrong-lane expert (the Wrong Specialist's prior)",
     "random": "random", "idle": "idle"}
 """Method names as the paper prints them."""
+
+ORDER: tuple[str, ...] = ("ippo", "generalist", "bc", "airl", "finetune/grid", "finetune/bc",
+                          "finetune/airl", "finetune/right", "finetune/wrong",
+                          "finetune/wrong_specialist", "random", "idle")
+"""The order methods are listed in (the study's)."""
+
+
+def label(name: str, qualified: bool = False) -> str:
+    """The paper's name of a method; ``qualified`` tells fine-tuned priors from their
+    generalists (``GRID (fine-tuned)``) where both appear in one table."""
+    text = LABELS.get(name, name)
+    if qualified and name in ("finetune/grid", "finetune/bc", "finetune/airl"):
+        text += " (fine-tuned)"
+    return text
+
+
+def rank(name: str) -> int:
+    """Sort key: the study's order, unknown names last."""
+    return ORDER.index(name) if name in ORDER else len(ORDER)
