@@ -99,6 +99,15 @@ def select(names: list[str]) -> list[Stage]:
     return [s for n, s in STAGES.items() if not names or n in names]
 
 
+def _cpu_seconds() -> float:
+    """User + system CPU time of this process and of its waited-for children."""
+    import resource
+
+    own, kids = (resource.getrusage(w) for w in (resource.RUSAGE_SELF,
+                                                  resource.RUSAGE_CHILDREN))
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def run_stages(cfg: DictConfig, run_dir: Path, names: list[str], force: bool = False,
                log: Callable[[str], None] = print) -> dict[str, dict[str, Any]]:
     """Run the selected stages; return each stage's metrics (read back when cached)."""
@@ -124,10 +133,13 @@ def run_stages(cfg: DictConfig, run_dir: Path, names: list[str], force: bool = F
         folder.mkdir(parents=True, exist_ok=True)
         print_file.unlink(missing_ok=True)
         log(f"[{st.name}] running -> {folder}")
-        started = time.perf_counter()
+        started, cpu = time.perf_counter(), _cpu_seconds()
         metrics = st.run(StageContext(cfg, run_dir, folder))
+        # CPU seconds (this process and its finished workers) beside the wall time: on a
+        # shared machine they say more about the stage's cost than the wall clock does.
         write_json_atomic(folder / "timing.json",
                           {"wall_s": time.perf_counter() - started,
+                           "cpu_s": _cpu_seconds() - cpu,
                            "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
         write_json_atomic(metrics_file, metrics)
         # The fingerprint is written last: a stage interrupted before it reruns next time.

@@ -44,6 +44,9 @@ class Run:
     results: pd.DataFrame
     evaluation: dict[str, Any]
     timings: dict[str, float] = field(default_factory=dict)
+    """Wall seconds per stage (``timing.json``)."""
+    cpu: dict[str, float] = field(default_factory=dict)
+    """CPU seconds per stage, where recorded."""
 
     @property
     def simulator(self) -> str:
@@ -73,12 +76,15 @@ def load_run(path: str | Path) -> Run:
                           f"python -m sumo_grid.run out={path} stages=[evaluate] (with the "
                           "run's other settings)")
     info = json.loads(info_file.read_text())
-    timings = {}
+    timings, cpu = {}, {}
     for timing in sorted(path.glob("*/timing.json")):
-        timings[timing.parent.name] = float(json.loads(timing.read_text())["wall_s"])
+        record = json.loads(timing.read_text())
+        timings[timing.parent.name] = float(record["wall_s"])
+        if "cpu_s" in record:
+            cpu[timing.parent.name] = float(record["cpu_s"])
     evaluation = json.loads((path / "evaluate" / "metrics.json").read_text())
     results = pd.read_parquet(results_file).assign(run=path.name)
-    return Run(path, info, results, evaluation, timings)
+    return Run(path, info, results, evaluation, timings, cpu)
 
 
 def pooled(runs: list[Run]) -> pd.DataFrame:
@@ -290,6 +296,10 @@ def build_report(run_dirs: list[str | Path], out: str | Path) -> Path:
     from sumo_grid.atomic import write_text_atomic
     from sumo_grid.report import figures
 
+    # A report folder inside runs/ (``analysis.crosssim runs/* --out runs/report``) is
+    # passed over rather than refused.
+    run_dirs = [d for d in run_dirs if (Path(d) / "run.json").is_file()
+                or not (Path(d) / "report.md").is_file()]
     runs = [load_run(d) for d in run_dirs]
     if not runs:
         raise ReportError("no run directories given")
@@ -357,6 +367,12 @@ def _paper_lane(scenario) -> str:
     return "-" if held is None else f"{to_highway_lane(held, scenario.lanes)} (SUMO lane {held})"
 
 
+def _stage_rank(name: str) -> int:
+    from sumo_grid.stages import STUDY
+
+    return STUDY.index(name) if name in STUDY else len(STUDY)
+
+
 def _runs_table(runs: list[Run]) -> pd.DataFrame:
     rows = []
     for r in runs:
@@ -368,7 +384,9 @@ def _runs_table(runs: list[Run]) -> pd.DataFrame:
             "version": prov.get("version", "-"),
             "commit": (prov.get("commit") or "-")[:10],
             "wall time (min)": f"{sum(r.timings.values()) / 60:.1f}",
-            "stages (s)": ", ".join(f"{k} {v:.0f}" for k, v in r.timings.items()),
+            "CPU time (min)": f"{sum(r.cpu.values()) / 60:.1f}" if r.cpu else "-",
+            "stages (wall s)": ", ".join(f"{k} {r.timings[k]:.0f}" for k in
+                                         sorted(r.timings, key=_stage_rank)),
             "eval seeds": ", ".join(f"{k}: {len(v)}" for k, v in
                                     r.evaluation.get("seeds", {}).items())})
     return pd.DataFrame(rows)
