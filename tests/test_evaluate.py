@@ -68,3 +68,24 @@ def test_missing_policies_are_skipped_and_named(tmp_path):
     found, skipped = discover(tmp_path, ["agent_0"], "sumo", ["random"])
     assert [e.name for e in found] == ["random"]
     assert any("ippo experts" in s for s in skipped) and any("generalist" in s for s in skipped)
+
+
+def test_the_study_ends_with_its_headline_and_report(tiny_run):
+    run, proc = tiny_run
+    assert "Table 1 (sumo" in proc.stdout and "Transfer" in proc.stdout
+    report = run / "report" / "report.md"
+    assert f"report: {report}" in proc.stdout and report.is_file()
+    stages = ["rollout", "ippo", "record", "evaluate"]
+    for name in stages:  # every stage says how long it took
+        timing = json.loads((run / name / "timing.json").read_text())
+        assert timing["wall_s"] > 0 and timing["cpu_s"] > 0
+
+
+def test_twin_budget_is_the_default_study_smaller():
+    from sumo_grid.run import compose
+
+    default, twin = compose(["budget=default"]), compose(["budget=twin", "simulator=highway"])
+    assert twin.ippo.updates < default.ippo.updates
+    assert twin.ippo.n_steps == default.ippo.n_steps  # same shape, fewer updates
+    assert twin.evaluate.highway_episodes <= default.evaluate.highway_episodes
+    assert set(twin.ippo.checkpoints) <= set(range(twin.ippo.updates + 1))
