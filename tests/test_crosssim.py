@@ -113,3 +113,22 @@ def test_transfer_matrix_on_a_sumo_and_a_highway_run(tiny_run, tiny_run_highway,
     assert "cross_pearson_general" in report and "retained" in report
     pearson = pd.read_csv(out / "cross_pearson_general.csv")
     assert set(pearson["recordings_from"]) == {"sumo", "highway"}
+
+
+def test_runs_of_one_simulator_are_pooled(tiny_run, tmp_path):
+    import shutil
+
+    from sumo_grid.report.crosssim import lane_table
+
+    one = load_run(tiny_run[0])
+    twin = tmp_path / "copy-of-run"
+    shutil.copytree(tiny_run[0], twin)
+    both = pooled([one, load_run(twin)])
+    assert len(both) == 2 * len(one.results) and both["run"].nunique() == 2
+    scenario = load_scenario("4lane")
+    _, single = lane_table(one.results, "sumo", scenario)
+    _, double = lane_table(both, "sumo", scenario)
+    assert (double["vehicle_episodes"] == 2 * single["vehicle_episodes"]).all()
+    # The same episodes twice: pooled occupancy unchanged.
+    cols = [c for c in single.columns if c.startswith("paper_lane_")]
+    pd.testing.assert_frame_equal(single[cols], double[cols])
