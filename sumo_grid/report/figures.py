@@ -41,7 +41,7 @@ def lane_occupancy_bars(frame: pd.DataFrame, scenario, path: Path) -> str:
     evaluated in)."""
     data = frame[frame["n_vehicles"] == 3]
     pairs = sorted({(t, e) for t, e in zip(data["trained_in"], data["simulator"], strict=True)
-                    if t != "none"})
+                    if t != "none"}, key=lambda p: (SIMULATORS.index(p[0]), p[0] != p[1]))
     if not pairs:
         return "(no learned policy evaluated)"
     plt = _plt()
@@ -134,17 +134,21 @@ def transfer_heatmap(matrix: pd.DataFrame, path: Path) -> str:
     matrix = matrix.assign(pair=matrix["trained_in"] + "→" + matrix["evaluated_in"])
     grid = matrix.pivot_table(index="method", columns="pair", values="retained",
                               aggfunc="first")
-    grid = grid.loc[sorted(grid.index, key=paper.rank)]
+    order = [f"{t}→{e}" for t in SIMULATORS for e in (t, *[x for x in SIMULATORS if x != t])]
+    grid = grid.loc[sorted(grid.index, key=paper.rank),
+                    [c for c in order if c in grid.columns]]
     values = grid.to_numpy(dtype=float)
-    fig, ax = plt.subplots(figsize=(1.6 * grid.shape[1] + 2.5, 0.5 * grid.shape[0] + 1.6))
-    image = ax.imshow(values, cmap="RdYlGn", vmin=0, vmax=max(1.2, np.nanmax(values)))
+    fig, ax = plt.subplots(figsize=(1.5 * grid.shape[1] + 4.5, 0.4 * grid.shape[0] + 1.8))
+    image = ax.imshow(values, cmap="RdYlGn", vmin=0, vmax=max(1.2, np.nanmax(values)),
+                      aspect="auto")
     for i in range(values.shape[0]):
         for j in range(values.shape[1]):
             if np.isfinite(values[i, j]):
                 ax.text(j, i, f"{values[i, j]:.2f}", ha="center", va="center")
-    ax.set_xticks(range(grid.shape[1]), list(grid.columns))
+    ax.set_xticks(range(grid.shape[1]), [c.replace("→", "\n→ ") for c in grid.columns])
     ax.set_yticks(range(grid.shape[0]), [paper.label(m, qualified=True) for m in grid.index])
-    ax.set_title("return retained relative to the home simulator")
+    ax.set_title("return retained (share of home)", fontsize=10)
+    ax.set_xlabel("trained in → evaluated in")
     fig.colorbar(image, ax=ax, fraction=0.046)
     fig.tight_layout()
     return _save(fig, path)
