@@ -1,8 +1,8 @@
 # @package _global_
-# The paper's study size (FACTS.md): 50 evaluation seeds.
+# The paper's study size (Chang et al. 2026, arXiv:2606.18537): 50 evaluation seeds.
 rollout:
   episodes: 50
-# IPPO at FACTS.md's settings (n_steps 2048, batch 256, 10 epochs, ...), long enough for
+# IPPO at the paper's settings (n_steps 2048, batch 256, 10 epochs, ...), long enough for
 # expert drivers; recordings from early exploratory to final checkpoints.
 ippo:
   updates: 300
@@ -12,7 +12,7 @@ record:
   episodes: 100
   episodes_per_shard: 10
   expert_episodes: 1000
-# The study stages at the paper's settings (FACTS: BC 500 epochs, batch 2048; AIRL and
+# The study stages at the paper's settings (Chang et al. 2026: BC 500 epochs, batch 2048; AIRL and
 # every PPO learner with the IPPO settings; 1000 expert demonstrations).
 generalist:
   ppo: {updates: 300}
