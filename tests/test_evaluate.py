@@ -9,6 +9,7 @@ import pandas as pd
 
 from sumo_grid.data.writer import record_seeds
 from sumo_grid.rollout.catalogue import discover
+from sumo_grid.scenario import load_scenario
 from sumo_grid.seeding import EVALUATION_OFFSET, evaluation_seeds, training_seed
 
 COLUMNS = ["policy", "trained_in", "simulator", "seed", "vehicle", "n_vehicles", "scenario",
@@ -57,7 +58,9 @@ def test_every_policy_in_both_simulators(tiny_run):
     manifest = json.loads((run / "record" / "manifest.json").read_text())
     recorded = {s for shard in manifest["shards"] for s in shard["seeds"]}
     assert not seeds & recorded
-    assert (results["scenario"] == "4lane").all() and (results["scenario_version"] == 1).all()
+    version = load_scenario("4lane").version
+    assert (results["scenario"] == "4lane").all()
+    assert (results["scenario_version"] == version).all()
     assert metrics["policies"]["random"]["sumo"]["3"]["vehicle_episodes"] == (
         3 * len(metrics["seeds"]["sumo"]))
     # What is absent is skipped and said (nothing failed to load).
