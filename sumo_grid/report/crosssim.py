@@ -44,6 +44,9 @@ class Run:
     results: pd.DataFrame
     evaluation: dict[str, Any]
     timings: dict[str, float] = field(default_factory=dict)
+    """Wall seconds per stage (``timing.json``)."""
+    cpu: dict[str, float] = field(default_factory=dict)
+    """CPU seconds per stage, where recorded."""
 
     @property
     def simulator(self) -> str:
@@ -73,12 +76,15 @@ def load_run(path: str | Path) -> Run:
                           f"python -m sumo_grid.run out={path} stages=[evaluate] (with the "
                           "run's other settings)")
     info = json.loads(info_file.read_text())
-    timings = {}
+    timings, cpu = {}, {}
     for timing in sorted(path.glob("*/timing.json")):
-        timings[timing.parent.name] = float(json.loads(timing.read_text())["wall_s"])
+        record = json.loads(timing.read_text())
+        timings[timing.parent.name] = float(record["wall_s"])
+        if "cpu_s" in record:
+            cpu[timing.parent.name] = float(record["cpu_s"])
     evaluation = json.loads((path / "evaluate" / "metrics.json").read_text())
     results = pd.read_parquet(results_file).assign(run=path.name)
-    return Run(path, info, results, evaluation, timings)
+    return Run(path, info, results, evaluation, timings, cpu)
 
 
 def pooled(runs: list[Run]) -> pd.DataFrame:
@@ -217,6 +223,8 @@ def transfer_matrix(frame: pd.DataFrame, scenario, vehicles: int = 3) -> pd.Data
                             "return": mean, "return_se": se, "home_return": home_mean,
                             "retained": retained, "vehicle_episodes": len(cellframe),
                             "runs": cellframe["run"].nunique()})
+    out.sort(key=lambda r: (paper.rank(r["method"]), r["method"], r["trained_in"],
+                            r["evaluated_in"] != r["trained_in"]))
     return pd.DataFrame(out, columns=["method", "trained_in", "evaluated_in", "return",
                                       "return_se", "home_return", "retained",
                                       "vehicle_episodes", "runs"])
@@ -225,8 +233,10 @@ def transfer_matrix(frame: pd.DataFrame, scenario, vehicles: int = 3) -> pd.Data
 def transfer_display(matrix: pd.DataFrame) -> pd.DataFrame:
     """One row per (method, trained in); a column per evaluated-in simulator."""
     rows = []
-    for (method, trained), g in matrix.groupby(["method", "trained_in"], sort=True):
-        row = {"method": paper.LABELS.get(method, method), "trained in": trained}
+    groups = sorted(matrix.groupby(["method", "trained_in"], sort=True),
+                    key=lambda item: (paper.rank(item[0][0]), item[0][1]))
+    for (method, trained), g in groups:
+        row = {"method": paper.label(method, qualified=True), "trained in": trained}
         for _, r in g.iterrows():
             retained = "" if r["retained"] is None or r["retained"] != r["retained"] else (
                 f" ({100 * r['retained']:.0f}%)")
@@ -264,7 +274,7 @@ def _sentences(matrix: pd.DataFrame) -> list[str]:
                 r["retained"] != r["retained"]:
             continue
         lines.append(
-            f"- {paper.LABELS.get(r['method'], r['method'])} trained in {r['trained_in']} "
+            f"- {paper.label(r['method'], qualified=True)} trained in {r['trained_in']} "
             f"returns {r['return']:.1f} in {r['evaluated_in']} against {r['home_return']:.1f} "
             f"at home: {100 * r['retained']:.0f}% retained ({r['vehicle_episodes']} "
             f"vehicle-episodes, {r['runs']} run(s)).")
@@ -286,6 +296,10 @@ def build_report(run_dirs: list[str | Path], out: str | Path) -> Path:
     from sumo_grid.atomic import write_text_atomic
     from sumo_grid.report import figures
 
+    # A report folder inside runs/ (``analysis.crosssim runs/* --out runs/report``) is
+    # passed over rather than refused.
+    run_dirs = [d for d in run_dirs if (Path(d) / "run.json").is_file()
+                or not (Path(d) / "report.md").is_file()]
     runs = [load_run(d) for d in run_dirs]
     if not runs:
         raise ReportError("no run directories given")
@@ -353,6 +367,12 @@ def _paper_lane(scenario) -> str:
     return "-" if held is None else f"{to_highway_lane(held, scenario.lanes)} (SUMO lane {held})"
 
 
+def _stage_rank(name: str) -> int:
+    from sumo_grid.stages import STUDY
+
+    return STUDY.index(name) if name in STUDY else len(STUDY)
+
+
 def _runs_table(runs: list[Run]) -> pd.DataFrame:
     rows = []
     for r in runs:
@@ -364,10 +384,33 @@ def _runs_table(runs: list[Run]) -> pd.DataFrame:
             "version": prov.get("version", "-"),
             "commit": (prov.get("commit") or "-")[:10],
             "wall time (min)": f"{sum(r.timings.values()) / 60:.1f}",
-            "stages (s)": ", ".join(f"{k} {v:.0f}" for k, v in r.timings.items()),
+            "CPU time (min)": f"{sum(r.cpu.values()) / 60:.1f}" if r.cpu else "-",
+            "stages (wall s)": ", ".join(f"{k} {r.timings[k]:.0f}" for k in
+                                         sorted(r.timings, key=_stage_rank)),
             "eval seeds": ", ".join(f"{k}: {len(v)}" for k, v in
                                     r.evaluation.get("seeds", {}).items())})
     return pd.DataFrame(rows)
+
+
+def headline(run: Run) -> str:
+    """The study's headline for one run: Table 1 in its home simulator and its transfer
+    matrix (markdown)."""
+    scenario = load_scenario(run.scenario)
+    display, _ = table1(run.results, run.simulator, scenario, 3)
+    matrix = transfer_matrix(run.results, scenario)
+    parts = [f"Table 1 ({run.simulator}, 3 vehicles; paper: highway-env):",
+             display.to_markdown(index=False) if len(display) else "(no generalist or "
+             "fine-tuned policy in this run)", "",
+             "Transfer (mean return; in brackets the share of the home return):",
+             transfer_display(matrix).to_markdown(index=False) if len(matrix) else "(none)"]
+    return "\n".join(parts)
+
+
+def finish_run(run_dir: str | Path) -> str:
+    """Build ``run_dir/report`` for one finished run; the headline and where it is."""
+    run_dir = Path(run_dir)
+    report = build_report([run_dir], run_dir / "report")
+    return f"{headline(load_run(run_dir))}\n\nreport: {report}"
 
 
 def main(argv: list[str] | None = None) -> int:
