@@ -146,3 +146,17 @@ def test_round_trip_from_sumo_recordings(tmp_path):
     assert load(folder).history == fitted.history
     overlap = state_overlap(data)
     assert set(overlap) == {0, 1} and all(0.0 <= v <= 1.0 for v in overlap.values())
+
+
+def test_relabelled_lane_coefficient_keeps_the_split_exact(tmp_path):
+    """The sensitivity study's relabelling: R_p = general + c * lane indicator."""
+    from sumo_grid.grid.sensitivity import preference_share, relabel_lane
+
+    synthetic_recording(tmp_path / "rec", episodes=4, steps=5)
+    data = GridDataset.from_recordings(tmp_path / "rec")
+    strong = relabel_lane(data, 1.0)
+    lane = data.rows["rc_lane_preference"].to_numpy()
+    assert np.allclose(strong.rows["specific_reward"], lane)
+    assert np.allclose(strong.r, data.rows["general_reward"] + lane, atol=1e-6)
+    assert np.allclose(data.r, data.rows["general_reward"] + 0.5 * lane, atol=1e-6)  # untouched
+    assert preference_share(data, 0.1) < preference_share(data, 1.0)

@@ -188,9 +188,11 @@ def run(cfg: SensitivityConfig) -> pd.DataFrame:
             block["train_rows"], block["held_rows"] = len(train), len(held)
             block["own_lane_share"] = own_lane_share(train)
             write_json_atomic(cache, {"settings": settings, "figures": block})
-        print(f"[sensitivity] {name}: r_g {block['pearson_general']:.3f} "
-              f"(ceiling {block['ceiling_pearson_general']:.3f}), r_s "
-              f"{block['pearson_specific']:.3f}, lane_bias {block['lane_bias']:.3f}", flush=True)
+        shown = {k: "-" if block.get(k) is None else f"{block[k]:.3f}" for k in (
+            "pearson_general", "ceiling_pearson_general", "pearson_specific", "lane_bias")}
+        print(f"[sensitivity] {name}: r_g {shown['pearson_general']} (ceiling "
+              f"{shown['ceiling_pearson_general']}), r_s {shown['pearson_specific']}, "
+              f"lane_bias {shown['lane_bias']}", flush=True)
         table.append(_row(name, preset, block))
     frame = pd.DataFrame(table)
     write_with_atomic(out / "sensitivity.csv", lambda tmp: frame.to_csv(tmp, index=False))
