@@ -12,8 +12,10 @@ record:
   episodes: 100
   episodes_per_shard: 10
   expert_episodes: 1000
-# The study stages at the paper's settings (FACTS: BC 500 epochs, batch 2048; AIRL and
-# every PPO learner with the IPPO settings; 1000 expert demonstrations).
+# The study stages at the GRID paper's settings: BC 500 epochs at batch 2048, AIRL's
+# generator and every other PPO learner with the IPPO settings, 1000 expert
+# demonstrations. The paper's fine-tuning step budget is not stated in the sources we
+# have: 100 updates of 2048 steps x n_envs each (the same for all five) is our choice.
 generalist:
   ppo: {updates: 300}
 baselines:
