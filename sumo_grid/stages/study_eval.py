@@ -77,8 +77,10 @@ def figures_table(summaries: dict[str, dict[str, Any]], lanes: int,
 
 def write_tables(folder: Path, name: str, table: str, episodes: pd.DataFrame,
                  caption: str) -> None:
-    """``folder/<name>.md`` (caption + table) and ``folder/<name>_episodes.csv``."""
+    """``folder/<name>.md`` (provenance, caption, table) and ``folder/<name>_episodes.csv``."""
     from sumo_grid.atomic import write_text_atomic
+    from sumo_grid.provenance import provenance_line
 
-    write_text_atomic(folder / f"{name}.md", f"{caption}\n\n{table}\n")
+    write_text_atomic(folder / f"{name}.md", f"<!-- {provenance_line()} -->\n{caption}\n\n"
+                                             f"{table}\n")
     write_text_atomic(folder / f"{name}_episodes.csv", episodes.to_csv(index=False))

@@ -40,14 +40,15 @@ record:
 # The study stages, sized for minutes on 2 cores (generalist <= 3, baselines <= 3,
 # finetune <= 4 for all five): 20 generalist updates and 8 AIRL generator updates of
 # 512 lockstep steps x n_envs; BC on 20 expert episodes (paper: 1000) for up to 500
-# epochs with early stopping; fine-tuning 4 updates of 256 steps each (the paper's
-# budget is far larger, see budget=paper), curve points every 2 updates on 3 seeds.
+# epochs with early stopping; fine-tuning 6 updates of 512 steps x n_envs each (far
+# below budget=paper), curve points every 2 updates on 3 fixed seeds; a Wrong Specialist
+# trained here (only when the IPPO agent of that lane misses the expert bar) gets 10.
 generalist:
   ppo: {updates: 20}
 baselines:
   airl: {ppo: {updates: 8}}
 finetune:
-  ppo: {updates: 4, n_steps: 256}
-  wrong_updates: 20
+  ppo: {updates: 6}
+  wrong_updates: 10
   curve_every: 2
   curve_episodes: 3
