@@ -1,4 +1,5 @@
-"""Stages of a run: each writes its artefacts and a ``metrics.json`` into ``out/<stage>/``.
+"""Stages of a run: each writes its artefacts, a ``metrics.json`` and a ``timing.json``
+(its wall time) into ``out/<stage>/``.
 
 A stage is skipped when its folder holds a ``metrics.json`` and a fingerprint equal to the
 current one: a hash of the config sections the stage reads and of its upstream stages'
@@ -9,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,7 +43,8 @@ class Stage:
     inputs: tuple[str, ...]
     """Config keys the stage reads (top-level names or sections)."""
     after: tuple[str, ...] = ()
-    """Stages whose outputs this one reads."""
+    """Stages whose outputs this one reads (names of stages not registered are passed
+    over, so a stage can list the whole study while its stages land one by one)."""
 
 
 STAGES: dict[str, Stage] = {}
@@ -70,7 +73,7 @@ def order_stages(names: tuple[str, ...]) -> None:
         raise ValueError(f"order {names} must name every stage; it lacks {missing}")
     names = tuple(n for n in names if n in STAGES)
     for i, name in enumerate(names):
-        late = [u for u in STAGES[name].after if u not in names[:i]]
+        late = [u for u in STAGES[name].after if u in STAGES and u not in names[:i]]
         if late:
             raise ValueError(f"stage {name} needs {late} before it")
     ordered = {n: STAGES[n] for n in names}
@@ -82,7 +85,7 @@ def fingerprint(cfg: DictConfig, st: Stage, upstream: dict[str, str]) -> str:
     """Hash of the stage's config inputs and its upstream fingerprints."""
     inputs = {k: OmegaConf.to_container(cfg, resolve=True).get(k) for k in st.inputs}
     blob = json.dumps({"stage": st.name, "inputs": inputs,
-                       "upstream": {u: upstream.get(u) for u in st.after}},
+                       "upstream": {u: upstream.get(u) for u in st.after if u in STAGES}},
                       sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
@@ -113,14 +116,19 @@ def run_stages(cfg: DictConfig, run_dir: Path, names: list[str], force: bool = F
             log(f"[{st.name}] up to date, not rerun ({metrics_file})")
             results[st.name] = json.loads(metrics_file.read_text())
             continue
-        missing = [u for u in st.after if not (run_dir / u / "metrics.json").is_file()]
+        missing = [u for u in st.after
+                   if u in STAGES and not (run_dir / u / "metrics.json").is_file()]
         if missing:
             raise RuntimeError(f"stage {st.name} needs the output of {', '.join(missing)}; "
                                f"run it first (stages=[{','.join([*missing, st.name])}])")
         folder.mkdir(parents=True, exist_ok=True)
         print_file.unlink(missing_ok=True)
         log(f"[{st.name}] running -> {folder}")
+        started = time.perf_counter()
         metrics = st.run(StageContext(cfg, run_dir, folder))
+        write_json_atomic(folder / "timing.json",
+                          {"wall_s": time.perf_counter() - started,
+                           "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
         write_json_atomic(metrics_file, metrics)
         # The fingerprint is written last: a stage interrupted before it reruns next time.
         write_text_atomic(print_file, prints[st.name] + "\n")

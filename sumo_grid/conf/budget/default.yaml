@@ -3,7 +3,7 @@
 rollout:
   episodes: 3
 # IPPO for a few minutes on 2 cores (40 updates x 512 steps x n_envs). Departures from
-# FACTS.md, all for the budget (measured on 4lane, seed 0; see the README):
+# the paper's IPPO settings, all for the budget (measured on 4lane, seed 0; see the README):
 # - n_steps 512 (not 2048): more updates from the same samples;
 # - learning rate 1e-3 (not 3e-4) and ent_coef 0.01 (not 0.05): at 3e-4 the agents
 #   preferring the middle lanes had not settled after 60 updates;
@@ -52,3 +52,9 @@ finetune:
   wrong_updates: 10
   curve_every: 2
   curve_episodes: 3
+# evaluate: every policy in both simulators within about 3 minutes on 2 cores. 20 seeds in
+# SUMO; the highway-env twin is about 10x slower (highway-env's IDMVehicle.act), so it
+# gets 5 seeds per policy at this budget (budget=paper: 50 in both).
+evaluate:
+  episodes: 20
+  highway_episodes: 5

@@ -1,8 +1,8 @@
 # @package _global_
-# The paper's study size (FACTS.md): 50 evaluation seeds.
+# The paper's study size (Chang et al. 2026, arXiv:2606.18537): 50 evaluation seeds.
 rollout:
   episodes: 50
-# IPPO at FACTS.md's settings (n_steps 2048, batch 256, 10 epochs, ...), long enough for
+# IPPO at the paper's settings (n_steps 2048, batch 256, 10 epochs, ...), long enough for
 # expert drivers; recordings from early exploratory to final checkpoints.
 ippo:
   updates: 300
@@ -12,10 +12,10 @@ record:
   episodes: 100
   episodes_per_shard: 10
   expert_episodes: 1000
-# The study stages at the GRID paper's settings: BC 500 epochs at batch 2048, AIRL's
-# generator and every other PPO learner with the IPPO settings, 1000 expert
-# demonstrations. The paper's fine-tuning step budget is not stated in the sources we
-# have: 100 updates of 2048 steps x n_envs each (the same for all five) is our choice.
+# The study stages at the paper's settings (Chang et al. 2026: BC 500 epochs, batch 2048;
+# AIRL and every PPO learner with the IPPO settings; 1000 expert demonstrations). The
+# paper's fine-tuning step budget is not stated in the sources we have: 100 updates of
+# 2048 steps x n_envs each (the same for all five) is our choice.
 generalist:
   ppo: {updates: 300}
 baselines:
@@ -25,3 +25,7 @@ finetune:
   wrong_updates: 300
   curve_every: 10
   curve_episodes: 10
+# evaluate: the paper's 50 seeds per policy, in both simulators.
+evaluate:
+  episodes: 50
+  highway_episodes: 50

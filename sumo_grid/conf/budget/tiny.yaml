@@ -19,6 +19,11 @@ record:
   episodes_per_shard: 1
   duration: 5
   expert_episodes: 2
+evaluate:
+  episodes: 1
+  highway_episodes: 1
+  duration: 3
+  n_envs: 1
 # GRID: seconds. Two seeds of a small network for a few epochs, half the episodes held out.
 grid:
   seeds: [0, 1]
