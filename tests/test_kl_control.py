@@ -111,25 +111,25 @@ def test_beta_zero_is_plain_ppo_and_beta_changes_the_update(road_pool, tmp_path)
     cfg = tiny_cfg()
     agents = list(road_pool.possible_agents)
     shared = LearnerMap.shared(agents, "ft")
-    # A prior to start from: one update of plain PPO.
-    training.train(cfg, road_pool, tmp_path / "prior", seed=3, key="p", learners=shared,
-                   progress=False, log=lambda _: None)
+    # A prior (one update of plain PPO) and a different starting point (its initial
+    # weights), so that the KL term is not zero from the first step.
+    training.train(tiny_cfg(checkpoints=[0]), road_pool, tmp_path / "prior", seed=3, key="p",
+                   learners=shared, progress=False, log=lambda _: None)
     prior = load_policy(tmp_path / "prior" / "policies" / "ft")
+    start = load_policy(tmp_path / "prior" / "checkpoints" / "update_000000" / "ft")
     runs = {"plain": None,
             "beta0": KLControl(lambda b: b.rewards, prior, 0.0),
             "beta1": KLControl(lambda b: b.rewards, prior, 1.0)}
     weights = {}
     for name, hook in runs.items():
         training.train(cfg, road_pool, tmp_path / name, seed=5, key=name, learners=shared,
-                       relabel=hook, init={"ft": prior}, progress=False, log=lambda _: None)
+                       relabel=hook, init={"ft": start}, progress=False, log=lambda _: None)
         weights[name] = final_weights(tmp_path / name, "ft")
     for k, v in weights["plain"].items():
         np.testing.assert_array_equal(v.numpy(), weights["beta0"][k].numpy(), err_msg=k)
+    assert runs["beta1"].last["kl_term"] != 0.0
     assert any(not np.array_equal(v.numpy(), weights["beta1"][k].numpy())
                for k, v in weights["plain"].items())
-    # The first update starts at the prior: the KL term is 0 before any change (up to
-    # float32 round-off between the sampling pass and log_prob).
-    assert abs(runs["beta1"].last["kl_estimate"]) < 1e-5
 
 
 class CountingReward:
