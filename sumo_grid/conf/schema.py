@@ -6,9 +6,11 @@ Stages add their own section here; every field has a docstring, cleanrl-style.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import PurePath
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
+from omegaconf import OmegaConf
 
 
 @dataclass
@@ -26,7 +28,8 @@ class RolloutConfig:
 
 @dataclass
 class IppoConfig:
-    """The ``ippo`` stage: one SB3 PPO learner per agent, stepped in lockstep (FACTS.md)."""
+    """The ``ippo`` stage: one SB3 PPO learner per agent, stepped in lockstep (the paper's
+    demonstrators)."""
 
     updates: int = 30
     """PPO updates of every learner; each update follows ``n_steps`` lockstep steps."""
@@ -87,7 +90,8 @@ class RecordConfig:
 
     checkpoints: list[int] = field(default_factory=list)
     """Update counts to record from; empty: every checkpoint the ``ippo`` stage kept, the
-    early exploratory ones included (the paper's practice, FACTS.md)."""
+    early exploratory ones included (the paper's practice: data that covers
+    exploration and expert behaviour)."""
     episodes: int = 10
     """Episodes recorded from each checkpoint."""
     episodes_per_shard: int = 5
@@ -100,6 +104,31 @@ class RecordConfig:
     """Episodes of the FINAL population recorded as a separate, tagged set of expert
     demonstrations (``DIR/record/expert/``) for BC and AIRL; GRID's checkpoint mix is
     not changed by it. The paper used 1000; 0 records none."""
+
+
+@dataclass
+class EvaluateConfig:
+    """The ``evaluate`` stage: every policy of the run in both simulators."""
+
+    episodes: int = 20
+    """Evaluation seeds per policy in SUMO (and in the twin unless ``highway_episodes``);
+    the paper used 50."""
+    highway_episodes: int | None = None
+    """Evaluation seeds per policy in the highway-env twin (about 10x slower than SUMO);
+    None: ``episodes``."""
+    simulators: list[str] = field(default_factory=lambda: ["sumo", "highway"])
+    """Simulators every policy is evaluated in, whichever trained it."""
+    references: list[str] = field(default_factory=lambda: ["random", "idle"])
+    """Built-in policies evaluated beside the learned ones."""
+    single_vehicle: bool = True
+    """Also evaluate each generalist alone (agents=1: one car among the traffic)."""
+    deterministic: bool = False
+    """Take each learned policy's most likely action instead of sampling (sampling uses
+    one draw per vehicle and step from the episode's generators)."""
+    duration: float | None = None
+    """Episode length override in seconds (None: the scenario's)."""
+    n_envs: int | None = None
+    """Environments in parallel, one process each; None: the machine's CPU count."""
 
 
 @dataclass
@@ -272,8 +301,9 @@ class RunConfig:
     """SUMO backend: libsumo (fast, one per process) or traci."""
     seed: int = 0
     """One seed for everything: random, numpy, torch and SUMO's --seed."""
-    out: str = "runs/${scenario}-${simulator}-seed${seed}"
-    """Run directory; each stage writes into out/<stage>/."""
+    out: str = "runs/${run_name:${scenario}}-${simulator}-seed${seed}"
+    """Run directory; each stage writes into out/<stage>/ (a scenario given as a path
+    names it by its file stem: runs/my_road-sumo-seed0)."""
     stages: list[str] = field(default_factory=list)
     """Stages to run, in pipeline order; empty runs all of them."""
     force: bool = False
@@ -287,8 +317,16 @@ class RunConfig:
     generalist: GeneralistConfig = field(default_factory=GeneralistConfig)
     baselines: BaselinesConfig = field(default_factory=BaselinesConfig)
     finetune: FinetuneConfig = field(default_factory=FinetuneConfig)
+    evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
+
+
+def run_name(scenario: str) -> str:
+    """A scenario's name in a run directory: a shipped name as is, a path by its stem."""
+    path = PurePath(scenario)
+    return path.stem if scenario.endswith(".xml") or len(path.parts) > 1 else scenario
 
 
 def register() -> None:
     """Register the schema with Hydra's ConfigStore (idempotent)."""
+    OmegaConf.register_new_resolver("run_name", run_name, replace=True)
     ConfigStore.instance().store(name="run_schema", node=RunConfig)

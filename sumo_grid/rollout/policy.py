@@ -118,8 +118,9 @@ class LaneKeeping:
 
 
 class SB3Policy:
-    """An SB3 ``ActorCriticPolicy`` behind the ``Policy`` protocol (its own observation
-    scaling, if any, lives inside it)."""
+    """A live SB3 ``ActorCriticPolicy`` (e.g. mid-training) behind the ``Policy`` protocol;
+    its observation scaling, if any, lives inside it. A saved policy folder loads with
+    ``sumo_grid.load_policy`` instead."""
 
     def __init__(self, policy) -> None:
         self.policy = policy

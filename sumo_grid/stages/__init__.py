@@ -3,6 +3,7 @@
 from sumo_grid.pipeline import order_stages
 from sumo_grid.stages import (  # noqa: F401  (each registers its stage)
     baselines,
+    evaluate,
     finetune,
     generalist,
     grid,
