@@ -32,6 +32,11 @@ ippo:
     lane_preference: 1.0
     high_speed: 1.0
     collision: -7.0
+  # Training-only headway shaping (sumo_grid.rl.shaping): most crashes of the shaped
+  # population were rear-ends driven on FASTER with the leader 5-16 m ahead; this
+  # subtracts 3 * clip(1 - headway / 1.5 s, 0, 1) after each step. Off: headway_penalty=0.
+  headway_penalty: 3.0
+  min_headway: 1.5
   eval_episodes: 20
 record:
   episodes: 10
