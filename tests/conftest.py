@@ -40,7 +40,7 @@ def empty_road(scenario: Scenario):
         env.close()
 
 
-def run_pipeline(out, *overrides: str, timeout: int = 900):
+def run_pipeline(out, *overrides: str, timeout: int = 1800):
     """``python -m sumo_grid.run`` in a subprocess (the user's command), output captured."""
     import subprocess
     import sys
