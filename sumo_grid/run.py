@@ -121,7 +121,12 @@ def run(cfg: DictConfig) -> dict:
         "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "provenance": provenance(),
     })
-    return run_stages(cfg, run_dir, list(cfg.stages), force=cfg.force)
+    results = run_stages(cfg, run_dir, list(cfg.stages), force=cfg.force)
+    if "evaluate" in results:  # the study's end: the headline and the run's own report
+        from sumo_grid.report.crosssim import finish_run
+
+        print(finish_run(run_dir))
+    return results
 
 
 def help_text() -> str:
@@ -157,6 +162,9 @@ def _cfg_flag(argv: list[str]) -> tuple[str | None, list[str]]:
 def main(argv: list[str] | None = None) -> int:
     """Entry point: parse, run, and turn every expected failure into one line."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    from sumo_grid.console import error_line, survive_closed_pipe
+
+    survive_closed_pipe()
     try:
         if any(a in ("-h", "--help") for a in argv):
             print(help_text())
@@ -182,7 +190,7 @@ def main(argv: list[str] | None = None) -> int:
         from sumo_grid.scenario import ScenarioError
 
         kind = "" if isinstance(err, ScenarioError | UsageError) else f"{type(err).__name__}: "
-        print(f"error: {kind}{' '.join(str(err).split())}", file=sys.stderr)
+        error_line(f"error: {kind}{' '.join(str(err).split())}")  # never after a bar
         return 2
     return 0
 

@@ -16,13 +16,16 @@ is. Neither ever retries: SUMO takes every placed vehicle at its spot.
 
 Per decision the environment makes one ``simulationStep`` call (all substeps inside SUMO),
 one command per agent whose target changed, and reads state through subscriptions: the
-simulation's colliding/arrived lists (which accumulate over the multi-step call) and one
-context subscription per road edge that returns every vehicle on the road, agents
-included, for all agents at once (the observer keeps those within perception).
+simulation's colliding/arrived lists (which accumulate over the multi-step call) and, per
+agent, one context subscription of everything within perception, the agent included. (One
+edge-wide context subscription shared by all agents was tried: SUMO's geometric search for
+it costs more per step than three agents' contexts save in reads, see the benchmark notes.)
 """
 
 from __future__ import annotations
 
+import os
+import sys
 import tempfile
 from pathlib import Path
 from typing import Any, ClassVar
@@ -42,19 +45,25 @@ SPEED_MODE_UNSAFE = 0b00110  # regard max accel/decel only: no safe-speed check
 LANE_CHANGE_MODE_UNSAFE = 0  # no autonomous changes; TraCI changes ignore other drivers
 
 
+MOBIL_LIKE = 'lcCooperative="0" lcSpeedGain="0.1" lcKeepRight="0.25"'
+"""LC2013 settings with which the background changes lanes as often, and to each side, as
+highway-v0's MOBIL drivers (measured in scenarios/4lane.rou.xml's comment)."""
+
+
 def density_routes(scenario: Scenario) -> str:
     """A SUMO route file with one Poisson flow per lane for a ``density`` traffic spec.
 
     Flow per lane = density x mean speed; desired speeds span [speed_min, speed_max]. The
-    vehicle type copies highway-env's IDMVehicle parameters. Density 0 is an empty road.
+    vehicle type copies highway-env's IDMVehicle parameters and drives ``MOBIL_LIKE``
+    lane changes. Density 0 is an empty road.
     """
     tr = scenario.traffic
     if not tr.density:
         return "<routes/>\n"
-    lanes = min(scenario.network.edges[e] for e in tr.route)
+    lanes = scenario.network.route_lanes(tr.route)
     mean = 0.5 * (tr.speed_min + tr.speed_max)
     per_hour = tr.density * mean * 3.6
-    limit = 30.0
+    limit = min(scenario.network.edge_speeds[e] for e in tr.route)
     lo, hi = tr.speed_min / limit, tr.speed_max / limit
     flows = "\n".join(
         f'  <flow id="bg{k}" route="bg" type="background" begin="0" end="1e9" '
@@ -65,7 +74,7 @@ def density_routes(scenario: Scenario) -> str:
         f'  <vType id="background" carFollowModel="IDM" accel="3.0" decel="5.0" '
         f'emergencyDecel="9.0" tau="1.5" minGap="5.0" delta="4" length="5.0" width="2.0" '
         f'sigma="0" speedFactor="normc({(lo + hi) / 2:.4f},{(hi - lo) / 4:.4f},{lo:.4f},'
-        f'{hi:.4f})"/>\n'
+        f'{hi:.4f})" {MOBIL_LIKE}/>\n'
         f'  <route id="bg" edges="{" ".join(tr.route)}"/>\n{flows}\n</routes>\n')
 
 
@@ -80,6 +89,13 @@ class SumoEnv(DrivingEnv):
                  render_mode: str | None = None, backend: str = "libsumo") -> None:
         super().__init__(scenario, seed, render_mode)
         gui = render_mode == "human"
+        if gui and sys.platform.startswith("linux") and not (
+                os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            # sumo-gui would exit at once and TraCI would keep retrying to connect.
+            raise RuntimeError(
+                "render_mode='human' opens sumo-gui, which needs a display, and neither "
+                "DISPLAY nor WAYLAND_DISPLAY is set. Fix: run in a desktop session or under "
+                "xvfb-run, or leave render_mode unset")
         self.sim = Simulator("traci" if gui else backend, gui=gui)
         self._tmp = tempfile.TemporaryDirectory(prefix="sumo_grid_")
         routes = scenario.traffic.routes_file
@@ -110,11 +126,6 @@ class SumoEnv(DrivingEnv):
         self._period = scenario.timing.decision_period
         self._left_y = scenario.network.left_lane_y
         self._preferred = {a.name: set(a.preferred_route) for a in scenario.population.agents}
-        # One context subscription per road edge gives every vehicle on it (and within
-        # ``_reach`` of its centre line, junction lanes included) in one read per decision,
-        # shared by all agents: cheaper than one context subscription per agent.
-        self._watched = list(scenario.network.edges)
-        self._reach = scenario.network.lane_width * max(scenario.network.edges.values())
 
     # --- episode start -----------------------------------------------------------------
 
@@ -126,9 +137,6 @@ class SumoEnv(DrivingEnv):
             conn = self.sim.conn
             self._setup_types(conn)
             conn.simulation.subscribe(self._sim_vars)
-            for edge in self._watched:
-                conn.edge.subscribeContext(edge, self._tc.CMD_GET_VEHICLE_VARIABLE,
-                                           self._reach, self._vars)
             layout = placement.background_layout(self.scenario, self.traffic_rng)
             if timing.warmup > 0:
                 self._add_background(conn, layout, skip=set())
@@ -141,7 +149,7 @@ class SumoEnv(DrivingEnv):
             known = set(conn.vehicle.getIDList())
             for vid in self._vid.values():
                 if vid in known:
-                    conn.vehicle.remove(vid)
+                    self._release(conn, vid)
             taken = self._occupancy(conn)
         self._episode += 1
         spots, cleared = placement.place_agents(self.scenario, self.np_random, taken)
@@ -154,6 +162,12 @@ class SumoEnv(DrivingEnv):
             beside = self._beside(taken, spots, set(cleared))
         self._place_agents(conn, spots, beside)
         self._time = conn.simulation.getTime()
+
+    def _release(self, conn, vid: str) -> None:
+        # A subscription of a removed vehicle would make the next step fail.
+        conn.vehicle.unsubscribeContext(vid, self._tc.CMD_GET_VEHICLE_VARIABLE,
+                                        self.scenario.observation.perception)
+        conn.vehicle.remove(vid)
 
     def _setup_types(self, conn) -> None:
         vt = self.scenario.population.vtype
@@ -261,7 +275,10 @@ class SumoEnv(DrivingEnv):
         if missing:  # never retried: a refusal here is a bug in the placement rule
             raise RuntimeError(f"SUMO refused to insert {'; '.join(missing)} although the "
                                "spot keeps the scenario's spacing clear")
-        self._vid.update(vids)
+        for agent, vid in vids.items():
+            self._vid[agent] = vid
+            conn.vehicle.subscribeContext(vid, self._tc.CMD_GET_VEHICLE_VARIABLE,
+                                          self.scenario.observation.perception, self._vars)
 
     # --- one decision ------------------------------------------------------------------
 
@@ -296,26 +313,26 @@ class SumoEnv(DrivingEnv):
         colliding = set(sim.get(tc.VAR_COLLIDING_VEHICLES_IDS, ()))
         arrived = set(sim.get(tc.VAR_ARRIVED_VEHICLES_IDS, ()))
         states: dict[str, AgentState] = {}
-        # Every vehicle on the road in one read: the edge-wide context subscriptions.
-        everyone: dict[str, dict] = {}
-        for edge in self._watched:
-            everyone.update(conn.edge.getContextSubscriptionResults(edge))
-        ids = list(everyone)
-        rows = self._kinematics([everyone[v] for v in ids])  # one conversion for all
-        index = {v: i for i, v in enumerate(ids)}
-        keep = np.ones(len(ids), dtype=bool)
+        alive, values, spans = [], [], []
         for agent in agents:
             vid = self._vid[agent]
-            if vid in colliding or vid in arrived or vid not in index:
-                # Not on the watched road any more without a collision: it left.
+            if vid in colliding or vid in arrived:
                 status = "crashed" if vid in colliding else "left"
                 states[agent] = AgentState(status, lane=self._states[agent].lane)
                 continue
-            i = index[vid]
-            own, ego = everyone[vid], rows[i]
-            keep[i] = False
-            others = rows[keep, :4]  # any superset of the perceived vehicles will do
-            keep[i] = True
+            # A vehicle's context includes the vehicle itself: one read gives both.
+            around = conn.vehicle.getContextSubscriptionResults(vid)
+            own = around.pop(vid)
+            alive.append((agent, own))
+            values.append(own)
+            values.extend(around.values())
+            spans.append(len(around))
+        # One conversion for every vehicle that any agent sees.
+        rows = self._kinematics(values)
+        start = 0
+        for (agent, own), n in zip(alive, spans, strict=True):
+            ego, others = rows[start], rows[start + 1 : start + 1 + n, :4]
+            start += 1 + n
             states[agent] = AgentState(
                 "alive", ego=ego[:4], others=others, lane=int(own[tc.VAR_LANE_INDEX]),
                 speed=float(ego[4]),
@@ -335,6 +352,12 @@ class SumoEnv(DrivingEnv):
     def vehicle_ids(self) -> dict[str, str]:
         """SUMO vehicle id of every agent of the current episode (live or not)."""
         return dict(self._vid)
+
+    def background_lanes(self) -> dict[str, int]:
+        """The lane of every vehicle on the road that is not an agent, by SUMO id."""
+        conn, agents = self.sim.conn, set(self._vid.values())
+        return {vid: conn.vehicle.getLaneIndex(vid) for vid in conn.vehicle.getIDList()
+                if vid not in agents}
 
     def background(self) -> np.ndarray:
         """(n, 3) rows of (lane, front position, speed) of every vehicle on the population's

@@ -28,6 +28,17 @@ def own_lane_margin(summary: dict[str, Any], preferred: int) -> float | None:
     return occ[preferred] - max(o for k, o in enumerate(occ) if k != preferred)
 
 
+def lane_counts_table(episodes: pd.DataFrame, preferred: dict[str, int], lanes: int) -> str:
+    """The paper's appendix table: per agent, steps in each lane summed over all its
+    vehicle-episodes (``metrics.vehicle_episodes``), and the average episode length."""
+    rows = []
+    for agent, g in episodes.groupby("agent", sort=True):
+        rows.append({"agent": agent, "preferred lane": preferred[agent],
+                     **{f"lane {k}": int(g[f"steps_lane_{k}"].sum()) for k in range(lanes)},
+                     "episodes": len(g), "average length": f"{g['length'].mean():.1f}"})
+    return pd.DataFrame(rows).to_markdown(index=False)
+
+
 def agent_table(per_policy: dict[str, dict[str, dict[str, Any]]], preferred: dict[str, int],
                 lanes: int) -> str:
     """Markdown: one row per (policy, agent): pooled lane shares (SUMO numbering, the

@@ -16,9 +16,15 @@ from omegaconf import OmegaConf
 
 from sumo_grid.atomic import write_text_atomic
 from sumo_grid.pipeline import StageContext, stage
-from sumo_grid.report.population import agent_table, own_lane_margin, plot_agent_occupancy
+from sumo_grid.report.population import (
+    agent_table,
+    lane_counts_table,
+    own_lane_margin,
+    plot_agent_occupancy,
+)
 from sumo_grid.rl import training as lockstep
 from sumo_grid.rl.env_pool import EnvPool, EnvSpec
+from sumo_grid.rl.shaping import HeadwayShaping
 from sumo_grid.rollout import metrics, run_episodes
 from sumo_grid.rollout.policy import RandomPolicy
 from sumo_grid.seeding import evaluation_seeds
@@ -56,8 +62,10 @@ def run(ctx: StageContext) -> dict[str, Any]:
     n_envs = lockstep.n_processes(icfg.n_envs)
     train_reward = dict(icfg.train_reward)
     with EnvPool(env_spec(cfg, icfg.duration, train_reward), n_envs) as pool:
+        shaping = HeadwayShaping(pool.scenario, float(icfg.headway_penalty),
+                                 float(icfg.min_headway)) if icfg.headway_penalty else None
         training = lockstep.train(icfg, pool, ctx.dir, seed=int(cfg.seed),
-                                  key=training_key(cfg), trainer="ippo",
+                                  key=training_key(cfg), relabel=shaping, trainer="ippo",
                                   progress=cfg.progress)
     # Evaluated on the scenario's own reward, whatever the training reward was.
     with EnvPool(env_spec(cfg, icfg.duration), n_envs) as pool:
@@ -81,6 +89,8 @@ def run(ctx: StageContext) -> dict[str, Any]:
                  for a in scenario.population.agents}
     table = agent_table(summaries, preferred, lanes)
     write_text_atomic(ctx.dir / "lane_occupancy.md", table + "\n")
+    write_text_atomic(ctx.dir / "lane_counts.md",
+                      lane_counts_table(tables["ippo"], preferred, lanes) + "\n")
     plot_agent_occupancy(summaries["ippo"], preferred, lanes, ctx.dir / "lane_occupancy.png",
                          f"IPPO lane occupancy, {cfg.scenario} ({cfg.simulator}), "
                          f"{icfg.updates} updates")
@@ -94,6 +104,16 @@ def run(ctx: StageContext) -> dict[str, Any]:
         "faster_than_random": all((ours[a]["mean_speed"]["mean"] or 0)
                                   > (rnd[a]["mean_speed"]["mean"] or 0) for a in ours),
     }
+    # The demonstrators' expert bar (issue 14): every agent in its own lane at least 70% of
+    # its steps, crashing in at most 35% of its episodes, faster than random.
+    checks |= {
+        "own_lane_share_at_least_0.7": all(
+            (m["lane_occupancy_sumo"][preferred[a]] or 0) >= 0.7 for a, m in ours.items()),
+        "crash_rate_at_most_0.35": all(m["crash_rate"]["mean"] <= 0.35 for m in ours.values()),
+    }
+    checks["expert"] = all(checks[k] for k in ("own_lane_share_at_least_0.7",
+                                               "crash_rate_at_most_0.35",
+                                               "faster_than_random"))
     print("population checks: " + ", ".join(f"{k}={v}" for k, v in checks.items()))
     return {"training": training, "evaluation": summaries, "checks": checks,
             "eval_seeds": seeds, "n_envs": n_envs, "training_key": training_key(cfg)}

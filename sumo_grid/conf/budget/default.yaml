@@ -32,6 +32,11 @@ ippo:
     lane_preference: 1.0
     high_speed: 1.0
     collision: -7.0
+  # Training-only headway shaping (sumo_grid.rl.shaping): most crashes of the shaped
+  # population were rear-ends driven on FASTER with the leader 5-16 m ahead; this
+  # subtracts 3 * clip(1 - headway / 1.5 s, 0, 1) after each step. Off: headway_penalty=0.
+  headway_penalty: 3.0
+  min_headway: 1.5
   eval_episodes: 20
 record:
   episodes: 10
@@ -58,3 +63,11 @@ finetune:
 evaluate:
   episodes: 20
   highway_episodes: 5
+# GRID on the recordings: 3 GRID seeds of the chosen preset with R_g 256x4 instead of the
+# paper's 1024x4 (a quarter of the width, 1/16 of the matmul work per step), so that the
+# stage stays near 1.5 min on 2 idle cores; the split figures at 256 are in
+# docs/notes/grid-driving.md. budget=paper fits the preset's own width.
+grid:
+  seeds: [0, 1, 2]
+  overrides:
+    general: {hidden: 256}

@@ -29,3 +29,8 @@ finetune:
 evaluate:
   episodes: 50
   highway_episodes: 50
+# GRID at the paper's sizes (R_g 1024x4, the presets' own), 3 seeds, with the paper's
+# `driving` preset fitted beside the chosen one for comparison.
+grid:
+  seeds: [0, 1, 2]
+  compare: [driving]

@@ -1,0 +1,94 @@
+"""The evaluate stage on the shared tiny study (real SUMO and highway-env): every policy
+the run produced, in both simulators, seeds apart from training and recording."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+
+from sumo_grid.data.writer import record_seeds
+from sumo_grid.rollout.catalogue import discover
+from sumo_grid.scenario import load_scenario
+from sumo_grid.seeding import EVALUATION_OFFSET, evaluation_seeds, training_seed
+
+COLUMNS = ["policy", "trained_in", "simulator", "seed", "vehicle", "n_vehicles", "scenario",
+           "scenario_version", "return", "raw_return", "length", "crashed", "mean_speed",
+           "held_out_abs", "steps_lane_0", "steps_lane_3"]
+
+
+def test_evaluation_seeds_are_disjoint_from_training_and_recording_seeds():
+    for seed in (0, 1, 2, 7, 41):
+        evaluation = set(evaluation_seeds(seed, 50))
+        training = {training_seed(seed, w, e) for w in range(16) for e in range(2000)}
+        recorded = set(record_seeds(seed, 1000))
+        assert not evaluation & training and not evaluation & recorded
+        assert min(evaluation) >= EVALUATION_OFFSET > max(training)
+    # Runs of different seeds do not share evaluation seeds either.
+    assert not set(evaluation_seeds(0, 50)) & set(evaluation_seeds(1, 50))
+
+
+def test_every_policy_in_both_simulators(tiny_run):
+    run, _ = tiny_run
+    results = pd.read_parquet(run / "evaluate" / "results.parquet")
+    assert all(c in results.columns for c in COLUMNS)
+    metrics = json.loads((run / "evaluate" / "metrics.json").read_text())
+    found, skipped = discover(run, ["agent_0", "agent_1", "agent_2"], "sumo",
+                              ["random", "idle"])
+    # Exactly the policies discovered, nothing skipped that exists, each in both simulators.
+    assert set(results["policy"]) == {e.name for e in found}
+    assert {"random", "idle", "ippo/agent_0", "ippo/agent_2"} <= set(results["policy"])
+    for _, g in results.groupby("policy"):
+        assert set(g["simulator"]) == {"sumo", "highway"}
+    learned = results[results["trained_in"] != "none"]
+    assert set(learned["trained_in"]) == {"sumo"}
+    assert set(results.loc[results["trained_in"] == "none", "policy"]) == {"random", "idle"}
+    # Each expert drives only its own vehicle; shared policies drive all three.
+    experts = results[results["policy"].str.startswith("ippo/")]
+    assert (experts["vehicle"] == experts["policy"].str.removeprefix("ippo/")).all()
+    assert set(results.loc[results["policy"] == "random", "vehicle"]) == {
+        "agent_0", "agent_1", "agent_2"}
+    # Generalists also alone (one vehicle), where they exist.
+    for name in ("generalist", "bc", "airl"):
+        if name in set(results["policy"]):
+            assert set(results.loc[results["policy"] == name, "n_vehicles"]) == {1, 3}
+    # Seeds: the ones reported, none of them a training or recording seed.
+    seeds = {s for v in metrics["seeds"].values() for s in v}
+    assert set(results["seed"]) == seeds and min(seeds) >= EVALUATION_OFFSET
+    manifest = json.loads((run / "record" / "manifest.json").read_text())
+    recorded = {s for shard in manifest["shards"] for s in shard["seeds"]}
+    assert not seeds & recorded
+    version = load_scenario("4lane").version
+    assert (results["scenario"] == "4lane").all()
+    assert (results["scenario_version"] == version).all()
+    assert metrics["policies"]["random"]["sumo"]["3"]["vehicle_episodes"] == (
+        3 * len(metrics["seeds"]["sumo"]))
+    # What is absent is skipped and said (nothing failed to load).
+    assert metrics["skipped"] == skipped
+
+
+def test_missing_policies_are_skipped_and_named(tmp_path):
+    found, skipped = discover(tmp_path, ["agent_0"], "sumo", ["random"])
+    assert [e.name for e in found] == ["random"]
+    assert any("ippo experts" in s for s in skipped) and any("generalist" in s for s in skipped)
+
+
+def test_the_study_ends_with_its_headline_and_report(tiny_run):
+    run, proc = tiny_run
+    assert "Table 1 (sumo" in proc.stdout and "Transfer" in proc.stdout
+    report = run / "report" / "report.md"
+    assert f"report: {report}" in proc.stdout and report.is_file()
+    stages = ["rollout", "ippo", "record", "evaluate"]
+    for name in stages:  # every stage says how long it took
+        timing = json.loads((run / name / "timing.json").read_text())
+        assert timing["wall_s"] > 0 and timing["cpu_s"] > 0
+
+
+def test_twin_budget_is_the_default_study_smaller():
+    from sumo_grid.run import compose
+
+    default, twin = compose(["budget=default"]), compose(["budget=twin", "simulator=highway"])
+    assert twin.ippo.updates < default.ippo.updates
+    assert twin.ippo.n_steps == default.ippo.n_steps  # same shape, fewer updates
+    assert twin.evaluate.highway_episodes <= default.evaluate.highway_episodes
+    assert set(twin.ippo.checkpoints) <= set(range(twin.ippo.updates + 1))
