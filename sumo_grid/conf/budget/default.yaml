@@ -32,6 +32,11 @@ ippo:
     lane_preference: 1.0
     high_speed: 1.0
     collision: -7.0
+  # Training-only headway shaping (sumo_grid.rl.shaping): most crashes of the shaped
+  # population were rear-ends driven on FASTER with the leader 5-16 m ahead; this
+  # subtracts 3 * clip(1 - headway / 1.5 s, 0, 1) after each step. Off: headway_penalty=0.
+  headway_penalty: 3.0
+  min_headway: 1.5
   eval_episodes: 20
 record:
   episodes: 10
@@ -40,15 +45,16 @@ record:
 # The study stages, sized for minutes on 2 cores (generalist <= 3, baselines <= 3,
 # finetune <= 4 for all five): 20 generalist updates and 8 AIRL generator updates of
 # 512 lockstep steps x n_envs; BC on 20 expert episodes (paper: 1000) for up to 500
-# epochs with early stopping; fine-tuning 4 updates of 256 steps each (the paper's
-# budget is far larger, see budget=paper), curve points every 2 updates on 3 seeds.
+# epochs with early stopping; fine-tuning 6 updates of 512 steps x n_envs each (far
+# below budget=paper), curve points every 2 updates on 3 fixed seeds; a Wrong Specialist
+# trained here (only when the IPPO agent of that lane misses the expert bar) gets 10.
 generalist:
   ppo: {updates: 20}
 baselines:
   airl: {ppo: {updates: 8}}
 finetune:
-  ppo: {updates: 4, n_steps: 256}
-  wrong_updates: 20
+  ppo: {updates: 6}
+  wrong_updates: 10
   curve_every: 2
   curve_episodes: 3
 # evaluate: every policy in both simulators within about 3 minutes on 2 cores. 20 seeds in
