@@ -242,7 +242,9 @@ def transfer_display(matrix: pd.DataFrame) -> pd.DataFrame:
                 f" ({100 * r['retained']:.0f}%)")
             row[f"in {r['evaluated_in']}"] = cell(r["return"], r["return_se"], 1) + retained
         rows.append(row)
-    return pd.DataFrame(rows)
+    columns = ["method", "trained in", *[f"in {s}" for s in SIMULATORS
+                                         if (matrix["evaluated_in"] == s).any()]]
+    return pd.DataFrame(rows, columns=columns).fillna("-")
 
 
 def cross_pearson_general(runs: list[Run]) -> tuple[pd.DataFrame, str | None]:
