@@ -162,6 +162,9 @@ def _cfg_flag(argv: list[str]) -> tuple[str | None, list[str]]:
 def main(argv: list[str] | None = None) -> int:
     """Entry point: parse, run, and turn every expected failure into one line."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    from sumo_grid.console import error_line, survive_closed_pipe
+
+    survive_closed_pipe()
     try:
         if any(a in ("-h", "--help") for a in argv):
             print(help_text())
@@ -187,7 +190,7 @@ def main(argv: list[str] | None = None) -> int:
         from sumo_grid.scenario import ScenarioError
 
         kind = "" if isinstance(err, ScenarioError | UsageError) else f"{type(err).__name__}: "
-        print(f"error: {kind}{' '.join(str(err).split())}", file=sys.stderr)
+        error_line(f"error: {kind}{' '.join(str(err).split())}")  # never after a bar
         return 2
     return 0
 
