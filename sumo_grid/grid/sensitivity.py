@@ -42,6 +42,8 @@ from sumo_grid.grid.dataset import GridDataset
 VARIANTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "base": ({}, {}),
     "paper_driving": ({"@preset": "driving"}, {}),
+    "tanh_activation": ({"activation": "tanh"}, {}),
+    "mean_centring": ({"centring": "mean"}, {}),
     "epochs_300_no_early_stop": ({"epochs": 300, "patience": None}, {}),
     "epochs_30": ({"epochs": 30}, {}),
     "lr_1e-3": ({"lr": 1e-3}, {}),
@@ -72,7 +74,7 @@ class SensitivityConfig:
     """Recording folder (a ``record`` stage's output)."""
     out: str = "grid_sensitivity"
     """Output folder."""
-    base: str = "driving_recommended"
+    base: str = "driving_median"
     """Preset every variant starts from."""
     variants: list[str] = field(default_factory=lambda: list(VARIANTS))
     """Which variants to run (names of ``VARIANTS``)."""
@@ -186,16 +188,54 @@ def run(cfg: SensitivityConfig) -> pd.DataFrame:
             block["train_rows"], block["held_rows"] = len(train), len(held)
             block["own_lane_share"] = own_lane_share(train)
             write_json_atomic(cache, {"settings": settings, "figures": block})
-        print(f"[sensitivity] {name}: r_g {block['pearson_general']:.3f} "
-              f"(ceiling {block['ceiling_pearson_general']:.3f}), r_s "
-              f"{block['pearson_specific']:.3f}, lane_bias {block['lane_bias']:.3f}", flush=True)
+        shown = {k: "-" if block.get(k) is None else f"{block[k]:.3f}" for k in (
+            "pearson_general", "ceiling_pearson_general", "pearson_specific", "lane_bias")}
+        print(f"[sensitivity] {name}: r_g {shown['pearson_general']} (ceiling "
+              f"{shown['ceiling_pearson_general']}), r_s {shown['pearson_specific']}, "
+              f"lane_bias {shown['lane_bias']}", flush=True)
         table.append(_row(name, preset, block))
     frame = pd.DataFrame(table)
     write_with_atomic(out / "sensitivity.csv", lambda tmp: frame.to_csv(tmp, index=False))
     write_text_atomic(out / "sensitivity.md", frame.to_markdown(index=False, floatfmt=".3f")
                       + "\n")
     plot(frame, out / "sensitivity.png", f"base {cfg.base}, seeds {list(cfg.seeds)}")
+    strength = {"base": 0.1, "lane_0.3": 0.3, "lane_1.0": 1.0}
+    if set(strength) <= set(frame["variant"]):
+        plot_preference_strength(frame, data, strength, out / "preference_strength.png")
     return frame
+
+
+def preference_share(data: GridDataset, coefficient: float) -> float:
+    """Share of R_p's variance the lane preference carries at ``coefficient``."""
+    d = relabel_lane(data, coefficient)
+    return float(np.var(d.rows["specific_reward"]) / np.var(d.r))
+
+
+def plot_preference_strength(frame: pd.DataFrame, data: GridDataset,
+                             strength: dict[str, float], path: Path) -> None:
+    """Split quality against the share of the reward the lane preference carries."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = frame.set_index("variant").loc[list(strength)]
+    share = [preference_share(data, c) for c in strength.values()]
+    fig, ax = plt.subplots(figsize=(5.5, 4), constrained_layout=True)
+    ax.plot(share, rows["pearson_specific"], "o-", label="pearson_specific")
+    ax.plot(share, rows["pearson_general"] / rows["ceiling_pearson_general"], "s-",
+            label="pearson_general / ceiling")
+    ax.plot(share, rows["lane_bias"] / rows["pooled_lane_bias"], "^-",
+            label="lane_bias / pooled_lane_bias")
+    for x, c in zip(share, strength.values(), strict=True):
+        ax.annotate(f"lane coef {c}", (x, 0.02), fontsize=7, ha="center")
+    ax.set_xscale("log")
+    ax.set_xlabel("share of R_p's variance carried by the lane preference")
+    ax.set_ylim(0, 1.2)
+    ax.axhline(0.8, color="k", ls=":", lw=0.8)
+    ax.legend(fontsize=8)
+    write_with_atomic(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    plt.close(fig)
 
 
 def _row(name: str, preset: str, b: dict[str, Any]) -> dict[str, Any]:
