@@ -92,10 +92,13 @@ class GridConfig:
     so it judges the split rather than the fit (one driving fit stopped at epoch 25)."""
     seed: int = 0
     """Seeds the embeddings, the weights, the split and the minibatch order."""
-    threads: int = 0
-    """torch CPU threads while training; 0: the cores not busy when the fit starts (CPU
-    count minus the load average, at least 1), so a busy machine costs a fit its fair
-    share rather than spinning threads against another process."""
+    threads: int = 1
+    """torch CPU threads while training. 1 (the default) keeps a fit reproducible: float
+    reductions differ between thread counts, and on driving data those few bits can
+    decide the split. It is also the fair share on a busy machine (torch's threads spin
+    against another process; 1 thread beat 2 in every row of benchmarks/grid_train.py
+    under load). 0: the cores not busy when the fit starts (faster on an idle machine,
+    but the result then depends on the machine's load)."""
     device: str = "cpu"
     """torch device to train on, e.g. cpu or cuda."""
     progress: bool = True
