@@ -1,5 +1,5 @@
 """Every reported figure of a policy, computed from agent-step rows (``run_episodes``
-rows or recordings), with the paper's definitions (Gulino et al., GRID, evaluation
+rows or recordings), with the paper's definitions (Chang et al. 2026, arXiv:2606.18537, evaluation
 appendix; highway-env's reward normalisation).
 
 Per vehicle-episode (``vehicle_episodes``): a vehicle's episode ends when it crashes,
