@@ -1,6 +1,6 @@
 """Every reported figure of a policy, computed from agent-step rows (``run_episodes``
-rows or recordings), with the paper's definitions (Chang et al. 2026, arXiv:2606.18537, evaluation
-appendix; highway-env's reward normalisation).
+rows or recordings), with the paper's definitions (Chang et al. 2026, arXiv:2606.18537,
+evaluation appendix; highway-env's reward normalisation).
 
 Per vehicle-episode (``vehicle_episodes``): a vehicle's episode ends when it crashes,
 leaves the road or time runs out, and its figures are
