@@ -39,14 +39,15 @@ from sumo_grid.rl.policy import load_policy, policy_kwargs, save_policy
 from sumo_grid.rl.ppo_settings import ppo_settings
 from sumo_grid.rl.trajectory import RolloutBatch
 from sumo_grid.scenario import load_scenario
-from sumo_grid.stages.generalist import demonstrators, run_key
-from sumo_grid.stages.ippo import env_spec
-from sumo_grid.stages.study_eval import (
+from sumo_grid.stages.context import (
+    demonstrators,
+    env_spec,
     eval_deterministic,
     eval_duration,
     eval_seeds,
     evaluate,
     figures_table,
+    run_key,
     write_tables,
 )
 

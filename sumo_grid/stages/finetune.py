@@ -36,14 +36,15 @@ from sumo_grid.rl.ppo_settings import env_steps, ppo_settings
 from sumo_grid.rl.trajectory import RolloutBatch
 from sumo_grid.rollout import SB3Policy, builtin_team, metrics, run_episodes
 from sumo_grid.seeding import evaluation_seeds
-from sumo_grid.stages.generalist import demonstrators, run_key
-from sumo_grid.stages.ippo import env_spec
-from sumo_grid.stages.study_eval import (
+from sumo_grid.stages.context import (
+    demonstrators,
+    env_spec,
     eval_deterministic,
     eval_duration,
     eval_seeds,
     evaluate,
     figures_table,
+    run_key,
     write_tables,
 )
 

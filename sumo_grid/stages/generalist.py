@@ -14,11 +14,7 @@ the ground-truth general reward.
 
 from __future__ import annotations
 
-import hashlib
-import json
 from typing import Any
-
-from omegaconf import OmegaConf
 
 from sumo_grid.grid import GeneralReward
 from sumo_grid.pipeline import StageContext, stage
@@ -29,32 +25,19 @@ from sumo_grid.rl.learners import LearnerMap
 from sumo_grid.rl.policy import load_policy
 from sumo_grid.rl.ppo_settings import ppo_settings
 from sumo_grid.rollout import builtin_team
-from sumo_grid.stages.ippo import env_spec
-from sumo_grid.stages.study_eval import (
+from sumo_grid.stages.context import (
+    demonstrators,
+    env_spec,
     eval_deterministic,
     eval_duration,
     eval_seeds,
     evaluate,
     figures_table,
+    run_key,
     write_tables,
 )
 
 LEARNER = "generalist"
-
-
-def demonstrators(ctx: StageContext) -> dict[str, Any]:
-    """The final IPPO population, agent -> its own policy (``DIR/ippo/policies``)."""
-    root = ctx.upstream("ippo") / "policies"
-    return {p.name: load_policy(p) for p in sorted(root.iterdir()) if p.is_dir()}
-
-
-def run_key(cfg: Any, section: Any, upstream: str) -> str:
-    """What a resumed training run must share with the interrupted one."""
-    blob = json.dumps({"scenario": cfg.scenario, "simulator": cfg.simulator,
-                       "backend": cfg.backend, "seed": cfg.seed,
-                       "ppo": OmegaConf.to_container(section, resolve=True),
-                       "upstream": upstream}, sort_keys=True, default=str)
-    return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
 @stage("generalist", inputs=("scenario", "simulator", "backend", "seed", "ippo", "generalist",

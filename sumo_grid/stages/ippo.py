@@ -23,25 +23,16 @@ from sumo_grid.report.population import (
     plot_agent_occupancy,
 )
 from sumo_grid.rl import training as lockstep
-from sumo_grid.rl.env_pool import EnvPool, EnvSpec
+from sumo_grid.rl.env_pool import EnvPool
 from sumo_grid.rl.shaping import HeadwayShaping
 from sumo_grid.rollout import metrics, run_episodes
 from sumo_grid.rollout.policy import RandomPolicy
 from sumo_grid.seeding import evaluation_seeds
+from sumo_grid.stages.context import env_spec
 
 # Settings that change what training does; ``updates`` and ``checkpoints`` are left out so
 # that a longer run continues from a shorter one's ``resume.pt``.
 _NOT_TRAINING = ("updates", "checkpoints", "eval_episodes", "eval_deterministic")
-
-
-def env_spec(cfg, duration: float | None, reward: dict[str, float] | None = None) -> EnvSpec:
-    """The environment every worker of the run builds (``reward``: coefficient overrides)."""
-    overrides: dict[str, Any] = {f"reward_{k}": float(v) for k, v in (reward or {}).items()}
-    if duration is not None:
-        overrides["duration"] = duration
-    if cfg.simulator == "sumo":
-        overrides["backend"] = cfg.backend
-    return EnvSpec(str(cfg.scenario), str(cfg.simulator), overrides)
 
 
 def training_key(cfg) -> str:

@@ -1,4 +1,6 @@
-"""How the study stages (generalist, baselines, finetune) report a policy: not a stage.
+"""What the stages read from a run and how they report a policy (not a stage itself, so
+no stage imports another): the run's environment spec, its evaluation settings, the
+demonstrators' policies, the key a resumed training must share, and the evaluation tables.
 
 Every figure comes from the one episode runner and the one metrics module
 (``sumo_grid.rollout``): the policy drives every controlled vehicle on the run's
@@ -8,14 +10,45 @@ pooled per step, entropy in bits), scored on the ground-truth general reward.
 
 from __future__ import annotations
 
+import hashlib
+import json
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 from omegaconf import OmegaConf
 
+from sumo_grid.pipeline import StageContext
+from sumo_grid.rl.env_pool import EnvSpec
+from sumo_grid.rl.policy import load_policy
 from sumo_grid.rollout import metrics, run_episodes
 from sumo_grid.seeding import evaluation_seeds
+
+
+def env_spec(cfg: Any, duration: float | None, reward: dict[str, float] | None = None
+             ) -> EnvSpec:
+    """The environment every worker of the run builds (``reward``: coefficient overrides)."""
+    overrides: dict[str, Any] = {f"reward_{k}": float(v) for k, v in (reward or {}).items()}
+    if duration is not None:
+        overrides["duration"] = duration
+    if cfg.simulator == "sumo":
+        overrides["backend"] = cfg.backend
+    return EnvSpec(str(cfg.scenario), str(cfg.simulator), overrides)
+
+
+def demonstrators(ctx: StageContext) -> dict[str, Any]:
+    """The final IPPO population, agent -> its own policy (``DIR/ippo/policies``)."""
+    root = ctx.upstream("ippo") / "policies"
+    return {p.name: load_policy(p) for p in sorted(root.iterdir()) if p.is_dir()}
+
+
+def run_key(cfg: Any, section: Any, upstream: str) -> str:
+    """What a resumed training run must share with the interrupted one."""
+    blob = json.dumps({"scenario": cfg.scenario, "simulator": cfg.simulator,
+                       "backend": cfg.backend, "seed": cfg.seed,
+                       "ppo": OmegaConf.to_container(section, resolve=True),
+                       "upstream": upstream}, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
 def eval_seeds(cfg: Any) -> list[int]:
