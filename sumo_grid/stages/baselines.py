@@ -46,9 +46,8 @@ from sumo_grid.stages.context import (
     eval_duration,
     eval_seeds,
     evaluate,
-    figures_table,
+    publish_tables,
     run_key,
-    write_tables,
 )
 
 LEARNER = "airl"
@@ -169,14 +168,12 @@ def run(ctx: StageContext) -> dict[str, Any]:
         seeds = eval_seeds(cfg)
         summaries, episodes = evaluate(pool, teams, pool.scenario, seeds,
                                        eval_deterministic(cfg))
-    table = figures_table(summaries, scenario.lanes)
     caption = (f"BC and AIRL generalists vs the IPPO demonstrators, {cfg.scenario} "
                f"({cfg.simulator}), {len(seeds)} evaluation seeds, every controlled vehicle "
                f"driven by the policy; {out['expert_episodes']} expert episodes "
                f"({len(frame)} agent-steps); return = ground-truth general reward "
                f"normalised to [0, 1] per step; mean ± s.e. over vehicle-episodes")
-    write_tables(ctx.dir, "table", table, episodes, caption)
-    print(table)
+    publish_tables(ctx.dir, summaries, episodes, scenario.lanes, caption)
     return out | {"evaluation": summaries, "eval_seeds": seeds,
                   "policies": {"bc": "baselines/bc/policy", "airl": "baselines/airl/policy"},
                   "airl_reward": "baselines/airl/reward"}

@@ -108,12 +108,17 @@ def figures_table(summaries: dict[str, dict[str, Any]], lanes: int,
     return pd.DataFrame(rows).to_markdown(index=False)
 
 
-def write_tables(folder: Path, name: str, table: str, episodes: pd.DataFrame,
-                 caption: str) -> None:
-    """``folder/<name>.md`` (provenance, caption, table) and ``folder/<name>_episodes.csv``."""
+def publish_tables(folder: Path, summaries: dict[str, dict[str, Any]],
+                   episodes: pd.DataFrame, lanes: int, caption: str,
+                   held_out: bool = False) -> str:
+    """Write ``folder/table.md`` (provenance, caption, ``figures_table``) and
+    ``folder/table_episodes.csv``, print the table and return it."""
     from sumo_grid.atomic import write_text_atomic
     from sumo_grid.provenance import provenance_line
 
-    write_text_atomic(folder / f"{name}.md", f"<!-- {provenance_line()} -->\n{caption}\n\n"
-                                             f"{table}\n")
-    write_text_atomic(folder / f"{name}_episodes.csv", episodes.to_csv(index=False))
+    table = figures_table(summaries, lanes, held_out=held_out)
+    write_text_atomic(folder / "table.md", f"<!-- {provenance_line()} -->\n{caption}\n\n"
+                                           f"{table}\n")
+    write_text_atomic(folder / "table_episodes.csv", episodes.to_csv(index=False))
+    print(table)
+    return table

@@ -43,9 +43,8 @@ from sumo_grid.stages.context import (
     eval_duration,
     eval_seeds,
     evaluate,
-    figures_table,
+    publish_tables,
     run_key,
-    write_tables,
 )
 
 NAMES = ("grid", "bc", "airl", "wrong", "right")
@@ -223,15 +222,13 @@ def run(ctx: StageContext) -> dict[str, Any]:
                     f"Fine-tuning to the held-out lane (SUMO lane {held}), {cfg.scenario} "
                     f"({cfg.simulator})")
     budget = env_steps(ppo_settings(cfg.ippo, fcfg.ppo), n_envs)
-    table = figures_table(summaries, scenario.lanes, held_out=True)
     caption = (f"After fine-tuning to the held-out lane (SUMO lane {held}, the paper's "
                f"lane {scenario.lanes - 1 - held}), {cfg.scenario} ({cfg.simulator}), "
                f"{budget} env steps each, {len(seeds)} evaluation seeds, every controlled "
                f"vehicle driven by the policy; return = ground-truth general reward "
                f"normalised to [0, 1] per step; held-out lane abs. = steps in that lane / "
                f"maximum steps; mean ± s.e. over vehicle-episodes")
-    write_tables(ctx.dir, "table", table, episodes, caption)
-    print(table)
+    publish_tables(ctx.dir, summaries, episodes, scenario.lanes, caption, held_out=True)
     ranking = sorted(summaries, key=lambda k: -(summaries[k]["held_out_abs"]["mean"] or 0.0))
     return out | {"evaluation": summaries, "eval_seeds": seeds, "curve_seeds": curve_seeds,
                   "env_steps_each": budget, "held_out_lane": held,

@@ -32,9 +32,8 @@ from sumo_grid.stages.context import (
     eval_duration,
     eval_seeds,
     evaluate,
-    figures_table,
+    publish_tables,
     run_key,
-    write_tables,
 )
 
 LEARNER = "generalist"
@@ -67,14 +66,12 @@ def run(ctx: StageContext) -> dict[str, Any]:
         seeds = eval_seeds(cfg)
         summaries, episodes = evaluate(pool, teams, scenario, seeds,
                                        eval_deterministic(cfg))
-    table = figures_table(summaries, scenario.lanes)
     caption = (f"GRID generalist vs the IPPO demonstrators and IDLE, {cfg.scenario} "
                f"({cfg.simulator}), {len(seeds)} evaluation seeds, every controlled vehicle "
                f"driven by the policy; return = ground-truth general reward normalised to "
                f"[0, 1] per step; mean ± s.e. over vehicle-episodes; {summary['env_steps']} "
                f"training env steps")
-    write_tables(ctx.dir, "table", table, episodes, caption)
-    print(table)
+    publish_tables(ctx.dir, summaries, episodes, scenario.lanes, caption)
     g, demo = summaries["GRID generalist"], summaries["IPPO demonstrators"]
     targets = {
         "entropy_at_least_1.9_bits": (g["entropy_bits"]["mean"] or 0.0) >= 1.9,
