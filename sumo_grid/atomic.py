@@ -28,24 +28,32 @@ def _umask_mode(base: int = 0o666) -> int:
 
 
 @contextmanager
-def atomic_file(path: str | Path, mode: str = "wb") -> Iterator[IO]:
-    """Open a temporary file beside ``path`` for writing; on success it replaces ``path``.
-
-    On an exception the temporary file is removed and ``path`` is left as it was.
-    """
+def _replacing(path: str | Path) -> Iterator[str]:
+    """A temporary file name beside ``path``; once the block succeeds the file is synced,
+    given the umask's mode and renamed over ``path``; on an exception it is removed."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".partial")
+    os.close(fd)
     try:
-        with os.fdopen(fd, mode) as fh:
-            yield fh
-            fh.flush()
+        yield tmp
+        with open(tmp, "rb") as fh:
             os.fsync(fh.fileno())
         os.chmod(tmp, _umask_mode())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+@contextmanager
+def atomic_file(path: str | Path, mode: str = "wb") -> Iterator[IO]:
+    """Open a temporary file beside ``path`` for writing; on success it replaces ``path``.
+
+    On an exception the temporary file is removed and ``path`` is left as it was.
+    """
+    with _replacing(path) as tmp, open(tmp, mode) as fh:
+        yield fh
 
 
 def write_bytes_atomic(path: str | Path, data: bytes) -> None:
@@ -69,19 +77,8 @@ def write_json_atomic(path: str | Path, data: Any) -> None:
 def write_with_atomic(path: str | Path, writer: Callable[[str], None]) -> None:
     """Let ``writer(tmp_path)`` write a file by name (pyarrow, safetensors, matplotlib
     want a path, not a handle), then rename it over ``path``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".partial")
-    os.close(fd)
-    try:
+    with _replacing(path) as tmp:
         writer(tmp)
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.chmod(tmp, _umask_mode())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 @contextmanager

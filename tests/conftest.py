@@ -69,3 +69,15 @@ def tiny_run_highway(tmp_path_factory):
     """The same tiny study trained in the highway-env twin (slower: only tests that need
     a twin-trained run, such as the transfer matrix, ask for it)."""
     return _tiny_run(tmp_path_factory, "highway")
+
+
+@pytest.fixture
+def one_torch_thread():
+    """Small networks on a shared machine: one thread, or the threads spin against load
+    (and one thread keeps the result independent of the core count)."""
+    import torch
+
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(previous)

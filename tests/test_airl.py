@@ -2,7 +2,6 @@
 
 import numpy as np
 import pandas as pd
-import pytest
 import torch
 
 from sumo_grid.rl.airl import (
@@ -13,15 +12,6 @@ from sumo_grid.rl.airl import (
     save_reward,
     transitions_from_rows,
 )
-
-
-@pytest.fixture
-def one_torch_thread():
-    """Small networks on a shared machine: one thread, or the threads spin against load."""
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
 
 
 def expert_action(obs: np.ndarray) -> np.ndarray:

@@ -1,20 +1,10 @@
 """Behavioural Cloning recovers a deterministic toy expert."""
 
 import numpy as np
-import pytest
 import torch
 from gymnasium import spaces
 
 from sumo_grid.rl.bc import build_policy, episode_split, train_bc
-
-
-@pytest.fixture
-def one_torch_thread():
-    """Small networks on a shared machine: one thread, or the threads spin against load."""
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
 
 
 def toy_expert(obs: np.ndarray) -> np.ndarray:
