@@ -43,7 +43,8 @@ class HeadwayShaping:
         self._half_lane = 0.5 * float(scenario.network.lane_width)
         self._length = float(scenario.population.vtype.length)
 
-    def _metres(self, obs: np.ndarray, feature: str) -> np.ndarray:
+    def metres(self, obs: np.ndarray, feature: str) -> np.ndarray:
+        """Column ``feature`` of observation rows, un-normalised to metres (m/s)."""
         v = obs[..., self._col[feature]].astype(np.float64)
         if not self._normalized:
             return v
@@ -54,8 +55,8 @@ class HeadwayShaping:
         """Time headway (s) to the leader in the ego's lane for each observation (T, V, F);
         +inf where no leader is seen."""
         present = obs[:, 1:, self._col["presence"]] > 0.5
-        dx, dy = self._metres(obs[:, 1:], "x"), self._metres(obs[:, 1:], "y")
-        speed = np.maximum(self._metres(obs[:, 0], "vx"), 1.0)
+        dx, dy = self.metres(obs[:, 1:], "x"), self.metres(obs[:, 1:], "y")
+        speed = np.maximum(self.metres(obs[:, 0], "vx"), 1.0)
         ahead = present & (dx > 0) & (np.abs(dy) < self._half_lane)
         gap = np.where(ahead, dx - self._length, np.inf).min(axis=1)
         return np.maximum(gap, 0.0) / speed

@@ -1,0 +1,101 @@
+"""Rule-based reference drivers: what a demonstrator could reach on a scenario.
+
+They read only the agent's own Kinematics observation (no simulator state), like a learnt
+policy, and serve as yardsticks for the IPPO demonstrators (``analysis/expert_bounds.py``):
+
+- ``CarefulLaneKeeping`` moves to its preferred lane and stays there, FASTER while the time
+  headway to its leader exceeds ``faster_above`` seconds and SLOWER below
+  ``slower_below``: the fastest way to drive that never leaves the lane.
+- ``Overtaking`` does the same, but when its headway falls below ``trigger`` it changes to
+  an adjacent lane that is clear (no observed vehicle from ``behind`` metres back to
+  ``ahead`` metres forward), and returns to its lane as soon as that lane is clear.
+
+Both are deterministic (``rng`` is ignored) and vectorised over the batch.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sumo_grid.envs.common import Action
+from sumo_grid.rl.shaping import HeadwayShaping
+from sumo_grid.rollout.policy import LaneKeeping, Rng
+from sumo_grid.scenario.model import Scenario
+
+
+class CarefulLaneKeeping:
+    """Hold ``preferred_lane``; FASTER above ``faster_above`` s of headway, SLOWER below
+    ``slower_below`` s, IDLE between."""
+
+    def __init__(self, preferred_lane: int | None, scenario: Scenario, *,
+                 faster_above: float = 2.0, slower_below: float = 1.0) -> None:
+        if not 0 < slower_below <= faster_above:
+            raise ValueError(f"need 0 < slower_below <= faster_above, got {slower_below} and "
+                             f"{faster_above}")
+        self.keep = LaneKeeping(preferred_lane, scenario)
+        self.reader = HeadwayShaping(scenario, 0.0, 1.0)
+        self.preferred = preferred_lane
+        self.faster_above, self.slower_below = faster_above, slower_below
+
+    def speed_actions(self, obs: np.ndarray) -> np.ndarray:
+        """FASTER / IDLE / SLOWER by the headway to the leader in the ego's lane."""
+        headway = self.reader.headway(obs)
+        out = np.full(len(obs), int(Action.IDLE), dtype=np.int64)
+        out[headway > self.faster_above] = int(Action.FASTER)
+        out[headway < self.slower_below] = int(Action.SLOWER)
+        return out
+
+    def act(self, obs: np.ndarray, *, deterministic: bool = True, rng: Rng = None
+            ) -> np.ndarray:
+        """A lane change towards the preferred lane, else the speed action."""
+        towards = self.keep.act(obs)
+        out = self.speed_actions(obs)
+        moving = towards != int(Action.FASTER)  # LaneKeeping's lane-change rows
+        out[moving] = towards[moving]
+        return out
+
+
+class Overtaking(CarefulLaneKeeping):
+    """``CarefulLaneKeeping`` that overtakes a slow leader through a clear adjacent lane."""
+
+    def __init__(self, preferred_lane: int | None, scenario: Scenario, *,
+                 trigger: float = 1.0, ahead: float = 30.0, behind: float = 8.0,
+                 faster_above: float = 2.0, slower_below: float = 1.0) -> None:
+        super().__init__(preferred_lane, scenario, faster_above=faster_above,
+                         slower_below=slower_below)
+        self.trigger, self.ahead, self.behind = trigger, ahead, behind
+        self.width = float(scenario.network.lane_width)
+        self.lanes = scenario.lanes
+
+    def clear(self, obs: np.ndarray, side: int) -> np.ndarray:
+        """Rows whose lane on ``side`` (+1: the driver's right, -1: left, in the common frame
+        where y grows to the right) has no observed vehicle in [-behind, ahead] metres."""
+        present = obs[:, 1:, 0] > 0.5
+        dx = self.reader.metres(obs[:, 1:], "x")
+        dy = self.reader.metres(obs[:, 1:], "y")
+        there = present & (np.abs(dy - side * self.width) < 0.5 * self.width)
+        return ~np.any(there & (dx > -self.behind) & (dx < self.ahead), axis=1)
+
+    def act(self, obs: np.ndarray, *, deterministic: bool = True, rng: Rng = None
+            ) -> np.ndarray:
+        """Return to the preferred lane when it is clear; overtake from it when blocked;
+        else the speed action."""
+        lane = self.keep.lanes_of(obs)
+        out = self.speed_actions(obs)
+        left_clear, right_clear = self.clear(obs, -1), self.clear(obs, +1)
+        can_left = (lane < self.lanes - 1) & left_clear  # left = higher scenario index
+        can_right = (lane > 0) & right_clear
+        if self.preferred is None:
+            in_lane = np.ones(len(obs), dtype=bool)
+        else:
+            below, above = lane < self.preferred, lane > self.preferred
+            in_lane = ~below & ~above
+            out[below & left_clear] = int(Action.LANE_LEFT)
+            out[above & right_clear] = int(Action.LANE_RIGHT)
+        # Only from the preferred lane: a driver already out of it waits for its way back.
+        blocked = in_lane & (self.reader.headway(obs) < self.trigger)
+        overtake_left = blocked & can_left
+        overtake_right = blocked & ~can_left & can_right
+        out[overtake_left] = int(Action.LANE_LEFT)
+        out[overtake_right] = int(Action.LANE_RIGHT)
+        return out
