@@ -19,14 +19,15 @@ from sumo_grid.scenario import Scenario, load_scenario
 from sumo_grid.scenario.shipped import shipped_scenarios
 
 SIMULATORS = ("sumo", "highway")
-ENV_OPTIONS = ("backend", "render_mode")
+ENV_OPTIONS = ("backend", "render_mode", "traffic")
 
 
 def make_env(scenario: Scenario | str | Path, simulator: str = "sumo", seed: int | None = None,
              **overrides: Any) -> DrivingEnv:
     """Build a PettingZoo ParallelEnv for ``scenario`` in ``simulator`` ("sumo"/"highway").
 
-    ``overrides`` are environment options (``backend="traci"``, ``render_mode``) or
+    ``overrides`` are environment options (``backend="traci"``, ``render_mode``, and for the
+    twin ``traffic="batched"`` (default) or ``"upstream"``: its background's model) or
     scenario settings (see ``Scenario.with_overrides``: ``duration=10``, ``agents=2``...).
     """
     if not isinstance(scenario, Scenario):
@@ -35,6 +36,10 @@ def make_env(scenario: Scenario | str | Path, simulator: str = "sumo", seed: int
     scenario = scenario.with_overrides(**overrides)
     if simulator == "sumo":
         from sumo_grid.envs.sumo import SumoEnv
+
+        if "traffic" in options:
+            raise TypeError("traffic= applies to simulator='highway' only (SUMO's background "
+                            "is SUMO's own)")
 
         return SumoEnv(scenario, seed=seed, **options)
     if simulator == "highway":

@@ -51,9 +51,13 @@ from highway_env.vehicle.objects import Landmark
 
 from sumo_grid.envs import common, placement
 from sumo_grid.envs.base import AgentState, Command, DrivingEnv
+from sumo_grid.envs.twin_traffic import BatchedTraffic
 from sumo_grid.scenario.errors import ScenarioError
 from sumo_grid.scenario.model import Scenario
 
+TRAFFIC_MODELS = ("batched", "upstream")
+"""How the background moves: ``twin_traffic.BatchedTraffic`` (default) or highway-env's own
+``IDMVehicle`` objects."""
 SPEED_LIMIT = 30.0
 """Road speed limit (m/s): highway-v0's, and the 4-lane network's."""
 NODES = ("0", "1")
@@ -134,12 +138,16 @@ class TwinRoad(Road):
     """
 
     def __init__(self, network: StraightRoadNetwork, np_random: np.random.Generator,
-                 record_history: bool = False) -> None:
+                 record_history: bool = False, traffic: BatchedTraffic | None = None) -> None:
         super().__init__(network=network, np_random=np_random, record_history=record_history)
         self._cache: tuple[list, list[float], list[float], dict] | None = None
+        self.traffic = traffic
+        """The batched background beside ``vehicles`` (``None``: all are upstream's)."""
 
     def act(self) -> None:
         """Decide every vehicle's action on positions frozen for the substep."""
+        if self.traffic is not None:
+            self.traffic.act(self)
         movers = [v for v in self.vehicles + self.objects if not isinstance(v, Landmark)]
         xs = [float(v.position[0]) for v in movers]
         ys = [float(v.position[1]) for v in movers]
@@ -205,6 +213,9 @@ class TwinRoad(Road):
             vehicle.step(dt)
         vehicles = self.vehicles
         checkers = [i for i, v in enumerate(vehicles) if v.check_collisions]
+        if self.traffic is not None:
+            self.traffic.step(dt)
+            self.traffic.collide([vehicles[i] for i in checkers], dt)
         if not checkers:
             return
         pos = np.array([v.position for v in vehicles])
@@ -232,8 +243,10 @@ class _Core(UpstreamHighwayEnv):
         super().__init__(config=config, render_mode=render_mode)
 
     def _create_road(self) -> None:
+        traffic = (BatchedTraffic(self.twin.network.graph[NODES[0]][NODES[1]])
+                   if self.twin.traffic == "batched" else None)
         self.road = TwinRoad(self.twin.network, np_random=self.np_random,
-                             record_history=self.config["show_trajectories"])
+                             record_history=self.config["show_trajectories"], traffic=traffic)
 
     def _create_vehicles(self) -> None:
         self.controlled_vehicles = self.twin._populate(self.road)
@@ -257,8 +270,13 @@ class HighwayEnv(DrivingEnv):
     simulator = "highway"
 
     def __init__(self, scenario: Scenario, seed: int | None = None,
-                 render_mode: str | None = None) -> None:
+                 render_mode: str | None = None, traffic: str = "batched") -> None:
+        if traffic not in TRAFFIC_MODELS:
+            raise ValueError(f"traffic={traffic!r}; use one of {TRAFFIC_MODELS} (the "
+                             "background's IDM/MOBIL batched in numpy, or highway-env's own "
+                             "IDMVehicle objects)")
         check_representable(scenario)
+        self.traffic = traffic
         super().__init__(scenario, seed, render_mode)
         timing = scenario.timing
         self.length = route_length(scenario)
@@ -326,9 +344,15 @@ class HighwayEnv(DrivingEnv):
         if self._building:  # highway-env's constructor resets once; the real one follows
             return []
         lanes = self.scenario.lanes
-        background = [self._background_vehicle(road, p) for p in
-                      placement.background_layout(self.scenario, self.traffic_rng)]
-        road.vehicles.extend(background)
+        layout = placement.background_layout(self.scenario, self.traffic_rng)
+        if road.traffic is not None:
+            road.traffic.clear()
+            road.traffic.add(
+                np.array([common.to_highway_lane(p.lane, lanes) for p in layout], dtype=int),
+                np.array([p.front - Vehicle.LENGTH / 2 for p in layout]),
+                np.array([p.speed for p in layout]), np.array([p.speed for p in layout]))
+        else:
+            road.vehicles.extend(self._background_vehicle(road, p) for p in layout)
         warmup = round(self.scenario.timing.warmup / self._dt)
         for _ in range(warmup):
             road.act()
@@ -338,10 +362,17 @@ class HighwayEnv(DrivingEnv):
         for v in road.vehicles:
             taken[common.from_highway_lane(v.lane_index[2], lanes)].append(
                 (float(v.position[0]) + v.LENGTH / 2, id(v)))
+        if road.traffic is not None:
+            t = road.traffic
+            for k, front, vid in zip(t.lane.tolist(), (t.x + Vehicle.LENGTH / 2).tolist(),
+                                     t.ids.tolist(), strict=True):
+                taken[common.from_highway_lane(k, lanes)].append((front, vid))
         spots, cleared = placement.place_agents(self.scenario, self.np_random, taken)
         if cleared:
             gone = set(cleared)
             road.vehicles[:] = [v for v in road.vehicles if id(v) not in gone]
+            if road.traffic is not None:
+                road.traffic.remove(gone)
         vt = self.scenario.population.vtype
         pop = self.scenario.population
         agents = []
@@ -399,6 +430,8 @@ class HighwayEnv(DrivingEnv):
     def _sweep(self, road: TwinRoad) -> None:
         """Remove crashed vehicles (both sides of a crash, as SUMO) and arrived ones."""
         end = self.length
+        if road.traffic is not None:
+            road.traffic.sweep(end)
         if not any(v.crashed or v.position[0] + v.LENGTH / 2 >= end for v in road.vehicles):
             return
         keep = []
@@ -415,10 +448,13 @@ class HighwayEnv(DrivingEnv):
             self.core.controlled_vehicles = alive
 
     def _snapshot(self, agents: list[str]) -> dict[str, AgentState]:
-        vehicles = self.core.road.vehicles
+        road = self.core.road
+        vehicles = road.vehicles
         rows = np.array([(*v.position, v.speed, v.heading) for v in vehicles]).reshape(-1, 4)
         x, y, speed, heading = rows.T
         kin = np.stack([x, y, speed * np.cos(heading), speed * np.sin(heading)], axis=1)
+        if road.traffic is not None:  # the road's vehicles first, then the batched ones
+            kin = np.concatenate([kin, road.traffic.kinematics()])
         index = {id(v): i for i, v in enumerate(vehicles)}
         lanes = self.scenario.lanes
         states: dict[str, AgentState] = {}
@@ -444,8 +480,13 @@ class HighwayEnv(DrivingEnv):
         id (``SumoEnv.background_lanes``'s twin)."""
         agents = {id(v) for v in self._vehicles.values()}
         lanes = self.scenario.lanes
-        return {id(v): common.from_highway_lane(v.lane_index[2], lanes)
-                for v in self.core.road.vehicles if id(v) not in agents}
+        out = {id(v): common.from_highway_lane(v.lane_index[2], lanes)
+               for v in self.core.road.vehicles if id(v) not in agents}
+        traffic = self.core.road.traffic
+        if traffic is not None:  # batched vehicles by their ids
+            out.update(zip(traffic.ids.tolist(),
+                           common.from_highway_lane(traffic.lane, lanes).tolist(), strict=True))
+        return out
 
     def background(self) -> np.ndarray:
         """(n, 3) rows of (lane, front position, speed) of every vehicle that is not an
@@ -455,7 +496,13 @@ class HighwayEnv(DrivingEnv):
         rows = [(common.from_highway_lane(v.lane_index[2], lanes),
                  float(v.position[0]) + v.LENGTH / 2, float(v.speed))
                 for v in self.core.road.vehicles if id(v) not in agents]
-        return np.array(rows, dtype=float).reshape(-1, 3)
+        out = np.array(rows, dtype=float).reshape(-1, 3)
+        traffic = self.core.road.traffic
+        if traffic is not None:
+            out = np.concatenate([out, np.stack([
+                common.from_highway_lane(traffic.lane, lanes).astype(float), traffic.x + Vehicle.LENGTH / 2,
+                traffic.speed], axis=1)])
+        return out
 
     # --- shutdown ------------------------------------------------------------------------
 

@@ -1,0 +1,423 @@
+"""Batched IDM/MOBIL background traffic for the highway-env twin: numpy over all vehicles.
+
+highway-env moves each background vehicle in Python: ``IDMVehicle.act`` (neighbour search,
+MOBIL, IDM, steering) and ``Vehicle.step`` (kinematic bicycle) per vehicle per substep, most
+of the twin's time. ``BatchedTraffic`` holds the background as arrays and does the same model
+once per substep for all of them. It writes what upstream does, in upstream's float
+operations where numpy allows, from these upstream files (highway-env 1.12):
+
+- ``highway_env/vehicle/behavior.py``, ``IDMVehicle``: ``acceleration`` and
+  ``desired_gap`` (IDM with its class parameters ACC_MAX, COMFORT_ACC_MAX/MIN,
+  DISTANCE_WANTED, TIME_WANTED, DELTA), ``change_lane_policy`` (the abort of an ongoing
+  change, the LANE_CHANGE_DELAY timer, reachable side lanes, moving vehicles only),
+  ``mobil`` (POLITENESS, LANE_CHANGE_MIN_ACC_GAIN, LANE_CHANGE_MAX_BRAKING_IMPOSED), ``act``
+  (IDM on the current lane, and the minimum with the target lane while changing) and
+  ``step`` (the timer);
+- ``highway_env/vehicle/controller.py``, ``ControlledVehicle.steering_control``;
+- ``highway_env/vehicle/kinematics.py``, ``Vehicle.step`` and ``clip_actions``;
+- ``highway_env/road/road.py``, ``Road.neighbour_vehicles`` (a vehicle is on a lane within
+  the lane's half width plus 1 m, the front one is the nearest at or ahead, the rear one the
+  nearest strictly behind);
+- ``highway_env/road/lane.py``, ``StraightLane.on_lane``, ``is_reachable_from`` and
+  ``distance_with_heading`` (closest lane, heading weight 1).
+
+Where the batched model differs from upstream, knowingly (``docs/notes/twin-batched-
+traffic.md`` measures that the traffic statistics agree):
+
+- It runs on the lanes it is given, which must be parallel straight lanes along +x (what
+  ``highway.StraightRoadNetwork`` builds, for any lane count): lane headings are constant,
+  so ``steering_control``'s look-ahead heading is the lane's heading, and a lane's
+  longitudinal and lateral coordinates are ``x - x0`` and ``y - y0``. ``follow_road`` is
+  left out: the twin's lanes outlast every episode (vehicles leave at the route's end).
+- Every background vehicle decides on the state at the start of the substep. Upstream acts
+  one vehicle after another, so a vehicle's "abort my lane change" check can see a target
+  lane that a vehicle earlier in the list set in the same substep; here it sees the
+  previous substep's.
+- Among vehicles at exactly the same longitudinal position on a lane, the neighbour search
+  may pick another one than upstream's list order (a tie of floats, measure zero).
+- The other vehicles of the road (the agents, and anything a test puts into
+  ``road.vehicles``) are seen as leaders and followers by the background, and the
+  background is collision-checked against every agent with upstream's own
+  ``RoadObject.handle_collisions``; but an upstream vehicle in ``road.vehicles`` that
+  searches its own neighbours (an ``IDMVehicle`` a test adds) sees only ``road.vehicles``,
+  not the batched background.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Hashable, Sequence
+
+import numpy as np
+from highway_env.road.lane import AbstractLane, StraightLane
+from highway_env.road.road import Road
+from highway_env.vehicle.behavior import IDMVehicle
+from highway_env.vehicle.controller import ControlledVehicle
+from highway_env.vehicle.kinematics import Vehicle
+from highway_env.vehicle.objects import Landmark
+
+# Upstream's parameters, read from its classes so that a change there carries over.
+IDM = IDMVehicle
+LENGTH = Vehicle.LENGTH
+WIDTH = Vehicle.WIDTH
+DIAGONAL = float(np.sqrt(LENGTH ** 2 + WIDTH ** 2))  # RoadObject.diagonal
+NOT_ZERO = 1e-2  # utils.not_zero's default eps
+HEADING_WEIGHT = 1.0  # StraightLane.distance_with_heading's default
+
+
+def not_zero(x: np.ndarray, eps: float = NOT_ZERO) -> np.ndarray:
+    """``highway_env.utils.not_zero`` over an array."""
+    return np.where(np.abs(x) > eps, x, np.where(x >= 0, eps, -eps))
+
+
+def wrap_to_pi(x: np.ndarray) -> np.ndarray:
+    """``highway_env.utils.wrap_to_pi`` over an array."""
+    return ((x + np.pi) % (2 * np.pi)) - np.pi
+
+
+class BatchedTraffic:
+    """The background vehicles of one road as arrays, moved by IDM/MOBIL in one batch.
+
+    ``TwinRoad`` calls ``act`` and ``step`` beside its own vehicles (the agents) every
+    substep; the environment calls ``sweep``. Each vehicle has a stable integer ``ids``
+    entry (its handle in ``background_lanes`` and in placement's ``taken``).
+    """
+
+    def __init__(self, lanes: Sequence[AbstractLane]) -> None:
+        for lane in lanes:
+            if not (isinstance(lane, StraightLane) and lane.direction[0] == 1.0
+                    and lane.direction[1] == 0.0):
+                raise ValueError(
+                    "batched background traffic runs on parallel straight lanes along +x "
+                    f"only, got {lane!r}; use traffic='upstream' for this road")
+        self.lanes = list(lanes)
+        self.lane_x0 = np.array([float(lane.start[0]) for lane in lanes])
+        self.lane_y = np.array([float(lane.start[1]) for lane in lanes])
+        self.lane_width = np.array([float(lane.width) for lane in lanes])
+        self.lane_length = np.array([float(lane.length) for lane in lanes])
+        self.lane_heading = np.array([float(lane.heading) for lane in lanes])
+        # Index -1 (a vehicle off these lanes) has no speed limit.
+        self.speed_limit = np.array([np.inf if lane.speed_limit is None else
+                                     float(lane.speed_limit) for lane in lanes] + [np.inf])
+        self._next_id = 0
+        self.clear()
+
+    # --- the population ----------------------------------------------------------------
+
+    def clear(self) -> None:
+        """Remove every vehicle."""
+        self.ids = np.zeros(0, dtype=np.int64)
+        self.x = np.zeros(0)
+        self.y = np.zeros(0)
+        self.heading = np.zeros(0)
+        self.speed = np.zeros(0)
+        self.target_speed = np.zeros(0)
+        self.lane = np.zeros(0, dtype=np.int64)
+        self.target_lane = np.zeros(0, dtype=np.int64)
+        self.timer = np.zeros(0)
+        self.steering = np.zeros(0)
+        self.acceleration = np.zeros(0)
+        self.crashed = np.zeros(0, dtype=bool)
+        self.impact = np.zeros((0, 2))
+        self.has_impact = np.zeros(0, dtype=bool)
+
+    def __len__(self) -> int:
+        return len(self.x)
+
+    def add(self, lane: np.ndarray, s: np.ndarray, speed: np.ndarray,
+            target_speed: np.ndarray) -> np.ndarray:
+        """Add vehicles centred at ``s`` on lanes ``lane`` (indices into the lanes given),
+        heading along the lane; return their ids. The state is what ``IDMVehicle(road,
+        lane.position(s, 0), heading=0, speed, target_speed=...)`` starts with."""
+        lane = np.asarray(lane, dtype=np.int64)
+        n = len(lane)
+        x = self.lane_x0[lane] + np.asarray(s, dtype=float)
+        y = self.lane_y[lane].copy()
+        heading = np.zeros(n)
+        speed = np.asarray(speed, dtype=float)
+        # ControlledVehicle: ``target_speed or speed``.
+        target = np.asarray(target_speed, dtype=float)
+        target = np.where(target != 0, target, speed)
+        ids = np.arange(self._next_id, self._next_id + n, dtype=np.int64)
+        self._next_id += n
+        closest = self._closest_lane(x, y, heading)
+        # IDMVehicle.__init__: timer = (sum(position) * pi) % LANE_CHANGE_DELAY.
+        timer = ((x + y) * np.pi) % IDM.LANE_CHANGE_DELAY
+        self.ids = np.concatenate([self.ids, ids])
+        self.x = np.concatenate([self.x, x])
+        self.y = np.concatenate([self.y, y])
+        self.heading = np.concatenate([self.heading, heading])
+        self.speed = np.concatenate([self.speed, speed])
+        self.target_speed = np.concatenate([self.target_speed, target])
+        self.lane = np.concatenate([self.lane, closest])
+        self.target_lane = np.concatenate([self.target_lane, closest])
+        self.timer = np.concatenate([self.timer, timer])
+        self.steering = np.concatenate([self.steering, np.zeros(n)])
+        self.acceleration = np.concatenate([self.acceleration, np.zeros(n)])
+        self.crashed = np.concatenate([self.crashed, np.zeros(n, dtype=bool)])
+        self.impact = np.concatenate([self.impact, np.zeros((n, 2))])
+        self.has_impact = np.concatenate([self.has_impact, np.zeros(n, dtype=bool)])
+        return ids
+
+    def keep(self, mask: np.ndarray) -> None:
+        """Keep only the vehicles where ``mask`` is true."""
+        for name in ("ids", "x", "y", "heading", "speed", "target_speed", "lane",
+                     "target_lane", "timer", "steering", "acceleration", "crashed",
+                     "impact", "has_impact"):
+            setattr(self, name, getattr(self, name)[mask])
+
+    def remove(self, ids: Sequence[Hashable]) -> None:
+        """Remove the vehicles with these ids."""
+        self.keep(~np.isin(self.ids, np.asarray(list(ids), dtype=np.int64)))
+
+    def sweep(self, end: float) -> None:
+        """Remove crashed vehicles and those whose front passed ``end`` (the route's end)."""
+        gone = self.crashed | (self.x + LENGTH / 2 >= end)
+        if gone.any():
+            self.keep(~gone)
+
+    def kinematics(self) -> np.ndarray:
+        """(n, 4) rows of (x, y, vx, vy), as ``Vehicle.velocity`` = speed * direction."""
+        return np.stack([self.x, self.y, self.speed * np.cos(self.heading),
+                         self.speed * np.sin(self.heading)], axis=1)
+
+    # --- one substep -------------------------------------------------------------------
+
+    def act(self, road: Road) -> None:
+        """Decide every vehicle's steering and acceleration on the positions of now
+        (``IDMVehicle.act`` for all), seeing the other vehicles of ``road`` too."""
+        n = len(self)
+        if not n:
+            return
+        m = _Movers(self, road)
+        me = np.arange(n)
+        front, rear = m.neighbours(me, self.lane)
+        self._change_lane_policy(m, front, rear)
+        self.steering = self._steering_control()
+        acc = m.idm(me, front)
+        changing = np.flatnonzero(self.lane != self.target_lane)
+        if changing.size:
+            front_target, _ = m.neighbours(changing, self.target_lane[changing])
+            acc[changing] = np.minimum(acc[changing], m.idm(changing, front_target))
+        acc = np.clip(acc, -IDM.ACC_MAX, IDM.ACC_MAX)
+        # IDMVehicle.act returns early for a crashed vehicle (its last action stays).
+        self.acceleration = np.where(self.crashed, self.acceleration, acc)
+
+    def _change_lane_policy(self, m: _Movers, front: np.ndarray, rear: np.ndarray) -> None:
+        """``IDMVehicle.change_lane_policy`` for every vehicle that is not crashed."""
+        live = ~self.crashed
+        ongoing = np.flatnonzero(live & (self.lane != self.target_lane))
+        if ongoing.size:
+            # Abort if a controlled vehicle not yet in my target lane is changing into it
+            # within my desired gap ahead.
+            tgt = self.target_lane[ongoing][:, None]
+            into = (m.controlled[None, :] & (m.lane[None, :] != tgt)
+                    & (m.target_lane[None, :] == tgt))
+            into[np.arange(ongoing.size), ongoing] = False  # not myself
+            x0 = self.lane_x0[self.lane[ongoing]][:, None]
+            d = (m.x[None, :] - x0) - (self.x[ongoing][:, None] - x0)
+            d_star = m.desired_gap(ongoing[:, None], np.arange(len(m.x))[None, :])
+            abort = (into & (0 < d) & (d < d_star)).any(axis=1)
+            self.target_lane[ongoing[abort]] = self.lane[ongoing[abort]]
+        due = live & (self.lane == self.target_lane) & (IDM.LANE_CHANGE_DELAY < self.timer)
+        deciders = np.flatnonzero(due)
+        if not deciders.size:
+            return
+        self.timer[deciders] = 0.0
+        moving = np.abs(self.speed[deciders]) >= 1
+        lanes = len(self.lanes)
+        for side in (-1, 1):  # network.side_lanes order; the later one wins
+            cand = self.lane[deciders] + side
+            ok = moving & (cand >= 0) & (cand < lanes)
+            k = np.clip(cand, 0, lanes - 1)
+            s = self.x[deciders] - self.lane_x0[k]
+            ok &= (np.abs(self.y[deciders] - self.lane_y[k]) <= 2 * self.lane_width[k]) & (
+                0 <= s) & (s < self.lane_length[k] + AbstractLane.VEHICLE_LENGTH)
+            who = deciders[ok]
+            if not who.size:
+                continue
+            go = m.mobil(who, cand[ok], front[who], rear[who])
+            self.target_lane[who[go]] = cand[ok][go]
+
+    def _steering_control(self) -> np.ndarray:
+        """``ControlledVehicle.steering_control`` towards the target lane, clipped as
+        ``IDMVehicle.act`` clips it."""
+        k = self.target_lane
+        lateral = self.y - self.lane_y[k]
+        speed = not_zero(self.speed)
+        lateral_speed_command = -ControlledVehicle.KP_LATERAL * lateral
+        heading_command = np.arcsin(np.clip(lateral_speed_command / speed, -1, 1))
+        heading_ref = self.lane_heading[k] + np.clip(heading_command, -np.pi / 4, np.pi / 4)
+        heading_rate_command = ControlledVehicle.KP_HEADING * wrap_to_pi(
+            heading_ref - self.heading)
+        slip_angle = np.arcsin(np.clip(LENGTH / 2 / speed * heading_rate_command, -1, 1))
+        steering = np.arctan(2 * np.tan(slip_angle))
+        limit = ControlledVehicle.MAX_STEERING_ANGLE
+        return np.clip(np.clip(steering, -limit, limit), -limit, limit)
+
+    def step(self, dt: float) -> None:
+        """``IDMVehicle.step`` for all: the timer, then ``Vehicle.step``'s bicycle model."""
+        if not len(self):
+            return
+        self.timer = self.timer + dt
+        # Vehicle.clip_actions
+        steering = np.where(self.crashed, 0.0, self.steering)
+        acc = np.where(self.crashed, -1.0 * self.speed, self.acceleration)
+        acc = np.where(self.speed > Vehicle.MAX_SPEED,
+                       np.minimum(acc, 1.0 * (Vehicle.MAX_SPEED - self.speed)),
+                       np.where(self.speed < Vehicle.MIN_SPEED,
+                                np.maximum(acc, 1.0 * (Vehicle.MIN_SPEED - self.speed)), acc))
+        self.steering, self.acceleration = steering, acc
+        beta = np.arctan(1 / 2 * np.tan(steering))
+        self.x = self.x + self.speed * np.cos(self.heading + beta) * dt
+        self.y = self.y + self.speed * np.sin(self.heading + beta) * dt
+        if self.has_impact.any():
+            self.x = self.x + np.where(self.has_impact, self.impact[:, 0], 0.0)
+            self.y = self.y + np.where(self.has_impact, self.impact[:, 1], 0.0)
+            self.crashed = self.crashed | self.has_impact
+            self.has_impact = np.zeros(len(self), dtype=bool)
+        self.heading = self.heading + self.speed * np.sin(beta) / (LENGTH / 2) * dt
+        self.speed = self.speed + acc * dt
+        self.lane = self._closest_lane(self.x, self.y, self.heading)
+
+    def _closest_lane(self, x: np.ndarray, y: np.ndarray, heading: np.ndarray) -> np.ndarray:
+        """``RoadNetwork.get_closest_lane_index`` (argmin of ``distance_with_heading``)."""
+        s = x[:, None] - self.lane_x0[None, :]
+        d = (np.abs(y[:, None] - self.lane_y[None, :]) + np.maximum(s - self.lane_length, 0)
+             + np.maximum(0 - s, 0)
+             + HEADING_WEIGHT * np.abs(wrap_to_pi(heading[:, None] - self.lane_heading)))
+        return np.argmin(d, axis=1)
+
+    def collide(self, checkers: Sequence[Vehicle], dt: float) -> None:
+        """Collisions between each vehicle of ``checkers`` (the agents) and the background,
+        by upstream's own ``handle_collisions`` on a stand-in ``Vehicle`` for each pair that
+        passes a vectorised pre-filter looser than upstream's spherical pre-check."""
+        if not len(self) or not checkers:
+            return
+        pos = np.array([v.position for v in checkers], dtype=float).reshape(-1, 2)
+        reach = np.array([v.diagonal / 2 + abs(v.speed) * dt for v in checkers])
+        dist = np.hypot(self.x[None, :] - pos[:, :1], self.y[None, :] - pos[:, 1:])
+        near = dist <= reach[:, None] + DIAGONAL / 2 + 1e-6
+        if not near.any():
+            return
+        for a, j in zip(*np.nonzero(near), strict=True):  # the few pairs within reach
+            other = Vehicle(None, [self.x[j], self.y[j]], float(self.heading[j]),
+                            float(self.speed[j]))
+            other.check_collisions = False
+            checkers[a].handle_collisions(other, dt)
+            if other.impact is not None:
+                self.impact[j] = other.impact
+                self.has_impact[j] = True
+            self.crashed[j] |= other.crashed
+
+
+class _Movers:
+    """Everything the background sees in one substep: itself (the first ``n`` rows) and the
+    road's other vehicles, on positions frozen for the substep."""
+
+    def __init__(self, traffic: BatchedTraffic, road: Road) -> None:
+        t = self.t = traffic
+        others = [v for v in road.vehicles + road.objects if not isinstance(v, Landmark)]
+        lanes = {id(lane): k for k, lane in enumerate(t.lanes)}
+
+        def lane_of(index: object) -> int:  # -1: not one of the batched lanes
+            try:
+                return lanes.get(id(road.network.get_lane(index)), -1)
+            except (KeyError, IndexError, TypeError, ValueError):
+                return -1
+
+        # One row per other vehicle (the agents: a handful), not per background vehicle.
+        rows = [(float(v.position[0]), float(v.position[1]), float(v.heading),
+                 float(v.speed), float(getattr(v, "target_speed", 0) or 0),
+                 lane_of(getattr(v, "lane_index", None)),
+                 lane_of(v.target_lane_index) if isinstance(v, ControlledVehicle) else -2,
+                 isinstance(v, ControlledVehicle), isinstance(v, Vehicle))
+                for v in others]
+        ext = np.array(rows, dtype=float).reshape(-1, 9)
+        self.x = np.concatenate([t.x, ext[:, 0]])
+        self.y = np.concatenate([t.y, ext[:, 1]])
+        heading = np.concatenate([t.heading, ext[:, 2]])
+        self.speed = np.concatenate([t.speed, ext[:, 3]])
+        self.target_speed = np.concatenate([t.target_speed, ext[:, 4]])
+        self.lane = np.concatenate([t.lane, ext[:, 5].astype(np.int64)])
+        self.target_lane = np.concatenate([t.target_lane, ext[:, 6].astype(np.int64)])
+        self.controlled = np.concatenate([np.ones(len(t), dtype=bool), ext[:, 7] > 0])
+        # IDMVehicle.acceleration returns 0 for an ego that is not a Vehicle (an obstacle).
+        self.is_vehicle = np.concatenate([np.ones(len(t), dtype=bool), ext[:, 8] > 0])
+        self.cos, self.sin = np.cos(heading), np.sin(heading)
+        # Road.neighbour_vehicles: who is on each lane (StraightLane.on_lane, margin 1 m),
+        # sorted by longitudinal position.
+        self.on_lane: list[tuple[np.ndarray, np.ndarray]] = []
+        for k in range(len(t.lanes)):
+            s = self.x - t.lane_x0[k]
+            on = ((np.abs(self.y - t.lane_y[k]) <= t.lane_width[k] / 2 + 1)
+                  & (-AbstractLane.VEHICLE_LENGTH <= s)
+                  & (s < t.lane_length[k] + AbstractLane.VEHICLE_LENGTH))
+            idx = np.flatnonzero(on)
+            order = np.argsort(s[idx], kind="stable")
+            self.on_lane.append((s[idx][order], idx[order]))
+
+    def neighbours(self, who: np.ndarray, lane: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Preceding and following mover (row, -1 for none) of each ``who`` on ``lane``."""
+        front = np.full(len(who), -1, dtype=np.int64)
+        rear = np.full(len(who), -1, dtype=np.int64)
+        for k, (svals, idx) in enumerate(self.on_lane):
+            sel = np.flatnonzero(lane == k)
+            if not sel.size or not idx.size:
+                continue
+            rows = who[sel]
+            s = self.x[rows] - self.t.lane_x0[k]
+            p = np.searchsorted(svals, s, side="left")
+            behind = p > 0
+            rear[sel[behind]] = idx[p[behind] - 1]
+            p = p + ((p < idx.size) & (idx[np.minimum(p, idx.size - 1)] == rows))  # not me
+            ahead = p < idx.size
+            front[sel[ahead]] = idx[p[ahead]]
+        return front, rear
+
+    def desired_gap(self, ego: np.ndarray, front: np.ndarray) -> np.ndarray:
+        """``IDMVehicle.desired_gap`` (projected) of rows ``ego`` behind rows ``front``."""
+        ab = -IDM.COMFORT_ACC_MAX * IDM.COMFORT_ACC_MIN
+        v = self.speed[ego]
+        c, s = self.cos[ego], self.sin[ego]
+        dv = (v * c - self.speed[front] * self.cos[front]) * c + (
+            v * s - self.speed[front] * self.sin[front]) * s
+        return IDM.DISTANCE_WANTED + v * IDM.TIME_WANTED + v * dv / (2 * np.sqrt(ab))
+
+    def idm(self, ego: np.ndarray, front: np.ndarray) -> np.ndarray:
+        """``IDMVehicle.acceleration`` of rows ``ego`` (-1: none, 0) behind rows ``front``
+        (-1: a free road)."""
+        valid = ego >= 0
+        e = np.where(valid, ego, 0)
+        valid &= self.is_vehicle[e]
+        lane = self.lane[e]
+        target = np.clip(self.target_speed[e], 0, self.t.speed_limit[lane])
+        target = np.where(np.isinf(self.t.speed_limit[lane]), self.target_speed[e], target)
+        acc = IDM.COMFORT_ACC_MAX * (1 - np.power(
+            np.maximum(self.speed[e], 0) / np.abs(not_zero(target)), IDM.DELTA))
+        has_front = valid & (front >= 0)
+        f = np.where(has_front, front, 0)
+        x0 = self.t.lane_x0[np.where(lane >= 0, lane, 0)]
+        d = (self.x[f] - x0) - (self.x[e] - x0)  # lane_distance_to along the ego's lane
+        gap = self.desired_gap(e, f)
+        acc = np.where(has_front,
+                       acc - IDM.COMFORT_ACC_MAX * np.power(gap / not_zero(d), 2), acc)
+        return np.where(valid, acc, 0.0)
+
+    def mobil(self, who: np.ndarray, lane: np.ndarray, old_front: np.ndarray,
+              old_rear: np.ndarray) -> np.ndarray:
+        """``IDMVehicle.mobil`` of rows ``who`` towards ``lane`` (no route: the background's
+        case); ``old_front``/``old_rear`` are their neighbours on their own lane."""
+        new_front, new_rear = self.neighbours(who, lane)
+        new_rear_a = self.idm(new_rear, new_front)
+        new_rear_pred_a = self.idm(new_rear, who)
+        safe = ~(new_rear_pred_a < -IDM.LANE_CHANGE_MAX_BRAKING_IMPOSED)
+        self_pred_a = self.idm(who, new_front)
+        self_a = self.idm(who, old_front)
+        old_rear_a = self.idm(old_rear, who)
+        old_rear_pred_a = self.idm(old_rear, old_front)
+        jerk = self_pred_a - self_a + IDM.POLITENESS * (
+            new_rear_pred_a - new_rear_a + old_rear_pred_a - old_rear_a)
+        return safe & ~(jerk < IDM.LANE_CHANGE_MIN_ACC_GAIN)
+
+
+__all__ = ["BatchedTraffic", "not_zero", "wrap_to_pi"]
