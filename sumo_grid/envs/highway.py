@@ -499,9 +499,9 @@ class HighwayEnv(DrivingEnv):
         out = np.array(rows, dtype=float).reshape(-1, 3)
         traffic = self.core.road.traffic
         if traffic is not None:
-            out = np.concatenate([out, np.stack([
-                common.from_highway_lane(traffic.lane, lanes).astype(float), traffic.x + Vehicle.LENGTH / 2,
-                traffic.speed], axis=1)])
+            lane = common.from_highway_lane(traffic.lane, lanes).astype(float)
+            out = np.concatenate([out, np.stack(
+                [lane, traffic.x + Vehicle.LENGTH / 2, traffic.speed], axis=1)])
         return out
 
     # --- shutdown ------------------------------------------------------------------------

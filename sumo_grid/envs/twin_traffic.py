@@ -184,59 +184,88 @@ class BatchedTraffic:
 
     def act(self, road: Road) -> None:
         """Decide every vehicle's steering and acceleration on the positions of now
-        (``IDMVehicle.act`` for all), seeing the other vehicles of ``road`` too."""
+        (``IDMVehicle.act`` for all), seeing the other vehicles of ``road`` too.
+
+        One neighbour search answers every query of the substep (each vehicle's own lane,
+        the target lane of a change under way, MOBIL's candidate lanes), and two IDM
+        evaluations cover MOBIL's six accelerations and the final command.
+        """
         n = len(self)
         if not n:
             return
         m = _Movers(self, road)
         me = np.arange(n)
-        front, rear = m.neighbours(me, self.lane)
-        self._change_lane_policy(m, front, rear)
+        live = ~self.crashed
+        # IDMVehicle.change_lane_policy: a change under way may be aborted; otherwise, once
+        # the timer passes LANE_CHANGE_DELAY, MOBIL looks at each reachable side lane.
+        ongoing = np.flatnonzero(live & (self.lane != self.target_lane))
+        due = np.flatnonzero(live & (self.lane == self.target_lane)
+                             & (self.timer > IDM.LANE_CHANGE_DELAY))
+        cand_who, cand_lane, cand_side = self._candidates(due)
+        who = np.concatenate([me, ongoing, cand_who])
+        lanes = np.concatenate([self.lane, self.target_lane[ongoing], cand_lane])
+        front, rear = m.neighbours(who, lanes)
+        own_front, own_rear = front[:n], rear[:n]
+        k = n + ongoing.size
+        ongoing_front, cand_front, cand_rear = front[n:k], front[k:], rear[k:]
+
+        if ongoing.size:
+            abort = self._abort(m, ongoing)
+            self.target_lane[ongoing[abort]] = self.lane[ongoing[abort]]
+            ongoing, ongoing_front = ongoing[~abort], ongoing_front[~abort]
+        self.timer[due] = 0.0
+        target_front = np.full(n, -1, dtype=np.int64)
+        target_front[ongoing] = ongoing_front
+        changing = ongoing
+        if cand_who.size:
+            go = m.mobil(cand_who, cand_front, cand_rear, own_front[cand_who],
+                         own_rear[cand_who])
+            for side in (-1, 1):  # network.side_lanes order: the later one wins
+                pick = go & (cand_side == side)
+                self.target_lane[cand_who[pick]] = cand_lane[pick]
+                target_front[cand_who[pick]] = cand_front[pick]
+            changing = np.union1d(ongoing, cand_who[go])
+
         self.steering = self._steering_control()
-        acc = m.idm(me, front)
-        changing = np.flatnonzero(self.lane != self.target_lane)
-        if changing.size:
-            front_target, _ = m.neighbours(changing, self.target_lane[changing])
-            acc[changing] = np.minimum(acc[changing], m.idm(changing, front_target))
-        acc = np.clip(acc, -IDM.ACC_MAX, IDM.ACC_MAX)
+        # IDM on the current lane and, while changing lane, the minimum with the target's.
+        acc = m.idm(np.concatenate([me, changing]),
+                    np.concatenate([own_front, target_front[changing]]))
+        acc, on_target = acc[:n], acc[n:]
+        acc[changing] = np.minimum(acc[changing], on_target)
+        acc = np.minimum(np.maximum(acc, -IDM.ACC_MAX), IDM.ACC_MAX)
         # IDMVehicle.act returns early for a crashed vehicle (its last action stays).
         self.acceleration = np.where(self.crashed, self.acceleration, acc)
 
-    def _change_lane_policy(self, m: _Movers, front: np.ndarray, rear: np.ndarray) -> None:
-        """``IDMVehicle.change_lane_policy`` for every vehicle that is not crashed."""
-        live = ~self.crashed
-        ongoing = np.flatnonzero(live & (self.lane != self.target_lane))
-        if ongoing.size:
-            # Abort if a controlled vehicle not yet in my target lane is changing into it
-            # within my desired gap ahead.
-            tgt = self.target_lane[ongoing][:, None]
-            into = (m.controlled[None, :] & (m.lane[None, :] != tgt)
-                    & (m.target_lane[None, :] == tgt))
-            into[np.arange(ongoing.size), ongoing] = False  # not myself
-            x0 = self.lane_x0[self.lane[ongoing]][:, None]
-            d = (m.x[None, :] - x0) - (self.x[ongoing][:, None] - x0)
-            d_star = m.desired_gap(ongoing[:, None], np.arange(len(m.x))[None, :])
-            abort = (into & (0 < d) & (d < d_star)).any(axis=1)
-            self.target_lane[ongoing[abort]] = self.lane[ongoing[abort]]
-        due = live & (self.lane == self.target_lane) & (IDM.LANE_CHANGE_DELAY < self.timer)
-        deciders = np.flatnonzero(due)
-        if not deciders.size:
-            return
-        self.timer[deciders] = 0.0
-        moving = np.abs(self.speed[deciders]) >= 1
+    def _candidates(self, due: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(vehicle, side lane, side) pairs MOBIL must judge: each side lane of a vehicle in
+        ``due`` that exists and ``is_reachable_from`` its position, if it is moving."""
         lanes = len(self.lanes)
-        for side in (-1, 1):  # network.side_lanes order; the later one wins
-            cand = self.lane[deciders] + side
-            ok = moving & (cand >= 0) & (cand < lanes)
+        moving = np.abs(self.speed[due]) >= 1
+        who, lane, side = [], [], []
+        for step in (-1, 1):
+            cand = self.lane[due] + step
             k = np.clip(cand, 0, lanes - 1)
-            s = self.x[deciders] - self.lane_x0[k]
-            ok &= (np.abs(self.y[deciders] - self.lane_y[k]) <= 2 * self.lane_width[k]) & (
-                0 <= s) & (s < self.lane_length[k] + AbstractLane.VEHICLE_LENGTH)
-            who = deciders[ok]
-            if not who.size:
-                continue
-            go = m.mobil(who, cand[ok], front[who], rear[who])
-            self.target_lane[who[go]] = cand[ok][go]
+            s = self.x[due] - self.lane_x0[k]
+            ok = moving & (cand >= 0) & (cand < lanes) & (
+                np.abs(self.y[due] - self.lane_y[k]) <= 2 * self.lane_width[k]) & (
+                s >= 0) & (s < self.lane_length[k] + AbstractLane.VEHICLE_LENGTH)
+            who.append(due[ok])
+            lane.append(cand[ok])
+            side.append(np.full(int(ok.sum()), step))
+        return (np.concatenate(who), np.concatenate(lane).astype(np.int64),
+                np.concatenate(side))
+
+    def _abort(self, m: _Movers, ongoing: np.ndarray) -> np.ndarray:
+        """Which changes under way to abort: a controlled vehicle not yet in my target lane
+        is changing into it within my desired gap ahead (``change_lane_policy``)."""
+        tgt = self.target_lane[ongoing][:, None]
+        into = (m.controlled[None, :] & (m.lane[None, :] != tgt)
+                & (m.target_lane[None, :] == tgt))
+        into[np.arange(ongoing.size), ongoing] = False  # not myself
+        x0 = self.lane_x0[self.lane[ongoing]][:, None]
+        d = (m.x[None, :] - x0) - (self.x[ongoing][:, None] - x0)
+        d_star = m.desired_gap(ongoing[:, None], np.arange(len(m.x))[None, :])
+        return (into & (d > 0) & (d < d_star)).any(axis=1)
 
     def _steering_control(self) -> np.ndarray:
         """``ControlledVehicle.steering_control`` towards the target lane, clipped as
@@ -350,7 +379,7 @@ class _Movers:
         for k in range(len(t.lanes)):
             s = self.x - t.lane_x0[k]
             on = ((np.abs(self.y - t.lane_y[k]) <= t.lane_width[k] / 2 + 1)
-                  & (-AbstractLane.VEHICLE_LENGTH <= s)
+                  & (s >= -AbstractLane.VEHICLE_LENGTH)
                   & (s < t.lane_length[k] + AbstractLane.VEHICLE_LENGTH))
             idx = np.flatnonzero(on)
             order = np.argsort(s[idx], kind="stable")
@@ -403,18 +432,17 @@ class _Movers:
                        acc - IDM.COMFORT_ACC_MAX * np.power(gap / not_zero(d), 2), acc)
         return np.where(valid, acc, 0.0)
 
-    def mobil(self, who: np.ndarray, lane: np.ndarray, old_front: np.ndarray,
-              old_rear: np.ndarray) -> np.ndarray:
-        """``IDMVehicle.mobil`` of rows ``who`` towards ``lane`` (no route: the background's
-        case); ``old_front``/``old_rear`` are their neighbours on their own lane."""
-        new_front, new_rear = self.neighbours(who, lane)
-        new_rear_a = self.idm(new_rear, new_front)
-        new_rear_pred_a = self.idm(new_rear, who)
+    def mobil(self, who: np.ndarray, new_front: np.ndarray, new_rear: np.ndarray,
+              old_front: np.ndarray, old_rear: np.ndarray) -> np.ndarray:
+        """``IDMVehicle.mobil`` of rows ``who`` towards a side lane where their neighbours
+        would be ``new_front``/``new_rear`` (no route: the background's case);
+        ``old_front``/``old_rear`` are their neighbours on their own lane."""
+        k = who.size
+        acc = self.idm(np.concatenate([new_rear, new_rear, who, who, old_rear, old_rear]),
+                       np.concatenate([new_front, who, new_front, old_front, who, old_front]))
+        new_rear_a, new_rear_pred_a, self_pred_a, self_a, old_rear_a, old_rear_pred_a = (
+            acc.reshape(6, k))
         safe = ~(new_rear_pred_a < -IDM.LANE_CHANGE_MAX_BRAKING_IMPOSED)
-        self_pred_a = self.idm(who, new_front)
-        self_a = self.idm(who, old_front)
-        old_rear_a = self.idm(old_rear, who)
-        old_rear_pred_a = self.idm(old_rear, old_front)
         jerk = self_pred_a - self_a + IDM.POLITENESS * (
             new_rear_pred_a - new_rear_a + old_rear_pred_a - old_rear_a)
         return safe & ~(jerk < IDM.LANE_CHANGE_MIN_ACC_GAIN)
