@@ -139,7 +139,7 @@ class BatchedTraffic:
         target = np.where(target != 0, target, speed)
         ids = np.arange(self._next_id, self._next_id + n, dtype=np.int64)
         self._next_id += n
-        closest = self._closest_lane(x, y, heading)
+        closest = self.closest_lane(x, y, heading)
         # IDMVehicle.__init__: timer = (sum(position) * pi) % LANE_CHANGE_DELAY.
         timer = ((x + y) * np.pi) % IDM.LANE_CHANGE_DELAY
         self.ids = np.concatenate([self.ids, ids])
@@ -193,7 +193,7 @@ class BatchedTraffic:
         n = len(self)
         if not n:
             return
-        m = _Movers(self, road)
+        m = Scene(self, road)
         me = np.arange(n)
         live = ~self.crashed
         # IDMVehicle.change_lane_policy: a change under way may be aborted; otherwise, once
@@ -255,7 +255,7 @@ class BatchedTraffic:
         return (np.concatenate(who), np.concatenate(lane).astype(np.int64),
                 np.concatenate(side))
 
-    def _abort(self, m: _Movers, ongoing: np.ndarray) -> np.ndarray:
+    def _abort(self, m: Scene, ongoing: np.ndarray) -> np.ndarray:
         """Which changes under way to abort: a controlled vehicle not yet in my target lane
         is changing into it within my desired gap ahead (``change_lane_policy``)."""
         tgt = self.target_lane[ongoing][:, None]
@@ -306,9 +306,9 @@ class BatchedTraffic:
             self.has_impact = np.zeros(len(self), dtype=bool)
         self.heading = self.heading + self.speed * np.sin(beta) / (LENGTH / 2) * dt
         self.speed = self.speed + acc * dt
-        self.lane = self._closest_lane(self.x, self.y, self.heading)
+        self.lane = self.closest_lane(self.x, self.y, self.heading)
 
-    def _closest_lane(self, x: np.ndarray, y: np.ndarray, heading: np.ndarray) -> np.ndarray:
+    def closest_lane(self, x: np.ndarray, y: np.ndarray, heading: np.ndarray) -> np.ndarray:
         """``RoadNetwork.get_closest_lane_index`` (argmin of ``distance_with_heading``)."""
         s = x[:, None] - self.lane_x0[None, :]
         d = (np.abs(y[:, None] - self.lane_y[None, :]) + np.maximum(s - self.lane_length, 0)
@@ -339,9 +339,14 @@ class BatchedTraffic:
             self.crashed[j] |= other.crashed
 
 
-class _Movers:
-    """Everything the background sees in one substep: itself (the first ``n`` rows) and the
-    road's other vehicles, on positions frozen for the substep."""
+class Scene:
+    """Everything the background sees in one substep, on positions frozen for the substep:
+    the batched vehicles (rows ``0..n-1``, in ``traffic``'s order) and then the road's
+    other vehicles (``road.vehicles`` and ``road.objects`` but landmarks, in that order).
+
+    Its methods are upstream's decisions over arrays of rows (``-1``: no vehicle), public so
+    that tests hold them against upstream's ``IDMVehicle`` for the same states.
+    """
 
     def __init__(self, traffic: BatchedTraffic, road: Road) -> None:
         t = self.t = traffic
@@ -448,4 +453,4 @@ class _Movers:
         return safe & ~(jerk < IDM.LANE_CHANGE_MIN_ACC_GAIN)
 
 
-__all__ = ["BatchedTraffic", "not_zero", "wrap_to_pi"]
+__all__ = ["BatchedTraffic", "Scene", "not_zero", "wrap_to_pi"]
