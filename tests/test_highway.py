@@ -75,8 +75,9 @@ def test_infos_and_per_agent_rewards(scenario):
 def test_twin_road_is_upstream_road_bit_for_bit(scenario):
     """The speed-ups (agent-only collision checks, neighbour bisection, closed-form closest
     lane) against upstream's Road and RoadNetwork over the same scene, 150 substeps with
-    agents pushed to 30 m/s into traffic so that lane changes and crashes happen."""
-    env = make(scenario)
+    agents pushed to 30 m/s into traffic so that lane changes and crashes happen. With
+    upstream's vehicles as the background (the batched one: tests/test_twin_traffic.py)."""
+    env = make(scenario, traffic="upstream")
     env.reset(seed=5)
     for vehicle in env._vehicles.values():
         vehicle.target_speed = 30.0
@@ -127,12 +128,19 @@ def test_refuses_a_network_it_cannot_represent(scenario):
         sumo_grid.make_env(ramped, "highway")
 
 
-def test_background_and_timing_come_from_the_scenario(scenario):
-    env = make(scenario)
+@pytest.mark.parametrize("traffic", ["batched", "upstream"])
+def test_background_and_timing_come_from_the_scenario(scenario, traffic):
+    env = make(scenario, traffic=traffic)
     env.reset(seed=0)
-    background = [v for v in env.core.road.vehicles if v not in env._vehicles.values()]
-    assert len(background) == scenario.traffic.vehicles
-    speeds = [v.target_speed for v in background]
+    road = env.core.road
+    background = [v for v in road.vehicles if v not in env._vehicles.values()]
+    if traffic == "batched":
+        assert not background  # all of it is in the batch
+        assert len(road.traffic) == len(env.background()) == scenario.traffic.vehicles
+        speeds = list(road.traffic.target_speed)
+    else:
+        assert len(background) == len(env.background()) == scenario.traffic.vehicles
+        speeds = [v.target_speed for v in background]
     assert scenario.traffic.speed_min <= min(speeds) <= max(speeds) <= scenario.traffic.speed_max
     assert env.core.config["simulation_frequency"] == 10
     for vehicle in env._vehicles.values():
@@ -160,7 +168,6 @@ def test_rgb_array_frames_and_strip(scenario, tmp_path):
 def test_overrides_reach_the_twin(scenario):
     env = make(scenario, density=2, vehicles=7, agents=2)
     obs, _ = env.reset(seed=0)
-    background = [v for v in env.core.road.vehicles if v not in env._vehicles.values()]
-    assert len(background) == round(2 * 2.5 * 4)  # 2 vehicles/km/lane on 2.5 km, 4 lanes
+    assert len(env.background()) == round(2 * 2.5 * 4)  # 2 vehicles/km/lane on 2.5 km, 4 lanes
     assert env.possible_agents == ["agent_0", "agent_1"]
     assert obs["agent_0"].shape == (7, 5) == env.observation_space("agent_0").shape
