@@ -61,7 +61,7 @@ def test_idm_acceleration_matches_upstream():
     """IDMVehicle.acceleration for every (follower, leader) pair, agents included."""
     checked = 0
     for seed in range(5):
-        up, background, traffic, scene = scene_pair(4, 12, seed)
+        up, background, _traffic, scene = scene_pair(4, 12, seed)
         agent = up.vehicles[0]
         objects = [*background, agent]  # scene rows: background, then road.vehicles
         n = len(objects)
@@ -83,7 +83,7 @@ def test_idm_acceleration_matches_upstream():
 
 def test_neighbours_match_upstream_road():
     for seed in range(5):
-        up, background, traffic, scene = scene_pair(3, 15, seed, spread=80.0)
+        up, background, _traffic, scene = scene_pair(3, 15, seed, spread=80.0)
         objects = [*background, up.vehicles[0]]
         for lane in range(3):
             who = np.arange(len(background))
@@ -99,7 +99,7 @@ def test_mobil_matches_upstream_on_random_situations(lanes):
     """IDMVehicle.mobil for each vehicle and each side lane, on crowded random scenes."""
     outcomes = []
     for seed in range(8):
-        up, background, traffic, scene = scene_pair(lanes, 14, seed, spread=120.0)
+        _up, background, traffic, scene = scene_pair(lanes, 14, seed, spread=120.0)
         who = np.arange(len(background))
         own_front, own_rear = scene.neighbours(who, traffic.lane)
         for side in (-1, 1):

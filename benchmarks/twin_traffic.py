@@ -1,0 +1,119 @@
+"""The highway twin's decision rate with upstream's background vehicles against the batched
+background (``envs/twin_traffic.py``), side by side in one run; optionally IPPO in the twin.
+
+    python benchmarks/twin_traffic.py [--episodes 4] [--repeats 3] [--ippo]
+                                      [--ippo-updates 2] [--ippo-n-steps 64] [--n-envs CORES]
+
+- ``env``: the twin on 4lane (3 agents, 64 background vehicles) without a policy: every
+  episode ``reset(seed=k)`` then a fixed action sequence (drawn once from a seeded
+  generator, the same for both models), until every agent is done; decisions/s. The
+  models are interleaved ``--repeats`` times and the medians reported, so that a busy
+  second core slows both alike.
+- ``--ippo``: IPPO training in the twin at the default budget's settings (as
+  ``benchmarks/ippo_throughput.py`` runs it, ``--ippo-n-steps`` decisions per worker per
+  update), once per model: env steps/s including the PPO updates.
+
+Printed: each rate and the ratio batched / upstream (aim: >= 5 for ``env``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+if __package__ in (None, ""):  # run as a script: make the project importable
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import sumo_grid
+
+SCENARIO = "4lane"
+MODELS = ("upstream", "batched")
+
+
+def action_sequence(length: int, agents: int) -> np.ndarray:
+    """The fixed (length, agents) meta-action sequence both models replay."""
+    return np.random.default_rng(0).integers(0, 5, size=(length, agents))
+
+
+def env_rate(traffic: str, episodes: int) -> tuple[float, int]:
+    """Decisions/s of the twin with background model ``traffic``, and decisions made."""
+    env = sumo_grid.make_env(SCENARIO, "highway", seed=0, traffic=traffic)
+    actions = action_sequence(env.scenario.timing.max_steps, len(env.possible_agents))
+    index = {a: i for i, a in enumerate(env.possible_agents)}
+    decisions, start = 0, time.perf_counter()
+    for episode in range(episodes):
+        env.reset(seed=episode)
+        t = 0
+        while env.agents:
+            env.step({a: int(actions[t, index[a]]) for a in env.agents})
+            t += 1
+        decisions += t
+    seconds = time.perf_counter() - start
+    env.close()
+    return decisions / seconds, decisions
+
+
+def ippo_rate(traffic: str, updates: int, n_steps: int, n_envs: int) -> dict:
+    """Train a fresh IPPO population in the twin with background model ``traffic``."""
+    from sumo_grid.rl.env_pool import EnvPool
+    from sumo_grid.rl.training import train
+    from sumo_grid.run import compose
+    from sumo_grid.stages.context import env_spec
+
+    run = compose([f"scenario={SCENARIO}", "budget=default", "simulator=highway",
+                   f"ippo.updates={updates}", f"ippo.n_steps={n_steps}",
+                   f"ippo.n_envs={n_envs}", "ippo.checkpoints=[]"])
+    spec = env_spec(run, run.ippo.duration, dict(run.ippo.train_reward))
+    spec = dataclasses.replace(spec, overrides={**spec.overrides, "traffic": traffic})
+    with tempfile.TemporaryDirectory() as tmp, EnvPool(spec, n_envs) as pool:
+        return train(run.ippo, pool, Path(tmp), seed=0, key=f"highway-{traffic}",
+                     progress=False, log=lambda _: None)
+
+
+def main() -> None:
+    """Measure both models and print the rates and ratios."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=4, help="episodes per repeat")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--ippo", action="store_true", help="also IPPO in the twin")
+    parser.add_argument("--ippo-updates", type=int, default=2)
+    parser.add_argument("--ippo-n-steps", type=int, default=64)
+    parser.add_argument("--n-envs", type=int, default=os.cpu_count() or 1)
+    args = parser.parse_args()
+    print(f"{SCENARIO}, highway twin, fixed action sequence, {args.episodes} seeded "
+          f"episodes x {args.repeats} repeats per model (interleaved); "
+          f"{os.cpu_count()} cores")
+    rates: dict[str, list[float]] = {m: [] for m in MODELS}
+    counts: dict[str, int] = dict.fromkeys(MODELS, 0)
+    for _ in range(args.repeats):
+        for model in MODELS:
+            rate, n = env_rate(model, args.episodes)
+            rates[model].append(rate)
+            counts[model] += n
+    med = {m: statistics.median(r) for m, r in rates.items()}
+    for model in MODELS:
+        print(f"env  {model:9s} {med[model]:8.1f} decisions/s (median; runs "
+              + ", ".join(f"{r:.1f}" for r in rates[model]) + f"; {counts[model]} decisions)")
+    print(f"ratio env batched / upstream: {med['batched'] / med['upstream']:6.1f}x  "
+          "(aim >= 5)")
+    if args.ippo:
+        runs = {m: ippo_rate(m, args.ippo_updates, args.ippo_n_steps, args.n_envs)
+                for m in MODELS}
+        for model, out in runs.items():
+            print(f"ippo {model:9s} {out['env_steps_per_s']:8.1f} env steps/s "
+                  f"({out['env_steps']} env steps in {out['seconds']:.1f} s, "
+                  f"{args.n_envs} workers)")
+        ratio = runs["batched"]["env_steps_per_s"] / runs["upstream"]["env_steps_per_s"]
+        print(f"ratio ippo batched / upstream: {ratio:6.1f}x")
+
+
+if __name__ == "__main__":
+    main()
