@@ -31,6 +31,26 @@ Speed-ups, none of which changes highway-env's dynamics (``tests/test_highway.py
 bit-identical trajectories against upstream's ``Road``): collision checks only for agents,
 a vectorised neighbour search over the positions of the current substep, and a closed-form
 closest-lane lookup on parallel straight lanes.
+
+The background's model, ``traffic=`` (an environment option: ``make_env(..., traffic=)``,
+``HighwayEnv(..., traffic=)``, or ``EnvSpec.overrides``; not a scenario setting, since it
+changes how the twin computes, not what it simulates):
+
+- ``"batched"`` (default): ``twin_traffic.BatchedTraffic``, highway-env's IDM/MOBIL/
+  steering/bicycle model in numpy over all background vehicles per substep, held in
+  ``core.road.traffic`` (``core.road.vehicles`` then holds the agents only). The agents are
+  still upstream ``MDPVehicle`` objects: the background follows them and judges lane
+  changes around them, they observe it, and agent-background collisions go through
+  upstream's ``handle_collisions``.
+- ``"upstream"``: highway-env's own ``IDMVehicle`` objects in ``core.road.vehicles``.
+
+Batched is the default because it is about 7x faster per decision
+(``benchmarks/twin_traffic.py``) and gives the same traffic: the same placement at reset,
+and over the seeds measured the same trajectories (``docs/notes/twin-batched-traffic.md``;
+the tests hold IDM, MOBIL and the neighbour search against upstream's code and the traffic
+statistics within stated tolerances). Upstream stays selectable as the reference, for
+roads the batch does not take (anything but parallel straight lanes along +x), and for
+tests that put upstream vehicles on the road.
 """
 
 from __future__ import annotations
@@ -260,8 +280,10 @@ class _Core(UpstreamHighwayEnv):
 class HighwayEnv(DrivingEnv):
     """PettingZoo ParallelEnv over highway-env; see the module docstring for the model.
 
-    ``core`` is the upstream ``highway_env`` environment (``core.road.vehicles`` holds every
-    vehicle); tests place vehicles through it the way SUMO tests use ``sim.conn``.
+    ``core`` is the upstream ``highway_env`` environment (``core.road.vehicles`` holds the
+    agents and, with ``traffic="upstream"``, the background; the batched background is
+    ``core.road.traffic``); tests place vehicles through it the way SUMO tests use
+    ``sim.conn``. ``traffic`` picks the background's model (module docstring).
     """
 
     metadata: ClassVar[dict[str, Any]] = {
