@@ -247,3 +247,30 @@ def test_refuses_lanes_it_cannot_batch():
 
     with pytest.raises(ValueError, match="traffic='upstream'"):
         BatchedTraffic([StraightLane([0, 0], [100, 10])])
+
+
+def test_abort_sees_the_targets_set_earlier_in_the_substep():
+    """Upstream acts vehicle after vehicle: a car that decides (MOBIL) to move into lane 1
+    makes a later car, changing into lane 1 from the other side close behind it, abort
+    its change in the same substep. The batch gives the same targets."""
+    net = StraightRoadNetwork(3, 4.0, 3000.0)
+    rows = [  # (lane, s, speed, target speed, target lane, timer)
+        (0, 500.0, 25.0, 30.0, 0, 1.5),  # stuck behind the slow car: MOBIL says go to 1
+        (2, 490.0, 25.0, 25.0, 1, 0.3),  # changing from 2 into 1, 10 m behind the first
+        (0, 530.0, 10.0, 10.0, 0, 0.3),  # the slow car
+    ]
+    up = Road(network=net, np_random=np.random.default_rng(0))
+    traffic = BatchedTraffic(net.graph[NODES[0]][NODES[1]])
+    for lane, s, speed, target, target_lane, timer in rows:
+        v = IDMVehicle(up, [s, lane * 4.0], 0.0, speed, target_speed=target,
+                       target_lane_index=(*NODES, target_lane), timer=timer)
+        up.vehicles.append(v)
+        traffic.add([lane], [s], [speed], [target])
+    traffic.target_lane[:] = [r[4] for r in rows]
+    traffic.timer[:] = [r[5] for r in rows]
+    for v in up.vehicles:
+        v.act()
+    traffic.act(Road(network=net, np_random=np.random.default_rng(0)))
+    got = traffic.target_lane.tolist()
+    assert got == [v.target_lane_index[2] for v in up.vehicles]
+    assert got == [1, 2, 0]  # the first goes, the second aborts

@@ -29,10 +29,10 @@ traffic.md`` measures that the traffic statistics agree):
   so ``steering_control``'s look-ahead heading is the lane's heading, and a lane's
   longitudinal and lateral coordinates are ``x - x0`` and ``y - y0``. ``follow_road`` is
   left out: the twin's lanes outlast every episode (vehicles leave at the route's end).
-- Every background vehicle decides on the state at the start of the substep. Upstream acts
-  one vehicle after another, so a vehicle's "abort my lane change" check can see a target
-  lane that a vehicle earlier in the list set in the same substep; here it sees the
-  previous substep's.
+- Upstream acts one vehicle after another, and one decision reads what earlier vehicles
+  decided in the same substep: the abort of a lane change under way looks at the others'
+  target lanes. The batch reproduces that order (``_abort``); everything else a vehicle
+  decides depends on positions and speeds only, which nothing changes before ``step``.
 - Among vehicles at exactly the same longitudinal position on a lane, the neighbour search
   may pick another one than upstream's list order (a tie of floats, measure zero).
 - The other vehicles of the road (the agents, and anything a test puts into
@@ -209,14 +209,10 @@ class BatchedTraffic:
         k = n + ongoing.size
         ongoing_front, cand_front, cand_rear = front[n:k], front[k:], rear[k:]
 
-        if ongoing.size:
-            abort = self._abort(m, ongoing)
-            self.target_lane[ongoing[abort]] = self.lane[ongoing[abort]]
-            ongoing, ongoing_front = ongoing[~abort], ongoing_front[~abort]
+        before = self.target_lane.copy()
         self.timer[due] = 0.0
         target_front = np.full(n, -1, dtype=np.int64)
-        target_front[ongoing] = ongoing_front
-        changing = ongoing
+        changing = np.zeros(0, dtype=np.int64)
         if cand_who.size:
             go = m.mobil(cand_who, cand_front, cand_rear, own_front[cand_who],
                          own_rear[cand_who])
@@ -224,7 +220,13 @@ class BatchedTraffic:
                 pick = go & (cand_side == side)
                 self.target_lane[cand_who[pick]] = cand_lane[pick]
                 target_front[cand_who[pick]] = cand_front[pick]
-            changing = np.union1d(ongoing, cand_who[go])
+            changing = np.unique(cand_who[go])
+        if ongoing.size:
+            abort = self._abort(m, ongoing, before)
+            self.target_lane[ongoing[abort]] = self.lane[ongoing[abort]]
+            ongoing, ongoing_front = ongoing[~abort], ongoing_front[~abort]
+            target_front[ongoing] = ongoing_front
+            changing = np.union1d(changing, ongoing)
 
         self.steering = self._steering_control()
         # IDM on the current lane and, while changing lane, the minimum with the target's.
@@ -255,17 +257,40 @@ class BatchedTraffic:
         return (np.concatenate(who), np.concatenate(lane).astype(np.int64),
                 np.concatenate(side))
 
-    def _abort(self, m: Scene, ongoing: np.ndarray) -> np.ndarray:
+    def _abort(self, m: Scene, ongoing: np.ndarray, before: np.ndarray) -> np.ndarray:
         """Which changes under way to abort: a controlled vehicle not yet in my target lane
-        is changing into it within my desired gap ahead (``change_lane_policy``)."""
-        tgt = self.target_lane[ongoing][:, None]
-        into = (m.controlled[None, :] & (m.lane[None, :] != tgt)
-                & (m.target_lane[None, :] == tgt))
-        into[np.arange(ongoing.size), ongoing] = False  # not myself
+        is changing into it within my desired gap ahead (``change_lane_policy``).
+
+        Upstream decides vehicle after vehicle, so a vehicle sees the targets that the
+        background vehicles before it in the list set in this substep (MOBIL's new
+        targets, already in ``self.target_lane``, and earlier aborts) and the others'
+        targets of before (``before``). An abort only depends on earlier ones, so
+        repeating the vectorised check until nothing changes gives upstream's sequence
+        (once, unless aborts chain).
+        """
+        n = len(self)
+        k = ongoing.size
+        tgt = before[ongoing][:, None]
+        cols = np.arange(len(m.x))
         x0 = self.lane_x0[self.lane[ongoing]][:, None]
         d = (m.x[None, :] - x0) - (self.x[ongoing][:, None] - x0)
-        d_star = m.desired_gap(ongoing[:, None], np.arange(len(m.x))[None, :])
-        return (into & (d > 0) & (d < d_star)).any(axis=1)
+        close = (d > 0) & (d < m.desired_gap(ongoing[:, None], cols[None, :]))
+        close &= m.controlled[None, :] & (m.lane[None, :] != tgt)
+        close[np.arange(k), ongoing] = False  # not myself
+        earlier = cols[None, :] < ongoing[:, None]  # background rows before me in the list
+        old = m.target_lane.copy()
+        old[:n] = before
+        abort = np.zeros(k, dtype=bool)
+        for _ in range(k + 1):
+            now = old.copy()
+            now[:n] = self.target_lane
+            now[ongoing[abort]] = self.lane[ongoing[abort]]
+            seen = np.where(earlier, now[None, :], old[None, :])
+            again = (close & (seen == tgt)).any(axis=1)
+            if np.array_equal(again, abort):
+                break
+            abort = again
+        return abort
 
     def _steering_control(self) -> np.ndarray:
         """``ControlledVehicle.steering_control`` towards the target lane, clipped as
