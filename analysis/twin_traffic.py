@@ -42,14 +42,18 @@ POLICIES = ("idle", "random")
 QUANTILES = (0.1, 0.5, 0.9)
 
 TOLERANCE: dict[str, tuple[str, float, str]] = {
-    "mean_speed": ("relative", 0.01, "1 %: the seed-to-seed spread of the mean is several "
-                   "times larger"),
-    "lane_changes": ("relative", 0.15, "15 %: lane changes are rare events (a few hundred "
-                     "per run), their count's Poisson noise alone is about 10 %"),
-    "gap": ("relative", 0.05, "5 % on each quantile of the bumper gap"),
+    "mean_speed": ("relative", 0.01, "1 % (0.2 m/s): about twice the seed-to-seed standard "
+                   "deviation of an episode's mean speed (seed sd), so a systematic error of "
+                   "the model in the speed it keeps is caught even on a few seeds"),
+    "lane_changes": ("relative", 0.15, "15 %: lane changes are rare (a few hundred in 10 "
+                     "episodes; seed sd is about 40 % of the rate), so this is the smallest "
+                     "systematic change in MOBIL's rate that stands out of that noise over "
+                     "10 seeds"),
+    "gap": ("relative", 0.05, "5 % on each quantile of the bumper gap: IDM's gap keeping "
+            "(DISTANCE_WANTED, TIME_WANTED) shows in the low quantile"),
     "time_gap": ("relative", 0.05, "5 % on each quantile of the time gap"),
     "crash_rate": ("absolute", 0.1, "0.1: the tolerance the SUMO/twin parity uses for crash "
-                   "rates (docs/results/parity)"),
+                   "rates (docs/results/parity); seed sd is 0.3-0.4"),
 }
 """Statistic -> (kind, tolerance, why)."""
 
