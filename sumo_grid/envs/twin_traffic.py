@@ -98,13 +98,14 @@ class BatchedTraffic:
         # Index -1 (a vehicle off these lanes) has no speed limit.
         self.speed_limit = np.array([np.inf if lane.speed_limit is None else
                                      float(lane.speed_limit) for lane in lanes] + [np.inf])
-        self._next_id = 0
         self.clear()
 
     # --- the population ----------------------------------------------------------------
 
     def clear(self) -> None:
-        """Remove every vehicle."""
+        """Remove every vehicle (ids count from 0 again, so that a seeded reset repeats
+        them too)."""
+        self._next_id = 0
         self.ids = np.zeros(0, dtype=np.int64)
         self.x = np.zeros(0)
         self.y = np.zeros(0)
