@@ -499,7 +499,8 @@ class HighwayEnv(DrivingEnv):
 
     def background_lanes(self) -> dict[int, int]:
         """The lane (scenario numbering) of every vehicle that is not an agent, by object
-        id (``SumoEnv.background_lanes``'s twin)."""
+        id for upstream vehicles and by batch id (``BatchedTraffic.ids``) for batched ones
+        (``SumoEnv.background_lanes``'s twin)."""
         agents = {id(v) for v in self._vehicles.values()}
         lanes = self.scenario.lanes
         out = {id(v): common.from_highway_lane(v.lane_index[2], lanes)
