@@ -98,11 +98,12 @@ def expand_sweeps(overrides: list[str]) -> list[list[str]]:
 def run(cfg: DictConfig) -> dict:
     """Run the configured stages into ``cfg.out``; return their metrics."""
     import sumo_grid.stages  # noqa: F401  (registers the stages)
-    from sumo_grid.atomic import write_json_atomic
+    from sumo_grid.atomic import write_json_atomic, write_text_atomic
     from sumo_grid.pipeline import run_stages, select
     from sumo_grid.provenance import provenance
     from sumo_grid.scenario import load_scenario
     from sumo_grid.scenario.loader import describe
+    from sumo_grid.scenario.population import population_csv
     from sumo_grid.seeding import seed_everything
 
     try:
@@ -121,6 +122,8 @@ def run(cfg: DictConfig) -> dict:
         "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "provenance": provenance(),
     })
+    # The resolved population (drawn preferences included), one row per agent.
+    write_text_atomic(run_dir / "population.csv", population_csv(scenario.population.agents))
     results = run_stages(cfg, run_dir, list(cfg.stages), force=cfg.force)
     if "evaluate" in results:  # the study's end: the headline and the run's own report
         from sumo_grid.report.crosssim import finish_run

@@ -7,8 +7,9 @@ its own parameters and optimiser; every agent mapped to it feeds it its transiti
   is named after its agent).
 - ``LearnerMap.shared(agents, name)``: one learner for every controlled vehicle
   (parameter sharing: the generalist, BC/AIRL generators, fine-tuned policies).
-- ``LearnerMap.by_preference(scenario)``: agents with the same preferred lane (or route)
-  share a learner, named ``lane_<k>`` / ``route_<edges>`` / ``no_preference``.
+- ``LearnerMap.by_preference(scenario)``: agents with the same preferred lane and route
+  share a learner, named ``lane_<k>``, ``route_<edges>``, ``lane_<k>+route_<edges>`` or
+  ``no_preference`` (parameters shared within a group, independent across groups).
 
 Config key ``ippo.learners``: ``per_agent`` (default) | ``shared`` | ``group``.
 """
@@ -24,6 +25,7 @@ from gymnasium import spaces
 
 from sumo_grid.rl.policy import NeuralPolicy, policy_kwargs
 from sumo_grid.rl.sb3_adapter import PpoLearner, new_ppo
+from sumo_grid.scenario.population import preference_key
 
 KINDS = ("per_agent", "shared", "group")
 
@@ -46,17 +48,10 @@ class LearnerMap:
 
     @classmethod
     def by_preference(cls, scenario: Any) -> LearnerMap:
-        """Agents grouped by preferred lane (else preferred route)."""
-        pairs = []
-        for spec in scenario.population.agents:
-            if spec.preferred_lane is not None:
-                group = f"lane_{spec.preferred_lane}"
-            elif spec.preferred_route:
-                group = "route_" + "-".join(spec.preferred_route)
-            else:
-                group = "no_preference"
-            pairs.append((spec.name, group))
-        return cls(tuple(pairs))
+        """Agents with the same preference share a learner: the same preferred lane AND
+        the same preferred route (``scenario.population.preference_key``), drawn or not."""
+        return cls(tuple((spec.name, preference_key(spec))
+                         for spec in scenario.population.agents))
 
     @classmethod
     def from_config(cls, kind: str, scenario: Any, name: str = "shared") -> LearnerMap:

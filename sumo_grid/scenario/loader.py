@@ -14,6 +14,7 @@ import re
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from lxml import etree
 
 from sumo_grid.scenario.errors import ScenarioError
@@ -33,6 +34,7 @@ from sumo_grid.scenario.model import (
     VehicleType,
     background_count,
 )
+from sumo_grid.scenario.population import draw_labels, preference_key
 from sumo_grid.scenario.shipped import (
     networks_dir,
     scenarios_dir,
@@ -240,26 +242,90 @@ def _vtype(r: _Reader, el: etree._Element | None) -> VehicleType:
                           for f in dataclasses.fields(VehicleType)})
 
 
-def _agents(r: _Reader, el: etree._Element, network: Network, lanes: int
-            ) -> tuple[AgentSpec, ...]:
+def _agents(r: _Reader, el: etree._Element, network: Network, lanes: int,
+            held_out: int | None) -> tuple[AgentSpec, ...]:
     agents: list[AgentSpec] = []
-    for elem in el:
-        if not isinstance(elem.tag, str) or elem.tag not in ("agent", "group"):
-            continue
-        preferred = r.edges(elem, "preferred_route", network, "preferred_route")
+    pop_seed = r.count(el, "seed", 0)
+    for ordinal, elem in enumerate(e for e in el if isinstance(e.tag, str)
+                                   and e.tag in ("agent", "group")):
         count = r.count(elem, "count", 1)
         if len(agents) + count > MAX_AGENTS:
             raise r.fail(elem, f"the population would have more than {MAX_AGENTS} agents",
                          f"use at most {MAX_AGENTS} agents in all")
-        for _ in range(count):
+        # A group's own seed, else the population's with the group's place: two unseeded
+        # groups draw independently, and the draw never depends on the episode.
+        rng = np.random.default_rng(r.count(elem, "seed", 0) if elem.get("seed") is not None
+                                    else (pop_seed, ordinal))
+        lane_of = _drawn_lanes(r, elem, count, lanes, held_out, rng)
+        route_of = _drawn_routes(r, elem, count, network, rng)
+        start = r.lane(elem, "start_lane", lanes)
+        for k in range(count):
             agents.append(AgentSpec(
-                name=f"agent_{len(agents)}", index=len(agents),
-                preferred_lane=r.lane(elem, "preferred_lane", lanes),
-                preferred_route=preferred, start_lane=r.lane(elem, "start_lane", lanes)))
+                name=f"agent_{len(agents)}", index=len(agents), preferred_lane=lane_of[k],
+                preferred_route=route_of[k], start_lane=start))
     return tuple(agents)
 
 
-def _population(r: _Reader, el: etree._Element, network: Network) -> Population:
+def _drawn_lanes(r: _Reader, elem: etree._Element, count: int, lanes: int,
+                 held_out: int | None, rng: np.random.Generator) -> list[int | None]:
+    """Each agent's preferred lane: the one stated, or drawn by ``lane_weights``."""
+    if elem.get("preferred_lane") != "drawn":
+        if elem.get("lane_weights") is not None:
+            raise r.fail(elem, "lane_weights without preferred_lane=\"drawn\"",
+                         "add preferred_lane=\"drawn\" or remove lane_weights")
+        if elem.get("preferred_lane") is not None and not elem.get("preferred_lane").isdigit():
+            raise r.fail(elem, f"preferred_lane={elem.get('preferred_lane')!r}",
+                         "give a lane index or \"drawn\"")
+        return [r.lane(elem, "preferred_lane", lanes)] * count
+    text = elem.get("lane_weights")
+    if text is None:  # uniform over the lanes fine-tuning does not keep for itself
+        weights = [0.0 if k == held_out else 1.0 for k in range(lanes)]
+    else:
+        weights = [float(w) for w in text.split()]
+        if len(weights) != lanes:
+            raise r.fail(elem, f"lane_weights={text!r} has {len(weights)} weights for the "
+                         f"route's {lanes} lanes", f"give one weight per lane, {lanes} in all "
+                         "(the first is lane 0, the rightmost)")
+        lo, hi = LIMITS["group.lane_weight"]
+        if not all(math.isfinite(w) and lo <= w <= hi for w in weights):
+            raise r.fail(elem, f"lane_weights={text!r}: a weight outside [{lo:g}, {hi:g}]",
+                         "give non-negative finite weights")
+        if held_out is not None and weights[held_out] > 0:
+            raise r.fail(elem, f"lane_weights={text!r} gives the held-out lane {held_out} "
+                         "weight: fine-tuning towards it would not be towards an unseen lane",
+                         f"give lane {held_out} weight 0")
+    if sum(weights) <= 0:
+        raise r.fail(elem, f"lane_weights={text!r} sum to {sum(weights):g}" if text else
+                     "no lane to draw from: the route's only lane is held out",
+                     "give at least one lane a positive weight")
+    return [int(k) for k in draw_labels(count, weights, rng)]
+
+
+def _drawn_routes(r: _Reader, elem: etree._Element, count: int, network: Network,
+                  rng: np.random.Generator) -> list[tuple[str, ...]]:
+    """Each agent's preferred route: the one stated, or drawn by the ``<route>`` shares."""
+    choices = elem.findall("route")
+    stated = r.edges(elem, "preferred_route", network, "preferred_route")
+    if not choices:
+        return [stated] * count
+    if stated:
+        raise r.fail(elem, "both preferred_route= and <route> shares",
+                     "state one route for all, or shares")
+    routes = [r.edges(c, "edges", network, "route") for c in choices]
+    shares = [r.num(c, "share", 0.0) for c in choices]
+    if len(set(routes)) != len(routes):
+        raise r.fail(choices[0], "two <route> choices name the same edges", "merge them")
+    total = sum(shares)
+    if total > 1 + 1e-9:
+        raise r.fail(choices[-1], f"route shares sum to {total:g}, above 1",
+                     "make the shares sum to at most 1 (the rest prefers no route)")
+    weights = [*shares, max(0.0, 1.0 - total)]
+    options = [*routes, ()]
+    return [options[k] for k in draw_labels(count, weights, rng)]
+
+
+def _population(r: _Reader, el: etree._Element, network: Network,
+                finetune: etree._Element | None) -> Population:
     route = r.edges(el, "route", network, "route")
     if not route:
         if len(network.edges) > 1:
@@ -268,8 +334,9 @@ def _population(r: _Reader, el: etree._Element, network: Network) -> Population:
         route = (next(iter(network.edges)),)
     lanes = network.route_lanes(route)
     vtype = _vtype(r, el.find("vtype"))
+    held_out = r.lane(finetune, "held_out_lane", lanes)
     pop = Population(
-        agents=_agents(r, el, network, lanes), route=route, vtype=vtype,
+        agents=_agents(r, el, network, lanes, held_out), route=route, vtype=vtype,
         **{k: r.num(el, k, _default(Population, k))
            for k in ("initial_speed", "spawn_min", "spawn_max", "spacing")})
     first = network.edge_lengths[route[0]]
@@ -517,7 +584,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     r = _Reader(path)
     network = _network(r, root.find("network"))
     timing = _timing(r, root.find("timing"))
-    population = _population(r, root.find("population"), network)
+    population = _population(r, root.find("population"), network, root.find("finetune"))
     lanes = network.route_lanes(population.route)
     traffic = _traffic(r, root.find("traffic"), network, population)
     desc = root.find("description")
@@ -583,7 +650,8 @@ def describe(scenario: Scenario) -> dict[str, Any]:
         "name": scenario.name, "version": scenario.version, "path": scenario.path.name,
         "lanes": scenario.lanes, "agents": [
             {"name": a.name, "preferred_lane": a.preferred_lane,
-             "preferred_route": list(a.preferred_route)} for a in scenario.population.agents],
+             "preferred_route": list(a.preferred_route), "start_lane": a.start_lane,
+             "preference": preference_key(a)} for a in scenario.population.agents],
         "duration": scenario.timing.duration, "decision_period": scenario.timing.decision_period,
         "held_out_lane": scenario.held_out_lane,
     }

@@ -1,0 +1,256 @@
+"""Populations drawn from distributions stated in the scenario XML; the shipped 12- and
+30-agent scenarios in both simulators; learners per preference group.
+
+The draw is a quota draw (``scenario.population``): every lane (route) gets
+``floor(n x share)`` or one more agents. That is the tolerance asserted: ``|count - n x
+share| < 1`` for every category, at every n and seed, where independent draws would need a
+binomial band (at n = 12, share 1/3: +-2.7 agents for 3 sigma) and could still fail.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+import sumo_grid
+from sumo_grid.conf.schema import IppoConfig
+from sumo_grid.rl import training
+from sumo_grid.rl.env_pool import EnvPool, EnvSpec
+from sumo_grid.rl.learners import LearnerMap
+from sumo_grid.scenario import ScenarioError
+from sumo_grid.scenario.loader import SCENARIOS_DIR, describe
+from sumo_grid.scenario.population import population_csv, preference_key, quota_counts
+
+GOOD = (SCENARIOS_DIR / "4lane.xml").read_text()
+ROUTES = (SCENARIOS_DIR / "4lane.rou.xml").read_text()
+AGENTS = ('<agent preferred_lane="3"/>\n    <agent preferred_lane="2"/>\n'
+          '    <agent preferred_lane="1"/>')
+
+
+def write(tmp_path: Path, group: str, name: str = "drawn.xml", pop_attrs: str = "") -> Path:
+    """4lane with its three agents replaced by ``group`` (held-out lane 0)."""
+    assert AGENTS in GOOD
+    text = GOOD.replace(AGENTS, group)
+    if pop_attrs:
+        text = text.replace("<population ", f"<population {pop_attrs} ")
+    (tmp_path / "4lane.rou.xml").write_text(ROUTES)
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def lanes_of(path: Path) -> list[int | None]:
+    return [a.preferred_lane for a in sumo_grid.load_scenario(path).population.agents]
+
+
+# --- the draw ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize("seed", range(50))
+def test_quota_counts_hold_the_shares_within_one(seed):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 200))
+    weights = rng.uniform(0, 1, int(rng.integers(1, 6))) * (rng.uniform(size=1) < 0.9)
+    weights[0] += 0.01  # a positive total
+    counts = quota_counts(n, weights, np.random.default_rng(seed + 1000))
+    assert counts.sum() == n
+    assert np.all(np.abs(counts - n * weights / weights.sum()) < 1)
+
+
+def test_drawn_lanes_are_the_same_for_the_same_seed_and_differ_for_another(tmp_path):
+    a = lanes_of(write(tmp_path, '<group count="12" preferred_lane="drawn" seed="5"/>', "a.xml"))
+    b = lanes_of(write(tmp_path, '<group count="12" preferred_lane="drawn" seed="5"/>', "b.xml"))
+    c = lanes_of(write(tmp_path, '<group count="12" preferred_lane="drawn" seed="6"/>', "c.xml"))
+    assert a == b and a != c
+    # Uniform over the lanes other than the held-out lane 0: exactly 4 each.
+    assert Counter(a) == Counter(c) == {1: 4, 2: 4, 3: 4}
+
+
+def test_population_seed_and_group_place_seed_unseeded_groups(tmp_path):
+    two = '<group count="9" preferred_lane="drawn"/>\n<group count="9" preferred_lane="drawn"/>'
+    s1 = lanes_of(write(tmp_path, two, "s1.xml", 'seed="1"'))
+    s1_again = lanes_of(write(tmp_path, two, "s1b.xml", 'seed="1"'))
+    s2 = lanes_of(write(tmp_path, two, "s2.xml", 'seed="2"'))
+    assert s1 == s1_again and s1 != s2
+    assert s1[:9] != s1[9:]  # two unseeded groups draw independently
+
+
+@pytest.mark.parametrize("weights,count", [("0 1 1 2", 12), ("0 3 0 1", 10), ("0 1 2 3", 7),
+                                           ("0 0 0 1", 5), ("0 1 1 1", 16)])
+def test_lane_weights_are_matched_within_one_agent(tmp_path, weights, count):
+    w = np.array([float(x) for x in weights.split()])
+    for seed in range(5):
+        path = write(tmp_path, f'<group count="{count}" preferred_lane="drawn" '
+                     f'lane_weights="{weights}" seed="{seed}"/>', f"w{seed}.xml")
+        got = Counter(lanes_of(path))
+        for lane in range(4):
+            assert abs(got.get(lane, 0) - count * w[lane] / w.sum()) < 1, (seed, got)
+
+
+def test_route_shares_and_lanes_are_drawn_together(tmp_path):
+    path = write(tmp_path, '<group count="20" preferred_lane="drawn" seed="3">'
+                 '<route edges="highway" share="0.25"/></group>')
+    scenario = sumo_grid.load_scenario(path)
+    agents = scenario.population.agents
+    routed = [a for a in agents if a.preferred_route == ("highway",)]
+    assert len(routed) == 5 and all(a.preferred_route == () for a in agents if a not in routed)
+    # The route is drawn apart from the lane: the routed agents do not all share one lane.
+    assert len({a.preferred_lane for a in routed}) > 1
+    keys = {preference_key(a) for a in agents}
+    assert "lane_1+route_highway" in keys or "lane_2+route_highway" in keys
+    # Written down: describe() (run.json) and population.csv carry every resolved agent.
+    summary = describe(scenario)
+    assert [a["preferred_lane"] for a in summary["agents"]] == [a.preferred_lane for a in agents]
+    rows = population_csv(agents).splitlines()
+    assert len(rows) == 21 and rows[0].startswith("agent,index,preferred_lane")
+    assert rows[1].split(",")[0] == "agent_0"
+
+
+def test_the_run_writes_the_population_down(tmp_path):
+    """``python -m sumo_grid.run`` writes population.csv and run.json beside the stages."""
+    from sumo_grid.run import compose, run
+
+    run(compose(["scenario=crowd12", "stages=[rollout]", "budget=tiny", "rollout.duration=2",
+                 f"out={tmp_path / 'run'}", "progress=false"]))
+    csv_rows = (tmp_path / "run" / "population.csv").read_text().splitlines()
+    meta = json.loads((tmp_path / "run" / "run.json").read_text())
+    lanes = [a.preferred_lane for a in sumo_grid.load_scenario("crowd12").population.agents]
+    assert [int(r.split(",")[2]) for r in csv_rows[1:]] == lanes
+    assert [a["preferred_lane"] for a in meta["scenario"]["agents"]] == lanes
+
+
+BROKEN = {
+    "weights_wrong_length": ('<group count="4" preferred_lane="drawn" lane_weights="1 1"/>',
+                             "has 2 weights for the route's 4 lanes"),
+    "weights_sum_zero": ('<group count="4" preferred_lane="drawn" lane_weights="0 0 0 0"/>',
+                         "sum to 0"),
+    "weights_negative": ('<group count="4" preferred_lane="drawn" lane_weights="0 -1 1 1"/>',
+                         "outside [0, 1e+06]"),
+    "weights_nan": ('<group count="4" preferred_lane="drawn" lane_weights="0 NaN 1 1"/>',
+                    "outside"),
+    "weights_on_held_out": ('<group count="4" preferred_lane="drawn" lane_weights="1 1 1 1"/>',
+                            "gives the held-out lane 0 weight"),
+    "weights_without_drawn": ('<group count="4" preferred_lane="2" lane_weights="0 1 1 1"/>',
+                              "lane_weights without preferred_lane=\"drawn\""),
+    "drawn_word_misspelt": ('<group count="4" preferred_lane="random"/>', "preferred_lane"),
+    "route_unknown_edge": ('<group count="4" preferred_lane="drawn">'
+                           '<route edges="ramp" share="0.5"/></group>', "edge 'ramp' is not in"),
+    "route_named_twice": ('<group count="4" preferred_lane="2">'
+                          '<route edges="highway" share="0.3"/>'
+                          '<route edges="highway" share="0.3"/></group>', "name the same edges"),
+    "route_share_above_one": ('<group count="4" preferred_lane="2">'
+                              '<route edges="highway" share="1.5"/></group>', "outside [0, 1]"),
+    "route_and_preferred_route": ('<group count="4" preferred_route="highway">'
+                                  '<route edges="highway" share="0.5"/></group>',
+                                  "both preferred_route= and <route> shares"),
+    "count_beyond_limits": ('<group count="1001" preferred_lane="drawn"/>', "outside [1, 1000]"),
+    "seed_beyond_limits": ('<group count="4" preferred_lane="drawn" seed="99999999999"/>',
+                           "seed="),
+    "too_many_for_the_spawn_range": ('<group count="40" preferred_lane="drawn"/>',
+                                     "widen the spawn range"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(BROKEN))
+def test_bad_distributions_are_answered_with_file_and_line(tmp_path, name):
+    group, message = BROKEN[name]
+    path = write(tmp_path, group)
+    with pytest.raises(ScenarioError) as err:
+        sumo_grid.load_scenario(path)
+    assert message in str(err.value)
+    assert str(err.value).startswith(f"{path}:")
+    assert err.value.line is not None
+
+
+# --- the shipped crowds ----------------------------------------------------------------
+
+@pytest.mark.parametrize("name,n,counts", [("crowd12", 12, {1: 4, 2: 4, 3: 4}),
+                                           ("crowd30", 30, {1: 6, 2: 6, 3: 6, 4: 12})])
+def test_shipped_crowds_load_with_the_stated_shares(name, n, counts):
+    scenario = sumo_grid.load_scenario(name)
+    assert len(scenario.agent_names) == n
+    assert Counter(a.preferred_lane for a in scenario.population.agents) == counts
+    assert scenario.held_out_lane == 0 and scenario.network.straight
+
+
+@pytest.mark.parametrize("simulator", ["sumo", "highway"])
+@pytest.mark.parametrize("name", ["crowd12", "crowd30"])
+def test_shipped_crowds_place_every_agent_in_both_simulators(name, simulator):
+    env = sumo_grid.parallel_env(name, simulator=simulator, seed=0)
+    scenario = env.scenario
+    pop = scenario.population
+    try:
+        for seed in range(4):
+            obs, _ = env.reset(seed=seed)
+            assert sorted(obs) == sorted(env.possible_agents) == sorted(env.agents)
+            xs: dict[int, list[float]] = {}
+            for agent in env.possible_agents:
+                state = env.vehicle_state(agent)
+                assert state.status == "alive", (seed, agent)
+                assert 0 <= state.lane < scenario.lanes
+                assert obs[agent][0, 0] == 1.0  # the ego row is present
+                xs.setdefault(state.lane, []).append(float(state.ego[0]))
+            # Inside the spawn range (centre = front - length/2), and apart in each lane.
+            every = np.concatenate([np.asarray(v) for v in xs.values()])
+            assert every.min() >= pop.spawn_min - pop.vtype.length - 1
+            assert every.max() <= pop.spawn_max + 1
+            for lane_xs in xs.values():
+                gaps = np.diff(np.sort(lane_xs))
+                assert np.all(gaps >= pop.spacing), (seed, gaps.min())
+            env.step(dict.fromkeys(env.agents, 1))  # IDLE: the crowd drives
+    finally:
+        env.close()
+
+
+# --- learners per preference group -----------------------------------------------------
+
+def test_by_preference_keys_on_lane_and_route(tmp_path):
+    path = write(tmp_path, '<group count="12" preferred_lane="drawn" seed="3">'
+                 '<route edges="highway" share="0.5"/></group>')
+    scenario = sumo_grid.load_scenario(path)
+    mapping = LearnerMap.from_config("group", scenario)
+    for a in scenario.population.agents:
+        learner = mapping[a.name]
+        assert learner == preference_key(a)
+        assert learner.startswith(f"lane_{a.preferred_lane}")
+        assert learner.endswith("+route_highway") == bool(a.preferred_route)
+    assert len(mapping.learners) == 6  # 3 lanes x (route or not)
+
+
+def _flat(policy) -> torch.Tensor:
+    return torch.cat([p.detach().flatten() for p in policy.module.parameters()])
+
+
+def test_group_learners_share_parameters_within_a_group_only(tmp_path):
+    """Through the one training loop (rl/training.py, stacked forward passes): after an
+    update, agents of one group act with identical weights, groups differ, and every
+    learner moved."""
+    path = write(tmp_path, '<group count="6" preferred_lane="drawn" lane_weights="0 1 1 0" '
+                 'seed="1"/>', pop_attrs="")
+    cfg = IppoConfig(updates=1, n_steps=16, n_envs=1, batch_size=16, n_epochs=1,
+                     checkpoints=[0, 1], learners="group")
+    with EnvPool(EnvSpec(str(path), "sumo", {"duration": 5}), 1) as pool:
+        out = training.train(cfg, pool, tmp_path / "train", seed=0, key="k", progress=False)
+        scenario = pool.scenario
+    assert out["learners"] == {a.name: f"lane_{a.preferred_lane}"
+                               for a in scenario.population.agents}
+    before = training.checkpoint_policies(tmp_path / "train", 0)
+    after = training.checkpoint_policies(tmp_path / "train", 1)
+    by_lane: dict[int, list[str]] = {}
+    for a in scenario.population.agents:
+        by_lane.setdefault(a.preferred_lane, []).append(a.name)
+    assert sorted(by_lane) == [1, 2] and all(len(v) == 3 for v in by_lane.values())
+    for names in by_lane.values():
+        first = _flat(after[names[0]])
+        for other in names[1:]:
+            assert torch.equal(first, _flat(after[other]))
+        assert not torch.equal(first, _flat(before[names[0]]))  # the update changed it
+    one, two = (_flat(after[v[0]]) for v in by_lane.values())
+    assert not torch.allclose(one, two)
+    # The final policy folders are one per group, not per agent.
+    assert sorted(p.name for p in (tmp_path / "train" / "policies").iterdir()) == \
+        ["lane_1", "lane_2"]
