@@ -9,6 +9,7 @@ binomial band (at n = 12, share 1/3: +-2.7 agents for 3 sigma) and could still f
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections import Counter
 from pathlib import Path
@@ -19,6 +20,7 @@ import torch
 
 import sumo_grid
 from sumo_grid.conf.schema import IppoConfig
+from sumo_grid.envs.common import KinematicsObserver
 from sumo_grid.rl import training
 from sumo_grid.rl.env_pool import EnvPool, EnvSpec
 from sumo_grid.rl.learners import LearnerMap
@@ -254,3 +256,98 @@ def test_group_learners_share_parameters_within_a_group_only(tmp_path):
     # The final policy folders are one per group, not per agent.
     assert sorted(p.name for p in (tmp_path / "train" / "policies").iterdir()) == \
         ["lane_1", "lane_2"]
+
+
+# --- the batched observation -------------------------------------------------------------
+
+def _one_at_a_time(sc, ego: np.ndarray, others: np.ndarray) -> np.ndarray:
+    """The per-agent Kinematics observation as it was written before batching, from the
+    scenario alone (the reference the batched pass must reproduce bit for bit)."""
+    o = sc.observation
+    ranges = sc.feature_ranges()
+    lo = np.array([ranges[f][0] for f in ("x", "y", "vx", "vy")])
+    hi = np.array([ranges[f][1] for f in ("x", "y", "vx", "vy")])
+    scale, shift = 2.0 / (hi - lo), -1.0 - 2.0 * lo / (hi - lo)
+    out = np.zeros((o.vehicles, 5))
+    out[0, 0] = 1.0
+    out[0, 1:] = ego
+    present = 1
+    if o.vehicles > 1 and len(others):
+        rel = others - ego
+        dx = rel[:, 0]
+        keep = dx * dx + rel[:, 1] * rel[:, 1] < o.perception**2
+        if not o.see_behind:
+            keep &= dx > -2.0 * sc.population.vtype.length
+        rel = rel[keep]
+        if len(rel):
+            order = np.argsort(np.abs(rel[:, 0]), kind="stable")[: o.vehicles - 1]
+            present += len(order)
+            out[1:present, 0] = 1.0
+            out[1:present, 1:] = rel[order]
+    if o.normalize:
+        body = out[:present, 1:]
+        body *= scale
+        body += shift
+        if o.clip:
+            np.minimum(body, 1.0, out=body)
+            np.maximum(body, -1.0, out=body)
+    columns = ["presence", "x", "y", "vx", "vy"]
+    return out[:, [columns.index(f) for f in o.features]].astype(np.float32)
+
+
+@pytest.mark.parametrize("see_behind", [False, True])
+@pytest.mark.parametrize("clip", [False, True])
+@pytest.mark.parametrize("count,features", [(1, "presence x y vx vy"), (5, "presence x y vx vy"),
+                                            (3, "presence x vx"), (9, "x y")])
+def test_batched_observations_are_bit_identical_to_one_at_a_time(scenario, see_behind, clip,
+                                                                  count, features):
+    sc = scenario.with_overrides(see_behind=see_behind, clip=clip, vehicles=count,
+                                 features=tuple(features.split()))
+    observer = KinematicsObserver(sc)
+    rng = np.random.default_rng(count)
+    for trial in range(30):
+        n = int(rng.integers(1, 12))
+        egos = rng.uniform(-300, 300, (n, 4))
+        others = []
+        for i in range(n):
+            o = egos[i] + rng.uniform(-260, 260, (int(rng.integers(0, 12)), 4))
+            if len(o) > 2 and trial % 3 == 0:  # equal |dx| ahead and behind: a tie to keep
+                o[1, 0] = o[0, 0]
+                o[2, 0] = 2 * egos[i, 0] - o[0, 0]
+            others.append(o)
+        batch = observer.observe_many(egos, others)
+        assert batch.shape == (n, count, len(sc.observation.features))
+        for i in range(n):
+            assert batch[i].tobytes() == _one_at_a_time(sc, egos[i], others[i]).tobytes()
+
+
+# --- GRID embeddings by preference ---------------------------------------------------------
+
+def test_embedding_spread_measures_groups_of_known_embeddings():
+    import pandas as pd
+
+    from sumo_grid.grid import GridConfig
+    from sumo_grid.grid.dataset import GridDataset
+    from sumo_grid.grid.diagnostics import embedding_spread
+    from sumo_grid.grid.model import GridModel
+
+    names = ("agent_0", "agent_1", "agent_2", "agent_3", "agent_4")
+    lanes = (1, 2, 1, 2, 3)
+    p = np.arange(5).repeat(2)
+    data = GridDataset.from_arrays(p, np.zeros((10, 3), np.float32), None,
+                                   np.zeros(10, np.float32), n_agents=5)
+    rows = pd.DataFrame({"agent": [names[k] for k in p], "preferred_lane": [lanes[k] for k in p]})
+    data = dataclasses.replace(data, rows=rows, agents=names)
+    model = GridModel(GridConfig(embedding_dim=1), state_dim=3, n_agents=5)
+    with torch.no_grad():
+        model.embeddings.copy_(torch.tensor([[0.0], [1.0], [0.1], [1.2], [3.0]]))
+    out = embedding_spread(model, data)
+    assert out["groups"] == {"lane_1": ["agent_0", "agent_2"], "lane_2": ["agent_1", "agent_3"],
+                             "lane_3": ["agent_4"]}
+    assert out["within"] == pytest.approx((0.1 + 0.2) / 2)
+    assert out["between"] == pytest.approx((1.05 + 2.95 + 1.9) / 3)  # centroids 0.05, 1.1, 3
+    assert out["ratio"] == pytest.approx(out["between"] / out["within"])
+    assert out["nearest_own"] == 1.0
+    with torch.no_grad():  # shuffled: agent_0 sits with lane 2's agents
+        model.embeddings.copy_(torch.tensor([[1.1], [1.0], [0.1], [1.2], [3.0]]))
+    assert embedding_spread(model, data)["nearest_own"] < 1.0

@@ -128,7 +128,7 @@ class DrivingEnv(ParallelEnv):
         start = self.ladder.index_of(self.scenario.population.initial_speed)
         self._target_index = {a: start for a in self.agents}
         self._states = self._snapshot(self.agents)
-        observations = {a: self._observe(a) for a in self.agents}
+        observations = self._observe_all(self.agents)
         infos = {a: self._info(a, None, 0.0, 0.0, 0.0) for a in self.agents}
         return observations, infos
 
@@ -147,7 +147,8 @@ class DrivingEnv(ParallelEnv):
         live = list(self.agents)
         self._states.update(self._snapshot(live))
         truncate_all = self._steps >= self.scenario.timing.max_steps
-        obs, rewards, terms, truncs, infos = {}, {}, {}, {}, {}
+        obs = self._observe_all(live)
+        rewards, terms, truncs, infos = {}, {}, {}, {}
         for agent in live:
             state = self._states[agent]
             crashed = state.status == "crashed"
@@ -155,7 +156,6 @@ class DrivingEnv(ParallelEnv):
                 state.forward_speed, state.lane, state.on_preferred_route, crashed,
                 self._specs[agent], self.scenario.reward)
             reward, general, specific = common.combine_reward(comps, self.scenario.reward)
-            obs[agent] = self._observe(agent)
             rewards[agent] = reward
             terms[agent] = crashed
             truncs[agent] = not crashed and (state.status == "left" or truncate_all)
@@ -204,11 +204,18 @@ class DrivingEnv(ParallelEnv):
         return commands
 
     def _observe(self, agent: str) -> np.ndarray:
-        state = self._states[agent]
-        if state.status == "alive":
-            self._last_obs[agent] = self.observer.observe(state.ego, state.others)
+        return self._observe_all([agent])[agent]
+
+    def _observe_all(self, agents: list[str]) -> dict[str, np.ndarray]:
+        """Observations of ``agents``, those still driving computed in one pass."""
+        alive = [a for a in agents if self._states[a].status == "alive"]
+        if alive:
+            states = [self._states[a] for a in alive]
+            batch = self.observer.observe_many(np.array([s.ego for s in states]),
+                                               [s.others for s in states])
+            self._last_obs.update(zip(alive, batch, strict=True))
         # A vehicle that crashed or left has no state any more: repeat its last observation.
-        return self._last_obs[agent]
+        return {a: self._last_obs[a] for a in agents}
 
     def _info(self, agent: str, comps: dict[str, float] | None, reward: float,
               general: float, specific: float) -> dict[str, Any]:

@@ -12,6 +12,7 @@ vehicle centres. Scenario lane indices are SUMO's (0 = rightmost).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -130,32 +131,54 @@ class KinematicsObserver:
         ``others`` is an (n, 4) array of the same quantities for the surrounding vehicles
         (the ego itself excluded); any superset of the perceived vehicles will do.
         """
-        out = np.zeros((self.count, 5))
-        out[0, 0] = 1.0
-        out[0, 1:] = ego
-        present = 1
-        if self.count > 1 and len(others):
-            rel = others - ego
-            dx = rel[:, 0]
-            keep = dx * dx + rel[:, 1] * rel[:, 1] < self.perception2
+        return self.observe_many(np.asarray(ego)[None], [others])[0]
+
+    def observe_many(self, egos: np.ndarray, others: Sequence[np.ndarray]) -> np.ndarray:
+        """The observations of several vehicles in one pass: ``(len(egos), vehicles,
+        features)`` float32, row i what ``observe(egos[i], others[i])`` gives.
+
+        The surroundings are padded into one (agents, most seen, 4) array, so the filter,
+        the sort and the normalisation are a few array operations for the whole population
+        instead of a dozen per agent (at 100 agents they were a third of a SUMO step). The
+        arithmetic per element is the same as one agent at a time, so the result is
+        bit-identical: a stable sort with excluded vehicles keyed at +inf keeps the kept
+        ones in the order a stable sort of the kept ones alone gives.
+        """
+        egos = np.asarray(egos, dtype=float).reshape(-1, 4)
+        n = len(egos)
+        out = np.zeros((n, self.count, 5))
+        out[:, 0, 0] = 1.0
+        out[:, 0, 1:] = egos
+        present = np.ones(n, dtype=np.int64)
+        sizes = np.array([len(o) for o in others], dtype=np.int64).reshape(n)
+        most = int(sizes.max(initial=0))
+        if self.count > 1 and most:
+            valid = np.arange(most) < sizes[:, None]
+            padded = np.zeros((n, most, 4))
+            padded[valid] = np.concatenate([o for o in others if len(o)])
+            rel = padded - egos[:, None, :]
+            dx = rel[..., 0]
+            keep = valid & (dx * dx + rel[..., 1] * rel[..., 1] < self.perception2)
             if not self.see_behind:
                 keep &= dx > self.behind
-            rel = rel[keep]
-            if len(rel):
-                # Stable sort keeps ties in the same order in both simulators.
-                order = np.argsort(np.abs(rel[:, 0]), kind="stable")[: self.count - 1]
-                present += len(order)
-                out[1:present, 0] = 1.0
-                out[1:present, 1:] = rel[order]
+            order = np.argsort(np.where(keep, np.abs(dx), np.inf), axis=1,
+                               kind="stable")[:, : self.count - 1]
+            taken = np.take_along_axis(keep, order, axis=1)
+            k = order.shape[1]
+            out[:, 1 : 1 + k, 0] = taken
+            out[:, 1 : 1 + k, 1:] = np.where(taken[..., None],
+                                              np.take_along_axis(rel, order[..., None], 1), 0.0)
+            present += taken.sum(axis=1)
         if self.normalize:
-            body = out[:present, 1:]
+            body = out[..., 1:]
             body *= self._scale
             body += self._shift
-            if self.clip:  # two ufuncs: np.clip's Python wrapper costs more on tiny arrays
+            if self.clip:
                 np.minimum(body, 1.0, out=body)
                 np.maximum(body, -1.0, out=body)
+            body[np.arange(self.count) >= present[:, None]] = 0.0  # absent rows stay zeros
         if not self._all_columns:
-            out = out[:, self._columns]
+            out = out[..., self._columns]
         return out.astype(np.float32)
 
 
