@@ -18,6 +18,8 @@ Figures (all on the rows given, normally held-out episodes):
   R_g's constant offset cancels; a lane bonus that stayed in R_g does not.
 - ``collision_gap``: mean R_g on crash rows minus mean R_g elsewhere (negative when the
   collision penalty was learnt), and the same for the truth.
+- ``embedding_spread``: within- and between-group spread of the embeddings w_p, the
+  agents grouped by preference (``preference_groups``).
 - ``state_overlap``: per checkpoint, the share of rows whose (lane, speed, leader gap,
   action) cell is visited by at least two agents.
 """
@@ -199,6 +201,69 @@ def diagnose(fitted: ModelLike, data: GridDataset) -> dict[str, Any]:
         "per_agent": per_agent,
         "lane_bias_by_lane": bias["by_lane"],
         "general_offset": float(np.mean(general - truth_g)),
+        "embedding_spread": {k: v for k, v in embedding_spread(fitted, data).items()
+                             if k not in ("groups", "embeddings")},
+    }
+
+
+def preference_groups(data: GridDataset) -> dict[str, list[str]]:
+    """Agents by preference, from the recorded rows: ``lane_<k>`` (and ``+route_<r>``
+    where the recordings carry a ``preferred_route`` column), in agent order."""
+    rows = as_rows(data).rows
+    cols = [c for c in ("preferred_lane", "preferred_route") if c in rows.columns]
+    first = rows.groupby("agent", sort=False)[cols].first()
+    groups: dict[str, list[str]] = {}
+    for name in data.agents:
+        lane = first.loc[name, "preferred_lane"]
+        key = "no_preference" if pd.isna(lane) or int(lane) < 0 else f"lane_{int(lane)}"
+        route = first.loc[name, "preferred_route"] if "preferred_route" in cols else ""
+        if isinstance(route, str) and route:
+            key = ("" if key == "no_preference" else key + "+") + f"route_{route}"
+        groups.setdefault(key, []).append(name)
+    return groups
+
+
+def embedding_spread(fitted: ModelLike, data: GridDataset) -> dict[str, Any]:
+    """How close the learnt embeddings w_p of agents with the same preference are.
+
+    ``within``: mean over preference groups of two or more agents of the mean pairwise
+    Euclidean distance of their w_p; ``between``: mean pairwise distance of the groups'
+    centroids; ``ratio`` = between / within (scale-free: w_p has no fixed scale or sign),
+    above 1 when groups separate. ``nearest_own``: share of agents (in groups of two or
+    more) whose w_p is nearer the centroid of the rest of its own group than any other
+    group's centroid. Also every agent's w_p and the groups.
+    """
+    data = as_rows(data)
+    w = as_model(fitted).embeddings.detach().cpu().double().numpy()
+    index = {name: p for p, name in enumerate(data.agents)}
+    groups = preference_groups(data)
+    members = {k: w[[index[a] for a in v]] for k, v in groups.items()}
+
+    def mean_pairwise(x: np.ndarray) -> float:
+        d = np.linalg.norm(x[:, None, :] - x[None, :, :], axis=-1)
+        return float(d[np.triu_indices(len(x), 1)].mean())
+
+    multi = [x for x in members.values() if len(x) > 1]
+    within = float(np.mean([mean_pairwise(x) for x in multi])) if multi else None
+    centroids = np.array([x.mean(axis=0) for x in members.values()])
+    between = mean_pairwise(centroids) if len(centroids) > 1 else None
+    hits, total = 0, 0
+    keys = list(members)
+    for g, x in members.items():
+        if len(x) < 2:
+            continue
+        for i in range(len(x)):
+            own = np.delete(x, i, axis=0).mean(axis=0)
+            others = [centroids[j] for j, k in enumerate(keys) if k != g]
+            near = np.linalg.norm(x[i] - own)
+            hits += int(all(near < np.linalg.norm(x[i] - c) for c in others))
+            total += 1
+    return {
+        "within": within, "between": between,
+        "ratio": between / within if within and between is not None else None,
+        "nearest_own": hits / total if total else None,
+        "groups": groups,
+        "embeddings": {a: [float(v) for v in w[p]] for a, p in index.items()},
     }
 
 

@@ -12,7 +12,7 @@ from omegaconf import OmegaConf
 from sumo_grid.atomic import write_json_atomic, write_text_atomic
 from sumo_grid.grid import GridConfig, GridDataset, load_preset, save
 from sumo_grid.grid.assessment import assess, diagnostics_markdown
-from sumo_grid.grid.diagnostics import plot_diagnostics, state_overlap
+from sumo_grid.grid.diagnostics import embedding_spread, plot_diagnostics, state_overlap
 from sumo_grid.pipeline import StageContext, stage
 
 
@@ -48,17 +48,20 @@ def run(ctx: StageContext) -> dict[str, Any]:
         title = f"{gcfg.preset}, seed {fitted.extra['seed']}, held-out episodes"
         plots = [p.name for p in plot_diagnostics(fitted, held, ctx.dir, title, ceiling)]
     overlap = state_overlap(data)
+    spread = embedding_spread(fitted, data)
     top = {k: v for k, v in blocks[gcfg.preset].items() if k != "per_seed"}
     metrics = {
         "preset": str(gcfg.preset),
         **top,
         "state_overlap": {str(k): v for k, v in overlap.items()},
+        "embedding_spread": spread,
         "presets": blocks,
         "split": {k: v for k, v in split.items() if k != "held_out_episodes"},
         "model": "grid/model",
         "plots": plots,
     }
-    write_text_atomic(ctx.dir / "diagnostics.md", diagnostics_markdown(metrics))
+    write_text_atomic(ctx.dir / "diagnostics.md",
+                      diagnostics_markdown(metrics) + _spread_markdown(spread))
     return metrics
 
 
@@ -78,3 +81,19 @@ def _config(name: str, seed: int, overrides: dict[str, Any], cfg, ctx: StageCont
     extra = {**overrides, "seed": int(seed), "progress": bool(cfg.progress),
              "log_dir": str(ctx.dir / "tb" / f"{name}-seed{seed}")}
     return load_preset(name, extra)
+
+
+def _spread_markdown(spread: dict[str, Any]) -> str:
+    def f(v: float | None) -> str:
+        return "-" if v is None else f"{v:.3f}"
+
+    lines = ["\n## Agent embeddings w_p by preference (saved seed)\n",
+             f"Within-group spread {f(spread['within'])}, between-group {f(spread['between'])}, "
+             f"ratio {f(spread['ratio'])}; nearest own-group centroid for "
+             f"{f(spread['nearest_own'])} of the agents.\n",
+             "| group | agents | w_p |", "|---|---|---|"]
+    for key, agents in spread["groups"].items():
+        values = "; ".join(" ".join(f"{v:+.3f}" for v in spread["embeddings"][a])
+                           for a in agents)
+        lines.append(f"| {key} | {', '.join(agents)} | {values} |")
+    return "\n".join(lines) + "\n"
