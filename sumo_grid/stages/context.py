@@ -20,6 +20,7 @@ from omegaconf import OmegaConf
 
 from sumo_grid.pipeline import StageContext
 from sumo_grid.rl.env_pool import EnvSpec
+from sumo_grid.rl.learners import LearnerMap
 from sumo_grid.rl.policy import load_policy
 from sumo_grid.rollout import metrics, run_episodes
 from sumo_grid.seeding import evaluation_seeds
@@ -37,9 +38,13 @@ def env_spec(cfg: Any, duration: float | None, reward: dict[str, float] | None =
 
 
 def demonstrators(ctx: StageContext) -> dict[str, Any]:
-    """The final IPPO population, agent -> its own policy (``DIR/ippo/policies``)."""
-    root = ctx.upstream("ippo") / "policies"
-    return {p.name: load_policy(p) for p in sorted(root.iterdir()) if p.is_dir()}
+    """The final IPPO population, agent -> its policy (``DIR/ippo/policies/<learner>``,
+    agents mapped to learners by ``learners.json``: with ``ippo.learners=group`` the
+    agents of a preference group share one)."""
+    root = ctx.upstream("ippo")
+    mapping = LearnerMap.from_json((root / "learners.json").read_text())
+    loaded = {name: load_policy(root / "policies" / name) for name in mapping.learners}
+    return {a: loaded[mapping[a]] for a in mapping.agents}
 
 
 def run_key(cfg: Any, section: Any, upstream: str) -> str:
