@@ -16,6 +16,14 @@ is the wall time of ``env.step`` divided by the live agents it stepped, summed o
 episode; the ``--repeats`` rounds interleave the sizes so that load on the machine shifts
 them alike, and the median is reported. Printed: ms per agent-decision and the ratio to
 the 3-agent cost of the same run.
+
+``--ippo``: instead, seconds per IPPO update at the default budget's settings
+(``budget=default``: n_steps 512, its learning rate, obs_scale and training reward; the
+SUMO env, ``--n-envs`` workers) for ``4lane`` (3 agents, one learner each, the default)
+and ``crowd30`` (30 agents) with ``ippo.learners=group`` (one learner per preferred lane,
+4 learners) and optionally ``per_agent`` (``--ippo-per-agent``, 30 learners), each over
+``--updates`` updates, side by side in one run; multiplied by the default budget's
+updates, the time the ippo stage's training would take.
 """
 
 from __future__ import annotations
@@ -23,7 +31,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import statistics
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -72,6 +82,51 @@ def per_agent_seconds(scenario: Scenario, simulator: str, episodes: int) -> floa
     return seconds / agent_steps
 
 
+def ippo_update_seconds(scenario: str, learners: str, updates: int, n_envs: int,
+                        extra: list[str]) -> tuple[float, int, dict[str, float]]:
+    """Mean wall seconds per IPPO update (budget=default settings, then ``extra``
+    overrides), the learner count and where an update's time went."""
+    from sumo_grid.rl.env_pool import EnvPool
+    from sumo_grid.rl.training import train
+    from sumo_grid.run import compose
+    from sumo_grid.stages.context import env_spec
+
+    run = compose([f"scenario={scenario}", "budget=default", f"ippo.updates={updates}",
+                   f"ippo.n_envs={n_envs}", f"ippo.learners={learners}", "ippo.checkpoints=[]",
+                   *extra])
+    spec = env_spec(run, run.ippo.duration, dict(run.ippo.train_reward))
+    with tempfile.TemporaryDirectory() as tmp, EnvPool(spec, n_envs) as pool:
+        out = train(run.ippo, pool, Path(tmp), seed=0, key="bench", progress=False,
+                    log=lambda _: None)
+    return (out["seconds"] / out["updates"], len(set(out["learners"].values())),
+            out["time_per_update"])
+
+
+def ippo_main(args: argparse.Namespace) -> None:
+    """Print seconds per IPPO update, 3 agents against 30."""
+    from sumo_grid.run import compose
+
+    default_updates = int(compose(["budget=default"]).ippo.updates)
+    cases = [("4lane", "per_agent", []), ("crowd30", "group", [])]
+    if args.crowd_overrides:
+        cases.append(("crowd30", "group", args.crowd_overrides))
+    if args.ippo_per_agent:
+        cases.append(("crowd30", "per_agent", []))
+    rows = [(sc, kind, extra, *ippo_update_seconds(sc, kind, args.updates, args.n_envs, extra))
+            for sc, kind, extra in cases]
+    ref = rows[0][3]
+    print(f"IPPO, budget=default settings, {args.n_envs} env workers, mean of {args.updates} "
+          f"updates; stage training time = seconds per update x {default_updates} updates\n")
+    print("| scenario | agents | learners | overrides | s per update | ratio to 4lane | "
+          f"training at {default_updates} updates (min) | time per update |")
+    print("|---|---:|---|---|---:|---:|---:|---|")
+    for sc, kind, extra, sec, n_learners, parts in rows:
+        agents = len(sumo_grid.load_scenario(sc).agent_names)
+        split = ", ".join(f"{k.split('/')[-1]} {v:.1f}" for k, v in parts.items())
+        print(f"| {sc} | {agents} | {kind} ({n_learners}) | {' '.join(extra) or '-'} | "
+              f"{sec:.1f} | {sec / ref:.2f} | {sec * default_updates / 60:.1f} | {split} |")
+
+
 def main() -> None:
     """Measure and print the table."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -79,7 +134,18 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--simulators", nargs="+", default=["sumo", "highway"])
+    parser.add_argument("--ippo", action="store_true", help="time IPPO updates instead")
+    parser.add_argument("--ippo-per-agent", action="store_true",
+                        help="with --ippo: also crowd30 with one learner per agent")
+    parser.add_argument("--crowd-overrides", nargs="*", default=[],
+                        help="with --ippo: also crowd30 (group) with these overrides, "
+                        "e.g. ippo.n_steps=128")
+    parser.add_argument("--updates", type=int, default=2, help="with --ippo")
+    parser.add_argument("--n-envs", type=int, default=2, help="with --ippo")
     args = parser.parse_args()
+    if args.ippo:
+        ippo_main(args)
+        return
     scenarios = {n: population(n) for n in args.agents}
     costs: dict[tuple[str, int], list[float]] = {}
     for _ in range(args.repeats):
