@@ -348,6 +348,10 @@ def test_embedding_spread_measures_groups_of_known_embeddings():
     assert out["between"] == pytest.approx((1.05 + 2.95 + 1.9) / 3)  # centroids 0.05, 1.1, 3
     assert out["ratio"] == pytest.approx(out["between"] / out["within"])
     assert out["nearest_own"] == 1.0
+    # 5 agents in groups of 2, 2, 1: 30 labellings, 2 of which (this one and the two
+    # pairs swapped) give the largest ratio: p about 1/15.
+    assert out["p_value"] == pytest.approx(1 / 15, abs=0.02)
+    assert out["null_ratio"] < out["ratio"]
     with torch.no_grad():  # shuffled: agent_0 sits with lane 2's agents
         model.embeddings.copy_(torch.tensor([[1.1], [1.0], [0.1], [1.2], [3.0]]))
     assert embedding_spread(model, data)["nearest_own"] < 1.0

@@ -89,7 +89,8 @@ def _spread_markdown(spread: dict[str, Any]) -> str:
 
     lines = ["\n## Agent embeddings w_p by preference (saved seed)\n",
              f"Within-group spread {f(spread['within'])}, between-group {f(spread['between'])}, "
-             f"ratio {f(spread['ratio'])}; nearest own-group centroid for "
+             f"ratio {f(spread['ratio'])} (random regroupings: median {f(spread['null_ratio'])},"
+             f" p = {f(spread['p_value'])}); nearest own-group centroid for "
              f"{f(spread['nearest_own'])} of the agents.\n",
              "| group | agents | w_p |", "|---|---|---|"]
     for key, agents in spread["groups"].items():
