@@ -95,7 +95,7 @@ def test_lane_weights_are_matched_within_one_agent(tmp_path, weights, count):
 
 def test_route_shares_and_lanes_are_drawn_together(tmp_path):
     path = write(tmp_path, '<group count="20" preferred_lane="drawn" seed="3">'
-                 '<route edges="highway" share="0.25"/></group>')
+                 '<route preferred_route="highway" share="0.25"/></group>')
     scenario = sumo_grid.load_scenario(path)
     agents = scenario.population.agents
     routed = [a for a in agents if a.preferred_route == ("highway",)]
@@ -140,14 +140,17 @@ BROKEN = {
                               "lane_weights without preferred_lane=\"drawn\""),
     "drawn_word_misspelt": ('<group count="4" preferred_lane="random"/>', "preferred_lane"),
     "route_unknown_edge": ('<group count="4" preferred_lane="drawn">'
-                           '<route edges="ramp" share="0.5"/></group>', "edge 'ramp' is not in"),
+                           '<route preferred_route="ramp" share="0.5"/></group>',
+                           "edge 'ramp' is not in"),
     "route_named_twice": ('<group count="4" preferred_lane="2">'
-                          '<route edges="highway" share="0.3"/>'
-                          '<route edges="highway" share="0.3"/></group>', "name the same edges"),
+                          '<route preferred_route="highway" share="0.3"/>'
+                          '<route preferred_route="highway" share="0.3"/></group>',
+                          "name the same route"),
     "route_share_above_one": ('<group count="4" preferred_lane="2">'
-                              '<route edges="highway" share="1.5"/></group>', "outside [0, 1]"),
+                              '<route preferred_route="highway" share="1.5"/></group>',
+                              "outside [0, 1]"),
     "route_and_preferred_route": ('<group count="4" preferred_route="highway">'
-                                  '<route edges="highway" share="0.5"/></group>',
+                                  '<route preferred_route="highway" share="0.5"/></group>',
                                   "both preferred_route= and <route> shares"),
     "count_beyond_limits": ('<group count="1001" preferred_lane="drawn"/>', "outside [1, 1000]"),
     "seed_beyond_limits": ('<group count="4" preferred_lane="drawn" seed="99999999999"/>',
@@ -212,7 +215,7 @@ def test_shipped_crowds_place_every_agent_in_both_simulators(name, simulator):
 
 def test_by_preference_keys_on_lane_and_route(tmp_path):
     path = write(tmp_path, '<group count="12" preferred_lane="drawn" seed="3">'
-                 '<route edges="highway" share="0.5"/></group>')
+                 '<route preferred_route="highway" share="0.5"/></group>')
     scenario = sumo_grid.load_scenario(path)
     mapping = LearnerMap.from_config("group", scenario)
     for a in scenario.population.agents:

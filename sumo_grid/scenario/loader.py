@@ -311,10 +311,11 @@ def _drawn_routes(r: _Reader, elem: etree._Element, count: int, network: Network
     if stated:
         raise r.fail(elem, "both preferred_route= and <route> shares",
                      "state one route for all, or shares")
-    routes = [r.edges(c, "edges", network, "route") for c in choices]
+    # Each choice names its route as an agent does (preferred_route=), read the same way.
+    routes = [r.edges(c, "preferred_route", network, "preferred_route") for c in choices]
     shares = [r.num(c, "share", 0.0) for c in choices]
     if len(set(routes)) != len(routes):
-        raise r.fail(choices[0], "two <route> choices name the same edges", "merge them")
+        raise r.fail(choices[0], "two <route> choices name the same route", "merge them")
     total = sum(shares)
     if total > 1 + 1e-9:
         raise r.fail(choices[-1], f"route shares sum to {total:g}, above 1",

@@ -2,8 +2,8 @@
 
 A ``<group count="N" preferred_lane="drawn">`` gives its N agents preferred lanes drawn by
 ``lane_weights`` (one weight per lane of the route, 0 = rightmost; by default uniform over
-the lanes other than the scenario's held-out lane), and ``<route edges="..." share="s"/>``
-children give a share s of them a preferred route (the rest of the shares: none).
+the lanes other than the scenario's held-out lane), and ``<route preferred_route="R"
+share="s"/>`` children give a share s of them route R (the rest of the shares: none).
 
 The draw is part of the scenario, not of an episode: it happens once, when the scenario is
 loaded, from the seed the XML states (the group's ``seed``, else the population's), so
