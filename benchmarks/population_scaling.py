@@ -39,6 +39,7 @@ import numpy as np
 
 import sumo_grid
 from sumo_grid.envs.common import Action
+from sumo_grid.provenance import provenance_line
 from sumo_grid.scenario.loader import check_capacity
 from sumo_grid.scenario.model import AgentSpec, Scenario
 from sumo_grid.scenario.population import draw_labels
@@ -143,6 +144,7 @@ def main() -> None:
     parser.add_argument("--updates", type=int, default=2, help="with --ippo")
     parser.add_argument("--n-envs", type=int, default=2, help="with --ippo")
     args = parser.parse_args()
+    print(provenance_line() + "\n")
     if args.ippo:
         ippo_main(args)
         return

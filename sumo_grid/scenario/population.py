@@ -11,8 +11,8 @@ every episode, every simulator and every worker process of a run has the same po
 It is a quota draw: each lane (route) gets ``round(N x share)`` agents by largest
 remainder, ties broken by the seed, and a seeded permutation decides which agents, lanes
 and routes drawn independently. So a group of 12 over lanes 1-3 holds exactly 4 of each,
-where 12 independent draws would give one lane 1 agent in about 1 seed of 5; the stated
-shares hold to within one agent (``|count - N x share| < 1``).
+where 12 independent draws leave some lane with 1 agent or none in about 1 seed of 6; the
+stated shares hold to within one agent (``|count - N x share| < 1``).
 """
 
 from __future__ import annotations
