@@ -358,3 +358,22 @@ def test_embedding_spread_measures_groups_of_known_embeddings():
     with torch.no_grad():  # shuffled: agent_0 sits with lane 2's agents
         model.embeddings.copy_(torch.tensor([[1.1], [1.0], [0.1], [1.2], [3.0]]))
     assert embedding_spread(model, data)["nearest_own"] < 1.0
+
+
+def test_evaluation_finds_each_agents_group_policy(tmp_path):
+    """With group learners the experts' folders are the learners'; the evaluation's
+    catalogue maps every agent to its group's folder through learners.json."""
+    from sumo_grid.rollout.catalogue import discover
+
+    mapping = LearnerMap((("agent_0", "lane_1"), ("agent_1", "lane_2"), ("agent_2", "lane_1")))
+    ippo = tmp_path / "ippo"
+    for learner in mapping.learners:
+        folder = ippo / "policies" / learner
+        folder.mkdir(parents=True)
+        (folder / "policy.json").write_text('{"trained_in": "sumo"}')
+        (folder / "policy.safetensors").write_bytes(b"")
+    (ippo / "learners.json").write_text(mapping.to_json())
+    found, skipped = discover(tmp_path, mapping.agents, "sumo", [])
+    experts = {e.agent: e.path.name for e in found if e.kind == "expert"}
+    assert experts == {"agent_0": "lane_1", "agent_1": "lane_2", "agent_2": "lane_1"}
+    assert not any("ippo experts" in s for s in skipped)

@@ -3,7 +3,8 @@
 Layout (each learned policy is a ``load_policy`` folder: ``policy.json`` +
 ``policy.safetensors``):
 
-    DIR/ippo/policies/<agent>/      IPPO experts, each driving its own vehicle
+    DIR/ippo/policies/<learner>/    IPPO experts, each driving its own vehicle (learner =
+                                    agent, or its group's with ippo.learners=group)
     DIR/generalist/policy/          the GRID generalist
     DIR/baselines/{bc,airl}/policy/ the BC and AIRL generalists
     DIR/finetune/<name>/policy/     fine-tuned priors and the specialists
@@ -17,6 +18,8 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from sumo_grid.rl.learners import LearnerMap
 
 GENERALISTS: tuple[tuple[str, str], ...] = (
     ("generalist", "generalist/policy"), ("bc", "baselines/bc/policy"),
@@ -71,7 +74,10 @@ def discover(run_dir: Path, agents: list[str], simulator: str,
     """
     entries = [PolicyEntry(name, "reference", "none") for name in references]
     skipped = []
-    experts = [run_dir / "ippo" / "policies" / a for a in agents]
+    # Agents sharing a learner (ippo.learners=group) share its folder (learners.json).
+    learners = run_dir / "ippo" / "learners.json"
+    owner = dict(LearnerMap.from_json(learners.read_text()).pairs) if learners.is_file() else {}
+    experts = [run_dir / "ippo" / "policies" / owner.get(a, a) for a in agents]
     found = [p for p in experts if is_policy_folder(p)]
     if len(found) == len(experts):
         entries += [PolicyEntry(f"ippo/{a}", "expert", trained_in(p, simulator), p, a)
