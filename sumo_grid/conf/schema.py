@@ -84,7 +84,7 @@ class IppoConfig:
     learners: str = "per_agent"
     """Agent-to-learner mapping (``sumo_grid.rl.learners``): per_agent (Independent PPO,
     one learner per agent), shared (one learner for all agents) or group (agents with the
-    same preferred lane or route share a learner)."""
+    same preferred lane and route share a learner, e.g. ``lane_2+route_ramp``)."""
     eval_episodes: int = 10
     """Evaluation episodes of the final population and of the random policy."""
     eval_deterministic: bool = False
