@@ -15,8 +15,8 @@ setup(
     package_dir=DATA_PACKAGES,
     package_data={
         "sumo_grid": ["conf/**/*.yaml", "scenario/*.xsd"],
-        # The authored plain XML (nod/edg) ships with the built networks and routes, so a
-        # network can be rebuilt from an install.
-        **{name: ["*.xml"] for name in DATA_PACKAGES},
+        # The authored plain XML (nod/edg/con, netccfg) ships with the built networks and
+        # routes, so a network can be rebuilt from an install.
+        **{name: ["*.xml", "*.netccfg"] for name in DATA_PACKAGES},
     },
 )

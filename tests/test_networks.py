@@ -6,15 +6,14 @@ import pytest
 
 from sumo_grid.scenario import ScenarioError, load_network
 from sumo_grid.scenario.loader import NETWORKS_DIR
-from sumo_grid.scenario.network_build import build_network
+from sumo_grid.scenario.network_build import build_network, build_sources
 
 NAMES = sorted(p.name[: -len(".nod.xml")] for p in NETWORKS_DIR.glob("*.nod.xml"))
 
 
 @pytest.mark.parametrize("name", NAMES)
 def test_rebuild_reproduces_committed_net(tmp_path, name):
-    out = build_network(NETWORKS_DIR / f"{name}.nod.xml", NETWORKS_DIR / f"{name}.edg.xml",
-                        tmp_path / f"{name}.net.xml")
+    out = build_sources(NETWORKS_DIR, name, tmp_path / f"{name}.net.xml")
     assert out.read_text() == (NETWORKS_DIR / f"{name}.net.xml").read_text()
 
 

@@ -49,7 +49,10 @@ class AgentState:
     lane: int = -1
     speed: float = 0.0
     forward_speed: float = 0.0
-    on_preferred_route: bool = False
+    route: str = ""
+    """The branch taken at the network's split (its edge); "" before it, or without one."""
+    lane_range: tuple[int, int] | None = None
+    """(first, end) scenario lanes of the edge the vehicle is on; None: all of them."""
 
 
 def traffic_seed(seed: int | None) -> list[int] | None:
@@ -152,7 +155,8 @@ class DrivingEnv(ParallelEnv):
             state = self._states[agent]
             crashed = state.status == "crashed"
             comps = common.reward_components(
-                state.forward_speed, state.lane, state.on_preferred_route, crashed,
+                state.forward_speed, state.lane,
+                common.on_preferred_route(state.route, self._specs[agent]), crashed,
                 self._specs[agent], self.scenario.reward)
             reward, general, specific = common.combine_reward(comps, self.scenario.reward)
             obs[agent] = self._observe(agent)
@@ -195,7 +199,8 @@ class DrivingEnv(ParallelEnv):
         commands = {}
         for agent, action in actions.items():
             state = self._states[agent]
-            lane = common.lane_after(state.lane, action, self.scenario.lanes)
+            first, end = state.lane_range or (0, self.scenario.lanes)
+            lane = common.lane_after(state.lane, action, end, first)
             old = self._target_index[agent]
             new = self.ladder.next_index(old, state.speed, action)
             self._target_index[agent] = new
@@ -220,6 +225,9 @@ class DrivingEnv(ParallelEnv):
             "reward": reward,
             "lane": state.lane,
             "preferred_lane": self._specs[agent].preferred_lane,
+            "route": state.route,
+            "preferred_route": " ".join(self._specs[agent].preferred_route),
+            "on_preferred_route": common.on_preferred_route(state.route, self._specs[agent]),
             "speed": state.speed,
             "crashed": state.status == "crashed",
             "left": state.status == "left",

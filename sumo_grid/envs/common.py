@@ -41,12 +41,16 @@ SPECIFIC_COMPONENTS: tuple[str, ...] = ("lane_preference", "route_preference")
 
 # --- lanes -------------------------------------------------------------------------------
 
-def lane_after(lane: int, action: int, lanes: int) -> int:
-    """Target lane (scenario numbering, 0 = rightmost) after ``action``; never off the road."""
+def lane_after(lane: int, action: int, lanes: int, first: int = 0) -> int:
+    """Target lane (scenario numbering, 0 = rightmost) after ``action``; never off the road.
+
+    The road's lanes are ``first .. lanes - 1`` (after a split the mainline of ``exit``
+    keeps lanes 1-3 and the ramp lane 0).
+    """
     if action == Action.LANE_LEFT:
         return min(lane + 1, lanes - 1)
     if action == Action.LANE_RIGHT:
-        return max(lane - 1, 0)
+        return max(lane - 1, first)
     return lane
 
 
@@ -160,6 +164,18 @@ class KinematicsObserver:
 
 
 # --- reward ------------------------------------------------------------------------------
+
+def on_preferred_route(route: str, agent: AgentSpec) -> bool:
+    """Whether a vehicle that took branch ``route`` at the split ("" before it) is on the
+    agent's preferred route.
+
+    Before the split every route shares the trunk, so no vehicle is on a preferred route
+    yet: the component is paid from the first decision at which the vehicle's front has
+    passed the split onto its preferred branch, and on every decision after that (the one
+    at which it leaves the network included, as the lane component is).
+    """
+    return bool(route) and route in agent.preferred_route
+
 
 def reward_components(
     forward_speed: float,

@@ -49,10 +49,10 @@ from highway_env.vehicle.controller import MDPVehicle
 from highway_env.vehicle.kinematics import Vehicle
 from highway_env.vehicle.objects import Landmark
 
-from sumo_grid.envs import common, placement
+from sumo_grid.envs import placement
 from sumo_grid.envs.base import AgentState, Command, DrivingEnv
 from sumo_grid.scenario.errors import ScenarioError
-from sumo_grid.scenario.model import Scenario
+from sumo_grid.scenario.model import Network, Scenario
 
 SPEED_LIMIT = 30.0
 """Road speed limit (m/s): highway-v0's, and the 4-lane network's."""
@@ -60,22 +60,63 @@ NODES = ("0", "1")
 
 
 def check_representable(scenario: Scenario) -> None:
-    """Refuse a scenario that highway-env's straight multi-lane road cannot represent."""
+    """Refuse a scenario that highway-env's straight lanes cannot represent.
+
+    Two kinds of network are built: one straight road of parallel lanes (highway-v0's), and
+    a trunk that divides into branches of parallel straight lanes, each trunk lane going on
+    in a straight line onto the branch that SUMO's lane connections lead it to (exit-v0's
+    road, with straight lanes in place of its circular exit). Anything else is refused,
+    never approximated.
+    """
     net = scenario.network
-    if not net.straight:
-        missing = "; ".join(net.features) or "a network that is not one straight road"
-        raise ScenarioError(
-            scenario.path, None, "network",
-            f"simulator='highway' cannot represent network {net.net_file.name}: it has "
-            f"{missing}, and highway-env's highway-v0 is one straight road of parallel "
-            "lanes (no ramps, junctions or lane drops; never approximated)",
-            "run this scenario with simulator='sumo', or give it a straight single-edge "
-            "network")
+    if net.straight:
+        return
+    problem = _split_problem(net) if net.split is not None else None
+    if net.split is not None and problem is None:
+        return
+    missing = problem or "; ".join(net.features) or "a network that is not one straight road"
+    raise ScenarioError(
+        scenario.path, None, "network",
+        f"simulator='highway' cannot represent network {net.net_file.name}: it has "
+        f"{missing}; the twin builds one straight road of parallel lanes (highway-v0) or a "
+        "trunk dividing into parallel straight branches that go on in the trunk's lanes "
+        "(exit-v0, straight), never an approximation",
+        "run this scenario with simulator='sumo', or give it a network of one of those "
+        "two kinds (networks/4lane, networks/exit)")
+
+
+def _split_problem(net: Network) -> str | None:
+    """Why a network with a split is not a trunk dividing into parallel straight branches
+    that continue the trunk's lanes; None when it is."""
+    split, geometry = net.split, net.lane_geometry
+    if not geometry:
+        return next((f for f in net.features if "not a straight" in f),
+                    "lanes that are not straight west-to-east lines")
+    if set(net.edges) != {split.trunk, *split.branches}:
+        return "edges beyond the trunk and its branches"
+    ends = {round(x1, 3) for b in split.branches for _, x1, _ in geometry[b]}
+    if len(ends) != 1:
+        return "branches of different lengths (the twin lets vehicles leave at one x)"
+    trunk_y = [y for _, _, y in geometry[split.trunk]]
+    for k, y in enumerate(trunk_y):
+        if round(geometry[split.trunk][k][1], 3) != round(split.x, 3):
+            return f"trunk lane {k} ending before the split"
+        ahead = [b for b in split.branches for x0, _, by in geometry[b]
+                 if abs(by - y) < 1e-3 and abs(x0 - split.x) < 1e-3]
+        if ahead != [split.branch_of(k)]:
+            return (f"trunk lane {k} leading onto {split.branch_of(k)!r} but not going on "
+                    "in a straight line onto it")
+    return None
 
 
 def route_length(scenario: Scenario) -> float:
-    """Length (m) of the population's route: where SUMO's vehicles arrive."""
-    return float(sum(scenario.network.edge_lengths[e] for e in scenario.population.route))
+    """Length (m) of the population's route: where SUMO's vehicles arrive. With a split,
+    where the branches end (they all end at one x, see ``check_representable``)."""
+    net = scenario.network
+    if net.split is not None:
+        branch = next(iter(net.split.branches))
+        return float(net.lane_geometry[branch][0][1])
+    return float(sum(net.edge_lengths[e] for e in scenario.population.route))
 
 
 # --- the road -----------------------------------------------------------------------------
@@ -119,6 +160,37 @@ class StraightRoadNetwork(RoadNetwork):
             if d < best_d:  # strict: the first of equal distances wins, as np.argmin
                 best, best_d = k, d
         return (*NODES, best)
+
+
+class SplitRoadNetwork(RoadNetwork):
+    """A trunk dividing into branches: SUMO's lanes as highway-env ``StraightLane``s.
+
+    Every lane of the SUMO network runs straight along +x (``check_representable``), so each
+    becomes one straight lane in the common frame, highway-env index 0 = the leftmost lane
+    of its edge; the branches run on past their end by ``extra`` metres (as the straight
+    road does). Edge keys: the trunk is ("0", "1"), a branch is ("1", its SUMO edge id).
+    At the end of a trunk lane upstream's ``next_lane`` takes the branch lane closest to
+    the lane's centre line, which is the one it goes on to in a straight line: the branch
+    SUMO's lane connections lead it onto. Lane lookups are upstream's.
+    """
+
+    def __init__(self, net: Network, extra: float, speed_limit: float = SPEED_LIMIT) -> None:
+        super().__init__()
+        split = net.split
+        self.keys: dict[str, tuple[str, str]] = {split.trunk: NODES}
+        self.keys |= {b: (NODES[1], b) for b in split.branches}
+        for edge, key in self.keys.items():
+            rows = net.lane_geometry[edge]
+            for j in range(len(rows)):  # highway-env order: from the left
+                x0, x1, y = rows[len(rows) - 1 - j]
+                end = x1 + (0.0 if edge == split.trunk else extra)
+                line_types = (LineType.CONTINUOUS_LINE if j == 0 else LineType.STRIPED,
+                              LineType.CONTINUOUS_LINE if j == len(rows) - 1
+                              else LineType.NONE)
+                common_y = net.left_lane_y - y
+                self.add_lane(*key, StraightLane([x0, common_y], [end, common_y],
+                                                 width=net.lane_width, line_types=line_types,
+                                                 speed_limit=speed_limit))
 
 
 class TwinRoad(Road):
@@ -265,19 +337,36 @@ class HighwayEnv(DrivingEnv):
         # Room for the fastest vehicle to drive a whole episode past the route's end, so
         # no lane ends under anyone; vehicles beyond the route end are removed anyway.
         road_length = self.length + scenario.population.vtype.max_speed * timing.duration + 100
-        self.network = StraightRoadNetwork(scenario.lanes, scenario.network.lane_width,
-                                           road_length)
+        net = scenario.network
+        if net.split is None:
+            self.network: RoadNetwork = StraightRoadNetwork(scenario.lanes, net.lane_width,
+                                                            road_length)
+            keys = {scenario.population.route[0]: NODES}
+        else:
+            self.network = SplitRoadNetwork(net, road_length - self.length)
+            keys = self.network.keys
+        # SUMO edge <-> highway-env edge, and the scenario lanes of each edge.
+        self._keys = keys
+        self._edges = {key: edge for edge, key in keys.items()}
+        self._ranges = {key: net.scenario_lanes(e) if net.split else (0, scenario.lanes)
+                        for e, key in keys.items()}
+        self._branches = set(net.split.branches) if net.split else set()
         self._dt = timing.step_length
         self._vehicles: dict[str, MDPVehicle] = {}
         self._gone: dict[str, str] = {}
-        on_route = scenario.population.route[0]
-        self._on_route = {a.name: on_route in a.preferred_route
-                          for a in scenario.population.agents}
         self._building = True
         # Frames come from the renderer both simulators share (DrivingEnv.render), never
         # from highway-env's viewer.
         self.core = _Core(self, self._config(), None)
         self._building = False
+
+    def _lane_index(self, edge: tuple[str, str], lane: int) -> LaneIndex:
+        """highway-env index of scenario lane ``lane`` on highway-env edge ``edge``."""
+        return (*edge, self._ranges[edge][1] - 1 - lane)
+
+    def _scenario_lane(self, index: LaneIndex) -> int:
+        """Scenario lane (0 = rightmost of the trunk) of a highway-env lane index."""
+        return self._ranges[index[:2]][1] - 1 - int(index[2])
 
     def _config(self) -> dict[str, Any]:
         s = self.scenario
@@ -336,7 +425,7 @@ class HighwayEnv(DrivingEnv):
             self._sweep(road)
         taken: dict[int, list] = {k: [] for k in range(lanes)}
         for v in road.vehicles:
-            taken[common.from_highway_lane(v.lane_index[2], lanes)].append(
+            taken[self._scenario_lane(v.lane_index)].append(
                 (float(v.position[0]) + v.LENGTH / 2, id(v)))
         spots, cleared = placement.place_agents(self.scenario, self.np_random, taken)
         if cleared:
@@ -347,7 +436,7 @@ class HighwayEnv(DrivingEnv):
         agents = []
         for agent in self.possible_agents:
             lane, front = spots[agent]
-            index = (*NODES, common.to_highway_lane(lane, lanes))
+            index = self._lane_index(self._keys[pop.route[0]], lane)
             position = self.network.get_lane(index).position(front - vt.length / 2, 0)
             vehicle = MDPVehicle(road, position, heading=0.0, speed=pop.initial_speed,
                                  target_lane_index=index, target_speed=pop.initial_speed,
@@ -368,8 +457,8 @@ class HighwayEnv(DrivingEnv):
 
     def _background_vehicle(self, road: TwinRoad, p: placement.Placed) -> IDMVehicle:
         """An IDM/MOBIL vehicle at a laid-out spot, driving at its desired speed."""
-        lane = self.network.get_lane((*NODES, common.to_highway_lane(p.lane,
-                                                                     self.scenario.lanes)))
+        lane = self.network.get_lane(self._lane_index(self._keys[self.scenario.traffic.route[0]],
+                                                      p.lane))
         vehicle = IDMVehicle(road, lane.position(p.front - Vehicle.LENGTH / 2, 0),
                              heading=0.0, speed=p.speed, target_speed=p.speed)
         vehicle.check_collisions = False  # SUMO's background does not crash either
@@ -378,11 +467,13 @@ class HighwayEnv(DrivingEnv):
     # --- one decision ------------------------------------------------------------------
 
     def _apply_commands(self, commands: dict[str, Command]) -> None:
-        lanes = self.scenario.lanes
         for agent, cmd in commands.items():
             vehicle = self._vehicles[agent]
             if cmd.lane_changed:
-                vehicle.target_lane_index = (*NODES, common.to_highway_lane(cmd.lane, lanes))
+                # On the edge it drives: before the split, the new lane's branch is the one
+                # upstream's next_lane takes at the trunk's end (SplitRoadNetwork).
+                vehicle.target_lane_index = self._lane_index(vehicle.target_lane_index[:2],
+                                                             cmd.lane)
             if cmd.speed_changed:
                 vehicle.speed_index = self._target_index[agent]
                 vehicle.target_speed = cmd.speed
@@ -420,22 +511,26 @@ class HighwayEnv(DrivingEnv):
         x, y, speed, heading = rows.T
         kin = np.stack([x, y, speed * np.cos(heading), speed * np.sin(heading)], axis=1)
         index = {id(v): i for i, v in enumerate(vehicles)}
-        lanes = self.scenario.lanes
         states: dict[str, AgentState] = {}
         for agent in agents:
             vehicle = self._vehicles[agent]
             if agent in self._gone:
                 prev = self._states.get(agent)
                 states[agent] = AgentState(self._gone[agent],
-                                           lane=prev.lane if prev else -1)
+                                           lane=prev.lane if prev else -1,
+                                           route=prev.route if prev else "")
                 continue
             i = index[id(vehicle)]
+            edge = vehicle.target_lane_index[:2]
             states[agent] = AgentState(
                 "alive", ego=kin[i].copy(), others=np.delete(kin, i, axis=0),
-                lane=common.from_highway_lane(int(vehicle.target_lane_index[2]), lanes),
+                lane=self._scenario_lane(vehicle.target_lane_index),
                 speed=float(vehicle.speed),
                 forward_speed=float(vehicle.speed * np.cos(vehicle.heading)),
-                on_preferred_route=self._on_route[agent],
+                # The branch is the target lane's edge: upstream switches to it when the
+                # front reaches the trunk's end, as SUMO's vehicle enters it there.
+                route=self._edges[edge] if self._edges[edge] in self._branches else "",
+                lane_range=self._ranges[edge] if self._branches else None,
             )
         return states
 
@@ -443,16 +538,14 @@ class HighwayEnv(DrivingEnv):
         """The lane (scenario numbering) of every vehicle that is not an agent, by object
         id (``SumoEnv.background_lanes``'s twin)."""
         agents = {id(v) for v in self._vehicles.values()}
-        lanes = self.scenario.lanes
-        return {id(v): common.from_highway_lane(v.lane_index[2], lanes)
+        return {id(v): self._scenario_lane(v.lane_index)
                 for v in self.core.road.vehicles if id(v) not in agents}
 
     def background(self) -> np.ndarray:
         """(n, 3) rows of (lane, front position, speed) of every vehicle that is not an
         agent: the traffic as it is now (``SumoEnv.background``'s twin)."""
         agents = {id(v) for v in self._vehicles.values()}
-        lanes = self.scenario.lanes
-        rows = [(common.from_highway_lane(v.lane_index[2], lanes),
+        rows = [(self._scenario_lane(v.lane_index),
                  float(v.position[0]) + v.LENGTH / 2, float(v.speed))
                 for v in self.core.road.vehicles if id(v) not in agents]
         return np.array(rows, dtype=float).reshape(-1, 3)

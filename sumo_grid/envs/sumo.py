@@ -125,7 +125,12 @@ class SumoEnv(DrivingEnv):
         self._time = 0.0
         self._period = scenario.timing.decision_period
         self._left_y = scenario.network.left_lane_y
-        self._preferred = {a.name: set(a.preferred_route) for a in scenario.population.agents}
+        net = scenario.network
+        self._split = net.split
+        self._offset = net.lane_offset
+        self._ranges = {e: net.scenario_lanes(e) for e in net.edges} if net.split else {}
+        self._edge: dict[str, str] = {}  # the edge each agent was on at the last decision
+        self._branch: dict[str, str] = {}  # the branch each agent's route now ends with
 
     # --- episode start -----------------------------------------------------------------
 
@@ -186,6 +191,13 @@ class SumoEnv(DrivingEnv):
         route = self.scenario.traffic.route
         for k in range(len(route)):  # the placed background starts on any edge of its route
             conn.route.add(f"{BACKGROUND_ROUTE}{k}", list(route[k:]))
+            for branch in self._split.branches if self._split else ():
+                conn.route.add(f"{BACKGROUND_ROUTE}{k}.{branch}", [*route[k:], branch])
+
+    def _route_by_lane(self, route: tuple[str, ...], lane: int) -> list[str]:
+        """``route`` continued onto the branch that ``lane`` leads to at the split: our
+        vehicles take the route of their lane, never the other way round."""
+        return [*route, self._split.branch_of(lane)] if self._split else list(route)
 
     def _where(self, front: float) -> tuple[int, str, float]:
         """(edge index, edge, position) of ``front`` m along the traffic route."""
@@ -217,7 +229,10 @@ class SumoEnv(DrivingEnv):
                 continue
             k, edge, pos = self._where(p.front)
             vid = f"{BACKGROUND_PREFIX}{i}"
-            conn.vehicle.add(vid, f"{BACKGROUND_ROUTE}{k}", typeID=vtype, depart="now",
+            # The laid-out background goes on by the lane it starts in (SUMO's lane-change
+            # model then keeps it on a lane of its route); the twin's does the same.
+            branch = f".{self._split.branch_of(p.lane)}" if self._split else ""
+            conn.vehicle.add(vid, f"{BACKGROUND_ROUTE}{k}{branch}", typeID=vtype, depart="now",
                              departLane=str(p.lane), departPos=f"{pos:.3f}",
                              departSpeed=f"{p.speed:.3f}")
             conn.vehicle.setSpeedFactor(vid, p.speed / speeds[edge])
@@ -264,6 +279,10 @@ class SumoEnv(DrivingEnv):
             conn.vehicle.setSpeedMode(vid, SPEED_MODE_UNSAFE)
             conn.vehicle.setLaneChangeMode(vid, LANE_CHANGE_MODE_UNSAFE)
             conn.vehicle.setSpeed(vid, pop.initial_speed)
+            if self._split:
+                conn.vehicle.setRoute(vid, self._route_by_lane(pop.route, lane))
+                self._branch[agent] = self._split.branch_of(lane)
+                self._edge[agent] = pop.route[0]
             vids[agent] = vid
         conn.simulationStep(conn.simulation.getTime() + self.scenario.timing.step_length)
         inserted = set(conn.vehicle.getIDList())
@@ -287,9 +306,34 @@ class SumoEnv(DrivingEnv):
         for agent, cmd in commands.items():
             vid = self._vid[agent]
             if cmd.lane_changed:
-                vehicle.changeLane(vid, cmd.lane, self._period)
+                edge = self._edge.get(agent, "")
+                if self._split and edge in self.scenario.population.route:
+                    self._follow_lane(agent, vid, edge, cmd.lane)
+                vehicle.changeLane(vid, cmd.lane - self._offset.get(edge, 0), self._period)
             if cmd.speed_changed:
                 vehicle.setSpeed(vid, cmd.speed)
+
+    def _follow_lane(self, agent: str, vid: str, edge: str, lane: int) -> None:
+        """Before the split, end the agent's route with the branch its new lane leads to."""
+        branch = self._split.branch_of(lane)
+        if branch == self._branch.get(agent):
+            return
+        conn = self.sim.conn
+        route = self.scenario.population.route
+        if edge == self._split.trunk:
+            # SUMO changes lanes after it moves: a vehicle that crosses the split in the
+            # first substep would do so in its old lane, which does not lead onto its new
+            # route. Within reach of the split the change is made now, at the same spot
+            # and speed (SUMO's changes are instantaneous anyway), as the twin steers onto
+            # the new lane's branch at once.
+            pos = conn.vehicle.getLanePosition(vid)
+            state = self._states[agent]
+            reach = 2 * (state.speed + self.scenario.population.vtype.accel
+                         * self.scenario.timing.step_length) * self.scenario.timing.step_length
+            if self.scenario.network.edge_lengths[edge] - pos <= reach:
+                conn.vehicle.moveTo(vid, f"{edge}_{lane - self._offset.get(edge, 0)}", pos)
+        conn.vehicle.setRoute(vid, self._route_by_lane(route[route.index(edge):], lane))
+        self._branch[agent] = branch
 
     def _simulate(self) -> None:
         self._time = round(self._time + self._period, 6)
@@ -318,7 +362,8 @@ class SumoEnv(DrivingEnv):
             vid = self._vid[agent]
             if vid in colliding or vid in arrived:
                 status = "crashed" if vid in colliding else "left"
-                states[agent] = AgentState(status, lane=self._states[agent].lane)
+                prev = self._states[agent]
+                states[agent] = AgentState(status, lane=prev.lane, route=prev.route)
                 continue
             # A vehicle's context includes the vehicle itself: one read gives both.
             around = conn.vehicle.getContextSubscriptionResults(vid)
@@ -333,12 +378,16 @@ class SumoEnv(DrivingEnv):
         for (agent, own), n in zip(alive, spans, strict=True):
             ego, others = rows[start], rows[start + 1 : start + 1 + n, :4]
             start += 1 + n
+            edge = own[tc.VAR_ROAD_ID]
+            self._edge[agent] = edge
             states[agent] = AgentState(
-                "alive", ego=ego[:4], others=others, lane=int(own[tc.VAR_LANE_INDEX]),
+                "alive", ego=ego[:4], others=others,
+                lane=int(own[tc.VAR_LANE_INDEX]) + self._offset.get(edge, 0),
                 speed=float(ego[4]),
                 # Without the sublane model a SUMO vehicle always points along its lane.
                 forward_speed=float(ego[4]),
-                on_preferred_route=own[tc.VAR_ROAD_ID] in self._preferred[agent],
+                route=edge if self._split and edge in self._split.branches else "",
+                lane_range=self._ranges.get(edge),
             )
         return states
 
@@ -356,8 +405,10 @@ class SumoEnv(DrivingEnv):
     def background_lanes(self) -> dict[str, int]:
         """The lane of every vehicle on the road that is not an agent, by SUMO id."""
         conn, agents = self.sim.conn, set(self._vid.values())
-        return {vid: conn.vehicle.getLaneIndex(vid) for vid in conn.vehicle.getIDList()
-                if vid not in agents}
+        offset = self._offset  # scenario lanes: the exit mainline's SUMO lane 0 is lane 1
+        return {vid: conn.vehicle.getLaneIndex(vid) + (
+                    offset.get(conn.vehicle.getRoadID(vid), 0) if offset else 0)
+                for vid in conn.vehicle.getIDList() if vid not in agents}
 
     def background(self) -> np.ndarray:
         """(n, 3) rows of (lane, front position, speed) of every vehicle on the population's

@@ -28,6 +28,7 @@ from sumo_grid.scenario.model import (
     Population,
     RewardConfig,
     Scenario,
+    Split,
     Timing,
     Traffic,
     VehicleType,
@@ -246,7 +247,7 @@ def _agents(r: _Reader, el: etree._Element, network: Network, lanes: int
     for elem in el:
         if not isinstance(elem.tag, str) or elem.tag not in ("agent", "group"):
             continue
-        preferred = r.edges(elem, "preferred_route", network, "preferred_route")
+        preferred = _preferred_route(r, elem, network)
         count = r.count(elem, "count", 1)
         if len(agents) + count > MAX_AGENTS:
             raise r.fail(elem, f"the population would have more than {MAX_AGENTS} agents",
@@ -259,6 +260,26 @@ def _agents(r: _Reader, el: etree._Element, network: Network, lanes: int
     return tuple(agents)
 
 
+def _preferred_route(r: _Reader, elem: etree._Element, network: Network
+                     ) -> tuple[str, ...]:
+    """An agent's ``preferred_route``: one branch of the network's split, or none."""
+    preferred = r.edges(elem, "preferred_route", network, "preferred_route")
+    if not preferred:
+        return preferred
+    split = network.split
+    if split is None:
+        raise r.fail(elem, f"preferred_route={elem.get('preferred_route')!r} on network "
+                     f"{network.net_file.name}, which has no choice of route (every vehicle "
+                     "drives the same edges)", "drop preferred_route, or use a network with "
+                     "an off-ramp such as name=\"exit\"")
+    if len(preferred) != 1 or preferred[0] not in split.branches:
+        raise r.fail(elem, f"preferred_route={elem.get('preferred_route')!r} is not a branch "
+                     f"of the split of {split.trunk!r}: a route preference names the edge a "
+                     "vehicle takes after the split (the trunk is shared by every route)",
+                     f"use one of: {', '.join(split.branches)}")
+    return preferred
+
+
 def _population(r: _Reader, el: etree._Element, network: Network) -> Population:
     route = r.edges(el, "route", network, "route")
     if not route:
@@ -266,6 +287,10 @@ def _population(r: _Reader, el: etree._Element, network: Network) -> Population:
             raise r.fail(el, "the network has several edges and no route is given",
                          "add route=\"edge1 edge2 ...\" to <population>")
         route = (next(iter(network.edges)),)
+    if network.split is not None and route[-1] != network.split.trunk:
+        raise r.fail(el, f"route={el.get('route')!r} must end with {network.split.trunk!r}, "
+                     "where the road divides: beyond it the lane a vehicle holds at the "
+                     "split decides its route", f"end the route at {network.split.trunk!r}")
     lanes = network.route_lanes(route)
     vtype = _vtype(r, el.find("vtype"))
     pop = Population(
@@ -291,6 +316,11 @@ def _traffic(r: _Reader, el: etree._Element, network: Network, pop: Population) 
         raise r.fail(el, "give exactly one of routes= or density=",
                      "name a SUMO route file with flows, or a density in vehicles/km/lane")
     route = r.edges(el, "route", network, "traffic route") or pop.route
+    if network.split is not None and route[-1] != network.split.trunk:
+        raise r.fail(el, f"traffic route={el.get('route')!r} must end with "
+                     f"{network.split.trunk!r}: the background laid out at t = 0 goes on by "
+                     "the lane it holds at the split", f"end the route at "
+                     f"{network.split.trunk!r}")
     routes_file, vtype = None, "background"
     density = r.num(el, "density", 0.0) or None
     if el.get("routes"):
@@ -570,11 +600,63 @@ def load_network(net_file: Path) -> Network:
             features.append("a lane that is not a straight west-to-east line")
             break
     left_y = lane_shapes[-1][0][1]
+    split, offsets, geometry, why = _route_choice(tree, edges, shapes, widths[0])
+    if split is not None:
+        features = [f"an off-ramp: edge {split.trunk!r} divides into "
+                    f"{', '.join(repr(b) for b in split.branches)}"]
+        if why:
+            features.append(why)
     return Network(
         net_file=net_file, edges=edges, edge_lengths=lengths, lane_width=widths[0],
         left_lane_y=left_y, straight=not features, features=tuple(features),
-        edge_speeds=speeds,
+        edge_speeds=speeds, split=split, lane_offset=offsets, lane_geometry=geometry,
     )
+
+
+def _route_choice(tree: etree._ElementTree, edges: dict[str, int],
+                  shapes: dict[str, list[list[tuple[float, float]]]], width: float
+                  ) -> tuple[Split | None, dict[str, int], dict[str, tuple], str]:
+    """The split of a network with a choice of route, read from its lane connections.
+
+    Returns (split, lane offsets, lane geometry, why not parallel): a split exists when one
+    edge leads onto several edges that lead nowhere further, each of its lanes onto one of
+    them. The lane offsets and geometry are filled when every lane runs straight west to
+    east on the split edge's lane grid (what highway-env's straight lanes can match);
+    otherwise ``why`` says which lane does not.
+    """
+    successors: dict[str, dict[str, set[int]]] = {}
+    for conn in tree.getroot().iter("connection"):
+        a, b = conn.get("from"), conn.get("to")
+        if a in edges and b in edges:
+            successors.setdefault(a, {}).setdefault(b, set()).add(int(conn.get("fromLane")))
+    dividing = [e for e, nxt in successors.items() if len(nxt) > 1]
+    if len(dividing) != 1:
+        return None, {}, {}, ""
+    trunk = dividing[0]
+    branches = successors[trunk]
+    if any(b in successors for b in branches) or any(
+            len([b for b, lanes in branches.items() if k in lanes]) != 1
+            for k in range(edges[trunk])):
+        return None, {}, {}, ""
+    trunk_ys = [lane[0][1] for lane in shapes[trunk]]
+    x = max(p[0] for lane in shapes[trunk] for p in lane)
+    split = Split(trunk=trunk, x=x, branches={b: tuple(sorted(branches[b])) for b in branches})
+    offsets: dict[str, int] = {}
+    geometry: dict[str, tuple] = {}
+    for edge, lanes in shapes.items():
+        rows = []
+        for k, lane in enumerate(lanes):
+            ys = {round(y, 3) for _, y in lane}
+            grid = (lane[0][1] - trunk_ys[0]) / width
+            if len(lane) != 2 or len(ys) != 1 or lane[1][0] <= lane[0][0] or abs(
+                    grid - round(grid)) > 1e-6:
+                return split, {}, {}, (f"lane {k} of edge {edge!r} is not a straight "
+                                       "west-to-east line on the lanes of the trunk")
+            if k == 0:
+                offsets[edge] = round(grid)
+            rows.append((lane[0][0], lane[1][0], lane[0][1]))
+        geometry[edge] = tuple(rows)
+    return split, offsets, geometry, ""
 
 
 def describe(scenario: Scenario) -> dict[str, Any]:

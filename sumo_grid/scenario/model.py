@@ -75,6 +75,29 @@ def check_limit(key: str, value: float) -> float:
 
 
 @dataclass(frozen=True)
+class Split:
+    """Where the road divides into a choice of routes (``networks/exit``: the off-ramp).
+
+    The lane a vehicle holds when its front reaches ``x`` decides its branch: the network's
+    lane connections lead each trunk lane onto exactly one branch.
+    """
+
+    trunk: str
+    """The edge that divides."""
+    x: float
+    """SUMO x of the split: where the trunk's lanes end and the branches' begin."""
+    branches: dict[str, tuple[int, ...]]
+    """Branch edge -> the trunk lanes (0 = rightmost) that lead onto it."""
+
+    def branch_of(self, lane: int) -> str:
+        """The branch that trunk lane ``lane`` leads onto."""
+        for edge, lanes in self.branches.items():
+            if lane in lanes:
+                return edge
+        raise ValueError(f"trunk lane {lane} leads onto no branch of {self.trunk}")
+
+
+@dataclass(frozen=True)
 class Network:
     """The road network a scenario drives on, as read from its ``.net.xml``."""
 
@@ -92,6 +115,16 @@ class Network:
     """Features a straight highway does not have (ramps, junctions, lane drops), if any."""
     edge_speeds: dict[str, float] = field(default_factory=dict)
     """Speed limit (m/s) of every normal edge."""
+    split: Split | None = None
+    """The choice of route, on a network whose one edge divides into single-edge branches."""
+    lane_offset: dict[str, int] = field(default_factory=dict)
+    """Scenario lane of every edge's SUMO lane 0 (absent: 0). Scenario lanes are the trunk's
+    lanes, counted from its rightmost: the mainline of ``exit`` continues trunk lanes 1-3,
+    so its SUMO lane 0 is scenario lane 1."""
+    lane_geometry: dict[str, tuple[tuple[float, float, float], ...]] = field(
+        default_factory=dict)
+    """(x start, x end, SUMO y) of every lane of every edge, by SUMO lane index, on a
+    network whose lanes all run straight west to east (empty otherwise)."""
 
     def route_length(self, route: tuple[str, ...]) -> float:
         """Length (m) of ``route``: the sum of its edges' lengths."""
@@ -100,6 +133,11 @@ class Network:
     def route_lanes(self, route: tuple[str, ...]) -> int:
         """Lanes along ``route``: those of its narrowest edge."""
         return min(self.edges[e] for e in route)
+
+    def scenario_lanes(self, edge: str) -> tuple[int, int]:
+        """(first, end): the scenario lanes ``first .. end - 1`` of ``edge``."""
+        first = self.lane_offset.get(edge, 0)
+        return first, first + self.edges[edge]
 
 
 @dataclass(frozen=True)

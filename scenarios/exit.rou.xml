@@ -1,0 +1,22 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!-- Background traffic of scenarios/exit.xml: 4lane.rou.xml's drivers (highway-env's
+     IDMVehicle parameters, LC2013 set towards MOBIL) on both routes of networks/exit.
+     2000 vehicles/h enter the approach: 1500 bound for the mainline (500 per lane in lanes
+     1-3), 500 for the ramp (400 in lane 0, 100 in lane 1, which change to lane 0 before the
+     split on their own: SUMO's strategic lane changes are the background's, never the
+     agents'). The flows need about 45 s to reach the split, so within a 40 s episode the
+     branches carry the traffic laid out on the approach at t = 0, which goes on by the lane
+     it holds at the split in both simulators. -->
+<routes xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" xsi:noNamespaceSchemaLocation="http://sumo.dlr.de/xsd/routes_file.xsd">
+    <vType id="background" carFollowModel="IDM" accel="3.0" decel="5.0" emergencyDecel="9.0"
+           tau="1.5" minGap="5.0" delta="4" length="5.0" width="2.0" sigma="0"
+           speedFactor="normc(0.75,0.05,0.7,0.8)"
+           lcCooperative="0" lcSpeedGain="0.1" lcKeepRight="0.25"/>
+    <route id="main" edges="approach mainline"/>
+    <route id="exit" edges="approach ramp"/>
+    <flow id="main1" route="main" type="background" begin="0" end="1e9" period="exp(0.1389)" departLane="1" departSpeed="max" departPos="base"/>
+    <flow id="main2" route="main" type="background" begin="0" end="1e9" period="exp(0.1389)" departLane="2" departSpeed="max" departPos="base"/>
+    <flow id="main3" route="main" type="background" begin="0" end="1e9" period="exp(0.1389)" departLane="3" departSpeed="max" departPos="base"/>
+    <flow id="exit0" route="exit" type="background" begin="0" end="1e9" period="exp(0.1111)" departLane="0" departSpeed="max" departPos="base"/>
+    <flow id="exit1" route="exit" type="background" begin="0" end="1e9" period="exp(0.0278)" departLane="1" departSpeed="max" departPos="base"/>
+</routes>
