@@ -11,9 +11,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import pandas as pd
+import pyarrow as pa
 import pyarrow.dataset as ds
+import pyarrow.parquet as pq
 
-from sumo_grid.data.schema import METADATA_PREFIX, SCHEMA_VERSION
+from sumo_grid.data.schema import ADDED, METADATA_PREFIX, SCHEMA_VERSION
 
 SORT_KEYS = ["simulator", "checkpoint", "episode", "t", "p"]
 
@@ -25,13 +27,29 @@ def _dataset(root: Path) -> ds.Dataset:
     if not files:
         raise FileNotFoundError(f"no recording shards in {shard_dir}; run the record stage "
                                 "(python -m sumo_grid.run stages=[record])")
-    dataset = ds.dataset(files, format="parquet")
-    meta = dataset.schema.metadata or {}
-    version = int(meta.get(f"{METADATA_PREFIX}schema_version".encode(), b"0"))
+    schemas = [pq.read_schema(f) for f in files]
+    key = f"{METADATA_PREFIX}schema_version".encode()
+    version = max(int((sc.metadata or {}).get(key, b"0")) for sc in schemas)
     if version > SCHEMA_VERSION:
         raise ValueError(f"{shard_dir} holds recordings of schema version {version}; this "
                          f"code reads up to {SCHEMA_VERSION}: update sumo_grid")
-    return dataset
+    # Shards of older versions lack the columns added since; those read as null here and
+    # get their documented value in ``read_recordings``.
+    return ds.dataset(files, schema=pa.unify_schemas(schemas), format="parquet")
+
+
+def _fill_added(frame: pd.DataFrame, names: list[str]) -> pd.DataFrame:
+    """Give the columns that later schema versions added their value for older rows."""
+    for added in ADDED.values():
+        for name, value in added.items():
+            if name not in names:
+                continue
+            if name not in frame:
+                frame[name] = value
+            elif frame[name].isna().any():
+                frame[name] = frame[name].astype(object).where(frame[name].notna(), value)
+                frame[name] = frame[name].astype(type(value))
+    return frame
 
 
 def read_recordings(root: str | Path, checkpoints: list[int] | None = None,
@@ -55,7 +73,17 @@ def read_recordings(root: str | Path, checkpoints: list[int] | None = None,
         expr = both(expr, ds.field("agent").isin(names) | ds.field("p").isin(index))
     if simulators is not None:
         expr = both(expr, ds.field("simulator").isin(list(simulators)))
-    if columns is not None:
-        columns = list(dict.fromkeys([*columns, *SORT_KEYS]))
-    frame = dataset.to_table(columns=columns, filter=expr).to_pandas()
+    wanted = list(dict.fromkeys([*columns, *SORT_KEYS])) if columns is not None else None
+    present = dataset.schema.names
+    unknown = [c for c in wanted or () if c not in present
+               and not any(c in added for added in ADDED.values())]
+    if unknown:
+        raise ValueError(f"no column(s) {unknown} in the recordings; the columns are "
+                         f"{', '.join(present)} (sumo_grid/data/schema.py)")
+    table = dataset.to_table(columns=None if wanted is None else
+                             [c for c in wanted if c in present], filter=expr)
+    frame = _fill_added(table.to_pandas(), wanted or [*present, *(
+        n for added in ADDED.values() for n in added)])
+    if wanted is not None:
+        frame = frame[wanted]
     return frame.sort_values(SORT_KEYS, kind="stable").reset_index(drop=True)

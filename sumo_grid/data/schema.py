@@ -2,6 +2,9 @@
 
 Bump ``SCHEMA_VERSION`` whenever a column changes meaning or type; the version is stored
 in every shard's Parquet metadata (``sumo_grid.schema_version``) and in the manifest.
+Version 2 added the route columns (``preferred_route``, ``route``, ``on_preferred_route``);
+shards of version 1 are read with them filled in as ``ADDED`` says (no preferred route, no
+split passed: what every version-1 scenario, on a straight road, recorded).
 
 Columns (in file order):
 
@@ -23,6 +26,11 @@ specific_reward     float64    its specific part; general + specific == reward
 rc_<component>      float64    each reward component, unweighted
 lane                int32      lane after the step (scenario numbering, 0 = rightmost)
 preferred_lane      int32      the agent's preferred lane (-1: none)
+preferred_route     string     the branch the agent prefers at the split ("": none)
+route               string     the branch taken at the split ("": not passed yet, or a
+                               network without a split)
+on_preferred_route  bool       ``route`` is the preferred one (what ``rc_route_preference``
+                               pays)
 speed               float64    speed after the step (m/s)
 crashed             bool       the agent crashed in this step
 terminated          bool       the episode ended for the agent (crash)
@@ -36,8 +44,12 @@ import pyarrow as pa
 
 from sumo_grid.envs.common import REWARD_COMPONENTS
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 METADATA_PREFIX = "sumo_grid."
+ADDED: dict[int, dict[str, object]] = {
+    2: {"preferred_route": "", "route": "", "on_preferred_route": False},
+}
+"""Columns each schema version added, with the value that rows of older shards read as."""
 
 
 def arrow_schema(metadata: dict[str, str] | None = None) -> pa.Schema:
@@ -49,7 +61,9 @@ def arrow_schema(metadata: dict[str, str] | None = None) -> pa.Schema:
         ("obs", pa.list_(pa.float32())), ("action", pa.int32()), ("reward", pa.float64()),
         ("general_reward", pa.float64()), ("specific_reward", pa.float64()),
         *[(f"rc_{k}", pa.float64()) for k in REWARD_COMPONENTS],
-        ("lane", pa.int32()), ("preferred_lane", pa.int32()), ("speed", pa.float64()),
+        ("lane", pa.int32()), ("preferred_lane", pa.int32()),
+        ("preferred_route", pa.string()), ("route", pa.string()),
+        ("on_preferred_route", pa.bool_()), ("speed", pa.float64()),
         ("crashed", pa.bool_()), ("terminated", pa.bool_()), ("truncated", pa.bool_()),
     ]
     meta = {f"{METADATA_PREFIX}schema_version": str(SCHEMA_VERSION)}

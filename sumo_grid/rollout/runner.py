@@ -60,6 +60,8 @@ def _row(ep: dict[str, Any], agent: str, p: int, action: int, res: StepResult
         "specific_reward": float(info["specific_reward"]),
         **{f"rc_{k}": float(comps[k]) for k in REWARD_COMPONENTS},
         "lane": int(info["lane"]), "preferred_lane": -1 if preferred is None else int(preferred),
+        "preferred_route": info["preferred_route"], "route": info["route"],
+        "on_preferred_route": bool(info["on_preferred_route"]),
         "speed": float(info["speed"]), "crashed": bool(info["crashed"]),
         "terminated": bool(res.terminated[agent]), "truncated": bool(res.truncated[agent]),
     }
