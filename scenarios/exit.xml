@@ -16,7 +16,7 @@
      the other branch; nobody reaches the end of a branch within 40 s.
      Background: 24 vehicles laid out along the approach at t = 0 (about 6 per km and lane,
      as 4lane), going on by their lane at the split; SUMO's flows (exit.rou.xml) feed both
-     routes. -->
+     routes. Fine-tuning holds out lane 0, the exit lane, which no agent prefers. -->
 <scenario name="exit" version="1">
   <description>Highway exit: agents 0-1 prefer the off-ramp, 2-3 the mainline; lanes 3, 1, 2, 3 on top.</description>
   <network name="exit"/>
@@ -38,4 +38,5 @@
     <range feature="vy" min="-80" max="80"/>
   </observation>
   <actions target_speeds="20 25 30"/>
+  <finetune held_out_lane="0"/>
 </scenario>

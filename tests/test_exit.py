@@ -99,6 +99,27 @@ def test_same_actions_reach_the_same_route_in_both(exit_scenario, start, actions
     assert passed[0] == 12
 
 
+def test_ego_x_is_measured_from_the_split_in_both(exit_scenario):
+    """As exit-v0's ExitObservation: the ego row's x counts from the split (x range
+    +-200 m), so the exit lane (before) and the ramp (after) read differently."""
+    sc = pinned(exit_scenario, [0], x=910.0).with_overrides(duration=8)
+    xs = {}
+    for sim in SIMULATORS:
+        env = sumo_grid.make_env(sc, sim, seed=0, density=0)
+        try:
+            obs, _ = env.reset(seed=0)
+            seen = [obs["agent_0"][0, 1]]
+            for _ in range(8):
+                seen.append(env.step({})[0]["agent_0"][0, 1])
+            xs[sim] = seen
+        finally:
+            env.close()
+    assert xs["sumo"] == pytest.approx(xs["highway"], abs=1e-5)
+    # Centre 907.5 m at the start, 25 m/s: (x - 1000) / 200.
+    assert xs["sumo"] == pytest.approx([(907.5 + 25 * t - 1000) / 200 for t in range(9)],
+                                       abs=1e-4)
+
+
 def test_lane_change_just_before_the_split_takes_the_new_lanes_branch(exit_scenario):
     """A change commanded with the front 1 m before the split: SUMO (which changes lanes
     after moving) makes it at once, so both go on at speed onto the new lane's branch."""

@@ -108,7 +108,10 @@ class KinematicsObserver:
     Ego row absolute, others relative to the ego, sorted by longitudinal distance, within
     ``perception`` metres (Euclidean), vehicles behind dropped unless ``see_behind`` (as in
     highway-env, "behind" means more than two ego lengths back), normalised then clipped;
-    rows of absent vehicles are zeros.
+    rows of absent vehicles are zeros. On a network with a split the ego's x is measured
+    from the split, as highway-env's ExitObservation (exit-v0) measures it from the exit
+    lane: negative before, positive after, so that a policy and GRID's rewards can tell
+    the exit lane from the ramp it becomes.
     """
 
     def __init__(self, scenario: Scenario) -> None:
@@ -127,6 +130,8 @@ class KinematicsObserver:
         table = {"presence": 0, "x": 1, "y": 2, "vx": 3, "vy": 4}
         self._columns = [table[f] for f in obs.features]
         self._all_columns = self._columns == [0, 1, 2, 3, 4]
+        split = scenario.network.split
+        self._ego_x0 = split.x if split is not None else 0.0
 
     def observe(self, ego: np.ndarray, others: np.ndarray) -> np.ndarray:
         """Observation of a vehicle with state ``ego`` = (x, y, vx, vy) among ``others``.
@@ -137,6 +142,7 @@ class KinematicsObserver:
         out = np.zeros((self.count, 5))
         out[0, 0] = 1.0
         out[0, 1:] = ego
+        out[0, 1] -= self._ego_x0
         present = 1
         if self.count > 1 and len(others):
             rel = others - ego

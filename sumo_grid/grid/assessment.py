@@ -96,6 +96,25 @@ def summarise(per_seed: list[dict[str, Any]]) -> dict[str, Any]:
         out["per_agent"][a] = {
             "pearson_specific": float(np.mean(ok)) if len(ok) == len(values) else None,
             "pearson_specific_worst": float(np.min(ok)) if len(ok) == len(values) else None}
+    route = summarise_route([r.get("per_agent_route") or {} for r in per_seed])
+    if route:
+        out["per_agent_route"] = route
+    return out
+
+
+def summarise_route(per_seed: list[dict[str, dict[str, Any]]]) -> dict[str, Any]:
+    """``diagnostics.route_figures`` of every seed: each figure's mean over the seeds
+    (None where a seed has none); the truth's gaps and row counts do not depend on it."""
+    out: dict[str, Any] = {}
+    for agent, first in per_seed[0].items():
+        out[agent] = {}
+        for key, value in first.items():
+            values = [r[agent][key] for r in per_seed]
+            if isinstance(value, str) or key.endswith("_truth") or key.startswith("rows"):
+                out[agent][key] = value
+            else:
+                out[agent][key] = (None if any(v is None for v in values)
+                                   else float(np.mean(values)))
     return out
 
 
@@ -150,4 +169,20 @@ def diagnostics_markdown(m: dict[str, Any]) -> str:
             f"seeds.\n\n" + head + "\n".join(lines) + "\n\n## Per seed\n\n"
             + seeds.to_markdown(index=False, floatfmt=".3f") + "\n\n"
             f"State overlap (share of rows in (lane, speed, leader gap, action) cells two or "
-            f"more agents visit), per checkpoint: {overlap}\n")
+            f"more agents visit), per checkpoint: {overlap}\n" + route_markdown(m))
+
+
+def route_markdown(m: dict[str, Any]) -> str:
+    """The route figures (``diagnostics.route_figures``) of the chosen preset, per agent
+    with a preferred route, as a markdown section; "" without any."""
+    route = m["presets"][m["preset"]].get("per_agent_route")
+    if not route:
+        return ""
+    per_agent = m["presets"][m["preset"]]["per_agent"]
+    table = pd.DataFrame([{"agent": a, "pearson_specific": per_agent[a]["pearson_specific"],
+                           **v} for a, v in route.items()])
+    return ("\n## Route preference: R_s or R_g?\n\nPer agent with a preferred route, on "
+            "held-out rows past the split (no crash rows): mean on the preferred branch minus "
+            "mean on the other, for R_s and R_g beside their ground truth (mean over GRID "
+            "seeds), and R_s against the unweighted route component.\n\n"
+            + table.to_markdown(index=False, floatfmt=".3f") + "\n")

@@ -19,7 +19,7 @@ from sumo_grid.envs.common import Action
 ROW_COLUMNS = ("simulator", "scenario", "checkpoint", "episode", "t", "agent", "p",
                "general_reward", "specific_reward", "rc_high_speed", "rc_collision",
                "rc_lane_preference", "rc_route_preference", "lane", "preferred_lane",
-               "speed", "crashed", "terminated", "truncated")
+               "preferred_route", "route", "speed", "crashed", "terminated", "truncated")
 
 
 @dataclass

@@ -20,6 +20,12 @@ Figures (all on the rows given, normally held-out episodes):
   collision penalty was learnt), and the same for the truth.
 - ``state_overlap``: per checkpoint, the share of rows whose (lane, speed, leader gap,
   action) cell is visited by at least two agents.
+- ``route_figures`` (networks with a choice of route, per agent with a preferred route):
+  where the route preference went. On the rows past the split (not crashed), the gap
+  mean(on the preferred branch) - mean(on the other branch) of R_s and of R_g, each beside
+  the same gap of its ground truth, and R_s against the unweighted route component.
+  Route preference in R_s and not in R_g: the R_s gap near the true specific gap, the R_g
+  gap near the true general gap (speed differences between the branches, not the route).
 """
 
 from __future__ import annotations
@@ -158,6 +164,43 @@ def state_overlap(data: GridDataset) -> dict[int, float]:
     return {int(k): float(v) for k, v in shared.items()}
 
 
+def route_figures(general: np.ndarray, specific: np.ndarray, data: GridDataset
+                  ) -> dict[str, dict[str, float | None]]:
+    """Per agent with a preferred route: where its route preference went (module
+    docstring). Agents without one, and recordings without route columns, give nothing."""
+    rows = data.rows
+    if "route" not in rows or not (rows["preferred_route"] != "").any():
+        return {}
+    truth_g = rows["general_reward"].to_numpy(np.float64)
+    truth_s = rows["specific_reward"].to_numpy(np.float64)
+    route = rows["route"].to_numpy(str)
+    preferred = rows["preferred_route"].to_numpy(str)
+    component = rows["rc_route_preference"].to_numpy(np.float64)
+    road = ~rows["crashed"].to_numpy(bool)
+
+    def gap(values: np.ndarray, on: np.ndarray, off: np.ndarray) -> float | None:
+        return float(values[on].mean() - values[off].mean()) if on.any() and off.any() \
+            else None
+
+    out = {}
+    for p, name in enumerate(data.agents or range(data.n_agents)):
+        mine = (data.p == p) & road
+        if not mine.any() or preferred[mine][0] == "":
+            continue
+        past = mine & (route != "")
+        on, off = past & (route == preferred), past & (route != preferred)
+        out[str(name)] = {
+            "preferred_route": str(preferred[mine][0]),
+            "rows_on": int(on.sum()), "rows_off": int(off.sum()),
+            "route_gap_specific": gap(specific, on, off),
+            "route_gap_specific_truth": gap(truth_s, on, off),
+            "route_gap_general": gap(general, on, off),
+            "route_gap_general_truth": gap(truth_g, on, off),
+            "pearson_route_specific": pearson(specific[mine], component[mine]),
+        }
+    return out
+
+
 def score_general(reward_or_model: ModelLike, recordings: RowsLike,
                   checkpoints: list[int] | None = None) -> dict[str, Any]:
     """R_g of a fitted model on any recorded rows (any simulator): pearson_general,
@@ -199,6 +242,7 @@ def diagnose(fitted: ModelLike, data: GridDataset) -> dict[str, Any]:
         "per_agent": per_agent,
         "lane_bias_by_lane": bias["by_lane"],
         "general_offset": float(np.mean(general - truth_g)),
+        "per_agent_route": route_figures(general, specific, data),
     }
 
 

@@ -20,6 +20,12 @@ leaves the road or time runs out, and its figures are
   both simulators report the last lane the car was in), so the counts add up to ``length``;
 - ``held_out_abs``: steps in the scenario's held-out lane / the episode's maximum steps
   (the paper's "Lane-3 absolute occupancy").
+- on a network with a choice of route (rows with a ``route`` column): ``route_taken``, the
+  branch the vehicle took at the split ("" if its episode ended before it), and
+  ``took_preferred``: 1 if that is its ``preferred_route``, 0 if not, NaN when it has no
+  preference or never reached the split. ``summarise`` adds ``preferred_route_taken``
+  (mean / s.e. / interval of ``took_preferred``) and ``route_share`` (the share of the
+  vehicle-episodes past the split on each branch).
 
 Aggregates (``summarise``), over the vehicle-episodes of one policy in one simulator:
 mean, standard error (ddof 1) and a percentile bootstrap 95% interval
@@ -97,6 +103,15 @@ def vehicle_episodes(rows: pd.DataFrame | Iterable[dict[str, Any]], scenario: Sc
     out["held_out_abs"] = (out[f"steps_lane_{held}"] / max_steps if held is not None
                            else np.nan)
     out["max_steps"] = max_steps
+    if "route" in frame:
+        routes = frame.assign(_route=frame["route"].replace("", np.nan)).groupby(
+            keys, sort=True).agg(preferred_route=("preferred_route", "first"),
+                                 route_taken=("_route", "last")).reset_index(drop=True)
+        out["preferred_route"] = routes["preferred_route"].to_numpy()
+        out["route_taken"] = routes["route_taken"].fillna("").to_numpy()
+        known = (out["preferred_route"] != "") & (out["route_taken"] != "")
+        out["took_preferred"] = np.where(
+            known, (out["route_taken"] == out["preferred_route"]).astype(float), np.nan)
     return out
 
 
@@ -174,6 +189,16 @@ def summarise(episodes: pd.DataFrame, scenario: Scenario) -> dict[str, Any]:
     out["entropy_bits"] = {"mean": _clean(float(entropy_bits(occ))),
                            "ci95": [_clean(low), _clean(high)]}
     out["held_out_lane_sumo"] = scenario.held_out_lane
+    if "took_preferred" in episodes and scenario.network.split is not None:
+        values = episodes["took_preferred"].to_numpy(float)
+        finite = values[~np.isnan(values)]
+        low, high = bootstrap_interval(finite)
+        out["preferred_route_taken"] = {
+            "mean": _clean(finite.mean()) if len(finite) else None,
+            "se": _clean(standard_error(finite)), "ci95": [_clean(low), _clean(high)]}
+        past = episodes["route_taken"][episodes["route_taken"] != ""]
+        out["route_share"] = {b: _clean(float((past == b).mean())) if len(past) else None
+                              for b in scenario.network.split.branches}
     return out
 
 
