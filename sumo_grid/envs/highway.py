@@ -21,6 +21,16 @@ What matches SUMO, on purpose:
 - The reward lane is the target lane (upstream's reward uses it too; SUMO changes lane
   instantly, so in both it is the lane being driven to).
 
+A network with a choice of route (``networks/exit``: a trunk whose lanes go on in a
+straight line onto a mainline and a ramp) becomes ``SplitRoadNetwork``, SUMO's lanes as
+straight lanes in the common frame, the way exit-v0 builds its road from edges ("0", "1")
+and ("1", ...). At the trunk's end upstream's ``next_lane`` takes the branch lane that
+continues the vehicle's target lane, which is where SUMO's lane connections lead: the
+lane held at the split decides the route in both, and the branch is the target lane's
+edge (``AgentState.route``). What cannot be matched is refused by ``check_representable``
+with the feature named (a ramp that bends or jogs, branches of different lengths, more
+than one split).
+
 What differs, and is expected: highway-env has no inflow, so its background (``traffic.
 vehicles`` IDM/MOBIL vehicles, the same layout SUMO places at t = 0) is placed once per
 reset and thins behind the agents; SUMO's flows keep feeding the start of the road.
@@ -556,4 +566,5 @@ class HighwayEnv(DrivingEnv):
         self.core.close()
 
 
-__all__ = ["HighwayEnv", "StraightRoadNetwork", "TwinRoad", "check_representable"]
+__all__ = ["HighwayEnv", "SplitRoadNetwork", "StraightRoadNetwork", "TwinRoad",
+           "check_representable"]
