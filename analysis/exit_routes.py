@@ -60,7 +60,8 @@ def report(run: Path) -> str:
                                       "lane_bias", "pooled_lane_bias", "collision_gap",
                                       "collision_gap_truth")}
     timings = {s: json.loads((run / s / "timing.json").read_text())["wall_s"]
-               for s in ("rollout", "ippo", "record", "grid") if (run / s / "timing.json").is_file()}
+               for s in ("rollout", "ippo", "record", "grid")
+               if (run / s / "timing.json").is_file()}
     fmt = ".3f"
     return (
         "# Route preferences on `exit`: IPPO, recordings, GRID\n\n"
@@ -69,7 +70,7 @@ def report(run: Path) -> str:
         "the mainline; `took_preferred` is the share of the vehicle-episodes that reached "
         "the split (`reached_split`) which took the preferred branch, `on_ramp` the share "
         "that took the ramp.\n\n"
-        f"Stage wall times (s, shared 2-core machine under load): "
+        "Stage wall times (s, shared 2-core machine under load): "
         + ", ".join(f"{k} {v:.0f}" for k, v in timings.items()) + "\n\n"
         "## IPPO evaluation (SUMO)\n\n" + ev.to_markdown(index=False, floatfmt=fmt) + "\n\n"
         "## Recordings, per checkpoint\n\n" + rec.to_markdown(index=False, floatfmt=fmt)
