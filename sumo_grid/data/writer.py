@@ -23,7 +23,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from sumo_grid.atomic import write_json_atomic, write_with_atomic
-from sumo_grid.data.schema import SCHEMA_VERSION, arrow_schema
+from sumo_grid.data.schema import ADDED, SCHEMA_VERSION, arrow_schema
 
 RECORD_SEED_OFFSET = 500_000_000
 """Recorded episodes draw seeds from here: apart from training and evaluation seeds."""
@@ -67,8 +67,11 @@ def plan_shards(checkpoints: list[int], episodes: int, per_shard: int, seed: int
 
 
 def rows_to_table(rows: list[dict[str, Any]], meta: dict[str, Any]) -> pa.Table:
-    """Rows from ``run_episodes`` plus the run-level columns in ``meta`` -> an Arrow table."""
+    """Rows from ``run_episodes`` plus the run-level columns in ``meta`` -> an Arrow table.
+
+    A row without the columns a schema version added gets their ``ADDED`` value."""
     schema = arrow_schema({k: meta[k] for k in ("run_id", "simulator", "scenario")})
+    added = {k: v for columns in ADDED.values() for k, v in columns.items()}
     n = len(rows)
     data: dict[str, Any] = {}
     for name in schema.names:
@@ -78,6 +81,8 @@ def rows_to_table(rows: list[dict[str, Any]], meta: dict[str, Any]) -> pa.Table:
             data[name] = [int(meta["checkpoint"])] * n
         elif name == "obs":
             data[name] = [np.asarray(r["obs"], dtype=np.float32) for r in rows]
+        elif name in added:  # rows made without the route columns (a straight road)
+            data[name] = [r.get(name, added[name]) for r in rows]
         else:
             data[name] = [r[name] for r in rows]
     return pa.Table.from_pydict(data, schema=schema)
