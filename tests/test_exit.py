@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 import pytest
 
 import sumo_grid
@@ -282,3 +283,27 @@ def test_twin_refuses_a_ramp_that_does_not_continue_its_lane(tmp_path):
     with pytest.raises(ScenarioError, match="trunk lane 0 leading onto 'ramp' but not going "
                        "on in a straight line"):
         sumo_grid.make_env(scenario, "highway")
+
+
+@pytest.mark.parametrize("sim", SIMULATORS)
+def test_same_seed_same_routes_in_traffic(exit_scenario, sim):
+    """Seeded: the same actions in the shipped traffic give the same lanes, routes and
+    rewards twice over."""
+    def run():
+        env = sumo_grid.make_env(exit_scenario, sim, seed=5)
+        rng = np.random.default_rng(0)
+        try:
+            env.reset(seed=5)
+            out = []
+            while env.agents:
+                acts = {a: int(rng.integers(0, 3)) for a in env.agents}
+                _, rewards, _, _, infos = env.step(acts)
+                out.append(sorted((a, i["lane"], i["route"], rewards[a])
+                                  for a, i in infos.items()))
+            return out
+        finally:
+            env.close()
+
+    first = run()
+    assert first == run()
+    assert any(route for step in first for _, _, route, _ in step)  # the split is reached
