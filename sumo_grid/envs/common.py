@@ -42,12 +42,16 @@ SPECIFIC_COMPONENTS: tuple[str, ...] = ("lane_preference", "route_preference")
 
 # --- lanes -------------------------------------------------------------------------------
 
-def lane_after(lane: int, action: int, lanes: int) -> int:
-    """Target lane (scenario numbering, 0 = rightmost) after ``action``; never off the road."""
+def lane_after(lane: int, action: int, lanes: int, first: int = 0) -> int:
+    """Target lane (scenario numbering, 0 = rightmost) after ``action``; never off the road.
+
+    The road's lanes are ``first .. lanes - 1`` (after a split the mainline of ``exit``
+    keeps lanes 1-3 and the ramp lane 0).
+    """
     if action == Action.LANE_LEFT:
         return min(lane + 1, lanes - 1)
     if action == Action.LANE_RIGHT:
-        return max(lane - 1, 0)
+        return max(lane - 1, first)
     return lane
 
 
@@ -105,7 +109,10 @@ class KinematicsObserver:
     Ego row absolute, others relative to the ego, sorted by longitudinal distance, within
     ``perception`` metres (Euclidean), vehicles behind dropped unless ``see_behind`` (as in
     highway-env, "behind" means more than two ego lengths back), normalised then clipped;
-    rows of absent vehicles are zeros.
+    rows of absent vehicles are zeros. On a network with a split the ego's x is measured
+    from the split, as highway-env's ExitObservation (exit-v0) measures it from the exit
+    lane: negative before, positive after, so that a policy and GRID's rewards can tell
+    the exit lane from the ramp it becomes.
     """
 
     def __init__(self, scenario: Scenario) -> None:
@@ -124,6 +131,8 @@ class KinematicsObserver:
         table = {"presence": 0, "x": 1, "y": 2, "vx": 3, "vy": 4}
         self._columns = [table[f] for f in obs.features]
         self._all_columns = self._columns == [0, 1, 2, 3, 4]
+        split = scenario.network.split
+        self._ego_x0 = split.x if split is not None else 0.0
 
     def observe(self, ego: np.ndarray, others: np.ndarray) -> np.ndarray:
         """Observation of a vehicle with state ``ego`` = (x, y, vx, vy) among ``others``.
@@ -149,6 +158,7 @@ class KinematicsObserver:
         out = np.zeros((n, self.count, 5))
         out[:, 0, 0] = 1.0
         out[:, 0, 1:] = egos
+        out[:, 0, 1] -= self._ego_x0
         present = np.ones(n, dtype=np.int64)
         sizes = np.array([len(o) for o in others], dtype=np.int64).reshape(n)
         most = int(sizes.max(initial=0))
@@ -183,6 +193,18 @@ class KinematicsObserver:
 
 
 # --- reward ------------------------------------------------------------------------------
+
+def on_preferred_route(route: str, agent: AgentSpec) -> bool:
+    """Whether a vehicle that took branch ``route`` at the split ("" before it) is on the
+    agent's preferred route.
+
+    Before the split every route shares the trunk, so no vehicle is on a preferred route
+    yet: the component is paid from the first decision at which the vehicle's front has
+    passed the split onto its preferred branch, and on every decision after that (the one
+    at which it leaves the network included, as the lane component is).
+    """
+    return bool(route) and route in agent.preferred_route
+
 
 def reward_components(
     forward_speed: float,
