@@ -46,6 +46,19 @@ def write(tmp_path: Path, group: str, name: str = "drawn.xml", pop_attrs: str = 
     return path
 
 
+EXIT = (SCENARIOS_DIR / "exit.xml").read_text()
+EXIT_AGENTS = EXIT[EXIT.index("    <agent "): EXIT.index("  </population>")]
+
+
+def write_exit(tmp_path: Path, group: str, name: str = "drawn_exit.xml") -> Path:
+    """exit (branches ``ramp`` and ``mainline``, held-out lane 0) with its agents replaced
+    by ``group``: route preferences need a network with a choice of route."""
+    (tmp_path / "exit.rou.xml").write_text((SCENARIOS_DIR / "exit.rou.xml").read_text())
+    path = tmp_path / name
+    path.write_text(EXIT.replace(EXIT_AGENTS, "    " + group + "\n"))
+    return path
+
+
 def lanes_of(path: Path) -> list[int | None]:
     return [a.preferred_lane for a in sumo_grid.load_scenario(path).population.agents]
 
@@ -94,16 +107,16 @@ def test_lane_weights_are_matched_within_one_agent(tmp_path, weights, count):
 
 
 def test_route_shares_and_lanes_are_drawn_together(tmp_path):
-    path = write(tmp_path, '<group count="20" preferred_lane="drawn" seed="3">'
-                 '<route preferred_route="highway" share="0.25"/></group>')
+    path = write_exit(tmp_path, '<group count="20" preferred_lane="drawn" seed="3">'
+                      '<route preferred_route="ramp" share="0.25"/></group>')
     scenario = sumo_grid.load_scenario(path)
     agents = scenario.population.agents
-    routed = [a for a in agents if a.preferred_route == ("highway",)]
+    routed = [a for a in agents if a.preferred_route == ("ramp",)]
     assert len(routed) == 5 and all(a.preferred_route == () for a in agents if a not in routed)
     # The route is drawn apart from the lane: the routed agents do not all share one lane.
     assert len({a.preferred_lane for a in routed}) > 1
     keys = {preference_key(a) for a in agents}
-    assert "lane_1+route_highway" in keys or "lane_2+route_highway" in keys
+    assert "lane_1+route_ramp" in keys or "lane_2+route_ramp" in keys
     # Written down: describe() (run.json) and population.csv carry every resolved agent.
     summary = describe(scenario)
     assert [a["preferred_lane"] for a in summary["agents"]] == [a.preferred_lane for a in agents]
@@ -143,14 +156,21 @@ BROKEN = {
                            '<route preferred_route="ramp" share="0.5"/></group>',
                            "edge 'ramp' is not in"),
     "route_named_twice": ('<group count="4" preferred_lane="2">'
-                          '<route preferred_route="highway" share="0.3"/>'
-                          '<route preferred_route="highway" share="0.3"/></group>',
+                          '<route preferred_route="ramp" share="0.3"/>'
+                          '<route preferred_route="ramp" share="0.3"/></group>',
                           "name the same route"),
     "route_share_above_one": ('<group count="4" preferred_lane="2">'
-                              '<route preferred_route="highway" share="1.5"/></group>',
+                              '<route preferred_route="ramp" share="1.5"/></group>',
                               "outside [0, 1]"),
-    "route_and_preferred_route": ('<group count="4" preferred_route="highway">'
-                                  '<route preferred_route="highway" share="0.5"/></group>',
+    "route_shares_sum_above_one": ('<group count="4" preferred_lane="2">'
+                                   '<route preferred_route="ramp" share="0.6"/>'
+                                   '<route preferred_route="mainline" share="0.6"/></group>',
+                                   "route shares sum to 1.2, above 1"),
+    "route_not_a_branch": ('<group count="4" preferred_lane="2">'
+                           '<route preferred_route="approach" share="0.5"/></group>',
+                           "is not a branch of the split"),
+    "route_and_preferred_route": ('<group count="4" preferred_route="ramp">'
+                                  '<route preferred_route="ramp" share="0.5"/></group>',
                                   "both preferred_route= and <route> shares"),
     "count_beyond_limits": ('<group count="1001" preferred_lane="drawn"/>', "outside [1, 1000]"),
     "seed_beyond_limits": ('<group count="4" preferred_lane="drawn" seed="99999999999"/>',
@@ -163,7 +183,9 @@ BROKEN = {
 @pytest.mark.parametrize("name", sorted(BROKEN))
 def test_bad_distributions_are_answered_with_file_and_line(tmp_path, name):
     group, message = BROKEN[name]
-    path = write(tmp_path, group)
+    # Route choices need a network with a split (exit); the rest is checked on 4lane.
+    path = (write_exit if "route" in name and name != "route_unknown_edge" else write)(
+        tmp_path, group)
     with pytest.raises(ScenarioError) as err:
         sumo_grid.load_scenario(path)
     assert message in str(err.value)
@@ -214,15 +236,15 @@ def test_shipped_crowds_place_every_agent_in_both_simulators(name, simulator):
 # --- learners per preference group -----------------------------------------------------
 
 def test_by_preference_keys_on_lane_and_route(tmp_path):
-    path = write(tmp_path, '<group count="12" preferred_lane="drawn" seed="3">'
-                 '<route preferred_route="highway" share="0.5"/></group>')
+    path = write_exit(tmp_path, '<group count="12" preferred_lane="drawn" seed="3">'
+                      '<route preferred_route="ramp" share="0.5"/></group>')
     scenario = sumo_grid.load_scenario(path)
     mapping = LearnerMap.from_config("group", scenario)
     for a in scenario.population.agents:
         learner = mapping[a.name]
         assert learner == preference_key(a)
         assert learner.startswith(f"lane_{a.preferred_lane}")
-        assert learner.endswith("+route_highway") == bool(a.preferred_route)
+        assert learner.endswith("+route_ramp") == bool(a.preferred_route)
     assert len(mapping.learners) == 6  # 3 lanes x (route or not)
 
 
