@@ -14,6 +14,7 @@ import re
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
@@ -95,15 +96,13 @@ def expand_sweeps(overrides: list[str]) -> list[list[str]]:
     return [list(c) for c in itertools.product(*choices)]
 
 
-def run(cfg: DictConfig) -> dict:
-    """Run the configured stages into ``cfg.out``; return their metrics."""
+def check(cfg: DictConfig) -> Any:
+    """Refuse a config that cannot run (stages, simulator, executor, scenario) before any
+    work starts; return its scenario."""
     import sumo_grid.stages  # noqa: F401  (registers the stages)
-    from sumo_grid.atomic import write_json_atomic
-    from sumo_grid.pipeline import run_stages, select
-    from sumo_grid.provenance import provenance
+    from sumo_grid.executor import from_config
+    from sumo_grid.pipeline import select
     from sumo_grid.scenario import load_scenario
-    from sumo_grid.scenario.loader import describe
-    from sumo_grid.seeding import seed_everything
 
     try:
         select(list(cfg.stages))
@@ -111,7 +110,21 @@ def run(cfg: DictConfig) -> dict:
         raise UsageError(err.args[0]) from None
     if cfg.simulator not in ("sumo", "highway"):
         raise UsageError(f"simulator={cfg.simulator}: use sumo or highway")
-    scenario = load_scenario(cfg.scenario)  # fail before any work on a bad scenario
+    if cfg.sweep_jobs is not None and cfg.sweep_jobs < 1:
+        raise UsageError(f"sweep_jobs={cfg.sweep_jobs}: use 1 or more (or null: one per CPU)")
+    from_config(cfg)
+    return load_scenario(cfg.scenario)
+
+
+def run(cfg: DictConfig) -> dict:
+    """Run the configured stages into ``cfg.out``; return their metrics."""
+    from sumo_grid.atomic import write_json_atomic
+    from sumo_grid.pipeline import run_stages
+    from sumo_grid.provenance import provenance
+    from sumo_grid.scenario.loader import describe
+    from sumo_grid.seeding import seed_everything
+
+    scenario = check(cfg)  # fail before any work on a bad config or scenario
     seed_everything(cfg.seed)
     run_dir = Path(cfg.out)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -173,13 +186,23 @@ def main(argv: list[str] | None = None) -> int:
         multirun = any(a in ("-m", "--multirun") for a in argv)
         overrides = [a for a in argv if a not in ("-m", "--multirun")]
         jobs = expand_sweeps(overrides) if multirun else [overrides]
-        for job in jobs:
+        if show:
+            for job in jobs:
+                if multirun:
+                    print(f"== {' '.join(job)}")
+                print(OmegaConf.to_yaml(compose(job)), end="")
+            return 0
+        cfgs = [compose(job) for job in jobs]  # every job's mistakes before any work
+        for cfg in cfgs:
+            check(cfg)
+        from sumo_grid.sweep import fan_out, runs_by_directory
+
+        if multirun and len(runs_by_directory(cfgs)) > 1:
+            return fan_out(jobs, cfgs)
+        for job, cfg in zip(jobs, cfgs, strict=True):
             if multirun:
                 print(f"== {' '.join(job)}")
-            if show:
-                print(OmegaConf.to_yaml(compose(job)), end="")
-                continue
-            run(compose(job))
+            run(cfg)
     except KeyboardInterrupt:
         print("interrupted: finished stages are kept; rerun the same command to resume",
               file=sys.stderr)
@@ -187,12 +210,20 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as err:  # the CLI's contract: one line, no traceback
         if os.environ.get("HYDRA_FULL_ERROR") == "1":
             raise
-        from sumo_grid.scenario import ScenarioError
-
-        kind = "" if isinstance(err, ScenarioError | UsageError) else f"{type(err).__name__}: "
-        error_line(f"error: {kind}{' '.join(str(err).split())}")  # never after a bar
+        error_line(error_text(err))  # never after a bar
         return 2
     return 0
+
+
+def error_text(err: BaseException) -> str:
+    """The CLI's one ``error:`` line for a failure (the exception's type named unless it is
+    a usage, scenario or executor error, whose text says all)."""
+    from sumo_grid.executor import ExecutorError
+    from sumo_grid.scenario import ScenarioError
+
+    plain = isinstance(err, ScenarioError | UsageError | ExecutorError)
+    kind = "" if plain else f"{type(err).__name__}: "
+    return f"error: {kind}{' '.join(str(err).split())}"
 
 
 if __name__ == "__main__":

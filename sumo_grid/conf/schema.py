@@ -317,6 +317,16 @@ class RunConfig:
     """Rerun stages even when their inputs have not changed."""
     progress: bool = True
     """Show progress bars."""
+    executor: str = "local"
+    """Where environment workers, evaluation seeds and the runs of a ``-m`` sweep live:
+    local (processes of this machine) or ray (Ray actors and tasks; needs
+    ``pip install "sumo_grid[ray]"``). Results do not depend on it."""
+    ray_address: str | None = None
+    """executor=ray: the Ray cluster to join (auto, ray://HOST:10001, HOST:6379); None:
+    the one named by RAY_ADDRESS, else a new local Ray instance."""
+    sweep_jobs: int | None = None
+    """Runs of a ``-m`` sweep at once (each in its own process, or Ray task under
+    executor=ray); None: as many as the machine has CPUs."""
     rollout: RolloutConfig = field(default_factory=RolloutConfig)
     ippo: IppoConfig = field(default_factory=IppoConfig)
     record: RecordConfig = field(default_factory=RecordConfig)

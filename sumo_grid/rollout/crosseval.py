@@ -18,6 +18,7 @@ from typing import Any
 import pandas as pd
 from tqdm import tqdm
 
+from sumo_grid.executor import Executor
 from sumo_grid.rl.env_pool import EnvPool, EnvSpec
 from sumo_grid.rollout import metrics
 from sumo_grid.rollout.catalogue import PolicyEntry
@@ -49,6 +50,8 @@ class Plan:
     overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
     """``make_env`` overrides per simulator (duration, backend)."""
     n_envs: int = 1
+    executor: Executor = field(default_factory=Executor)
+    """Where the environment workers that run the seeds live (it changes no result)."""
     deterministic: bool = False
     single_vehicle: bool = True
     progress: bool = True
@@ -115,7 +118,8 @@ def evaluate(entries: list[PolicyEntry], plan: Plan,
                 over = dict(plan.overrides.get(sim, {}))
                 if n is not None:
                     over["agents"] = n
-                pools[n or 0] = EnvPool(EnvSpec(plan.scenario, sim, over), plan.n_envs)
+                pools[n or 0] = EnvPool(EnvSpec(plan.scenario, sim, over, plan.executor),
+                                        plan.n_envs)
             scenario = scenarios[sim] = pools[0].scenario
             jobs = jobs_for(entries, loaded, scenario, plan.single_vehicle)
             seeds = plan.seeds[sim]

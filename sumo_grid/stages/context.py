@@ -18,6 +18,7 @@ from typing import Any
 import pandas as pd
 from omegaconf import OmegaConf
 
+from sumo_grid import executor
 from sumo_grid.pipeline import StageContext
 from sumo_grid.rl.env_pool import EnvSpec
 from sumo_grid.rl.policy import load_policy
@@ -27,13 +28,14 @@ from sumo_grid.seeding import evaluation_seeds
 
 def env_spec(cfg: Any, duration: float | None, reward: dict[str, float] | None = None
              ) -> EnvSpec:
-    """The environment every worker of the run builds (``reward``: coefficient overrides)."""
+    """The environment every worker of the run builds (``reward``: coefficient overrides),
+    and where the workers run (``executor``)."""
     overrides: dict[str, Any] = {f"reward_{k}": float(v) for k, v in (reward or {}).items()}
     if duration is not None:
         overrides["duration"] = duration
     if cfg.simulator == "sumo":
         overrides["backend"] = cfg.backend
-    return EnvSpec(str(cfg.scenario), str(cfg.simulator), overrides)
+    return EnvSpec(str(cfg.scenario), str(cfg.simulator), overrides, executor.from_config(cfg))
 
 
 def demonstrators(ctx: StageContext) -> dict[str, Any]:

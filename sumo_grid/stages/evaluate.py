@@ -8,6 +8,7 @@ from __future__ import annotations
 import os
 from typing import Any
 
+from sumo_grid import executor
 from sumo_grid.atomic import write_text_atomic, write_with_atomic
 from sumo_grid.pipeline import StageContext, stage
 from sumo_grid.report.tables import headline_table
@@ -43,6 +44,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
         scenario=str(cfg.scenario), simulators=simulators,
         seeds={s: evaluation_seeds(int(cfg.seed), episodes[s]) for s in simulators},
         overrides=overrides, n_envs=int(ecfg.n_envs or os.cpu_count() or 1),
+        executor=executor.from_config(cfg),
         deterministic=bool(ecfg.deterministic), single_vehicle=bool(ecfg.single_vehicle),
         progress=bool(cfg.progress))
     results, work = crosseval.evaluate(entries, plan)
