@@ -5,8 +5,13 @@ PY := $(VENV)/bin/python
 # CPU build unless the venv already has a torch (a GPU user installs theirs first).
 TORCH ?= torch==2.13.0
 STAMP := $(VENV)/.installed
+# The ray extra lives in a venv of its own: ray[rllib] pins another gymnasium (1.2.2)
+# than the default install's, and the default suite must not need Ray.
+RAY_VENV := .venv-ray
+RAY_PY := $(RAY_VENV)/bin/python
+RAY_STAMP := $(RAY_VENV)/.installed
 
-.PHONY: setup run test lint bench
+.PHONY: setup run test lint bench setup-ray test-ray
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -23,6 +28,20 @@ run: $(STAMP)
 test: $(STAMP)
 	$(PY) -m ruff check .
 	$(PY) -m pytest $(ARGS)
+
+$(RAY_STAMP): pyproject.toml
+	test -x $(RAY_PY) || $(PYTHON) -m venv $(RAY_VENV)
+	$(RAY_PY) -m pip install -q --upgrade pip
+	$(RAY_PY) -c "import torch" 2>/dev/null || $(RAY_PY) -m pip install -q "$(TORCH)"
+	$(RAY_PY) -m pip install -q -e ".[ray,dev]"
+	touch $(RAY_STAMP)
+
+setup-ray: $(RAY_STAMP)
+
+# Fails, rather than skipping every test, when Ray did not install.
+test-ray: $(RAY_STAMP)
+	$(RAY_PY) -c "import ray, ray.rllib"
+	$(RAY_PY) -m pytest tests/test_ray.py $(ARGS)
 
 bench: $(STAMP)
 	$(PY) benchmarks/env_throughput.py

@@ -34,11 +34,16 @@ def runs_by_directory(cfgs: list[Any]) -> dict[str, list[int]]:
     return groups
 
 
-def run_jobs(jobs: list[list[str]], out: str) -> list[str | None]:
-    """Run ``jobs`` (override lists writing run directory ``out``) one after another, their
+def run_jobs(jobs: list[list[str]], out: str, cwd: str) -> list[str | None]:
+    """Run ``jobs`` (override lists writing run directory ``out``) one after another from
+    folder ``cwd`` (the sweep's, so relative paths mean what they mean alone), their
     output appended to ``out/run.log``; per job None, or its one-line error."""
     from sumo_grid.run import compose, error_text, run
 
+    if not Path(cwd).is_dir():  # a cluster node without the sweep's filesystem
+        return [f"error: the sweep's folder {cwd} does not exist on this Ray node. Fix: "
+                "start the sweep from a folder that every node shares"] * len(jobs)
+    os.chdir(cwd)
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
     results: list[str | None] = []
@@ -72,7 +77,8 @@ def _process_runs(groups: list[tuple[list[list[str]], str]], parallel: int
     # generators, libsumo) is left for the next.
     with ProcessPoolExecutor(max_workers=parallel, mp_context=mp.get_context("spawn"),
                              max_tasks_per_child=1) as pool:
-        futures = {pool.submit(run_jobs, jobs, out): g for g, (jobs, out) in enumerate(groups)}
+        futures = {pool.submit(run_jobs, jobs, out, os.getcwd()): g
+                   for g, (jobs, out) in enumerate(groups)}
         try:
             pending = set(futures)
             while pending:
@@ -98,7 +104,7 @@ def _ray_runs(groups: list[tuple[list[list[str]], str]], parallel: int | None,
         while queue or running:
             while queue and (parallel is None or len(running) < parallel):
                 g, (jobs, out) = queue.pop(0)
-                running[task.remote(jobs, out)] = g
+                running[task.remote(jobs, out, os.getcwd())] = g
             done, _ = ray.wait(list(running), num_returns=1)
             for ref in done:
                 g = running.pop(ref)
