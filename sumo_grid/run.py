@@ -1,7 +1,8 @@
 """``python -m sumo_grid.run scenario=4lane [key=value ...]``: the whole pipeline.
 
 Hydra-style overrides against a typed config (``sumo_grid/conf/schema.py``); ``-m`` sweeps
-comma-separated values (``-m seed=0,1,2``). Each stage writes into ``out/<stage>/`` and is
+comma-separated values (``-m seed=0,1,2``), whose runs go at once, one process or Ray task
+each (``sumo_grid/sweep.py``). Each stage writes into ``out/<stage>/`` and is
 skipped when its inputs have not changed; ``stages=[rollout]`` runs only the named ones.
 Errors print one line and exit non-zero; set HYDRA_FULL_ERROR=1 for the traceback.
 """
@@ -24,7 +25,8 @@ Runs the study's stages into out/<stage>/; a stage whose inputs have not changed
 
 options:
   -h, --help      this reference (every key below comes from sumo_grid/conf/schema.py)
-  -m, --multirun  sweep comma-separated values, e.g. -m seed=0,1,2
+  -m, --multirun  sweep comma-separated values, e.g. -m seed=0,1,2 (runs at once:
+                  sweep_jobs=N, executor=ray; each run's output in its run.log)
   --cfg job       print the resolved config (YAML) of each job and exit
 Errors print one line and exit 2; HYDRA_FULL_ERROR=1 shows the traceback."""
 

@@ -325,8 +325,8 @@ class RunConfig:
     """executor=ray: the Ray cluster to join (auto, ray://HOST:10001, HOST:6379); None:
     the one named by RAY_ADDRESS, else a new local Ray instance."""
     sweep_jobs: int | None = None
-    """Runs of a ``-m`` sweep at once (each in its own process, or Ray task under
-    executor=ray); None: as many as the machine has CPUs."""
+    """Runs of a ``-m`` sweep at once (each in its own process, or a Ray task of one CPU
+    under executor=ray); None: one per CPU of this machine, or of the Ray cluster."""
     rollout: RolloutConfig = field(default_factory=RolloutConfig)
     ippo: IppoConfig = field(default_factory=IppoConfig)
     record: RecordConfig = field(default_factory=RecordConfig)
