@@ -1,7 +1,8 @@
 """``python -m sumo_grid.run scenario=4lane [key=value ...]``: the whole pipeline.
 
 Hydra-style overrides against a typed config (``sumo_grid/conf/schema.py``); ``-m`` sweeps
-comma-separated values (``-m seed=0,1,2``). Each stage writes into ``out/<stage>/`` and is
+comma-separated values (``-m seed=0,1,2``), whose runs go at once, one process or Ray task
+each (``sumo_grid/sweep.py``). Each stage writes into ``out/<stage>/`` and is
 skipped when its inputs have not changed; ``stages=[rollout]`` runs only the named ones.
 Errors print one line and exit non-zero; set HYDRA_FULL_ERROR=1 for the traceback.
 """
@@ -14,6 +15,7 @@ import re
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
@@ -23,7 +25,8 @@ Runs the study's stages into out/<stage>/; a stage whose inputs have not changed
 
 options:
   -h, --help      this reference (every key below comes from sumo_grid/conf/schema.py)
-  -m, --multirun  sweep comma-separated values, e.g. -m seed=0,1,2
+  -m, --multirun  sweep comma-separated values, e.g. -m seed=0,1,2 (runs at once:
+                  sweep_jobs=N, executor=ray; each run's output in its run.log)
   --cfg job       print the resolved config (YAML) of each job and exit
 Errors print one line and exit 2; HYDRA_FULL_ERROR=1 shows the traceback."""
 
@@ -95,16 +98,13 @@ def expand_sweeps(overrides: list[str]) -> list[list[str]]:
     return [list(c) for c in itertools.product(*choices)]
 
 
-def run(cfg: DictConfig) -> dict:
-    """Run the configured stages into ``cfg.out``; return their metrics."""
+def check(cfg: DictConfig) -> Any:
+    """Refuse a config that cannot run (stages, simulator, executor, scenario) before any
+    work starts; return its scenario."""
     import sumo_grid.stages  # noqa: F401  (registers the stages)
-    from sumo_grid.atomic import write_json_atomic, write_text_atomic
-    from sumo_grid.pipeline import run_stages, select
-    from sumo_grid.provenance import provenance
+    from sumo_grid.executor import from_config
+    from sumo_grid.pipeline import select
     from sumo_grid.scenario import load_scenario
-    from sumo_grid.scenario.loader import describe
-    from sumo_grid.scenario.population import population_csv
-    from sumo_grid.seeding import seed_everything
 
     try:
         select(list(cfg.stages))
@@ -112,7 +112,22 @@ def run(cfg: DictConfig) -> dict:
         raise UsageError(err.args[0]) from None
     if cfg.simulator not in ("sumo", "highway"):
         raise UsageError(f"simulator={cfg.simulator}: use sumo or highway")
-    scenario = load_scenario(cfg.scenario)  # fail before any work on a bad scenario
+    if cfg.sweep_jobs is not None and cfg.sweep_jobs < 1:
+        raise UsageError(f"sweep_jobs={cfg.sweep_jobs}: use 1 or more (or null: one per CPU)")
+    from_config(cfg)
+    return load_scenario(cfg.scenario)
+
+
+def run(cfg: DictConfig) -> dict:
+    """Run the configured stages into ``cfg.out``; return their metrics."""
+    from sumo_grid.atomic import write_json_atomic, write_text_atomic
+    from sumo_grid.pipeline import run_stages
+    from sumo_grid.provenance import provenance
+    from sumo_grid.scenario.loader import describe
+    from sumo_grid.scenario.population import population_csv
+    from sumo_grid.seeding import seed_everything
+
+    scenario = check(cfg)  # fail before any work on a bad config or scenario
     seed_everything(cfg.seed)
     run_dir = Path(cfg.out)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -176,13 +191,23 @@ def main(argv: list[str] | None = None) -> int:
         multirun = any(a in ("-m", "--multirun") for a in argv)
         overrides = [a for a in argv if a not in ("-m", "--multirun")]
         jobs = expand_sweeps(overrides) if multirun else [overrides]
-        for job in jobs:
+        if show:
+            for job in jobs:
+                if multirun:
+                    print(f"== {' '.join(job)}")
+                print(OmegaConf.to_yaml(compose(job)), end="")
+            return 0
+        cfgs = [compose(job) for job in jobs]  # every job's mistakes before any work
+        for cfg in cfgs:
+            check(cfg)
+        from sumo_grid.sweep import fan_out, runs_by_directory
+
+        if multirun and len(runs_by_directory(cfgs)) > 1:
+            return fan_out(jobs, cfgs)
+        for job, cfg in zip(jobs, cfgs, strict=True):
             if multirun:
                 print(f"== {' '.join(job)}")
-            if show:
-                print(OmegaConf.to_yaml(compose(job)), end="")
-                continue
-            run(compose(job))
+            run(cfg)
     except KeyboardInterrupt:
         print("interrupted: finished stages are kept; rerun the same command to resume",
               file=sys.stderr)
@@ -190,12 +215,20 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as err:  # the CLI's contract: one line, no traceback
         if os.environ.get("HYDRA_FULL_ERROR") == "1":
             raise
-        from sumo_grid.scenario import ScenarioError
-
-        kind = "" if isinstance(err, ScenarioError | UsageError) else f"{type(err).__name__}: "
-        error_line(f"error: {kind}{' '.join(str(err).split())}")  # never after a bar
+        error_line(error_text(err))  # never after a bar
         return 2
     return 0
+
+
+def error_text(err: BaseException) -> str:
+    """The CLI's one ``error:`` line for a failure (the exception's type named unless it is
+    a usage, scenario or executor error, whose text says all)."""
+    from sumo_grid.executor import ExecutorError
+    from sumo_grid.scenario import ScenarioError
+
+    plain = isinstance(err, ScenarioError | UsageError | ExecutorError)
+    kind = "" if plain else f"{type(err).__name__}: "
+    return f"error: {kind}{' '.join(str(err).split())}"
 
 
 if __name__ == "__main__":
