@@ -2,31 +2,33 @@
 # Small enough that `python -m sumo_grid.run scenario=4lane` finishes in minutes on 2 cores.
 rollout:
   episodes: 3
-# IPPO for a few minutes on 2 cores (40 updates x 512 steps x n_envs). Departures from
-# the paper's IPPO settings, all for the budget (measured on 4lane, seed 0; see the README):
+# IPPO for a few minutes on 2 cores (80 updates x 512 steps x n_envs). Departures from
+# the paper's IPPO settings, all for the budget (measured on 4lane; docs/notes/ippo_training.md):
 # - n_steps 512 (not 2048): more updates from the same samples;
-# - learning rate 1e-3 (not 3e-4) and ent_coef 0.01 (not 0.05): at 3e-4 the agents
-#   preferring the middle lanes had not settled after 60 updates;
+# - learning rate 1e-3 (not 3e-4): at 3e-4 the agents preferring the middle lanes had not
+#   settled after 60 updates;
+# - ent_coef 0.03 (not 0.05): at 0.01 one middle-lane agent of every training seed tried
+#   (0 and 1) settled on driving fast and crashing (crash rate 0.80-0.96 over 100 episodes);
+#   at 0.03 every agent of seeds 0, 1 and 2 keeps its lane (0.90-0.96) and crashes in at
+#   most 0.20 of its episodes;
 # - obs_scale [1, 5, 4, 10, 10]: the policy multiplies the observation's columns
 #   (presence, x, y, vx, vy) by these before its networks, so that a leader 30 m ahead
 #   closing at 3 m/s reads 0.75 / -0.4 instead of 0.15 / -0.04. The environment's
 #   observation, checkpoints and recordings stay raw. Unscaled, no train_reward tried
 #   (13 runs) gave agents that are both fast and safe in their own lane;
 # - a TRAINING-only reward (train_reward): lane preference 1.0, high speed 1.0, collision
-#   -7 instead of the scenario's 0.1 / 1.0 / -0.5. Measured with obs_scale, 40 updates:
-#   collision -10 gives "slow (22-25 m/s) and safe in own lane", not faster than random;
-#   collision -5 gives "fast (28-29 m/s)" with agent_1 drifting out of its lane.
+#   -7 instead of the scenario's 0.1 / 1.0 / -0.5, and a headway penalty (below).
 #   Evaluation and recordings use the scenario's own reward, so the recorded rewards stay
 #   GRID's ground truth; only the demonstrators' behaviour is shaped.
 #   To train on the scenario's reward, set its weights back, e.g.
 #   ippo.train_reward.lane_preference=0.1 ippo.train_reward.high_speed=1.0
-#   ippo.train_reward.collision=-0.5 (budget=paper has no train_reward).
+#   ippo.train_reward.collision=-0.5 ippo.headway_penalty=0 (budget=paper has neither).
 ippo:
-  updates: 40
+  updates: 80
   n_steps: 512
-  ent_coef: 0.01
+  ent_coef: 0.03
   learning_rate: 1.0e-3
-  checkpoints: [0, 1, 3, 10, 20, 40]
+  checkpoints: [0, 1, 3, 10, 40, 80]
   obs_scale: [1.0, 5.0, 4.0, 10.0, 10.0]
   train_reward:
     lane_preference: 1.0
