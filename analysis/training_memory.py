@@ -5,8 +5,8 @@ leak would grow with the update count. The training loop (``sumo_grid.rl.trainin
 the learner's and the workers' RSS after each update; this writes a table and a plot::
 
     python -m sumo_grid.run stages=[ippo] ippo.updates=300 ippo.n_steps=8 \\
-        ippo.batch_size=8 ippo.n_epochs=1 "ippo.checkpoints=[]" out=/tmp/rss
-    python -m analysis.training_memory /tmp/rss/ippo --out docs/results/ippo_memory
+        ippo.batch_size=8 ippo.n_epochs=1 "ippo.checkpoints=[]" out=runs/rss
+    python -m analysis.training_memory runs/rss/ippo --out docs/results/ippo_memory
 """
 
 from __future__ import annotations
