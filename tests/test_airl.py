@@ -27,6 +27,10 @@ def sample(rng, n, expert: bool) -> Transitions:
 
 def test_discriminator_separates_expert_from_random_and_ranks_the_expert_action(
         one_torch_thread):
+    # The discriminator's first weights come from torch's global generator, which what
+    # the session ran before moves (a fresh clone's full run drew an accuracy of 0.898):
+    # seeded, the test sees the same network whatever ran first.
+    torch.manual_seed(0)
     rng = np.random.default_rng(0)
     expert, random = sample(rng, 4000, True), sample(rng, 4000, False)
     uniform = np.full(4000, np.log(0.2))  # a uniformly random generator policy
