@@ -242,6 +242,19 @@ def test_option_is_checked(scenario):
     assert env.core.road.traffic is None
 
 
+def test_auto_is_batched_on_a_straight_road_and_upstream_where_the_road_splits(scenario):
+    straight = sumo_grid.make_env(scenario, "highway")
+    split = sumo_grid.make_env("exit", "highway")
+    try:
+        assert straight.traffic == "batched" and straight.core.road.traffic is not None
+        assert split.traffic == "upstream" and split.core.road.traffic is None
+    finally:
+        straight.close()
+        split.close()
+    with pytest.raises(ValueError, match="splits at 'approach'"):
+        sumo_grid.make_env("exit", "highway", traffic="batched")
+
+
 def test_refuses_lanes_it_cannot_batch():
     from highway_env.road.lane import StraightLane
 
