@@ -40,6 +40,14 @@ def empty_road(scenario: Scenario):
         env.close()
 
 
+def exit_near_split() -> Scenario:
+    """The shipped exit scenario with the agents spawned 850-950 m along, just before the
+    split at 1000 m, so that short episodes reach it."""
+    sc = sumo_grid.load_scenario("exit")
+    return dataclasses.replace(sc, population=dataclasses.replace(
+        sc.population, spawn_min=850.0, spawn_max=950.0))
+
+
 def run_pipeline(out, *overrides: str, timeout: int = 1800):
     """``python -m sumo_grid.run`` in a subprocess (the user's command), output captured."""
     import subprocess

@@ -11,6 +11,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import exit_near_split
 
 import sumo_grid
 from sumo_grid.data import plan_shards, read_recordings
@@ -25,9 +26,7 @@ from sumo_grid.rollout.policy import RandomPolicy
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
-    sc = sumo_grid.load_scenario("exit")
-    sc = dataclasses.replace(sc, population=dataclasses.replace(
-        sc.population, spawn_min=850.0, spawn_max=950.0))
+    sc = exit_near_split()
     root = tmp_path_factory.mktemp("exit-grid")
     env = sumo_grid.make_env(sc, "sumo", seed=0, duration=10, density=0)
     try:

@@ -7,12 +7,12 @@ today writes one, so that is the only way to have one.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from conftest import exit_near_split
 
 import sumo_grid
 from sumo_grid.data import columns, plan_shards, read_recordings
@@ -44,9 +44,7 @@ def record(env, root, scenario_name: str) -> RecordingWriter:
 @pytest.fixture(scope="module")
 def exit_recording(tmp_path_factory):
     """Two short exit episodes with the agents' fronts 900 m along, 100 m before the split."""
-    sc = sumo_grid.load_scenario("exit")
-    sc = dataclasses.replace(sc, population=dataclasses.replace(
-        sc.population, spawn_min=850.0, spawn_max=950.0))
+    sc = exit_near_split()
     root = tmp_path_factory.mktemp("exit-rec")
     env = sumo_grid.make_env(sc, "sumo", seed=0, duration=8, density=0)
     try:
