@@ -44,7 +44,7 @@ def check_tabular(tex: str) -> int:
 def test_report_from_one_run(tiny_run, tmp_path):
     run, _ = tiny_run
     out = tmp_path / "report"
-    proc = subprocess.run([sys.executable, "-m", "analysis.crosssim", str(run), "--out",
+    proc = subprocess.run([sys.executable, "-m", "sumo_grid.report.crosssim", str(run), "--out",
                            str(out)], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     report = (out / "report.md").read_text()
@@ -77,7 +77,7 @@ def test_report_from_one_run(tiny_run, tmp_path):
 
 
 def test_bad_run_directory_is_one_error_line(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "analysis.crosssim", str(tmp_path),
+    proc = subprocess.run([sys.executable, "-m", "sumo_grid.report.crosssim", str(tmp_path),
                            "--out", str(tmp_path / "r")], capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 2
@@ -103,7 +103,7 @@ def test_transfer_matrix_on_a_sumo_and_a_highway_run(tiny_run, tiny_run_highway,
             assert mine.loc[other, "retained"] == pytest.approx(
                 mine.loc[other, "return"] / mine.loc[trained, "return"])
     out = tmp_path / "both"
-    proc = subprocess.run([sys.executable, "-m", "analysis.crosssim", str(tiny_run[0]),
+    proc = subprocess.run([sys.executable, "-m", "sumo_grid.report.crosssim", str(tiny_run[0]),
                            str(tiny_run_highway[0]), "--out", str(out)],
                           capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr

@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 import torch
 
+from sumo_grid.analysis.grid_basis import make_dataset, split_metrics
 from sumo_grid.grid import fit, load_preset
-from sumo_grid.grid.basis import make_dataset, split_metrics
 
 REDUCED = ["general.hidden=64", "general.depth=2", "batch_size=32", "progress=false", "threads=1"]
 N_SAMPLES = 500
@@ -62,7 +62,7 @@ def test_cli_writes_metrics_and_plots(tmp_path: Path):
         "+grid.general.depth=1",
         "+grid.embedding_net.hidden=8",
     ]
-    cmd = [sys.executable, "-m", "sumo_grid.grid.basis", *args]
+    cmd = [sys.executable, "-m", "sumo_grid.analysis.grid_basis", *args]
     subprocess.run(cmd, check=True, capture_output=True, timeout=300)
     metrics = json.loads((out / "metrics.json").read_text())
     assert set(metrics["full"]) == {"r2_general", "r2_specific", "r2_reconstruction"}

@@ -150,7 +150,7 @@ def test_round_trip_from_sumo_recordings(tmp_path):
 
 def test_relabelled_lane_coefficient_keeps_the_split_exact(tmp_path):
     """The sensitivity study's relabelling: R_p = general + c * lane indicator."""
-    from sumo_grid.grid.sensitivity import preference_share, relabel_lane
+    from sumo_grid.analysis.grid_sensitivity import preference_share, relabel_lane
 
     synthetic_recording(tmp_path / "rec", episodes=4, steps=5)
     data = GridDataset.from_recordings(tmp_path / "rec")

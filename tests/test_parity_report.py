@@ -1,20 +1,18 @@
-"""Smoke test of analysis/parity_report.py: a tiny budget, both real simulators."""
+"""Smoke test of ``python -m sumo_grid.analysis.parity_report``: a tiny budget, both real
+simulators."""
 
 from __future__ import annotations
 
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_parity_report_writes_table_and_figure(tmp_path):
     out = tmp_path / "parity"
     done = subprocess.run(
-        [sys.executable, str(ROOT / "analysis" / "parity_report.py"), "--scenario", "4lane",
+        [sys.executable, "-m", "sumo_grid.analysis.parity_report", "--scenario", "4lane",
          "--episodes", "1", "--duration", "3", "--policies", "idle", "lane_keeping",
          "--out", str(out)],
         capture_output=True, text=True, timeout=240, cwd=tmp_path)
@@ -29,7 +27,7 @@ def test_parity_report_writes_table_and_figure(tmp_path):
 
 def test_report_has_the_parity_verdict_and_a_before_after_table(tmp_path):
     out = tmp_path / "parity"
-    args = [sys.executable, str(ROOT / "analysis" / "parity_report.py"), "--scenario", "4lane",
+    args = [sys.executable, "-m", "sumo_grid.analysis.parity_report", "--scenario", "4lane",
             "--episodes", "1", "--duration", "2", "--policies", "idle", "--lane-change-seeds", "1",
             "--out", str(out)]
     first = subprocess.run(args, capture_output=True, text=True, timeout=240, cwd=tmp_path)
@@ -49,8 +47,7 @@ def test_report_has_the_parity_verdict_and_a_before_after_table(tmp_path):
 def test_background_parity_within_margins_over_50_seeds():
     """Issue 11's targets: per built-in policy, crash rates at most 0.1 apart and general
     returns at most 10% apart between SUMO and the twin, over 50 seeds (long: the twin)."""
-    sys.path.insert(0, str(ROOT / "analysis"))
-    import parity_report as pr
+    from sumo_grid.analysis import parity_report as pr
 
     runs = pr.collect("4lane", 50, 0, pr.POLICIES)
     found = pr.margins(pr.summarise(runs, 4), pr.POLICIES)

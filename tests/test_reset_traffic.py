@@ -9,14 +9,10 @@ docs/results/reset_traffic.md).
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "analysis"))
-import reset_traffic
+from sumo_grid.analysis import reset_traffic
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,7 @@ from highway_env.vehicle.controller import MDPVehicle
 from traces import assert_same, random_trace
 
 import sumo_grid
-from analysis import twin_traffic as study
+from sumo_grid.analysis import twin_traffic as study
 from sumo_grid.envs.highway import NODES, StraightRoadNetwork
 from sumo_grid.envs.twin_traffic import BatchedTraffic, Scene
 
@@ -167,7 +167,7 @@ def test_background_state_follows_upstream(scenario):
 
 
 def test_statistically_equivalent_small():
-    """The study of analysis/twin_traffic.py at a small size: every statistic within its
+    """The study of sumo_grid/analysis/twin_traffic.py at a small size: every statistic within its
     stated tolerance, under IDLE and random actions."""
     result = study.study("4lane", range(2), duration=12)
     assert study.compare(result) == []

@@ -1,6 +1,6 @@
 """Judging GRID fits on held-out recorded episodes: several seeds, mean and worst, the
 ceiling and pooled references, the targets, and a markdown table. The ``grid`` stage and
-``sumo_grid.grid.sensitivity`` both report through here, so each figure has one definition
+``sumo_grid.analysis.grid_sensitivity`` both report through here, so each figure has one definition
 (the figures themselves: ``sumo_grid.grid.diagnostics``)."""
 
 from __future__ import annotations

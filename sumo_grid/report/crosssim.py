@@ -2,7 +2,7 @@
 evaluated in both (the ``evaluate`` stage), combined into the paper's tables, the
 transfer matrix, figures and ``report.md``.
 
-``python -m analysis.crosssim RUN_DIR [RUN_DIR ...] --out REPORT_DIR`` (or the
+``sumo-grid-crosssim RUN_DIR [RUN_DIR ...] --out REPORT_DIR`` (or the
 ``sumo-grid-crosssim`` command). Runs trained in the same simulator are pooled: their
 vehicle-episodes (one per policy, simulator, seed and vehicle) are put together before
 any figure is computed, so a sweep ``-m seed=0,1,2`` gives tables over all its seeds.
@@ -298,7 +298,7 @@ def build_report(run_dirs: list[str | Path], out: str | Path) -> Path:
     from sumo_grid.atomic import write_text_atomic
     from sumo_grid.report import figures
 
-    # A report folder inside runs/ (``analysis.crosssim runs/* --out runs/report``) is
+    # A report folder inside runs/ (``sumo-grid-crosssim runs/* --out runs/report``) is
     # passed over rather than refused.
     run_dirs = [d for d in run_dirs if (Path(d) / "run.json").is_file()
                 or not (Path(d) / "report.md").is_file()]

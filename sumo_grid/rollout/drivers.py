@@ -1,7 +1,8 @@
 """Rule-based reference drivers: what a demonstrator could reach on a scenario.
 
 They read only the agent's own Kinematics observation (no simulator state), like a learnt
-policy, and serve as yardsticks for the IPPO demonstrators (``analysis/expert_bounds.py``):
+policy, and serve as yardsticks for the IPPO demonstrators
+(``python -m sumo_grid.analysis.expert_bounds``):
 
 - ``CarefulLaneKeeping`` moves to its preferred lane and stays there, FASTER while the time
   headway to its leader exceeds ``faster_above`` seconds and SLOWER below

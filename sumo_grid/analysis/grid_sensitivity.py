@@ -11,7 +11,7 @@ needed). Every variant is judged with ``sumo_grid.grid.assessment`` on held-out 
 
 CLI (Hydra-style overrides)::
 
-    python -m sumo_grid.grid.sensitivity recordings=RUN/record out=DIR [seeds=[0,1]]
+    python -m sumo_grid.analysis.grid_sensitivity recordings=RUN/record out=DIR [seeds=[0,1]]
         [base=driving_recommended] [variants=[base,lane_1.0]] [+grid.general.hidden=256]
 
 writes DIR/variants/<name>.json (reused by a rerun with the same settings),

@@ -6,7 +6,7 @@ the learner's and the workers' RSS after each update; this writes a table and a 
 
     python -m sumo_grid.run stages=[ippo] ippo.updates=300 ippo.n_steps=8 \\
         ippo.batch_size=8 ippo.n_epochs=1 "ippo.checkpoints=[]" out=runs/rss
-    python -m analysis.training_memory runs/rss/ippo --out docs/results/ippo_memory
+    python -m sumo_grid.analysis.training_memory runs/rss/ippo --out docs/results/ippo_memory
 """
 
 from __future__ import annotations
@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> None:
                      "(it holds updates.csv)")
     updates = pd.read_csv(csv)
     text = (f"# Training memory, {len(updates)} updates\n\nFrom `{csv.name}` of one run "
-            "(`python -m analysis.training_memory FOLDER --out PREFIX`).\n\n"
+            "(`python -m sumo_grid.analysis.training_memory FOLDER --out PREFIX`).\n\n"
             + (f"Training run: `{args.run_command}`\n\n" if args.run_command else "")
             + memory_report(updates) + f"\n![RSS per update]({args.out.name}.png)\n")
     write_text_atomic(args.out.with_suffix(".md"), text)

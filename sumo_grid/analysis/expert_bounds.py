@@ -5,8 +5,8 @@ policy's) is checked here for reference drivers that read only their own observa
 (``sumo_grid.rollout.drivers``), next to the random policy and, with ``--run``, a run's IPPO
 population::
 
-    python -m analysis.expert_bounds --episodes 100 --out docs/results/expert_bounds.md
-    python -m analysis.expert_bounds --run out   # adds out/ippo/policies
+    python -m sumo_grid.analysis.expert_bounds --episodes 100 --out docs/results/expert_bounds.md
+    python -m sumo_grid.analysis.expert_bounds --run out   # adds out/ippo/policies
 
 Every driver is evaluated on the same evaluation seeds (``sumo_grid.seeding``) of run seed
 ``--seed``, SUMO, scenario's own reward.
@@ -90,7 +90,7 @@ def main(argv: list[str] | None = None) -> None:
         parser.error("--episodes must lie in [1, 10000]")
     table = bounds_table(args.scenario, args.episodes, args.seed, args.run, args.n_envs)
     text = (f"# The expert bar against rule-based drivers, {args.scenario} (SUMO)\n\n"
-            f"Command: `python -m analysis.expert_bounds --episodes {args.episodes} "
+            f"Command: `python -m sumo_grid.analysis.expert_bounds --episodes {args.episodes} "
             f"--seed {args.seed}`; {args.episodes} evaluation episodes per driver, the "
             "scenario's own reward. Bar: own lane >= 0.7, crash rate <= 0.35, mean speed "
             "above random's.\n\n"

@@ -1,6 +1,6 @@
 """The twin's background traffic, batched against upstream: the statistics side by side.
 
-    python analysis/twin_traffic.py [--scenario 4lane] [--seeds 10] [--duration 40]
+    python -m sumo_grid.analysis.twin_traffic [--scenario 4lane] [--seeds 10] [--duration 40]
                                     [--out docs/results/twin_traffic_equivalence.md]
 
 For each model of the highway twin's background (``traffic="upstream"``: highway-env's
@@ -10,7 +10,7 @@ one episode per seed and reads, at every decision:
 
 - the background's mean speed (m/s), over vehicles and decisions;
 - background lane changes per vehicle-minute (lanes compared decision to decision, as
-  ``analysis/parity_report.lane_changes`` counts them);
+  ``sumo_grid.analysis.parity_report.lane_changes`` counts them);
 - the headway distribution: bumper gap (m) and time gap (s, gap / follower speed) of every
   background vehicle to the background vehicle ahead in its lane, pooled; 10/50/90 %
   quantiles;
@@ -24,14 +24,10 @@ both models at every decision. ``compare`` checks each statistic against the tol
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-if __package__ in (None, ""):  # run as a script: make the project importable
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import sumo_grid
 from sumo_grid.atomic import write_text_atomic
@@ -200,7 +196,8 @@ def main() -> None:
     overrides = {} if args.duration is None else {"duration": args.duration}
     seeds = range(args.seeds)
     result = study(args.scenario, seeds, **overrides)
-    text = (f"# Twin background: batched against upstream\n\n`python analysis/twin_traffic.py"
+    text = (f"# Twin background: batched against upstream\n\n"
+            f"`python -m sumo_grid.analysis.twin_traffic"
             f" --scenario {args.scenario} --seeds {args.seeds}"
             + (f" --duration {args.duration:g}" if args.duration is not None else "")
             + "`\n\n" + table(result, seeds))

@@ -1,6 +1,6 @@
 """Route preferences on ``exit``: what IPPO learnt, what was recorded, where GRID put it.
 
-    python analysis/exit_routes.py RUN_DIR [--out docs/results/exit/README.md]
+    python -m sumo_grid.analysis.exit_routes RUN_DIR [--out docs/results/exit/README.md]
 
 RUN_DIR is a run of ``python -m sumo_grid.run scenario=exit`` with at least the stages
 ippo, record and grid. Reads the IPPO evaluation (``ippo/evaluation.csv``), the
@@ -18,9 +18,6 @@ import sys
 from pathlib import Path
 
 import pandas as pd
-
-if __package__ in (None, ""):  # run as a script: make the project importable
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import sumo_grid
 from sumo_grid.atomic import write_text_atomic
@@ -65,8 +62,8 @@ def report(run: Path) -> str:
     fmt = ".3f"
     return (
         "# Route preferences on `exit`: IPPO, recordings, GRID\n\n"
-        "Produced by `python analysis/exit_routes.py RUN_DIR` from one run of the pipeline "
-        "(command and settings in docs/notes/exit.md). Agents 0-1 prefer the ramp, 2-3 "
+        "Produced by `python -m sumo_grid.analysis.exit_routes RUN_DIR` from one run of the "
+        "pipeline (command and settings in docs/notes/exit.md). Agents 0-1 prefer the ramp, 2-3 "
         "the mainline; `took_preferred` is the share of the vehicle-episodes that reached "
         "the split (`reached_split`) which took the preferred branch, `on_ramp` the share "
         "that took the ramp.\n\n"

@@ -1,6 +1,6 @@
 """Run the same fixed policies in SUMO and in the highway-env twin and compare what happens.
 
-    python analysis/parity_report.py --scenario 4lane --episodes 10 [--out outputs/parity]
+    python -m sumo_grid.analysis.parity_report --scenario 4lane --episodes 10 [--out outputs/parity]
 
 Policies (``sumo_grid.rollout.policy``): IDLE, always FASTER, uniformly random, and the
 lane-keeping rule (go to the preferred lane, then hold it at the top of the ladder). Each
@@ -22,15 +22,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
-
-if __package__ in (None, ""):  # run as a script: make the project importable
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import sumo_grid
 from sumo_grid.atomic import write_json_atomic, write_text_atomic

@@ -1,6 +1,6 @@
 """Background traffic right after a seeded reset: the t = 0 layout against a long warm-up.
 
-    python analysis/reset_traffic.py [--scenario 4lane] [--seeds 20] [--warmup 120]
+    python -m sumo_grid.analysis.reset_traffic [--scenario 4lane] [--seeds 20] [--warmup 120]
                                      [--out docs/results/reset_traffic.md]
 
 A seeded reset lays the background out along the road at t = 0 (``envs.placement``)
@@ -19,14 +19,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
-
-if __package__ in (None, ""):  # run as a script: make the project importable
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import sumo_grid
 from sumo_grid.atomic import write_text_atomic

@@ -1,6 +1,6 @@
 """GRID's agent embeddings w_p by preference group, from runs that differ in d only.
 
-    python analysis/crowd_embeddings.py RUN [RUN ...] [--out docs/results/crowd12]
+    python -m sumo_grid.analysis.crowd_embeddings RUN [RUN ...] [--out docs/results/crowd12]
 
 Each RUN is a run folder with the stages ``record`` and ``grid`` done (for instance
 ``sumo-grid scenario=crowd12 stages=[rollout,ippo,record,grid] ...`` and the same with
@@ -18,14 +18,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
 import torch
-
-if __package__ in (None, ""):  # run as a script: make the project importable
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sumo_grid.atomic import write_json_atomic, write_text_atomic
 from sumo_grid.grid import GridDataset, GridModel, load_preset

@@ -12,7 +12,7 @@ row's own target.
 
 CLI (Hydra-style ``key=value`` overrides, typed: a typo fails)::
 
-    python -m sumo_grid.grid.basis out=DIR [seeds=[0,1,2]] [variant=NAME]
+    python -m sumo_grid.analysis.grid_basis out=DIR [seeds=[0,1,2]] [variant=NAME]
         [extra_variants=[synthetic_centred]] [epochs=20] [general_hidden=1024]
         [+grid.specific.hidden=8] [threads=1] [stacked=false]
 

@@ -1,1 +1,0 @@
-"""Report scripts: thin command lines over library code in ``sumo_grid``."""
