@@ -1,10 +1,13 @@
-"""The twin's background traffic, batched against upstream: the statistics side by side.
+"""The twin's background traffic, compiled and batched against upstream: the statistics side
+by side.
 
     python -m sumo_grid.analysis.twin_traffic [--scenario 4lane] [--seeds 10] [--duration 40]
                                     [--out docs/results/twin_traffic_equivalence.md]
 
 For each model of the highway twin's background (``traffic="upstream"``: highway-env's
-``IDMVehicle`` objects; ``traffic="batched"``: ``envs.twin_traffic``) and each policy
+``IDMVehicle`` objects; ``traffic="batched"``: ``envs.twin_traffic``'s numpy batch;
+``traffic="compiled"``: its compiled loop, ``envs.twin_kernel``, which moves the agents
+too) and each policy
 (every agent IDLE; uniformly random actions from a generator seeded per episode) this runs
 one episode per seed and reads, at every decision:
 
@@ -16,9 +19,9 @@ one episode per seed and reads, at every decision:
   quantiles;
 - the agents' crash rate: the share of agent-episodes that end in a crash;
 
-and the share of (seed, policy) episodes whose background and observations are identical in
-both models at every decision. ``compare`` checks each statistic against the tolerance
-``TOLERANCE`` states (and why); the test runs it small.
+and the share of (seed, policy) episodes whose background and observations are identical to
+upstream's at every decision. ``compare`` checks each model's statistics against
+upstream's within the tolerance ``TOLERANCE`` states (and why); the test runs it small.
 """
 
 from __future__ import annotations
@@ -33,7 +36,9 @@ import sumo_grid
 from sumo_grid.atomic import write_text_atomic
 from sumo_grid.envs.common import Action
 
-MODELS = ("upstream", "batched")
+MODELS = ("upstream", "batched", "compiled")
+CANDIDATES = MODELS[1:]
+"""The models held against upstream."""
 POLICIES = ("idle", "random")
 QUANTILES = (0.1, 0.5, 0.9)
 
@@ -131,29 +136,32 @@ def identical(a: list[np.ndarray], b: list[np.ndarray]) -> bool:
 
 
 def study(scenario: str, seeds: range, **overrides: Any) -> dict[str, Any]:
-    """Both models under both policies: ``{policy: {model: stats}}`` plus, per policy, how
-    many episodes were identical in both models."""
+    """Every model under both policies: ``{policy: {model: stats}}`` plus, per policy,
+    ``identical``: per candidate model, how many episodes were identical to upstream's."""
     out: dict[str, Any] = {}
     for policy in POLICIES:
         runs = {m: run(scenario, m, policy, seeds, **overrides) for m in MODELS}
         out[policy] = {m: runs[m][0] for m in MODELS}
-        out[policy]["identical"] = sum(identical(a, b) for a, b in zip(
-            runs["upstream"][1], runs["batched"][1], strict=True))
+        out[policy]["identical"] = {m: sum(identical(a, b) for a, b in zip(
+            runs["upstream"][1], runs[m][1], strict=True)) for m in CANDIDATES}
     return out
 
 
 def compare(result: dict[str, Any]) -> list[str]:
-    """Every statistic outside its tolerance, as a sentence (empty: equivalent)."""
+    """Every statistic of a candidate model outside its tolerance of upstream's, as a
+    sentence (empty: equivalent)."""
     failures = []
     for policy in POLICIES:
-        up, ba = result[policy]["upstream"], result[policy]["batched"]
-        for key, (kind, tol, _) in TOLERANCE.items():
-            for i, (u, b) in enumerate(zip(np.atleast_1d(up[key]), np.atleast_1d(ba[key]),
-                                           strict=True)):
-                err = abs(b - u) if kind == "absolute" else abs(b - u) / max(abs(u), 1e-9)
-                if err > tol:
-                    failures.append(f"{policy} {key}[{i}]: upstream {u:.4g}, batched {b:.4g}"
-                                    f" ({kind} difference {err:.3g} > {tol})")
+        up = result[policy]["upstream"]
+        for model in CANDIDATES:
+            ba = result[policy][model]
+            for key, (kind, tol, _) in TOLERANCE.items():
+                for i, (u, b) in enumerate(zip(np.atleast_1d(up[key]),
+                                               np.atleast_1d(ba[key]), strict=True)):
+                    err = abs(b - u) if kind == "absolute" else abs(b - u) / max(abs(u), 1e-9)
+                    if err > tol:
+                        failures.append(f"{policy} {key}[{i}]: upstream {u:.4g}, {model} "
+                                        f"{b:.4g} ({kind} difference {err:.3g} > {tol})")
     return failures
 
 
@@ -162,20 +170,21 @@ def table(result: dict[str, Any], seeds: range) -> str:
     lines = [f"Seeds {seeds.start}-{seeds.stop - 1}, one episode each per model and policy. "
              "*Seed sd*: the standard deviation of the per-seed value over the seeds "
              "(upstream), the scale a real difference would have to beat.",
-             "", "| policy | statistic | upstream | batched | tolerance | seed sd |",
-             "|---|---|---|---|---|---|"]
+             "", "| policy | statistic | upstream | batched | compiled | tolerance | seed sd |",
+             "|---|---|---|---|---|---|---|"]
     for policy in POLICIES:
-        up, ba = result[policy]["upstream"], result[policy]["batched"]
+        res = result[policy]
+        up = res["upstream"]
         for key, (kind, tol, _) in TOLERANCE.items():
             fmt = (lambda v: " / ".join(f"{x:.3f}" for x in v)) if isinstance(
                 up[key], list) else (lambda v: f"{v:.4f}")
             sd = up["seed_sd"].get(key)
-            lines.append(f"| {policy} | {key} | {fmt(up[key])} | {fmt(ba[key])} | "
-                         f"{kind} {tol} | {'' if sd is None else f'{sd:.4f}'} |")
-        lines.append(f"| {policy} | headway samples / lane changes | {up['samples']} / "
-                     f"{up['changes']} | {ba['samples']} / {ba['changes']} | | |")
-        lines.append(f"| {policy} | episodes identical in both | "
-                     f"{result[policy]['identical']} of {len(seeds)} | | | |")
+            lines.append(f"| {policy} | {key} | " + " | ".join(fmt(res[m][key]) for m in MODELS)
+                         + f" | {kind} {tol} | {'' if sd is None else f'{sd:.4f}'} |")
+        lines.append(f"| {policy} | headway samples / lane changes | " + " | ".join(
+            f"{res[m]['samples']} / {res[m]['changes']}" for m in MODELS) + " | | |")
+        lines.append(f"| {policy} | episodes identical to upstream's | | " + " | ".join(
+            f"{res['identical'][m]} of {len(seeds)}" for m in CANDIDATES) + " | | |")
     lines += ["", "Quantiles are 10 / 50 / 90 %. Tolerances:", ""]
     lines += [f"- {key}: {why}" for key, (_, _, why) in TOLERANCE.items()]
     failures = compare(result)
@@ -196,7 +205,7 @@ def main() -> None:
     overrides = {} if args.duration is None else {"duration": args.duration}
     seeds = range(args.seeds)
     result = study(args.scenario, seeds, **overrides)
-    text = (f"# Twin background: batched against upstream\n\n"
+    text = (f"# Twin background: batched and compiled against upstream\n\n"
             f"`python -m sumo_grid.analysis.twin_traffic"
             f" --scenario {args.scenario} --seeds {args.seeds}"
             + (f" --duration {args.duration:g}" if args.duration is not None else "")

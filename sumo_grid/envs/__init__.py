@@ -27,8 +27,8 @@ def make_env(scenario: Scenario | str | Path, simulator: str = "sumo", seed: int
     """Build a PettingZoo ParallelEnv for ``scenario`` in ``simulator`` ("sumo"/"highway").
 
     ``overrides`` are environment options (``backend="traci"``, ``render_mode``, and for the
-    twin ``traffic="auto"`` (default: batched unless the road splits), ``"batched"`` or
-    ``"upstream"``: its background's model) or
+    twin ``traffic="auto"`` (default: compiled unless the road splits), ``"compiled"``,
+    ``"batched"`` or ``"upstream"``: its background's model) or
     scenario settings (see ``Scenario.with_overrides``: ``duration=10``, ``agents=2``...).
     """
     if not isinstance(scenario, Scenario):

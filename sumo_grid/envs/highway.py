@@ -46,23 +46,30 @@ The background's model, ``traffic=`` (an environment option: ``make_env(..., tra
 ``HighwayEnv(..., traffic=)``, or ``EnvSpec.overrides``; not a scenario setting, since it
 changes how the twin computes, not what it simulates):
 
-- ``"auto"`` (default): batched on one straight road, upstream on a network with a split
-  (``exit``), whose branches the batch does not drive.
-- ``"batched"``: ``twin_traffic.BatchedTraffic``, highway-env's IDM/MOBIL/
-  steering/bicycle model in numpy over all background vehicles per substep, held in
-  ``core.road.traffic`` (``core.road.vehicles`` then holds the agents only). The agents are
-  still upstream ``MDPVehicle`` objects: the background follows them and judges lane
-  changes around them, they observe it, and agent-background collisions go through
-  upstream's ``handle_collisions``.
+- ``"auto"`` (default): compiled on one straight road, upstream on a network with a split
+  (``exit``), whose branches neither batch drives.
+- ``"compiled"``: ``twin_traffic.CompiledTraffic``, highway-env's IDM/MOBIL/steering/
+  bicycle model as one compiled loop per substep (``twin_kernel``, numba) over all
+  background vehicles, held in ``core.road.traffic`` (``core.road.vehicles`` then holds the
+  agents only). The same loop moves the agents (upstream ``MDPVehicle`` objects, whose
+  state it reads and writes back every substep) when the road holds nothing else; the
+  background follows them and judges lane changes around them, they observe it, and
+  agent-background collisions go through upstream's ``handle_collisions``.
+- ``"batched"``: ``twin_traffic.BatchedTraffic``, the same background model in numpy
+  array operations; the agents act and step upstream's way. Kept as the compiled loop's
+  reference: it repeats upstream bit for bit over the seeds measured.
 - ``"upstream"``: highway-env's own ``IDMVehicle`` objects in ``core.road.vehicles``.
 
-Batched is the default because it is about 7x faster per decision
-(``benchmarks/twin_traffic.py``) and gives the same traffic: the same placement at reset,
-and over the seeds measured the same trajectories (``docs/notes/twin-batched-traffic.md``;
-the tests hold IDM, MOBIL and the neighbour search against upstream's code and the traffic
-statistics within stated tolerances). Upstream stays selectable as the reference, for
-roads the batch does not take (anything but parallel straight lanes along +x), and for
-tests that put upstream vehicles on the road.
+Compiled is the default because it is several times faster per decision than batched,
+which is about 7x faster than upstream (``benchmarks/twin_traffic.py``,
+``docs/results/twin_traffic.md``), and gives the same traffic: the same placement at
+reset, and traffic statistics within stated tolerances of upstream's
+(``docs/results/twin_traffic_equivalence.md``; the tests hold IDM, MOBIL, the neighbour
+search and one substep of both batches against upstream's code). Its transcendental
+functions are the C library's, not numpy's, so its trajectories leave upstream's in the
+last bits and, through MOBIL's thresholds, in time; batched's do not. Upstream stays
+selectable as the reference, for roads the batches do not take (anything but parallel
+straight lanes along +x), and for tests that put upstream vehicles on the road.
 """
 
 from __future__ import annotations
@@ -83,14 +90,15 @@ from highway_env.vehicle.objects import Landmark
 
 from sumo_grid.envs import common, placement
 from sumo_grid.envs.base import AgentState, Command, DrivingEnv
-from sumo_grid.envs.twin_traffic import BatchedTraffic
+from sumo_grid.envs.twin_traffic import BatchedTraffic, CompiledTraffic
 from sumo_grid.scenario.errors import ScenarioError
 from sumo_grid.scenario.model import Network, Scenario
 
-TRAFFIC_MODELS = ("auto", "batched", "upstream")
-"""How the background moves: ``twin_traffic.BatchedTraffic``, highway-env's own
-``IDMVehicle`` objects, or ``auto`` (the default): batched on one straight road, upstream on
-a network with a split (the batch drives parallel straight lanes only)."""
+TRAFFIC_MODELS = ("auto", "compiled", "batched", "upstream")
+"""How the background moves: ``twin_traffic.CompiledTraffic`` (one compiled loop),
+``twin_traffic.BatchedTraffic`` (numpy), highway-env's own ``IDMVehicle`` objects, or
+``auto`` (the default): compiled on one straight road, upstream on a network with a split
+(the batches drive parallel straight lanes only)."""
 SPEED_LIMIT = 30.0
 """Road speed limit (m/s): highway-v0's, and the 4-lane network's."""
 NODES = ("0", "1")
@@ -246,12 +254,19 @@ class TwinRoad(Road):
                  record_history: bool = False, traffic: BatchedTraffic | None = None) -> None:
         super().__init__(network=network, np_random=np_random, record_history=record_history)
         self._cache: tuple[list, list[float], list[float], dict] | None = None
+        self._moved = False  # whether the compiled traffic's step moves the agents too
         self.traffic = traffic
         """The batched background beside ``vehicles`` (``None``: all are upstream's)."""
 
     def act(self) -> None:
         """Decide every vehicle's action on positions frozen for the substep."""
-        if self.traffic is not None:
+        self._moved = False
+        if isinstance(self.traffic, CompiledTraffic):
+            # The kernel moves the agents too where it can (then nothing is left to act).
+            self._moved = self.traffic.act(self)
+            if self._moved:
+                return
+        elif self.traffic is not None:
             self.traffic.act(self)
         movers = [v for v in self.vehicles + self.objects if not isinstance(v, Landmark)]
         xs = [float(v.position[0]) for v in movers]
@@ -314,8 +329,10 @@ class TwinRoad(Road):
 
     def step(self, dt: float) -> None:
         """Move every vehicle, then check the collisions that involve a checking vehicle."""
-        for vehicle in self.vehicles:
-            vehicle.step(dt)
+        if not self._moved:
+            for vehicle in self.vehicles:
+                vehicle.step(dt)
+        self._moved = False
         vehicles = self.vehicles
         checkers = [i for i, v in enumerate(vehicles) if v.check_collisions]
         if self.traffic is not None:
@@ -348,8 +365,10 @@ class _Core(UpstreamHighwayEnv):
         super().__init__(config=config, render_mode=render_mode)
 
     def _create_road(self) -> None:
-        traffic = (BatchedTraffic(self.twin.network.graph[NODES[0]][NODES[1]])
-                   if self.twin.traffic == "batched" else None)
+        lanes = self.twin.network.graph[NODES[0]][NODES[1]]
+        traffic = {"compiled": CompiledTraffic, "batched": BatchedTraffic}.get(
+            self.twin.traffic)
+        traffic = traffic(lanes) if traffic is not None else None
         self.road = TwinRoad(self.twin.network, np_random=self.np_random,
                              record_history=self.config["show_trajectories"], traffic=traffic)
 
@@ -380,13 +399,14 @@ class HighwayEnv(DrivingEnv):
                  render_mode: str | None = None, traffic: str = "auto") -> None:
         if traffic not in TRAFFIC_MODELS:
             raise ValueError(f"traffic={traffic!r}; use one of {TRAFFIC_MODELS} (the "
-                             "background's IDM/MOBIL batched in numpy, highway-env's own "
-                             "IDMVehicle objects, or auto: batched unless the road splits)")
+                             "background's IDM/MOBIL compiled or batched in numpy, "
+                             "highway-env's own IDMVehicle objects, or auto: compiled unless "
+                             "the road splits)")
         check_representable(scenario)
         if traffic == "auto":
-            traffic = "batched" if scenario.network.split is None else "upstream"
-        elif traffic == "batched" and scenario.network.split is not None:
-            raise ValueError(f"traffic='batched' drives parallel straight lanes only, and "
+            traffic = "compiled" if scenario.network.split is None else "upstream"
+        elif traffic in ("compiled", "batched") and scenario.network.split is not None:
+            raise ValueError(f"traffic={traffic!r} drives parallel straight lanes only, and "
                              f"{scenario.network.net_file.name} splits at "
                              f"{scenario.network.split.trunk!r}; use traffic='upstream' or "
                              "'auto'")

@@ -51,9 +51,11 @@ import numpy as np
 from highway_env.road.lane import AbstractLane, StraightLane
 from highway_env.road.road import Road
 from highway_env.vehicle.behavior import IDMVehicle
-from highway_env.vehicle.controller import ControlledVehicle
+from highway_env.vehicle.controller import ControlledVehicle, MDPVehicle
 from highway_env.vehicle.kinematics import Vehicle
 from highway_env.vehicle.objects import Landmark
+
+from sumo_grid.envs import twin_kernel
 
 # Upstream's parameters, read from its classes so that a change there carries over.
 IDM = IDMVehicle
@@ -365,6 +367,31 @@ class BatchedTraffic:
             self.crashed[j] |= other.crashed
 
 
+
+def other_rows(traffic: BatchedTraffic, road: Road, skip: int = 0) -> np.ndarray:
+    """(m, 9) rows of the road's other vehicles (``road.vehicles`` but the first ``skip``,
+    and ``road.objects`` but landmarks, in that order) as the background sees them: x, y,
+    heading, speed, target speed, lane and target lane (indices into ``traffic.lanes``; -1
+    off them, -2 no target lane), controlled, is a vehicle."""
+    others = [v for v in road.vehicles[skip:] + road.objects if not isinstance(v, Landmark)]
+    lanes = {id(lane): k for k, lane in enumerate(traffic.lanes)}
+
+    def lane_of(index: object) -> int:  # -1: not one of the batched lanes
+        try:
+            return lanes.get(id(road.network.get_lane(index)), -1)
+        except (KeyError, IndexError, TypeError, ValueError):
+            return -1
+
+    # One row per other vehicle (the agents: a handful), not per background vehicle.
+    rows = [(float(v.position[0]), float(v.position[1]), float(v.heading),
+             float(v.speed), float(getattr(v, "target_speed", 0) or 0),
+             lane_of(getattr(v, "lane_index", None)),
+             lane_of(v.target_lane_index) if isinstance(v, ControlledVehicle) else -2,
+             isinstance(v, ControlledVehicle), isinstance(v, Vehicle))
+            for v in others]
+    return np.array(rows, dtype=float).reshape(-1, 9)
+
+
 class Scene:
     """Everything the background sees in one substep, on positions frozen for the substep:
     the batched vehicles (rows ``0..n-1``, in ``traffic``'s order) and then the road's
@@ -376,23 +403,7 @@ class Scene:
 
     def __init__(self, traffic: BatchedTraffic, road: Road) -> None:
         t = self.t = traffic
-        others = [v for v in road.vehicles + road.objects if not isinstance(v, Landmark)]
-        lanes = {id(lane): k for k, lane in enumerate(t.lanes)}
-
-        def lane_of(index: object) -> int:  # -1: not one of the batched lanes
-            try:
-                return lanes.get(id(road.network.get_lane(index)), -1)
-            except (KeyError, IndexError, TypeError, ValueError):
-                return -1
-
-        # One row per other vehicle (the agents: a handful), not per background vehicle.
-        rows = [(float(v.position[0]), float(v.position[1]), float(v.heading),
-                 float(v.speed), float(getattr(v, "target_speed", 0) or 0),
-                 lane_of(getattr(v, "lane_index", None)),
-                 lane_of(v.target_lane_index) if isinstance(v, ControlledVehicle) else -2,
-                 isinstance(v, ControlledVehicle), isinstance(v, Vehicle))
-                for v in others]
-        ext = np.array(rows, dtype=float).reshape(-1, 9)
+        ext = other_rows(t, road)
         self.x = np.concatenate([t.x, ext[:, 0]])
         self.y = np.concatenate([t.y, ext[:, 1]])
         heading = np.concatenate([t.heading, ext[:, 2]])
@@ -479,4 +490,99 @@ class Scene:
         return safe & ~(jerk < IDM.LANE_CHANGE_MIN_ACC_GAIN)
 
 
-__all__ = ["BatchedTraffic", "Scene", "not_zero", "wrap_to_pi"]
+def kernel_params() -> np.ndarray:
+    """Upstream's class constants in ``twin_kernel.PARAMS`` order."""
+    values = {"LENGTH": LENGTH, "MAX_SPEED": Vehicle.MAX_SPEED, "MIN_SPEED": Vehicle.MIN_SPEED,
+              "VEHICLE_LENGTH": AbstractLane.VEHICLE_LENGTH, "NOT_ZERO": NOT_ZERO,
+              "HEADING_WEIGHT": HEADING_WEIGHT,
+              "KP_LATERAL": ControlledVehicle.KP_LATERAL,
+              "KP_HEADING": ControlledVehicle.KP_HEADING,
+              "MAX_STEERING_ANGLE": ControlledVehicle.MAX_STEERING_ANGLE}
+    return np.array([float(values[k]) if k in values else float(getattr(IDM, k))
+                     for k in twin_kernel.PARAMS])
+
+
+class CompiledTraffic(BatchedTraffic):
+    """``BatchedTraffic`` whose substep is one compiled loop, ``twin_kernel.substep``: the
+    same model, population handling and collisions, and, where it can, the agents' own
+    ``MDPVehicle`` control and motion in the same loop.
+
+    ``act`` freezes what the background sees of the road's other vehicles (upstream's
+    order: the background decides on the agents' state of before the substep) and says
+    whether it takes the agents too; ``step`` decides and moves, and writes the agents'
+    new state back into their ``MDPVehicle`` objects.
+    """
+
+    def __init__(self, lanes: Sequence[AbstractLane]) -> None:
+        super().__init__(lanes)
+        self._params = kernel_params()
+        self._ext: np.ndarray | None = None
+        self._agents: list[MDPVehicle] = []
+        self._state = np.zeros((0, len(twin_kernel.AGENT)))
+        self._lane_ids = {id(lane): k for k, lane in enumerate(self.lanes)}
+
+    def act(self, road: Road) -> bool:
+        """Freeze the road's other vehicles for this substep; return whether ``step`` moves
+        them too (all of ``road.vehicles`` are plain ``MDPVehicle`` agents on these lanes,
+        before their lanes' end, and the road keeps no history), else they act and step
+        themselves, upstream's way."""
+        self._state = self._agent_rows(road)
+        self._agents = list(road.vehicles) if self._state is not None else []
+        if self._state is None:
+            self._state = np.zeros((0, len(twin_kernel.AGENT)))
+            self._ext = other_rows(self, road)
+        else:
+            self._ext = other_rows(self, road, skip=len(road.vehicles))
+        return bool(self._agents)
+
+    def _agent_rows(self, road: Road) -> np.ndarray | None:
+        """The agents' ``twin_kernel.AGENT`` rows, or ``None`` if the kernel cannot move
+        every vehicle of ``road.vehicles`` as upstream would."""
+        if road.record_history:
+            return None
+        rows = []
+        for v in road.vehicles:
+            if type(v) is not MDPVehicle:
+                return None
+            lane = self._lane_ids.get(id(v.lane), -1)
+            target = self._lane_ids.get(id(road.network.get_lane(v.target_lane_index)), -1)
+            if lane < 0 or target < 0:
+                return None
+            x, y = float(v.position[0]), float(v.position[1])
+            if (x - self.lane_x0[target]
+                    > self.lane_length[target] - AbstractLane.VEHICLE_LENGTH / 2):
+                return None  # follow_road would switch lanes here
+            impact = (0.0, 0.0, 0.0) if v.impact is None else (*map(float, v.impact), 1.0)
+            rows.append((x, y, float(v.heading), float(v.speed), float(v.target_speed),
+                         target, lane, float(v.crashed), *impact, float(v.LENGTH),
+                         float(v.MAX_SPEED), 0.0, 0.0))
+        return np.array(rows, dtype=float).reshape(-1, len(twin_kernel.AGENT))
+
+    def step(self, dt: float) -> None:
+        """Decide (``IDMVehicle.act``) and move (``IDMVehicle.step``) every background
+        vehicle, and the agents ``act`` took (``ControlledVehicle.act`` and ``Vehicle.step``)."""
+        ext, self._ext = self._ext, None
+        agents, self._agents = self._agents, []
+        if ext is None:
+            raise RuntimeError("CompiledTraffic.step before act: the substep needs the "
+                               "road's other vehicles as they were before they acted")
+        state = self._state
+        twin_kernel.substep(len(self), self.x, self.y, self.heading, self.speed,
+                            self.target_speed, self.lane, self.target_lane, self.timer,
+                            self.steering, self.acceleration, self.crashed, self.impact,
+                            self.has_impact, state, ext, self.lane_x0, self.lane_y,
+                            self.lane_width, self.lane_length, self.lane_heading,
+                            self.speed_limit, self._params, float(dt))
+        a = twin_kernel
+        for v, row in zip(agents, state.tolist(), strict=True):
+            v.position[0], v.position[1] = row[a.AX], row[a.AY]
+            v.heading, v.speed = row[a.AH], row[a.AV]
+            v.action = {"steering": row[a.ASTEER], "acceleration": row[a.AACC]}
+            if v.impact is not None:  # Vehicle.step: the impact moved it, it crashed
+                v.crashed, v.impact = True, None
+            k = int(row[a.AL])
+            v.lane_index = (*v.lane_index[:2], k)
+            v.lane = self.lanes[k]
+
+__all__ = ["BatchedTraffic", "CompiledTraffic", "Scene", "kernel_params", "not_zero",
+           "other_rows", "wrap_to_pi"]
