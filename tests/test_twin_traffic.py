@@ -1,4 +1,5 @@
-"""The twin's batched background (envs/twin_traffic.py) against highway-env's own vehicles:
+"""The twin's batched background (envs/twin_traffic.py) against highway-env's own vehicles
+(the compiled one: test_twin_kernel.py):
 IDM and MOBIL decision for decision on constructed states, trajectories, statistics,
 determinism, collisions with agents, and the option that selects it. All real highway-env."""
 
@@ -182,7 +183,7 @@ def test_statistically_equivalent_small():
 def test_same_seed_same_trajectories(scenario):
     env = sumo_grid.make_env(scenario, "highway", seed=0, duration=10)
     twin = sumo_grid.make_env(scenario, "highway", seed=0, duration=10)
-    assert env.core.road.traffic is not None  # batched is the default
+    assert env.core.road.traffic is not None  # a batch (compiled) is the default
     first = random_trace(env, seed=4, steps=10)
     assert_same(first, random_trace(env, seed=4, steps=10))
     assert_same(first, random_trace(twin, seed=4, steps=10))
@@ -242,17 +243,18 @@ def test_option_is_checked(scenario):
     assert env.core.road.traffic is None
 
 
-def test_auto_is_batched_on_a_straight_road_and_upstream_where_the_road_splits(scenario):
+def test_auto_is_compiled_on_a_straight_road_and_upstream_where_the_road_splits(scenario):
     straight = sumo_grid.make_env(scenario, "highway")
     split = sumo_grid.make_env("exit", "highway")
     try:
-        assert straight.traffic == "batched" and straight.core.road.traffic is not None
+        assert straight.traffic == "compiled" and straight.core.road.traffic is not None
         assert split.traffic == "upstream" and split.core.road.traffic is None
     finally:
         straight.close()
         split.close()
-    with pytest.raises(ValueError, match="splits at 'approach'"):
-        sumo_grid.make_env("exit", "highway", traffic="batched")
+    for model in ("compiled", "batched"):
+        with pytest.raises(ValueError, match="splits at 'approach'"):
+            sumo_grid.make_env("exit", "highway", traffic=model)
 
 
 def test_refuses_lanes_it_cannot_batch():
