@@ -1,4 +1,5 @@
-"""Batched IDM/MOBIL background traffic for the highway-env twin: numpy over all vehicles.
+"""Batched IDM/MOBIL background traffic for the highway-env twin: numpy over all vehicles,
+and the same model as one compiled loop (``CompiledTraffic``, ``twin_kernel``).
 
 highway-env moves each background vehicle in Python: ``IDMVehicle.act`` (neighbour search,
 MOBIL, IDM, steering) and ``Vehicle.step`` (kinematic bicycle) per vehicle per substep, most
@@ -41,6 +42,12 @@ traffic.md`` measures that the traffic statistics agree):
   ``RoadObject.handle_collisions``; but an upstream vehicle in ``road.vehicles`` that
   searches its own neighbours (an ``IDMVehicle`` a test adds) sees only ``road.vehicles``,
   not the batched background.
+
+``CompiledTraffic`` keeps this class's population and collisions and runs each substep in
+``twin_kernel.substep`` instead of ``act``'s and ``step``'s array operations, and moves the
+agents' ``MDPVehicle`` objects in the same loop where the road holds only them (the twin's
+default, ``traffic="compiled"``; ``docs/results/twin_traffic.md`` has the rates,
+``docs/results/twin_traffic_equivalence.md`` the statistics against upstream).
 """
 
 from __future__ import annotations
