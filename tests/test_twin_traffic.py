@@ -204,17 +204,17 @@ def test_placement_at_reset_is_the_upstream_models(scenario):
 
 
 def test_agent_crashes_into_batched_background(scenario):
-    """An agent driving into a slow batched car crashes at the same decision as into an
-    upstream IDM car; both vehicles leave the road."""
+    """An agent driving into a slow batched car (numpy or compiled) crashes at the same
+    decision as into an upstream IDM car; both vehicles leave the road."""
     crash = {}
-    for t in ("upstream", "batched"):
+    for t in ("upstream", "batched", "compiled"):
         env = sumo_grid.make_env(scenario, "highway", seed=0, density=0, traffic=t)
         env.reset(seed=0)
         ego = env._vehicles["agent_0"]
         ego.target_speed = 30.0
         x, y = float(ego.position[0]) + 40.0, float(ego.position[1])
         road = env.core.road
-        if t == "batched":
+        if t != "upstream":
             lane = road.network.get_closest_lane_index(np.array([x, y]), 0.0)[2]
             (vid,) = road.traffic.add([lane], [x], [2.0], [2.0])
         else:
@@ -231,7 +231,7 @@ def test_agent_crashes_into_batched_background(scenario):
         assert infos["agent_0"]["crashed"]
         assert vid not in env.background_lanes()
         env.close()
-    assert crash["upstream"] == crash["batched"]
+    assert crash["upstream"] == crash["batched"] == crash["compiled"]
 
 
 def test_option_is_checked(scenario):

@@ -154,7 +154,14 @@ def table(result: dict[str, dict[str, Any]], scenario: str, seeds: range) -> str
               "are left empty rather than read off a plot. Ours counts a lane change "
               "whenever a vehicle's lane differs from one decision (1 s) to the next, which "
               "a change under way that is aborted and driven back also makes; highD counts "
-              "complete changes."]
+              "complete changes.",
+              "", f"Per vehicle-km, SUMO's background changes lanes "
+              f"{sumo['per_km'] / highd_rate():.1f}x as often as highD's drivers and the "
+              f"twin's {twin['per_km'] / highd_rate():.1f}x. No default was changed for this "
+              "table: SUMO's lane-change settings were matched to the twin's MOBIL drivers "
+              "(`docs/results/parity/`), not to highD, and highD's recordings (about 420 m "
+              "stretches of German motorways near Cologne, cars and trucks) are not the "
+              "scenario's 4-lane road of identical cars."]
     return "\n".join(lines) + "\n"
 
 
