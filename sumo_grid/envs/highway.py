@@ -248,6 +248,9 @@ class TwinRoad(Road):
     - During ``act`` every vehicle sees the same positions (nothing moves until ``step``),
       so ``neighbour_vehicles`` bisects one sorted list per lane instead of scanning every
       vehicle for every query.
+    - With a ``CompiledTraffic`` that takes the agents (``act`` returns true: the road
+      holds only plain ``MDPVehicle`` agents), their ``act`` and ``step`` happen inside the
+      traffic's compiled ``step``, and the road only checks collisions afterwards.
     """
 
     def __init__(self, network: StraightRoadNetwork, np_random: np.random.Generator,
