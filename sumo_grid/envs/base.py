@@ -100,6 +100,7 @@ class DrivingEnv(ParallelEnv):
         self.np_random = np.random.default_rng(seed)
         self.traffic_rng = np.random.default_rng(traffic_seed(seed))
         self._steps = 0
+        self._started = False
         self._states: dict[str, AgentState] = {}
         self._target_index: dict[str, int] = {}
         self._last_obs: dict[str, np.ndarray] = {}
@@ -126,6 +127,7 @@ class DrivingEnv(ParallelEnv):
             self.traffic_rng = np.random.default_rng(traffic_seed(seed))
             self._seeded = True
         self._start_episode(seed)
+        self._started = True
         self.agents = list(self.possible_agents)
         self._steps = 0
         start = self.ladder.index_of(self.scenario.population.initial_speed)
@@ -141,7 +143,17 @@ class DrivingEnv(ParallelEnv):
         ``actions`` maps live agents to an integer action (a missing agent IDLEs; an agent
         that has finished is ignored). The whole step is checked before anything changes:
         a refused step (``ValueError``/``TypeError``) leaves every agent as it was.
+
+        Before the first ``reset()`` it raises ``RuntimeError``. Once the episode is over
+        (``agents`` empty: every agent terminated or truncated), PettingZoo's convention
+        holds: a step reports on the live agents only, so it returns five empty dicts, and
+        it simulates nothing (the clock stands until the next ``reset()``).
         """
+        if not self._started:
+            raise RuntimeError(f"step() before reset() on the {self.simulator} environment: "
+                               "call reset() (or reset(seed=...)) first")
+        if not self.agents:
+            return {}, {}, {}, {}, {}
         valid = self._validate(actions)
         commands = self._commands(valid)
         self._apply_commands(commands)

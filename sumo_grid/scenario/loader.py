@@ -23,6 +23,7 @@ from sumo_grid.scenario.model import (
     MAX_AGENTS,
     MAX_DENSITY,
     MAX_TARGET_SPEEDS,
+    SUBSTEPS_REMEDY,
     AgentSpec,
     Network,
     ObservationConfig,
@@ -34,6 +35,7 @@ from sumo_grid.scenario.model import (
     Traffic,
     VehicleType,
     background_count,
+    substeps_problem,
 )
 from sumo_grid.scenario.population import draw_labels, preference_key
 from sumo_grid.scenario.shipped import (
@@ -123,6 +125,9 @@ def _inside(base: Path, ref: str, file: Path, elem: etree._Element, attr: str) -
 
 RESERVED = "sumo_grid"
 """Prefix of the ids the SUMO environment gives its own types, routes and vehicles."""
+AGENT_PREFIX = "agent_"
+"""Prefix of the agents' names; their SUMO vehicles are ``agent_N.<episode>``, so no route
+file vehicle, flow (whose vehicles are ``<flow id>.N``) or trip may start with it."""
 SUMO_TYPES = frozenset({"DEFAULT_VEHTYPE", "DEFAULT_PEDTYPE", "DEFAULT_BIKETYPE",
                         "DEFAULT_CONTAINERTYPE", "DEFAULT_TAXITYPE", "DEFAULT_RAILTYPE"})
 """Vehicle types every SUMO simulation defines."""
@@ -168,7 +173,8 @@ class _Reader:
         """An integer attribute within ``LIMITS``, or ``default`` when absent."""
         if elem is None or elem.get(attr) is None:
             return default
-        return int(self._bounded(elem, attr, int(elem.get(attr)), f"{_tag(elem)}.{attr}"))
+        return int(self._bounded(elem, attr, xsd_integer(elem.get(attr)),
+                                 f"{_tag(elem)}.{attr}"))
 
     @staticmethod
     def boolean(elem: etree._Element | None, attr: str, default: bool) -> bool:
@@ -196,12 +202,18 @@ class _Reader:
         """A lane index of the population's route (0 = rightmost), or None."""
         if elem is None or elem.get(attr) is None:
             return None
-        lane = int(elem.get(attr))
+        lane = xsd_integer(elem.get(attr))
         if lane >= lanes:
             raise self.fail(elem, f"{attr}={lane} does not exist: the route has lanes "
                             f"0..{lanes - 1} (0 is the rightmost)",
                             f"use a lane index below {lanes}")
         return lane
+
+
+def xsd_integer(text: str) -> int:
+    """An XSD-validated integer attribute: the one parsing rule for lanes and counts (XSD
+    collapses whitespace and allows a sign and leading zeros: ``" +02 "`` is 2)."""
+    return int(text.strip())
 
 
 def _tag(elem: etree._Element) -> str:
@@ -227,6 +239,9 @@ def _network(r: _Reader, el: etree._Element) -> Network:
 
 def _timing(r: _Reader, el: etree._Element) -> Timing:
     timing = Timing(**{f.name: r.num(el, f.name, f.default) for f in dataclasses.fields(Timing)})
+    problem = substeps_problem(timing)
+    if problem:
+        raise r.fail(el, problem, SUBSTEPS_REMEDY)
     ratio = timing.decision_period / timing.step_length
     if abs(ratio - round(ratio)) > 1e-6:
         raise r.fail(el, f"decision_period {timing.decision_period} is not a whole number of "
@@ -262,7 +277,7 @@ def _agents(r: _Reader, el: etree._Element, network: Network, lanes: int,
         start = r.lane(elem, "start_lane", lanes)
         for k in range(count):
             agents.append(AgentSpec(
-                name=f"agent_{len(agents)}", index=len(agents), preferred_lane=lane_of[k],
+                name=f"{AGENT_PREFIX}{len(agents)}", index=len(agents), preferred_lane=lane_of[k],
                 preferred_route=route_of[k], start_lane=start))
     return tuple(agents)
 
@@ -294,9 +309,6 @@ def _drawn_lanes(r: _Reader, elem: etree._Element, count: int, lanes: int,
         if elem.get("lane_weights") is not None:
             raise r.fail(elem, "lane_weights without preferred_lane=\"drawn\"",
                          "add preferred_lane=\"drawn\" or remove lane_weights")
-        if elem.get("preferred_lane") is not None and not elem.get("preferred_lane").isdigit():
-            raise r.fail(elem, f"preferred_lane={elem.get('preferred_lane')!r}",
-                         "give a lane index or \"drawn\"")
         return [r.lane(elem, "preferred_lane", lanes)] * count
     text = elem.get("lane_weights")
     if text is None:  # uniform over the lanes fine-tuning does not keep for itself
@@ -518,6 +530,17 @@ def check_route_file(routes_file: Path, network: Network) -> str:
                 raise fail(kind, ident, f"id {ident!r} starts with {RESERVED!r}, which the "
                            "environment reserves for its own types, routes and vehicles",
                            "rename it")
+            if ident and kind in ("flow", "vehicle", "trip") and ident.startswith(AGENT_PREFIX):
+                raise fail(kind, ident, f"id {ident!r} starts with {AGENT_PREFIX!r}: the "
+                           "agents' vehicles are agent_N.<episode>, and SUMO stops the "
+                           "episode at a second vehicle of the same id",
+                           f"rename the {kind} so that its id does not start with "
+                           f"{AGENT_PREFIX!r}")
+    for flow in found["flow"]:
+        begin, end = _seconds(flow, "begin", 0.0), _seconds(flow, "end", None)
+        if begin is not None and end is not None and end < begin:
+            raise fail("flow", flow.id, f"flow {flow.id!r} ends at {end:g} before it begins "
+                       f"at {begin:g} s", "give end a time after begin (or drop end)")
     for route_id, edges in routes.items():
         for edge in edges:
             if edge not in network.edges:
@@ -566,6 +589,19 @@ def check_route_file(routes_file: Path, network: Network) -> str:
                             " type of the first flow", "add a <flow> with type= and a route")
     first = found["flow"][0]
     return first.type if first.hasAttribute("type") else "DEFAULT_VEHTYPE"
+
+
+def _seconds(elem: Any, attr: str, default: float | None) -> float | None:
+    """A SUMO time attribute in seconds (plain or ``h:m:s``); ``default`` when absent, None
+    when SUMO's own reading is needed (a form we do not parse)."""
+    if not elem.hasAttribute(attr):
+        return default
+    text = getattr(elem, attr).strip()
+    try:
+        parts = [float(p) for p in text.split(":")]
+    except ValueError:
+        return None
+    return sum(v * 60.0 ** k for k, v in enumerate(reversed(parts)))
 
 
 def check_capacity(pop: Population, lanes: int, path: Path, line: int | None) -> None:

@@ -32,6 +32,9 @@ LIMITS: dict[str, tuple[float, float]] = {
     "timing.decision_period": (0.001, 60.0),
     "timing.duration": (0.001, 3600.0),
     "timing.warmup": (0.0, 3600.0),
+    # decision_period / step_length: the twin simulates each substep in Python (about 4 ms
+    # with 64 vehicles), so 1000 keep a decision within seconds; SUMO's default is 10.
+    "timing.substeps": (1, 1000),
     "traffic.density": (0.0, MAX_DENSITY),
     "traffic.speed_min": (0.0, 70.0),
     "traffic.speed_max": (0.0, 70.0),
@@ -67,6 +70,21 @@ at load. Generous for real use (1000 agents, 100 vehicles/km/lane, an hour per e
 but a value beyond it would hang a reset or exhaust memory."""
 MAX_TARGET_SPEEDS = 10
 """Rungs of the speed ladder at most."""
+
+
+def substeps_problem(timing: Timing) -> str | None:
+    """Why ``timing`` has too many substeps per decision (``LIMITS["timing.substeps"]``),
+    or None when it is within the bound."""
+    hi = LIMITS["timing.substeps"][1]
+    n = timing.decision_period / timing.step_length
+    if n <= hi + 1e-6:
+        return None
+    return (f"decision_period {timing.decision_period:g} s / step_length "
+            f"{timing.step_length:g} s = {n:.0f} substeps per decision, at most {hi:g} "
+            "(sumo_grid/scenario/model.py LIMITS: the twin simulates every substep)")
+
+
+SUBSTEPS_REMEDY = "raise step_length or shorten decision_period"
 
 
 def check_limit(key: str, value: float) -> float:
@@ -308,7 +326,11 @@ def _apply_override(s: Scenario, key: str, value: Any) -> Scenario:
     reward_fields = {f.name for f in dataclasses.fields(RewardConfig)}
     if key in timing_fields:
         value = check_limit(f"timing.{key}", float(value))
-        return dataclasses.replace(s, timing=dataclasses.replace(s.timing, **{key: value}))
+        timing = dataclasses.replace(s.timing, **{key: value})
+        problem = substeps_problem(timing)
+        if problem:
+            raise ValueError(f"{problem}; {SUBSTEPS_REMEDY}")
+        return dataclasses.replace(s, timing=timing)
     if key.startswith("reward_") and key[len("reward_") :] in reward_fields:
         reward = dataclasses.replace(s.reward, **{key[len("reward_") :]: value})
         return dataclasses.replace(s, reward=reward)

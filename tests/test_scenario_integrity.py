@@ -1,0 +1,141 @@
+"""Issue 21, part B: what an adversarial pass found in scenarios and the two simulators.
+
+Every case is a scenario (or network) the loader must answer at load with file, line and
+remedy, or one that both simulators must run alike. The small networks are built from the
+plain-XML sources in ``tests/corpus`` with the netconvert the SUMO wheel ships (about a
+second each, once per module); everything else is the shipped ``4lane`` and ``exit``
+scenarios edited in text. Both simulators are real.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import sumo_grid
+from sumo_grid.scenario import ScenarioError, load_scenario
+from sumo_grid.scenario.loader import SCENARIOS_DIR
+from sumo_grid.scenario.model import LIMITS
+
+GOOD = (SCENARIOS_DIR / "4lane.xml").read_text()
+ROUTES = (SCENARIOS_DIR / "4lane.rou.xml").read_text()
+EXIT = (SCENARIOS_DIR / "exit.xml").read_text()
+EXIT_ROUTES = (SCENARIOS_DIR / "exit.rou.xml").read_text()
+SIMULATORS = ("sumo", "highway")
+
+
+def line_of(text: str, fragment: str) -> int:
+    """1-based line of the first occurrence of ``fragment`` in ``text``."""
+    assert fragment in text, fragment
+    return text[: text.index(fragment)].count("\n") + 1
+
+
+def write(tmp_path: Path, text: str, routes: str | None = ROUTES,
+          routes_name: str = "4lane.rou.xml") -> Path:
+    """A scenario file (and its route file) in ``tmp_path``."""
+    if routes is not None:
+        (tmp_path / routes_name).write_text(routes)
+    path = tmp_path / "case.xml"
+    path.write_text(text)
+    return path
+
+
+def refused(path: Path, match: str) -> ScenarioError:
+    with pytest.raises(ScenarioError, match=match) as err:
+        load_scenario(path)
+    assert err.value.file.endswith(path.name) or err.value.file.endswith(".xml")
+    assert err.value.line is not None, str(err.value)
+    assert "Fix:" in str(err.value)
+    return err.value
+
+
+# --- item 12: one integer rule for every lane attribute ------------------------------------
+
+@pytest.mark.parametrize("text", [" 2 ", "+2", "2"])
+@pytest.mark.parametrize("attr", ["preferred_lane", "start_lane"])
+def test_lane_attributes_read_as_xsd_integers(tmp_path, attr, text):
+    path = write(tmp_path, GOOD.replace('<agent preferred_lane="1"/>',
+                                        f'<agent {attr}="{text}"/>'))
+    agent = load_scenario(path).population.agents[2]
+    assert getattr(agent, attr) == 2
+
+
+def test_held_out_lane_reads_as_an_xsd_integer(tmp_path):
+    path = write(tmp_path, GOOD.replace('held_out_lane="0"', 'held_out_lane=" +0 "'))
+    assert load_scenario(path).held_out_lane == 0
+
+
+@pytest.mark.parametrize("attr", ["preferred_lane", "start_lane"])
+def test_a_lane_beyond_the_road_names_the_range(tmp_path, attr):
+    text = GOOD.replace('<agent preferred_lane="1"/>', f'<agent {attr}=" 7 "/>')
+    err = refused(write(tmp_path, text), f"{attr}=7 does not exist")
+    assert err.line == line_of(text, f'{attr}=" 7 "')
+
+
+# --- item 8: a flow that ends before it begins ---------------------------------------------
+
+def test_flow_ending_before_it_begins_is_refused_with_its_line(tmp_path):
+    routes = ROUTES.replace('id="lane2" route="main" type="background" begin="0" end="1e9"',
+                            'id="lane2" route="main" type="background" begin="50" end="10"')
+    err = refused(write(tmp_path, GOOD, routes), "ends at 10 before it begins at 50")
+    assert err.file.endswith("4lane.rou.xml")
+    assert err.line == line_of(routes, 'id="lane2"')
+
+
+# --- item 5: the agents' vehicle ids are reserved ------------------------------------------
+
+@pytest.mark.parametrize("ident", ["agent_1", "agent_0.3", "agent_x"])
+def test_route_file_ids_in_the_agents_id_space_are_refused(tmp_path, ident):
+    routes = ROUTES.replace('flow id="lane1"', f'flow id="{ident}"')
+    err = refused(write(tmp_path, GOOD, routes), f"id '{ident}' starts with 'agent_'")
+    assert err.file.endswith("4lane.rou.xml")
+    assert err.line == line_of(routes, f'flow id="{ident}"')
+
+
+# --- item 7: substeps per decision are bounded ---------------------------------------------
+
+def test_substeps_per_decision_are_bounded_at_load(tmp_path):
+    hi = LIMITS["timing.substeps"][1]
+    text = GOOD.replace('step_length="0.1" decision_period="1.0" duration="40"',
+                        'step_length="0.001" decision_period="60" duration="600"')
+    err = refused(write(tmp_path, text), f"{60_000} substeps per decision.*at most {hi:g}")
+    assert "step_length" in err.remedy
+
+
+def test_substep_bound_holds_for_overrides(scenario):
+    with pytest.raises(ValueError, match="substeps per decision"):
+        scenario.with_overrides(step_length=0.001, decision_period=60.0)
+
+
+# --- item 13: step() before reset() and after the episode -----------------------------------
+
+@pytest.mark.parametrize("sim", SIMULATORS)
+def test_step_before_reset_is_one_clear_error(scenario, sim):
+    env = sumo_grid.make_env(scenario, sim, seed=0, density=0, duration=3)
+    try:
+        with pytest.raises(RuntimeError, match=r"step\(\) before reset\(\)"):
+            env.step({})
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("sim", SIMULATORS)
+def test_step_after_the_episode_returns_empty_dicts_and_keeps_the_clock(scenario, sim):
+    """PettingZoo's convention: once ``agents`` is empty the episode is over; a further
+    step has no agent to report on, returns five empty dicts and simulates nothing."""
+    env = sumo_grid.make_env(scenario, sim, seed=0, duration=2)
+    try:
+        env.reset(seed=0)
+        while env.agents:
+            env.step({})
+        traffic = env.background()  # the shipped traffic: it moves whenever time passes
+        assert len(traffic)
+        assert env.step({}) == ({}, {}, {}, {}, {})
+        assert env.step({"agent_0": 1}) == ({}, {}, {}, {}, {})
+        assert np.array_equal(env.background(), traffic)
+        env.reset(seed=0)
+        assert env.agents == env.possible_agents
+    finally:
+        env.close()
