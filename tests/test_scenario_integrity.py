@@ -139,3 +139,33 @@ def test_step_after_the_episode_returns_empty_dicts_and_keeps_the_clock(scenario
         assert env.agents == env.possible_agents
     finally:
         env.close()
+
+
+# --- item 9: the twin's route at the split --------------------------------------------------
+
+@pytest.mark.parametrize("sim", SIMULATORS)
+def test_route_is_the_branch_once_the_front_passes_the_split(sim):
+    """SUMO puts a vehicle on its branch when its front passes the split; the twin must
+    too, also when the centre ends a decision within half a length of it (the shipped exit,
+    seed 1, step 20: agent_1 was reported on the approach one decision late)."""
+    scenario = load_scenario("exit")
+    split, half = scenario.network.split, scenario.population.vtype.length / 2
+    env = sumo_grid.make_env(scenario, sim, seed=1)
+    checked = 0
+    try:
+        env.reset(seed=1)
+        for _ in range(26):
+            if not env.agents:
+                break
+            _, _, _, _, infos = env.step({})
+            for agent, info in infos.items():
+                state = env.vehicle_state(agent)
+                if state.status != "alive":
+                    continue
+                front = float(state.ego[0]) + half
+                assert (info["route"] != "") == (front >= split.x - 1e-6), (
+                    agent, info["step"], front, info["route"])
+                checked += 1
+    finally:
+        env.close()
+    assert checked > 50

@@ -545,11 +545,28 @@ class HighwayEnv(DrivingEnv):
             if cmd.lane_changed:
                 # On the edge it drives: before the split, the new lane's branch is the one
                 # upstream's next_lane takes at the trunk's end (SplitRoadNetwork).
-                vehicle.target_lane_index = self._lane_index(vehicle.target_lane_index[:2],
+                vehicle.target_lane_index = self._lane_index(self._on_edge(vehicle),
                                                              cmd.lane)
             if cmd.speed_changed:
                 vehicle.speed_index = self._target_index[agent]
                 vehicle.target_speed = cmd.speed
+
+    def _on_edge(self, vehicle: MDPVehicle) -> tuple[str, str]:
+        """The highway-env edge ``vehicle`` is on by SUMO's rule: the trunk until its front
+        passes the split, then the branch its target lane leads onto. (Upstream's
+        ``follow_road`` switches the target lane when the centre is 2.5 m before a lane's
+        end, at the next ``act``: one decision late for a vehicle that got there in the
+        last substep, and not at the front for a vehicle of another length.)"""
+        key = vehicle.target_lane_index[:2]
+        if not self._branches:
+            return key
+        split = self.scenario.network.split
+        passed = float(vehicle.position[0]) + vehicle.LENGTH / 2 >= split.x
+        if passed == (key != NODES):
+            return key
+        if not passed:
+            return NODES
+        return self._keys[split.branch_of(self._scenario_lane(vehicle.target_lane_index))]
 
     def _simulate(self) -> None:
         road = self.core.road
@@ -599,14 +616,17 @@ class HighwayEnv(DrivingEnv):
                                            route=prev.route if prev else "")
                 continue
             i = index[id(vehicle)]
-            edge = vehicle.target_lane_index[:2]
+            lane = self._scenario_lane(vehicle.target_lane_index)
+            edge = self._on_edge(vehicle)
+            if edge != NODES and vehicle.target_lane_index[:2] == NODES:
+                # Past the split: onto the branch now, as upstream's next act would.
+                vehicle.target_lane_index = self._lane_index(edge, lane)
             states[agent] = AgentState(
                 "alive", ego=kin[i].copy(), others=np.delete(kin, i, axis=0),
-                lane=self._scenario_lane(vehicle.target_lane_index),
+                lane=lane,
                 speed=float(vehicle.speed),
                 forward_speed=float(vehicle.speed * np.cos(vehicle.heading)),
-                # The branch is the target lane's edge: upstream switches to it when the
-                # front reaches the trunk's end, as SUMO's vehicle enters it there.
+                # The branch once the front has passed the split, as in SUMO.
                 route=self._edges[edge] if self._edges[edge] in self._branches else "",
                 lane_range=self._ranges[edge] if self._branches else None,
             )
