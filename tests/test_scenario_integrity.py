@@ -18,6 +18,9 @@ import sumo_grid
 from sumo_grid.scenario import ScenarioError, load_scenario
 from sumo_grid.scenario.loader import SCENARIOS_DIR
 from sumo_grid.scenario.model import LIMITS
+from sumo_grid.scenario.network_build import build_sources
+
+CORPUS = Path(__file__).with_name("corpus")
 
 GOOD = (SCENARIOS_DIR / "4lane.xml").read_text()
 ROUTES = (SCENARIOS_DIR / "4lane.rou.xml").read_text()
@@ -169,3 +172,120 @@ def test_route_is_the_branch_once_the_front_passes_the_split(sim):
     finally:
         env.close()
     assert checked > 50
+
+
+# --- items 4 and 10: lane numbering and routes on networks built with netconvert ------------
+
+CASE = """<?xml version="1.0" encoding="UTF-8"?>
+<scenario name="case" version="1">
+  <network file="{net}.net.xml"/>
+  <timing step_length="0.1" decision_period="1.0" duration="{duration}" warmup="0"/>
+  <traffic density="0.5"/>
+  <population route="{route}" initial_speed="25" spawn_min="{x}" spawn_max="{x}" spacing="30">
+    {agents}
+  </population>
+</scenario>
+"""
+
+
+@pytest.fixture(scope="module")
+def corpus(tmp_path_factory) -> Path:
+    """The corpus networks, built once into a folder the case scenarios sit in."""
+    out = tmp_path_factory.mktemp("corpus")
+    for name in ("drop", "add", "shift", "curve", "ramp2"):
+        build_sources(CORPUS, name, out / f"{name}.net.xml")
+    return out
+
+
+def case(folder: Path, net: str, route: str, agents: str, x: float = 100.0,
+         duration: int = 40, name: str = "case.xml") -> Path:
+    path = folder / name
+    path.write_text(CASE.format(net=net, route=route, agents=agents, x=x, duration=duration))
+    return path
+
+
+def lanes_driven(path: Path, sim: str, steps: int) -> list[tuple[int, str]]:
+    """agent_0's (lane, route) after each IDLE decision on an empty road."""
+    env = sumo_grid.make_env(load_scenario(path), sim, seed=0, density=0)
+    out = []
+    try:
+        env.reset(seed=0)
+        for _ in range(steps):
+            if "agent_0" not in env.agents:
+                break
+            info = env.step({})[4]["agent_0"]
+            out.append((info["lane"], info["route"]))
+    finally:
+        env.close()
+    return out
+
+
+def test_a_lane_drop_on_the_route_is_refused_naming_the_lane(corpus):
+    path = case(corpus, "drop", "wide narrow", '<agent start_lane="1"/>')
+    err = refused(path, "lane 0 of edge 'wide' has no connection onto 'narrow'")
+    assert err.line == line_of(path.read_text(), "<population")
+
+
+def test_lanes_renumbered_along_the_route_are_refused(corpus):
+    path = case(corpus, "shift", "wide narrow", '<agent start_lane="1"/>')
+    refused(path, "lane 0 of edge 'wide' goes on as lane 1 of 'narrow'")
+
+
+def test_lane_added_on_the_left_keeps_the_numbering(corpus):
+    """2 lanes widening to 3 on the left: an agent that keeps lane 1 is lane 1 throughout,
+    on the junction's internal lane as well."""
+    path = case(corpus, "add", "wide narrow", '<agent start_lane="1" preferred_lane="1"/>',
+                x=400.0)
+    driven = lanes_driven(path, "sumo", 8)
+    assert len(driven) == 8 and {lane for lane, _ in driven} == {1}
+
+
+def test_curved_exit_keeps_the_mainline_numbering(corpus):
+    """A ramp that bends away (with junction lanes): the mainline's SUMO lane 1 is trunk
+    lane 2, so an agent that keeps lane 2 through the split stays lane 2."""
+    path = case(corpus, "curve", "approach", '<agent start_lane="2" preferred_lane="2" '
+                'preferred_route="mainline"/>', x=950.0)
+    driven = lanes_driven(path, "sumo", 6)
+    assert [lane for lane, _ in driven] == [2] * 6
+    assert driven[-1][1] == "mainline"
+
+
+def test_curved_exit_on_the_ramp_keeps_lane_0(corpus):
+    path = case(corpus, "curve", "approach", '<agent start_lane="0" preferred_route="ramp"/>',
+                x=950.0)
+    driven = lanes_driven(path, "sumo", 6)
+    assert [lane for lane, _ in driven] == [0] * 6 and driven[-1][1] == "ramp"
+
+
+def test_two_edge_ramp_is_a_choice_of_route(corpus):
+    """The ramp goes on as a second edge: preferred_route="ramp" is accepted, and an agent
+    that takes it drives on onto the second edge (route still "ramp") and arrives."""
+    path = case(corpus, "ramp2", "approach", '<agent start_lane="0" preferred_route="ramp"/>',
+                x=950.0, duration=60)
+    scenario = load_scenario(path)
+    assert scenario.population.agents[0].preferred_route == ("ramp",)
+    env = sumo_grid.make_env(scenario, "sumo", seed=0, density=0)
+    try:
+        env.reset(seed=0)
+        routes, moved = [], []
+        while "agent_0" in env.agents:
+            _, _, _, truncs, infos = env.step({})
+            routes.append(infos["agent_0"]["route"])
+            moved.append(infos["agent_0"]["speed"])
+        assert infos["agent_0"]["left"] and truncs["agent_0"]
+        assert routes[-1] == "ramp" and len(routes) < 50  # 1.05 km at 25 m/s
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize(("net", "route", "feature"), [
+    ("add", "wide narrow", "a changing number of lanes"),
+    ("curve", "approach", "not a straight west-to-east line"),
+    ("ramp2", "approach", "edges beyond the trunk and its branches"),
+])
+def test_twin_refuses_what_it_cannot_draw_with_the_network_line(corpus, net, route, feature):
+    path = case(corpus, net, route, '<agent start_lane="0"/>', x=400.0)
+    scenario = load_scenario(path)
+    with pytest.raises(ScenarioError, match=feature) as err:
+        sumo_grid.make_env(scenario, "highway")
+    assert err.value.line == line_of(path.read_text(), "<network")

@@ -113,7 +113,7 @@ def check_representable(scenario: Scenario) -> None:
         return
     missing = problem or "; ".join(net.features) or "a network that is not one straight road"
     raise ScenarioError(
-        scenario.path, None, "network",
+        scenario.path, scenario.lines.get("network"), "network",
         f"simulator='highway' cannot represent network {net.net_file.name}: it has "
         f"{missing}; the twin builds one straight road of parallel lanes (highway-v0) or a "
         "trunk dividing into parallel straight branches that go on in the trunk's lanes "

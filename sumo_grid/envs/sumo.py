@@ -128,6 +128,7 @@ class SumoEnv(DrivingEnv):
         net = scenario.network
         self._split = net.split
         self._offset = net.lane_offset
+        self._internal = net.internal
         self._ranges = {e: net.scenario_lanes(e) for e in net.edges} if net.split else {}
         self._edge: dict[str, str] = {}  # the edge each agent was on at the last decision
         self._branch: dict[str, str] = {}  # the branch each agent's route now ends with
@@ -192,12 +193,14 @@ class SumoEnv(DrivingEnv):
         for k in range(len(route)):  # the placed background starts on any edge of its route
             conn.route.add(f"{BACKGROUND_ROUTE}{k}", list(route[k:]))
             for branch in self._split.branches if self._split else ():
-                conn.route.add(f"{BACKGROUND_ROUTE}{k}.{branch}", [*route[k:], branch])
+                conn.route.add(f"{BACKGROUND_ROUTE}{k}.{branch}",
+                               [*route[k:], *self._split.path(branch)])
 
     def _route_by_lane(self, route: tuple[str, ...], lane: int) -> list[str]:
         """``route`` continued onto the branch that ``lane`` leads to at the split: our
         vehicles take the route of their lane, never the other way round."""
-        return [*route, self._split.branch_of(lane)] if self._split else list(route)
+        return ([*route, *self._split.path(self._split.branch_of(lane))] if self._split
+                else list(route))
 
     def _where(self, front: float) -> tuple[int, str, float]:
         """(edge index, edge, position) of ``front`` m along the traffic route."""
@@ -378,15 +381,17 @@ class SumoEnv(DrivingEnv):
         for (agent, own), n in zip(alive, spans, strict=True):
             ego, others = rows[start], rows[start + 1 : start + 1 + n, :4]
             start += 1 + n
-            edge = own[tc.VAR_ROAD_ID]
+            road = own[tc.VAR_ROAD_ID]
+            # On a junction's internal lane: numbered as, and counted on, the lane ahead.
+            edge = self._internal.get(road, road)
             self._edge[agent] = edge
             states[agent] = AgentState(
                 "alive", ego=ego[:4], others=others,
-                lane=int(own[tc.VAR_LANE_INDEX]) + self._offset.get(edge, 0),
+                lane=int(own[tc.VAR_LANE_INDEX]) + self._offset.get(road, 0),
                 speed=float(ego[4]),
                 # Without the sublane model a SUMO vehicle always points along its lane.
                 forward_speed=float(ego[4]),
-                route=edge if self._split and edge in self._split.branches else "",
+                route=self._split.route_of(edge) if self._split else "",
                 lane_range=self._ranges.get(edge),
             )
         return states

@@ -388,6 +388,7 @@ def _population(r: _Reader, el: etree._Element, network: Network,
                      f"max_speed {vtype.max_speed:g} or the route's speed limit {limit:g} m/s",
                      f"use an initial_speed of at most {min(vtype.max_speed, limit):g}")
     check_capacity(pop, lanes, r.path, el.sourceline)
+    check_route_lanes(network, route, r.path, el.sourceline)
     return pop
 
 
@@ -663,6 +664,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         target_speeds=_target_speeds(r, root.find("actions"), population.vtype),
         held_out_lane=_held_out(r, root.find("finetune"), population, lanes),
         description=(desc.text or "").strip() if desc is not None else "",
+        lines={el.tag: el.sourceline for el in root if isinstance(el.tag, str)},
     )
 
 
@@ -673,14 +675,19 @@ def load_network(net_file: Path) -> Network:
     lengths: dict[str, float] = {}
     speeds: dict[str, float] = {}
     shapes: dict[str, list[list[tuple[float, float]]]] = {}
+    edge_lines: dict[str, int] = {}
+    internal_index: dict[str, tuple[str, int]] = {}  # internal lane -> (its edge, index)
     for edge in tree.getroot().iter("edge"):
         if edge.get("function") == "internal":
+            for lane in edge.findall("lane"):
+                internal_index[lane.get("id")] = (edge.get("id"), int(lane.get("index")))
             continue
         lanes = edge.findall("lane")
         if not lanes:
             raise ScenarioError(net_file, edge.sourceline, "edge", f"edge {edge.get('id')!r} "
                                 "has no lanes", "rebuild the network with netconvert")
         edges[edge.get("id")] = len(lanes)
+        edge_lines[edge.get("id")] = edge.sourceline
         lengths[edge.get("id")] = float(lanes[0].get("length"))
         speeds[edge.get("id")] = float(lanes[0].get("speed"))
         shapes[edge.get("id")] = [
@@ -690,6 +697,16 @@ def load_network(net_file: Path) -> Network:
     if not edges:
         raise ScenarioError(net_file, 1, "net", "the network has no edges",
                             "build it from plain XML with netconvert (see networks/build.py)")
+    pairs: dict[tuple[str, str], set[tuple[int, int]]] = {}
+    vias: list[tuple[str, str, int]] = []  # (internal lane, to edge, to lane)
+    for conn in tree.getroot().iter("connection"):
+        a, b = conn.get("from"), conn.get("to")
+        if a in edges and b in edges:
+            pairs.setdefault((a, b), set()).add((int(conn.get("fromLane")),
+                                                 int(conn.get("toLane"))))
+            if conn.get("via"):
+                vias.append((conn.get("via"), b, int(conn.get("toLane"))))
+    connections = {k: tuple(sorted(v)) for k, v in pairs.items()}
     first = next(iter(edges))
     lane_shapes = shapes[first]
     widths = [float(ln.get("width", 3.2)) for ln in tree.getroot().iter("lane")]
@@ -704,48 +721,91 @@ def load_network(net_file: Path) -> Network:
             features.append("a lane that is not a straight west-to-east line")
             break
     left_y = lane_shapes[-1][0][1]
-    split, offsets, geometry, why = _route_choice(tree, edges, shapes, widths[0])
+    split, offsets, geometry, why = _route_choice(net_file, edges, connections, edge_lines,
+                                                  shapes, widths[0])
     if split is not None:
         features = [f"an off-ramp: edge {split.trunk!r} divides into "
                     f"{', '.join(repr(b) for b in split.branches)}"]
         if why:
             features.append(why)
+    # A junction's internal lane is numbered as the lane it leads onto.
+    internal: dict[str, str] = {}
+    for via, to, to_lane in vias:
+        if via in internal_index:
+            edge, index = internal_index[via]
+            internal[edge] = to
+            offsets.setdefault(edge, to_lane + offsets.get(to, 0) - index)
     return Network(
         net_file=net_file, edges=edges, edge_lengths=lengths, lane_width=widths[0],
         left_lane_y=left_y, straight=not features, features=tuple(features),
         edge_speeds=speeds, split=split, lane_offset=offsets, lane_geometry=geometry,
+        internal=internal, connections=connections, edge_lines=edge_lines,
     )
 
 
-def _route_choice(tree: etree._ElementTree, edges: dict[str, int],
+def _route_choice(net_file: Path, edges: dict[str, int],
+                  connections: dict[tuple[str, str], tuple[tuple[int, int], ...]],
+                  edge_lines: dict[str, int],
                   shapes: dict[str, list[list[tuple[float, float]]]], width: float
                   ) -> tuple[Split | None, dict[str, int], dict[str, tuple], str]:
     """The split of a network with a choice of route, read from its lane connections.
 
     Returns (split, lane offsets, lane geometry, why not parallel): a split exists when one
-    edge leads onto several edges that lead nowhere further, each of its lanes onto one of
-    them. The lane offsets and geometry are filled when every lane runs straight west to
-    east on the split edge's lane grid (what highway-env's straight lanes can match);
-    otherwise ``why`` says which lane does not.
+    edge leads onto several edges, each of its lanes onto one of them, and each of those
+    goes on through a chain of single edges (or ends). The lane offsets come from the
+    connections (a branch's SUMO lane j continues trunk lane j + offset, the same offset for
+    all of its lanes; a chain keeps its branch's lanes); a network whose connections do not
+    number the lanes so is refused. The geometry is filled when every lane runs straight
+    west to east on the split edge's lane grid (what highway-env's straight lanes can
+    match); otherwise ``why`` says which lane does not.
     """
     successors: dict[str, dict[str, set[int]]] = {}
-    for conn in tree.getroot().iter("connection"):
-        a, b = conn.get("from"), conn.get("to")
-        if a in edges and b in edges:
-            successors.setdefault(a, {}).setdefault(b, set()).add(int(conn.get("fromLane")))
+    for (a, b), lanes in connections.items():
+        successors.setdefault(a, {})[b] = {i for i, _ in lanes}
     dividing = [e for e, nxt in successors.items() if len(nxt) > 1]
     if len(dividing) != 1:
         return None, {}, {}, ""
     trunk = dividing[0]
     branches = successors[trunk]
-    if any(b in successors for b in branches) or any(
-            len([b for b, lanes in branches.items() if k in lanes]) != 1
-            for k in range(edges[trunk])):
+    if any(len([b for b, lanes in branches.items() if k in lanes]) != 1
+           for k in range(edges[trunk])):
         return None, {}, {}, ""
+    beyond: dict[str, tuple[str, ...]] = {}
+    for branch in branches:
+        chain, edge = [], branch
+        while edge in successors:
+            if len(successors[edge]) != 1:  # a second split: not a chain
+                return None, {}, {}, ""
+            (edge,) = successors[edge]
+            if edge == trunk or edge in branches or edge in chain:
+                return None, {}, {}, ""
+            chain.append(edge)
+        if chain:
+            beyond[branch] = tuple(chain)
+    offsets: dict[str, int] = {}
+
+    def refuse(edge: str, problem: str) -> ScenarioError:
+        return ScenarioError(net_file, edge_lines.get(edge), "edge", problem,
+                             "rebuild the network so that every lane goes on in its own "
+                             "lane (a .con.xml with a connection per lane, in order)")
+
+    for branch in branches:
+        shifts = {i - j for i, j in connections[(trunk, branch)]}
+        if len(shifts) != 1:
+            raise refuse(trunk, f"the lanes of {trunk!r} lead onto {branch!r} out of order "
+                         f"({connections[(trunk, branch)]} as (lane, {branch} lane)): a "
+                         "vehicle's lane would have no one number along its route")
+        offsets[branch] = shifts.pop()
+        path = (branch, *beyond.get(branch, ()))
+        for a, b in itertools.pairwise(path):
+            offsets[b] = offsets[branch]
+            problem = _lane_goes_on(a, b, edges[a], connections)
+            if problem:
+                raise refuse(a, problem)
     trunk_ys = [lane[0][1] for lane in shapes[trunk]]
     x = max(p[0] for lane in shapes[trunk] for p in lane)
-    split = Split(trunk=trunk, x=x, branches={b: tuple(sorted(branches[b])) for b in branches})
-    offsets: dict[str, int] = {}
+    split = Split(trunk=trunk, x=x, branches={b: tuple(sorted(branches[b])) for b in branches},
+                  beyond=beyond)
     geometry: dict[str, tuple] = {}
     for edge, lanes in shapes.items():
         rows = []
@@ -754,13 +814,46 @@ def _route_choice(tree: etree._ElementTree, edges: dict[str, int],
             grid = (lane[0][1] - trunk_ys[0]) / width
             if len(lane) != 2 or len(ys) != 1 or lane[1][0] <= lane[0][0] or abs(
                     grid - round(grid)) > 1e-6:
-                return split, {}, {}, (f"lane {k} of edge {edge!r} is not a straight "
-                                       "west-to-east line on the lanes of the trunk")
-            if k == 0:
-                offsets[edge] = round(grid)
+                return split, offsets, {}, (f"lane {k} of edge {edge!r} is not a straight "
+                                            "west-to-east line on the lanes of the trunk")
             rows.append((lane[0][0], lane[1][0], lane[0][1]))
         geometry[edge] = tuple(rows)
     return split, offsets, geometry, ""
+
+
+def _lane_goes_on(a: str, b: str, lanes: int,
+                  connections: dict[tuple[str, str], tuple[tuple[int, int], ...]]
+                  ) -> str | None:
+    """Why lanes ``0 .. lanes - 1`` of edge ``a`` do not each go on in the lane of the same
+    number of edge ``b`` (the next on a route, same numbering); None when they do."""
+    pairs = connections.get((a, b), ())
+    for k in range(lanes):
+        to = sorted(j for i, j in pairs if i == k)
+        if not to:
+            return (f"lane {k} of edge {a!r} has no connection onto {b!r} (a lane drop or a "
+                    "dead end): an agent keeps its lane unless its action changes it, and "
+                    "would stand at the lane's end for the rest of the episode")
+        if k not in to:
+            return (f"lane {k} of edge {a!r} goes on as lane {to[0]} of {b!r}: the lane "
+                    "numbers would change along the route (a lane added or dropped on the "
+                    "right), so one lane would be paid as another")
+    return None
+
+
+def check_route_lanes(network: Network, route: tuple[str, ...], path: Path,
+                      line: int | None) -> None:
+    """Refuse a population route on which a lane an agent may hold ends or changes its
+    number from one edge to the next (``_lane_goes_on``); lanes are counted along the
+    route, SUMO's lane 0 the rightmost of each edge."""
+    lanes = network.route_lanes(route)
+    for a, b in itertools.pairwise(route):
+        problem = _lane_goes_on(a, b, lanes, network.connections)
+        if problem:
+            raise ScenarioError(path, line, "population", f"route {' '.join(route)!r} of "
+                                f"{network.net_file.name}: {problem}",
+                                "end the route before that edge, or rebuild the network so "
+                                "that each lane goes on in the lane of its number (a "
+                                ".con.xml connection per lane)")
 
 
 def describe(scenario: Scenario) -> dict[str, Any]:

@@ -110,6 +110,17 @@ class Split:
     """SUMO x of the split: where the trunk's lanes end and the branches' begin."""
     branches: dict[str, tuple[int, ...]]
     """Branch edge -> the trunk lanes (0 = rightmost) that lead onto it."""
+    beyond: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    """Branch edge -> the edges a branch goes on through, in driving order (a ramp of two
+    edges: its second); absent: the branch ends the route."""
+
+    def path(self, branch: str) -> tuple[str, ...]:
+        """The edges from the split to the end of ``branch``'s route, ``branch`` first."""
+        return (branch, *self.beyond.get(branch, ()))
+
+    def route_of(self, edge: str) -> str:
+        """The branch whose path ``edge`` is on; "" on the trunk or before it."""
+        return next((b for b in self.branches if edge in self.path(b)), "")
 
     def branch_of(self, lane: int) -> str:
         """The branch that trunk lane ``lane`` leads onto."""
@@ -140,9 +151,19 @@ class Network:
     split: Split | None = None
     """The choice of route, on a network whose one edge divides into single-edge branches."""
     lane_offset: dict[str, int] = field(default_factory=dict)
-    """Scenario lane of every edge's SUMO lane 0 (absent: 0). Scenario lanes are the trunk's
-    lanes, counted from its rightmost: the mainline of ``exit`` continues trunk lanes 1-3,
-    so its SUMO lane 0 is scenario lane 1."""
+    """Scenario lane of every edge's SUMO lane 0 (absent: 0), internal junction edges
+    included. Scenario lanes are the trunk's lanes, counted from its rightmost, and follow
+    the lane connections: the mainline of ``exit`` continues trunk lanes 1-3, so its SUMO
+    lane 0 is scenario lane 1 (whatever the branches' shapes)."""
+    internal: dict[str, str] = field(default_factory=dict)
+    """Internal junction edge -> the normal edge it leads onto: a vehicle on it counts as
+    on that edge (it has passed the end of the one before)."""
+    connections: dict[tuple[str, str], tuple[tuple[int, int], ...]] = field(
+        default_factory=dict)
+    """(from edge, to edge) -> the (from lane, to lane) pairs SUMO's lane connections join
+    (normal edges, SUMO lane indices)."""
+    edge_lines: dict[str, int] = field(default_factory=dict)
+    """Line of every normal edge's element in the ``.net.xml``."""
     lane_geometry: dict[str, tuple[tuple[float, float, float], ...]] = field(
         default_factory=dict)
     """(x start, x end, SUMO y) of every lane of every edge, by SUMO lane index, on a
@@ -287,6 +308,9 @@ class Scenario:
     target_speeds: tuple[float, ...] = (20.0, 25.0, 30.0)
     held_out_lane: int | None = None
     description: str = ""
+    lines: dict[str, int] = field(default_factory=dict)
+    """Line of each top-level element of the scenario file (``network``, ``population``,
+    ...), for problems found after load (the twin's refusal of a network)."""
 
     @property
     def agent_names(self) -> tuple[str, ...]:
