@@ -289,3 +289,66 @@ def test_twin_refuses_what_it_cannot_draw_with_the_network_line(corpus, net, rou
     with pytest.raises(ScenarioError, match=feature) as err:
         sumo_grid.make_env(scenario, "highway")
     assert err.value.line == line_of(path.read_text(), "<network")
+
+
+# --- item 6: what placement needs is checked at load ----------------------------------------
+
+CROWD = {'spawn_min="200" spawn_max="600" spacing="30"': 'spawn_min="0" spawn_max="2500" '
+         'spacing="{spacing}"', '<agent preferred_lane="3"/>': '<group count="{count}"/>',
+         'vehicles="64"': 'vehicles="20"'}
+
+
+def crowd(spacing: float, count: int) -> str:
+    text = GOOD
+    for old, new in CROWD.items():
+        text = text.replace(old, new.format(spacing=spacing, count=count))
+    return text
+
+
+def test_spacing_below_the_backgrounds_min_gap_is_refused(tmp_path):
+    """SUMO does not insert a vehicle closer than its follower's minGap (4lane.rou.xml's
+    background: 5 m), whatever the insertion checks; the twin would place it. Refused at
+    load, for both."""
+    text = crowd(3.5, 398)
+    err = refused(write(tmp_path, text), "spacing 3.5 m is below minGap 5 m")
+    assert err.line == line_of(text, "<population")
+
+
+def test_spacing_below_the_generated_backgrounds_min_gap_is_refused_on_override(tmp_path):
+    scenario = load_scenario(write(tmp_path, crowd(5.0, 10)))
+    scenario.with_overrides(density=5)  # its generated type keeps minGap 5 m too
+    routes = ROUTES.replace('minGap="5.0"', 'minGap="2.0"')
+    scenario = load_scenario(write(tmp_path, crowd(2.0, 10), routes))
+    with pytest.raises(ValueError, match="spacing 2 m is below minGap 5 m"):
+        scenario.with_overrides(density=5)
+
+
+@pytest.mark.parametrize("sim", SIMULATORS)
+def test_a_crowd_the_loader_accepts_is_placed_by_both(tmp_path, sim):
+    """400 agents at spacing 5 among the shipped background: SUMO refused some of them
+    before (followers' minGap); both simulators now place all on every seed tried."""
+    scenario = load_scenario(write(tmp_path, crowd(5.0, 398)))
+    env = sumo_grid.make_env(scenario, sim, seed=0)
+    try:
+        for seed in range(3):
+            env.reset(seed=seed)
+            assert len(env.agents) == 400
+    finally:
+        env.close()
+
+
+def test_a_vehicle_wider_than_its_lane_is_refused(tmp_path):
+    text = GOOD.replace('<vtype length="5" width="2"', '<vtype length="5" width="4.5"')
+    err = refused(write(tmp_path, text), "width 4.5 m is wider than the 4 m lanes")
+    assert err.line == line_of(text, "<vtype")
+
+
+@pytest.mark.parametrize("sim", SIMULATORS)
+def test_a_vehicle_as_wide_as_its_lane_runs_in_both(tmp_path, sim):
+    text = GOOD.replace('<vtype length="5" width="2"', '<vtype length="5" width="4"')
+    env = sumo_grid.make_env(load_scenario(write(tmp_path, text)), sim, seed=0, duration=2)
+    try:
+        env.reset(seed=0)
+        env.step({})
+    finally:
+        env.close()

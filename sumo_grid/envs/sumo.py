@@ -35,7 +35,7 @@ import numpy as np
 from sumo_grid.envs import placement
 from sumo_grid.envs.base import AgentState, Command, DrivingEnv
 from sumo_grid.envs.simulator import Simulator, constants
-from sumo_grid.scenario.model import Scenario
+from sumo_grid.scenario.model import DENSITY_MIN_GAP, Scenario
 
 AGENT_TYPE = "sumo_grid_agent"
 AGENT_ROUTE = "sumo_grid_agents"
@@ -72,7 +72,8 @@ def density_routes(scenario: Scenario) -> str:
     return (
         "<routes>\n"
         f'  <vType id="background" carFollowModel="IDM" accel="3.0" decel="5.0" '
-        f'emergencyDecel="9.0" tau="1.5" minGap="5.0" delta="4" length="5.0" width="2.0" '
+        f'emergencyDecel="9.0" tau="1.5" minGap="{DENSITY_MIN_GAP}" delta="4" length="5.0" '
+        'width="2.0" '
         f'sigma="0" speedFactor="normc({(lo + hi) / 2:.4f},{(hi - lo) / 4:.4f},{lo:.4f},'
         f'{hi:.4f})" {MOBIL_LIKE}/>\n'
         f'  <route id="bg" edges="{" ".join(tr.route)}"/>\n{flows}\n</routes>\n')

@@ -24,6 +24,7 @@ from sumo_grid.scenario.model import (
     MAX_DENSITY,
     MAX_TARGET_SPEEDS,
     SUBSTEPS_REMEDY,
+    SUMO_MIN_GAP,
     AgentSpec,
     Network,
     ObservationConfig,
@@ -35,6 +36,7 @@ from sumo_grid.scenario.model import (
     Traffic,
     VehicleType,
     background_count,
+    spacing_problem,
     substeps_problem,
 )
 from sumo_grid.scenario.population import draw_labels, preference_key
@@ -382,6 +384,15 @@ def _population(r: _Reader, el: etree._Element, network: Network,
         raise r.fail(el, f"spawn range [{pop.spawn_min:g}, {pop.spawn_max:g}] must be "
                      f"increasing and lie on the first route edge (length {first:.0f} m)",
                      "choose spawn_min <= spawn_max <= the edge length")
+    driven = [*route, *(e for b in network.split.branches for e in network.split.path(b))
+                       ] if network.split else route
+    narrowest = min(network.lane_widths.get(e, network.lane_width) for e in driven)
+    if vtype.width > narrowest:
+        where = el.find("vtype") if el.find("vtype") is not None else el
+        raise r.fail(where, f"width {vtype.width:g} m is wider than the {narrowest:g} m lanes "
+                     f"of the agents' route in {network.net_file.name}: SUMO refuses to "
+                     "insert such a vehicle", f"give the agents a width of at most "
+                     f"{narrowest:g} m")
     limit = min(network.edge_speeds[e] for e in route)
     if pop.initial_speed > min(vtype.max_speed, limit):
         raise r.fail(el, f"initial_speed {pop.initial_speed:g} m/s is above the agents' "
@@ -402,11 +413,11 @@ def _traffic(r: _Reader, el: etree._Element, network: Network, pop: Population) 
                      f"{network.split.trunk!r}: the background laid out at t = 0 goes on by "
                      "the lane it holds at the split", f"end the route at "
                      f"{network.split.trunk!r}")
-    routes_file, vtype = None, "background"
+    routes_file, vtype, min_gap = None, "background", _default(Traffic, "min_gap")
     density = r.num(el, "density", 0.0) or None
     if el.get("routes"):
         routes_file = _inside(r.path.parent, el.get("routes"), r.path, el, "routes")
-        vtype = check_route_file(routes_file, network)
+        vtype, min_gap = check_route_file(routes_file, network)
     if el.get("vehicles") is not None:
         vehicles = r.count(el, "vehicles", 0)
     elif density is not None:
@@ -421,8 +432,8 @@ def _traffic(r: _Reader, el: etree._Element, network: Network, pop: Population) 
                      f" m x {network.route_lanes(route)} lanes of the traffic route (at most "
                      f"{room}, {MAX_DENSITY:g} per km and lane)", f"use at most {room}")
     traffic = Traffic(routes_file=routes_file, density=density, route=route, vehicles=vehicles,
-                      vtype=vtype, speed_min=r.num(el, "speed_min", _default(Traffic,
-                                                                          "speed_min")),
+                      vtype=vtype, min_gap=min_gap,
+                      speed_min=r.num(el, "speed_min", _default(Traffic, "speed_min")),
                       speed_max=r.num(el, "speed_max", _default(Traffic, "speed_max")))
     if traffic.speed_min > traffic.speed_max:
         raise r.fail(el, "speed_min is above speed_max", "swap them")
@@ -497,8 +508,9 @@ def _held_out(r: _Reader, el: etree._Element | None, pop: Population, lanes: int
     return held_out
 
 
-def check_route_file(routes_file: Path, network: Network) -> str:
-    """Check a SUMO route file against the network; return the layout's vehicle type.
+def check_route_file(routes_file: Path, network: Network) -> tuple[str, float]:
+    """Check a SUMO route file against the network; return the layout's vehicle type and
+    the largest minGap (m) of the file's vehicle types (SUMO's 2.5 m where none is stated).
 
     Read with sumolib (vehicle types, routes, flows, vehicles and trips); lines come from
     the XSD-validated tree. Refused: edges outside the network or repeated in a route, a
@@ -589,7 +601,12 @@ def check_route_file(routes_file: Path, network: Network) -> str:
                             "has no <flow>; the background laid out at t = 0 takes the vehicle"
                             " type of the first flow", "add a <flow> with type= and a route")
     first = found["flow"][0]
-    return first.type if first.hasAttribute("type") else "DEFAULT_VEHTYPE"
+    gaps = [float(t.minGap) if t.hasAttribute("minGap") else SUMO_MIN_GAP
+            for t in found["vType"]]
+    if not gaps or any(not e.hasAttribute("type") or e.type in SUMO_TYPES
+                       for k in ("flow", "vehicle", "trip") for e in found[k]):
+        gaps.append(SUMO_MIN_GAP)  # a vehicle of SUMO's default type
+    return first.type if first.hasAttribute("type") else "DEFAULT_VEHTYPE", max(gaps)
 
 
 def _seconds(elem: Any, attr: str, default: float | None) -> float | None:
@@ -655,6 +672,11 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     population = _population(r, root.find("population"), network, root.find("finetune"))
     lanes = network.route_lanes(population.route)
     traffic = _traffic(r, root.find("traffic"), network, population)
+    problem = spacing_problem(population.spacing, traffic.min_gap)
+    if problem:
+        raise r.fail(root.find("population"), problem,
+                     f"use spacing of at least {traffic.min_gap:g} m, or a smaller minGap in "
+                     "the route file's vehicle types")
     desc = root.find("description")
     return Scenario(
         name=root.get("name"), version=int(root.get("version")), path=path, network=network,
@@ -676,6 +698,7 @@ def load_network(net_file: Path) -> Network:
     speeds: dict[str, float] = {}
     shapes: dict[str, list[list[tuple[float, float]]]] = {}
     edge_lines: dict[str, int] = {}
+    lane_widths: dict[str, float] = {}
     internal_index: dict[str, tuple[str, int]] = {}  # internal lane -> (its edge, index)
     for edge in tree.getroot().iter("edge"):
         if edge.get("function") == "internal":
@@ -688,6 +711,7 @@ def load_network(net_file: Path) -> Network:
                                 "has no lanes", "rebuild the network with netconvert")
         edges[edge.get("id")] = len(lanes)
         edge_lines[edge.get("id")] = edge.sourceline
+        lane_widths[edge.get("id")] = min(float(ln.get("width", 3.2)) for ln in lanes)
         lengths[edge.get("id")] = float(lanes[0].get("length"))
         speeds[edge.get("id")] = float(lanes[0].get("speed"))
         shapes[edge.get("id")] = [
@@ -740,6 +764,7 @@ def load_network(net_file: Path) -> Network:
         left_lane_y=left_y, straight=not features, features=tuple(features),
         edge_speeds=speeds, split=split, lane_offset=offsets, lane_geometry=geometry,
         internal=internal, connections=connections, edge_lines=edge_lines,
+        lane_widths=lane_widths,
     )
 
 

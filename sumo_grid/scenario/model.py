@@ -70,6 +70,20 @@ at load. Generous for real use (1000 agents, 100 vehicles/km/lane, an hour per e
 but a value beyond it would hang a reset or exhaust memory."""
 MAX_TARGET_SPEEDS = 10
 """Rungs of the speed ladder at most."""
+DENSITY_MIN_GAP = 5.0
+"""minGap (m) of the background type that ``density=`` traffic generates (``envs.sumo``)."""
+SUMO_MIN_GAP = 2.5
+"""SUMO's minGap (m) of a vehicle type that states none."""
+
+
+def spacing_problem(spacing: float, min_gap: float) -> str | None:
+    """Why agents kept ``spacing`` m from the background cannot all be inserted in SUMO,
+    which inserts no vehicle closer than its follower's minGap; None when they can."""
+    if spacing >= min_gap:
+        return None
+    return (f"spacing {spacing:g} m is below minGap {min_gap:g} m of the background's "
+            "vehicle types: SUMO inserts no vehicle closer to its follower than the "
+            "follower's minGap, so an agent placed in such a gap would be refused")
 
 
 def substeps_problem(timing: Timing) -> str | None:
@@ -164,6 +178,8 @@ class Network:
     (normal edges, SUMO lane indices)."""
     edge_lines: dict[str, int] = field(default_factory=dict)
     """Line of every normal edge's element in the ``.net.xml``."""
+    lane_widths: dict[str, float] = field(default_factory=dict)
+    """Width (m) of the narrowest lane of every normal edge."""
     lane_geometry: dict[str, tuple[tuple[float, float, float], ...]] = field(
         default_factory=dict)
     """(x start, x end, SUMO y) of every lane of every edge, by SUMO lane index, on a
@@ -220,6 +236,9 @@ class Traffic:
     vtype: str = "background"
     """SUMO vehicle type of the background placed at t = 0: the type of the route file's
     first flow (``density=`` traffic: the generated ``background`` type)."""
+    min_gap: float = DENSITY_MIN_GAP
+    """The largest minGap (m) among the background's vehicle types: the least spacing
+    SUMO can insert an agent with (``spacing_problem``)."""
 
 
 def background_count(density: float, network: Network, route: tuple[str, ...]) -> int:
@@ -369,9 +388,13 @@ def _apply_override(s: Scenario, key: str, value: Any) -> Scenario:
         if not 0 <= density <= MAX_DENSITY:
             raise ValueError(f"density={density}: must lie in [0, {MAX_DENSITY}] vehicles/km/"
                              "lane (0 is an empty road)")
+        problem = spacing_problem(s.population.spacing, DENSITY_MIN_GAP)
+        if density and problem:
+            raise ValueError(f"density={density:g}: {problem}")
         traffic = dataclasses.replace(
             s.traffic, routes_file=None, density=density, vtype="background",
-            vehicles=background_count(density, s.network, s.traffic.route))
+            vehicles=background_count(density, s.network, s.traffic.route),
+            min_gap=DENSITY_MIN_GAP)
         return dataclasses.replace(s, traffic=traffic)
     if key == "agents":
         n = int(value)
