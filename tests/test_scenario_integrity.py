@@ -278,6 +278,23 @@ def test_two_edge_ramp_is_a_choice_of_route(corpus):
         env.close()
 
 
+def test_a_ramp_whose_lane_ends_before_its_second_edge_is_refused(tmp_path):
+    """A 2-lane first ramp edge narrowing to 1 lane: netconvert drops its right lane, where
+    an agent on the ramp would stand for the rest of the episode."""
+    for suffix in (".nod.xml", ".con.xml", ".netccfg"):
+        (tmp_path / f"narrow{suffix}").write_text((CORPUS / f"ramp2{suffix}").read_text())
+    (tmp_path / "narrow.edg.xml").write_text((CORPUS / "ramp2.edg.xml").read_text().replace(
+        '<edge id="ramp" from="split" to="rampmid" numLanes="1"',
+        '<edge id="ramp" from="split" to="rampmid" numLanes="2"'))
+    net = build_sources(tmp_path, "narrow", tmp_path / "narrow.net.xml")
+    path = case(tmp_path, "narrow", "approach", '<agent preferred_route="ramp"/>')
+    with pytest.raises(ScenarioError, match="lane 0 of edge 'ramp' has no connection onto "
+                       "'rampend'") as err:
+        load_scenario(path)
+    assert err.value.file == str(net)
+    assert err.value.line == line_of(net.read_text(), '<edge id="ramp" ')
+
+
 @pytest.mark.parametrize(("net", "route", "feature"), [
     ("add", "wide narrow", "a changing number of lanes"),
     ("curve", "approach", "not a straight west-to-east line"),

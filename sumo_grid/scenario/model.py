@@ -32,8 +32,8 @@ LIMITS: dict[str, tuple[float, float]] = {
     "timing.decision_period": (0.001, 60.0),
     "timing.duration": (0.001, 3600.0),
     "timing.warmup": (0.0, 3600.0),
-    # decision_period / step_length: the twin simulates each substep in Python (about 4 ms
-    # with 64 vehicles), so 1000 keep a decision within seconds; SUMO's default is 10.
+    # decision_period / step_length: the twin simulates each substep in Python (about 3 ms
+    # with 4lane's 64 vehicles), so 1000 keep a decision within seconds; the default is 10.
     "timing.substeps": (1, 1000),
     "traffic.density": (0.0, MAX_DENSITY),
     "traffic.speed_min": (0.0, 70.0),
