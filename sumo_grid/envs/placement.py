@@ -8,7 +8,9 @@ stretches of its candidate lanes (a spot is free when it is ``spacing + length``
 front of every vehicle in that lane). Only when the traffic leaves no free stretch at all
 are the background vehicles around a spot drawn among those free of agents removed; the
 loader refuses populations that cannot fit even on an empty road
-(``scenario.loader.check_capacity``), so that spot always exists.
+(``scenario.loader.check_capacity``), so that spot always exists. It also refuses what SUMO
+would not insert at a free spot: a ``spacing`` below the background types' minGap (SUMO
+keeps every vehicle's follower that far behind it) and agents wider than their lanes.
 """
 
 from __future__ import annotations

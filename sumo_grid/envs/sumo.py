@@ -12,7 +12,8 @@ A seeded reset reloads SUMO with the seed, lays the background out along the roa
 simulates ``timing.warmup`` seconds (0 in the shipped scenarios) and inserts the agents
 into gaps of that traffic (``placement.place_agents``); the route file's flows keep
 feeding the start of the road. An unseeded reset puts the agents into the traffic as it
-is. Neither ever retries: SUMO takes every placed vehicle at its spot.
+is. Neither ever retries: SUMO takes every placed vehicle at its spot (the loader refuses
+what it would not take: spacing below the background's minGap, agents wider than a lane).
 
 Per decision the environment makes one ``simulationStep`` call (all substeps inside SUMO),
 one command per agent whose target changed, and reads state through subscriptions: the

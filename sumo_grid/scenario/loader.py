@@ -515,8 +515,10 @@ def check_route_file(routes_file: Path, network: Network) -> tuple[str, float]:
     Read with sumolib (vehicle types, routes, flows, vehicles and trips); lines come from
     the XSD-validated tree. Refused: edges outside the network or repeated in a route, a
     flow/vehicle naming an undefined route or type, a numeric ``departLane`` beyond its
-    first edge, ids that clash with the environment's own (prefix ``sumo_grid``), and a
-    file without a flow (the background laid out at t = 0 takes the first flow's type).
+    first edge, ids that clash with the environment's own (prefix ``sumo_grid``) or with
+    the agents' vehicles (a vehicle, flow or trip id starting ``agent_``), a flow that ends
+    before it begins, and a file without a flow (the background laid out at t = 0 takes the
+    first flow's type).
     """
     import sumolib
 
