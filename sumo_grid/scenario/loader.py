@@ -23,6 +23,8 @@ from sumo_grid.scenario.model import (
     MAX_AGENTS,
     MAX_DENSITY,
     MAX_TARGET_SPEEDS,
+    SUBSTEPS_REMEDY,
+    SUMO_MIN_GAP,
     AgentSpec,
     Network,
     ObservationConfig,
@@ -34,6 +36,8 @@ from sumo_grid.scenario.model import (
     Traffic,
     VehicleType,
     background_count,
+    spacing_problem,
+    substeps_problem,
 )
 from sumo_grid.scenario.population import draw_labels, preference_key
 from sumo_grid.scenario.shipped import (
@@ -123,6 +127,9 @@ def _inside(base: Path, ref: str, file: Path, elem: etree._Element, attr: str) -
 
 RESERVED = "sumo_grid"
 """Prefix of the ids the SUMO environment gives its own types, routes and vehicles."""
+AGENT_PREFIX = "agent_"
+"""Prefix of the agents' names; their SUMO vehicles are ``agent_N.<episode>``, so no route
+file vehicle, flow (whose vehicles are ``<flow id>.N``) or trip may start with it."""
 SUMO_TYPES = frozenset({"DEFAULT_VEHTYPE", "DEFAULT_PEDTYPE", "DEFAULT_BIKETYPE",
                         "DEFAULT_CONTAINERTYPE", "DEFAULT_TAXITYPE", "DEFAULT_RAILTYPE"})
 """Vehicle types every SUMO simulation defines."""
@@ -168,7 +175,8 @@ class _Reader:
         """An integer attribute within ``LIMITS``, or ``default`` when absent."""
         if elem is None or elem.get(attr) is None:
             return default
-        return int(self._bounded(elem, attr, int(elem.get(attr)), f"{_tag(elem)}.{attr}"))
+        return int(self._bounded(elem, attr, xsd_integer(elem.get(attr)),
+                                 f"{_tag(elem)}.{attr}"))
 
     @staticmethod
     def boolean(elem: etree._Element | None, attr: str, default: bool) -> bool:
@@ -196,12 +204,18 @@ class _Reader:
         """A lane index of the population's route (0 = rightmost), or None."""
         if elem is None or elem.get(attr) is None:
             return None
-        lane = int(elem.get(attr))
+        lane = xsd_integer(elem.get(attr))
         if lane >= lanes:
             raise self.fail(elem, f"{attr}={lane} does not exist: the route has lanes "
                             f"0..{lanes - 1} (0 is the rightmost)",
                             f"use a lane index below {lanes}")
         return lane
+
+
+def xsd_integer(text: str) -> int:
+    """An XSD-validated integer attribute: the one parsing rule for lanes and counts (XSD
+    collapses whitespace and allows a sign and leading zeros: ``" +02 "`` is 2)."""
+    return int(text.strip())
 
 
 def _tag(elem: etree._Element) -> str:
@@ -227,6 +241,9 @@ def _network(r: _Reader, el: etree._Element) -> Network:
 
 def _timing(r: _Reader, el: etree._Element) -> Timing:
     timing = Timing(**{f.name: r.num(el, f.name, f.default) for f in dataclasses.fields(Timing)})
+    problem = substeps_problem(timing)
+    if problem:
+        raise r.fail(el, problem, SUBSTEPS_REMEDY)
     ratio = timing.decision_period / timing.step_length
     if abs(ratio - round(ratio)) > 1e-6:
         raise r.fail(el, f"decision_period {timing.decision_period} is not a whole number of "
@@ -262,7 +279,7 @@ def _agents(r: _Reader, el: etree._Element, network: Network, lanes: int,
         start = r.lane(elem, "start_lane", lanes)
         for k in range(count):
             agents.append(AgentSpec(
-                name=f"agent_{len(agents)}", index=len(agents), preferred_lane=lane_of[k],
+                name=f"{AGENT_PREFIX}{len(agents)}", index=len(agents), preferred_lane=lane_of[k],
                 preferred_route=route_of[k], start_lane=start))
     return tuple(agents)
 
@@ -294,9 +311,6 @@ def _drawn_lanes(r: _Reader, elem: etree._Element, count: int, lanes: int,
         if elem.get("lane_weights") is not None:
             raise r.fail(elem, "lane_weights without preferred_lane=\"drawn\"",
                          "add preferred_lane=\"drawn\" or remove lane_weights")
-        if elem.get("preferred_lane") is not None and not elem.get("preferred_lane").isdigit():
-            raise r.fail(elem, f"preferred_lane={elem.get('preferred_lane')!r}",
-                         "give a lane index or \"drawn\"")
         return [r.lane(elem, "preferred_lane", lanes)] * count
     text = elem.get("lane_weights")
     if text is None:  # uniform over the lanes fine-tuning does not keep for itself
@@ -370,12 +384,22 @@ def _population(r: _Reader, el: etree._Element, network: Network,
         raise r.fail(el, f"spawn range [{pop.spawn_min:g}, {pop.spawn_max:g}] must be "
                      f"increasing and lie on the first route edge (length {first:.0f} m)",
                      "choose spawn_min <= spawn_max <= the edge length")
+    driven = [*route, *(e for b in network.split.branches for e in network.split.path(b))
+                       ] if network.split else route
+    narrowest = min(network.lane_widths.get(e, network.lane_width) for e in driven)
+    if vtype.width > narrowest:
+        where = el.find("vtype") if el.find("vtype") is not None else el
+        raise r.fail(where, f"width {vtype.width:g} m is wider than the {narrowest:g} m lanes "
+                     f"of the agents' route in {network.net_file.name}: SUMO refuses to "
+                     "insert such a vehicle", f"give the agents a width of at most "
+                     f"{narrowest:g} m")
     limit = min(network.edge_speeds[e] for e in route)
     if pop.initial_speed > min(vtype.max_speed, limit):
         raise r.fail(el, f"initial_speed {pop.initial_speed:g} m/s is above the agents' "
                      f"max_speed {vtype.max_speed:g} or the route's speed limit {limit:g} m/s",
                      f"use an initial_speed of at most {min(vtype.max_speed, limit):g}")
     check_capacity(pop, lanes, r.path, el.sourceline)
+    check_route_lanes(network, route, r.path, el.sourceline)
     return pop
 
 
@@ -389,11 +413,11 @@ def _traffic(r: _Reader, el: etree._Element, network: Network, pop: Population) 
                      f"{network.split.trunk!r}: the background laid out at t = 0 goes on by "
                      "the lane it holds at the split", f"end the route at "
                      f"{network.split.trunk!r}")
-    routes_file, vtype = None, "background"
+    routes_file, vtype, min_gap = None, "background", _default(Traffic, "min_gap")
     density = r.num(el, "density", 0.0) or None
     if el.get("routes"):
         routes_file = _inside(r.path.parent, el.get("routes"), r.path, el, "routes")
-        vtype = check_route_file(routes_file, network)
+        vtype, min_gap = check_route_file(routes_file, network)
     if el.get("vehicles") is not None:
         vehicles = r.count(el, "vehicles", 0)
     elif density is not None:
@@ -408,8 +432,8 @@ def _traffic(r: _Reader, el: etree._Element, network: Network, pop: Population) 
                      f" m x {network.route_lanes(route)} lanes of the traffic route (at most "
                      f"{room}, {MAX_DENSITY:g} per km and lane)", f"use at most {room}")
     traffic = Traffic(routes_file=routes_file, density=density, route=route, vehicles=vehicles,
-                      vtype=vtype, speed_min=r.num(el, "speed_min", _default(Traffic,
-                                                                          "speed_min")),
+                      vtype=vtype, min_gap=min_gap,
+                      speed_min=r.num(el, "speed_min", _default(Traffic, "speed_min")),
                       speed_max=r.num(el, "speed_max", _default(Traffic, "speed_max")))
     if traffic.speed_min > traffic.speed_max:
         raise r.fail(el, "speed_min is above speed_max", "swap them")
@@ -484,14 +508,17 @@ def _held_out(r: _Reader, el: etree._Element | None, pop: Population, lanes: int
     return held_out
 
 
-def check_route_file(routes_file: Path, network: Network) -> str:
-    """Check a SUMO route file against the network; return the layout's vehicle type.
+def check_route_file(routes_file: Path, network: Network) -> tuple[str, float]:
+    """Check a SUMO route file against the network; return the layout's vehicle type and
+    the largest minGap (m) of the file's vehicle types (SUMO's 2.5 m where none is stated).
 
     Read with sumolib (vehicle types, routes, flows, vehicles and trips); lines come from
     the XSD-validated tree. Refused: edges outside the network or repeated in a route, a
     flow/vehicle naming an undefined route or type, a numeric ``departLane`` beyond its
-    first edge, ids that clash with the environment's own (prefix ``sumo_grid``), and a
-    file without a flow (the background laid out at t = 0 takes the first flow's type).
+    first edge, ids that clash with the environment's own (prefix ``sumo_grid``) or with
+    the agents' vehicles (a vehicle, flow or trip id starting ``agent_``), a flow that ends
+    before it begins, and a file without a flow (the background laid out at t = 0 takes the
+    first flow's type).
     """
     import sumolib
 
@@ -518,6 +545,17 @@ def check_route_file(routes_file: Path, network: Network) -> str:
                 raise fail(kind, ident, f"id {ident!r} starts with {RESERVED!r}, which the "
                            "environment reserves for its own types, routes and vehicles",
                            "rename it")
+            if ident and kind in ("flow", "vehicle", "trip") and ident.startswith(AGENT_PREFIX):
+                raise fail(kind, ident, f"id {ident!r} starts with {AGENT_PREFIX!r}: the "
+                           "agents' vehicles are agent_N.<episode>, and SUMO stops the "
+                           "episode at a second vehicle of the same id",
+                           f"rename the {kind} so that its id does not start with "
+                           f"{AGENT_PREFIX!r}")
+    for flow in found["flow"]:
+        begin, end = _seconds(flow, "begin", 0.0), _seconds(flow, "end", None)
+        if begin is not None and end is not None and end < begin:
+            raise fail("flow", flow.id, f"flow {flow.id!r} ends at {end:g} before it begins "
+                       f"at {begin:g} s", "give end a time after begin (or drop end)")
     for route_id, edges in routes.items():
         for edge in edges:
             if edge not in network.edges:
@@ -565,7 +603,25 @@ def check_route_file(routes_file: Path, network: Network) -> str:
                             "has no <flow>; the background laid out at t = 0 takes the vehicle"
                             " type of the first flow", "add a <flow> with type= and a route")
     first = found["flow"][0]
-    return first.type if first.hasAttribute("type") else "DEFAULT_VEHTYPE"
+    gaps = [float(t.minGap) if t.hasAttribute("minGap") else SUMO_MIN_GAP
+            for t in found["vType"]]
+    if not gaps or any(not e.hasAttribute("type") or e.type in SUMO_TYPES
+                       for k in ("flow", "vehicle", "trip") for e in found[k]):
+        gaps.append(SUMO_MIN_GAP)  # a vehicle of SUMO's default type
+    return first.type if first.hasAttribute("type") else "DEFAULT_VEHTYPE", max(gaps)
+
+
+def _seconds(elem: Any, attr: str, default: float | None) -> float | None:
+    """A SUMO time attribute in seconds (plain or ``h:m:s``); ``default`` when absent, None
+    when SUMO's own reading is needed (a form we do not parse)."""
+    if not elem.hasAttribute(attr):
+        return default
+    text = getattr(elem, attr).strip()
+    try:
+        parts = [float(p) for p in text.split(":")]
+    except ValueError:
+        return None
+    return sum(v * 60.0 ** k for k, v in enumerate(reversed(parts)))
 
 
 def check_capacity(pop: Population, lanes: int, path: Path, line: int | None) -> None:
@@ -618,6 +674,11 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     population = _population(r, root.find("population"), network, root.find("finetune"))
     lanes = network.route_lanes(population.route)
     traffic = _traffic(r, root.find("traffic"), network, population)
+    problem = spacing_problem(population.spacing, traffic.min_gap)
+    if problem:
+        raise r.fail(root.find("population"), problem,
+                     f"use spacing of at least {traffic.min_gap:g} m, or a smaller minGap in "
+                     "the route file's vehicle types")
     desc = root.find("description")
     return Scenario(
         name=root.get("name"), version=int(root.get("version")), path=path, network=network,
@@ -627,6 +688,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         target_speeds=_target_speeds(r, root.find("actions"), population.vtype),
         held_out_lane=_held_out(r, root.find("finetune"), population, lanes),
         description=(desc.text or "").strip() if desc is not None else "",
+        lines={el.tag: el.sourceline for el in root if isinstance(el.tag, str)},
     )
 
 
@@ -637,14 +699,21 @@ def load_network(net_file: Path) -> Network:
     lengths: dict[str, float] = {}
     speeds: dict[str, float] = {}
     shapes: dict[str, list[list[tuple[float, float]]]] = {}
+    edge_lines: dict[str, int] = {}
+    lane_widths: dict[str, float] = {}
+    internal_index: dict[str, tuple[str, int]] = {}  # internal lane -> (its edge, index)
     for edge in tree.getroot().iter("edge"):
         if edge.get("function") == "internal":
+            for lane in edge.findall("lane"):
+                internal_index[lane.get("id")] = (edge.get("id"), int(lane.get("index")))
             continue
         lanes = edge.findall("lane")
         if not lanes:
             raise ScenarioError(net_file, edge.sourceline, "edge", f"edge {edge.get('id')!r} "
                                 "has no lanes", "rebuild the network with netconvert")
         edges[edge.get("id")] = len(lanes)
+        edge_lines[edge.get("id")] = edge.sourceline
+        lane_widths[edge.get("id")] = min(float(ln.get("width", 3.2)) for ln in lanes)
         lengths[edge.get("id")] = float(lanes[0].get("length"))
         speeds[edge.get("id")] = float(lanes[0].get("speed"))
         shapes[edge.get("id")] = [
@@ -654,6 +723,16 @@ def load_network(net_file: Path) -> Network:
     if not edges:
         raise ScenarioError(net_file, 1, "net", "the network has no edges",
                             "build it from plain XML with netconvert (see networks/build.py)")
+    pairs: dict[tuple[str, str], set[tuple[int, int]]] = {}
+    vias: list[tuple[str, str, int]] = []  # (internal lane, to edge, to lane)
+    for conn in tree.getroot().iter("connection"):
+        a, b = conn.get("from"), conn.get("to")
+        if a in edges and b in edges:
+            pairs.setdefault((a, b), set()).add((int(conn.get("fromLane")),
+                                                 int(conn.get("toLane"))))
+            if conn.get("via"):
+                vias.append((conn.get("via"), b, int(conn.get("toLane"))))
+    connections = {k: tuple(sorted(v)) for k, v in pairs.items()}
     first = next(iter(edges))
     lane_shapes = shapes[first]
     widths = [float(ln.get("width", 3.2)) for ln in tree.getroot().iter("lane")]
@@ -668,48 +747,92 @@ def load_network(net_file: Path) -> Network:
             features.append("a lane that is not a straight west-to-east line")
             break
     left_y = lane_shapes[-1][0][1]
-    split, offsets, geometry, why = _route_choice(tree, edges, shapes, widths[0])
+    split, offsets, geometry, why = _route_choice(net_file, edges, connections, edge_lines,
+                                                  shapes, widths[0])
     if split is not None:
         features = [f"an off-ramp: edge {split.trunk!r} divides into "
                     f"{', '.join(repr(b) for b in split.branches)}"]
         if why:
             features.append(why)
+    # A junction's internal lane is numbered as the lane it leads onto.
+    internal: dict[str, str] = {}
+    for via, to, to_lane in vias:
+        if via in internal_index:
+            edge, index = internal_index[via]
+            internal[edge] = to
+            offsets.setdefault(edge, to_lane + offsets.get(to, 0) - index)
     return Network(
         net_file=net_file, edges=edges, edge_lengths=lengths, lane_width=widths[0],
         left_lane_y=left_y, straight=not features, features=tuple(features),
         edge_speeds=speeds, split=split, lane_offset=offsets, lane_geometry=geometry,
+        internal=internal, connections=connections, edge_lines=edge_lines,
+        lane_widths=lane_widths,
     )
 
 
-def _route_choice(tree: etree._ElementTree, edges: dict[str, int],
+def _route_choice(net_file: Path, edges: dict[str, int],
+                  connections: dict[tuple[str, str], tuple[tuple[int, int], ...]],
+                  edge_lines: dict[str, int],
                   shapes: dict[str, list[list[tuple[float, float]]]], width: float
                   ) -> tuple[Split | None, dict[str, int], dict[str, tuple], str]:
     """The split of a network with a choice of route, read from its lane connections.
 
     Returns (split, lane offsets, lane geometry, why not parallel): a split exists when one
-    edge leads onto several edges that lead nowhere further, each of its lanes onto one of
-    them. The lane offsets and geometry are filled when every lane runs straight west to
-    east on the split edge's lane grid (what highway-env's straight lanes can match);
-    otherwise ``why`` says which lane does not.
+    edge leads onto several edges, each of its lanes onto one of them, and each of those
+    goes on through a chain of single edges (or ends). The lane offsets come from the
+    connections (a branch's SUMO lane j continues trunk lane j + offset, the same offset for
+    all of its lanes; a chain keeps its branch's lanes); a network whose connections do not
+    number the lanes so is refused. The geometry is filled when every lane runs straight
+    west to east on the split edge's lane grid (what highway-env's straight lanes can
+    match); otherwise ``why`` says which lane does not.
     """
     successors: dict[str, dict[str, set[int]]] = {}
-    for conn in tree.getroot().iter("connection"):
-        a, b = conn.get("from"), conn.get("to")
-        if a in edges and b in edges:
-            successors.setdefault(a, {}).setdefault(b, set()).add(int(conn.get("fromLane")))
+    for (a, b), lanes in connections.items():
+        successors.setdefault(a, {})[b] = {i for i, _ in lanes}
     dividing = [e for e, nxt in successors.items() if len(nxt) > 1]
     if len(dividing) != 1:
         return None, {}, {}, ""
     trunk = dividing[0]
     branches = successors[trunk]
-    if any(b in successors for b in branches) or any(
-            len([b for b, lanes in branches.items() if k in lanes]) != 1
-            for k in range(edges[trunk])):
+    if any(len([b for b, lanes in branches.items() if k in lanes]) != 1
+           for k in range(edges[trunk])):
         return None, {}, {}, ""
+    beyond: dict[str, tuple[str, ...]] = {}
+    for branch in branches:
+        chain, edge = [], branch
+        while edge in successors:
+            if len(successors[edge]) != 1:  # a second split: not a chain
+                return None, {}, {}, ""
+            (edge,) = successors[edge]
+            if edge == trunk or edge in branches or edge in chain:
+                return None, {}, {}, ""
+            chain.append(edge)
+        if chain:
+            beyond[branch] = tuple(chain)
+    offsets: dict[str, int] = {}
+
+    def refuse(edge: str, problem: str) -> ScenarioError:
+        return ScenarioError(net_file, edge_lines.get(edge), "edge", problem,
+                             "rebuild the network so that every lane goes on in its own "
+                             "lane (a .con.xml with a connection per lane, in order)")
+
+    for branch in branches:
+        shifts = {i - j for i, j in connections[(trunk, branch)]}
+        if len(shifts) != 1:
+            raise refuse(trunk, f"the lanes of {trunk!r} lead onto {branch!r} out of order "
+                         f"({connections[(trunk, branch)]} as (lane, {branch} lane)): a "
+                         "vehicle's lane would have no one number along its route")
+        offsets[branch] = shifts.pop()
+        path = (branch, *beyond.get(branch, ()))
+        for a, b in itertools.pairwise(path):
+            offsets[b] = offsets[branch]
+            problem = _lane_goes_on(a, b, edges[a], connections)
+            if problem:
+                raise refuse(a, problem)
     trunk_ys = [lane[0][1] for lane in shapes[trunk]]
     x = max(p[0] for lane in shapes[trunk] for p in lane)
-    split = Split(trunk=trunk, x=x, branches={b: tuple(sorted(branches[b])) for b in branches})
-    offsets: dict[str, int] = {}
+    split = Split(trunk=trunk, x=x, branches={b: tuple(sorted(branches[b])) for b in branches},
+                  beyond=beyond)
     geometry: dict[str, tuple] = {}
     for edge, lanes in shapes.items():
         rows = []
@@ -718,13 +841,46 @@ def _route_choice(tree: etree._ElementTree, edges: dict[str, int],
             grid = (lane[0][1] - trunk_ys[0]) / width
             if len(lane) != 2 or len(ys) != 1 or lane[1][0] <= lane[0][0] or abs(
                     grid - round(grid)) > 1e-6:
-                return split, {}, {}, (f"lane {k} of edge {edge!r} is not a straight "
-                                       "west-to-east line on the lanes of the trunk")
-            if k == 0:
-                offsets[edge] = round(grid)
+                return split, offsets, {}, (f"lane {k} of edge {edge!r} is not a straight "
+                                            "west-to-east line on the lanes of the trunk")
             rows.append((lane[0][0], lane[1][0], lane[0][1]))
         geometry[edge] = tuple(rows)
     return split, offsets, geometry, ""
+
+
+def _lane_goes_on(a: str, b: str, lanes: int,
+                  connections: dict[tuple[str, str], tuple[tuple[int, int], ...]]
+                  ) -> str | None:
+    """Why lanes ``0 .. lanes - 1`` of edge ``a`` do not each go on in the lane of the same
+    number of edge ``b`` (the next on a route, same numbering); None when they do."""
+    pairs = connections.get((a, b), ())
+    for k in range(lanes):
+        to = sorted(j for i, j in pairs if i == k)
+        if not to:
+            return (f"lane {k} of edge {a!r} has no connection onto {b!r} (a lane drop or a "
+                    "dead end): an agent keeps its lane unless its action changes it, and "
+                    "would stand at the lane's end for the rest of the episode")
+        if k not in to:
+            return (f"lane {k} of edge {a!r} goes on as lane {to[0]} of {b!r}: the lane "
+                    "numbers would change along the route (a lane added or dropped on the "
+                    "right), so one lane would be paid as another")
+    return None
+
+
+def check_route_lanes(network: Network, route: tuple[str, ...], path: Path,
+                      line: int | None) -> None:
+    """Refuse a population route on which a lane an agent may hold ends or changes its
+    number from one edge to the next (``_lane_goes_on``); lanes are counted along the
+    route, SUMO's lane 0 the rightmost of each edge."""
+    lanes = network.route_lanes(route)
+    for a, b in itertools.pairwise(route):
+        problem = _lane_goes_on(a, b, lanes, network.connections)
+        if problem:
+            raise ScenarioError(path, line, "population", f"route {' '.join(route)!r} of "
+                                f"{network.net_file.name}: {problem}",
+                                "end the route before that edge, or rebuild the network so "
+                                "that each lane goes on in the lane of its number (a "
+                                ".con.xml connection per lane)")
 
 
 def describe(scenario: Scenario) -> dict[str, Any]:

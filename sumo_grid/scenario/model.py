@@ -32,6 +32,9 @@ LIMITS: dict[str, tuple[float, float]] = {
     "timing.decision_period": (0.001, 60.0),
     "timing.duration": (0.001, 3600.0),
     "timing.warmup": (0.0, 3600.0),
+    # decision_period / step_length: the twin simulates each substep in Python (about 3 ms
+    # with 4lane's 64 vehicles), so 1000 keep a decision within seconds; the default is 10.
+    "timing.substeps": (1, 1000),
     "traffic.density": (0.0, MAX_DENSITY),
     "traffic.speed_min": (0.0, 70.0),
     "traffic.speed_max": (0.0, 70.0),
@@ -67,6 +70,35 @@ at load. Generous for real use (1000 agents, 100 vehicles/km/lane, an hour per e
 but a value beyond it would hang a reset or exhaust memory."""
 MAX_TARGET_SPEEDS = 10
 """Rungs of the speed ladder at most."""
+DENSITY_MIN_GAP = 5.0
+"""minGap (m) of the background type that ``density=`` traffic generates (``envs.sumo``)."""
+SUMO_MIN_GAP = 2.5
+"""SUMO's minGap (m) of a vehicle type that states none."""
+
+
+def spacing_problem(spacing: float, min_gap: float) -> str | None:
+    """Why agents kept ``spacing`` m from the background cannot all be inserted in SUMO,
+    which inserts no vehicle closer than its follower's minGap; None when they can."""
+    if spacing >= min_gap:
+        return None
+    return (f"spacing {spacing:g} m is below minGap {min_gap:g} m of the background's "
+            "vehicle types: SUMO inserts no vehicle closer to its follower than the "
+            "follower's minGap, so an agent placed in such a gap would be refused")
+
+
+def substeps_problem(timing: Timing) -> str | None:
+    """Why ``timing`` has too many substeps per decision (``LIMITS["timing.substeps"]``),
+    or None when it is within the bound."""
+    hi = LIMITS["timing.substeps"][1]
+    n = timing.decision_period / timing.step_length
+    if n <= hi + 1e-6:
+        return None
+    return (f"decision_period {timing.decision_period:g} s / step_length "
+            f"{timing.step_length:g} s = {n:.0f} substeps per decision, at most {hi:g} "
+            "(sumo_grid/scenario/model.py LIMITS: the twin simulates every substep)")
+
+
+SUBSTEPS_REMEDY = "raise step_length or shorten decision_period"
 
 
 def check_limit(key: str, value: float) -> float:
@@ -92,6 +124,17 @@ class Split:
     """SUMO x of the split: where the trunk's lanes end and the branches' begin."""
     branches: dict[str, tuple[int, ...]]
     """Branch edge -> the trunk lanes (0 = rightmost) that lead onto it."""
+    beyond: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    """Branch edge -> the edges a branch goes on through, in driving order (a ramp of two
+    edges: its second); absent: the branch ends the route."""
+
+    def path(self, branch: str) -> tuple[str, ...]:
+        """The edges from the split to the end of ``branch``'s route, ``branch`` first."""
+        return (branch, *self.beyond.get(branch, ()))
+
+    def route_of(self, edge: str) -> str:
+        """The branch whose path ``edge`` is on; "" on the trunk or before it."""
+        return next((b for b in self.branches if edge in self.path(b)), "")
 
     def branch_of(self, lane: int) -> str:
         """The branch that trunk lane ``lane`` leads onto."""
@@ -122,9 +165,21 @@ class Network:
     split: Split | None = None
     """The choice of route, on a network whose one edge divides into single-edge branches."""
     lane_offset: dict[str, int] = field(default_factory=dict)
-    """Scenario lane of every edge's SUMO lane 0 (absent: 0). Scenario lanes are the trunk's
-    lanes, counted from its rightmost: the mainline of ``exit`` continues trunk lanes 1-3,
-    so its SUMO lane 0 is scenario lane 1."""
+    """Scenario lane of every edge's SUMO lane 0 (absent: 0), internal junction edges
+    included. Scenario lanes are the trunk's lanes, counted from its rightmost, and follow
+    the lane connections: the mainline of ``exit`` continues trunk lanes 1-3, so its SUMO
+    lane 0 is scenario lane 1 (whatever the branches' shapes)."""
+    internal: dict[str, str] = field(default_factory=dict)
+    """Internal junction edge -> the normal edge it leads onto: a vehicle on it counts as
+    on that edge (it has passed the end of the one before)."""
+    connections: dict[tuple[str, str], tuple[tuple[int, int], ...]] = field(
+        default_factory=dict)
+    """(from edge, to edge) -> the (from lane, to lane) pairs SUMO's lane connections join
+    (normal edges, SUMO lane indices)."""
+    edge_lines: dict[str, int] = field(default_factory=dict)
+    """Line of every normal edge's element in the ``.net.xml``."""
+    lane_widths: dict[str, float] = field(default_factory=dict)
+    """Width (m) of the narrowest lane of every normal edge."""
     lane_geometry: dict[str, tuple[tuple[float, float, float], ...]] = field(
         default_factory=dict)
     """(x start, x end, SUMO y) of every lane of every edge, by SUMO lane index, on a
@@ -181,6 +236,9 @@ class Traffic:
     vtype: str = "background"
     """SUMO vehicle type of the background placed at t = 0: the type of the route file's
     first flow (``density=`` traffic: the generated ``background`` type)."""
+    min_gap: float = DENSITY_MIN_GAP
+    """The largest minGap (m) among the background's vehicle types: the least spacing
+    SUMO can insert an agent with (``spacing_problem``)."""
 
 
 def background_count(density: float, network: Network, route: tuple[str, ...]) -> int:
@@ -269,6 +327,9 @@ class Scenario:
     target_speeds: tuple[float, ...] = (20.0, 25.0, 30.0)
     held_out_lane: int | None = None
     description: str = ""
+    lines: dict[str, int] = field(default_factory=dict)
+    """Line of each top-level element of the scenario file (``network``, ``population``,
+    ...), for problems found after load (the twin's refusal of a network)."""
 
     @property
     def agent_names(self) -> tuple[str, ...]:
@@ -308,7 +369,11 @@ def _apply_override(s: Scenario, key: str, value: Any) -> Scenario:
     reward_fields = {f.name for f in dataclasses.fields(RewardConfig)}
     if key in timing_fields:
         value = check_limit(f"timing.{key}", float(value))
-        return dataclasses.replace(s, timing=dataclasses.replace(s.timing, **{key: value}))
+        timing = dataclasses.replace(s.timing, **{key: value})
+        problem = substeps_problem(timing)
+        if problem:
+            raise ValueError(f"{problem}; {SUBSTEPS_REMEDY}")
+        return dataclasses.replace(s, timing=timing)
     if key.startswith("reward_") and key[len("reward_") :] in reward_fields:
         reward = dataclasses.replace(s.reward, **{key[len("reward_") :]: value})
         return dataclasses.replace(s, reward=reward)
@@ -323,9 +388,13 @@ def _apply_override(s: Scenario, key: str, value: Any) -> Scenario:
         if not 0 <= density <= MAX_DENSITY:
             raise ValueError(f"density={density}: must lie in [0, {MAX_DENSITY}] vehicles/km/"
                              "lane (0 is an empty road)")
+        problem = spacing_problem(s.population.spacing, DENSITY_MIN_GAP)
+        if density and problem:
+            raise ValueError(f"density={density:g}: {problem}")
         traffic = dataclasses.replace(
             s.traffic, routes_file=None, density=density, vtype="background",
-            vehicles=background_count(density, s.network, s.traffic.route))
+            vehicles=background_count(density, s.network, s.traffic.route),
+            min_gap=DENSITY_MIN_GAP)
         return dataclasses.replace(s, traffic=traffic)
     if key == "agents":
         n = int(value)
