@@ -17,7 +17,7 @@
      Background: 24 vehicles laid out along the approach at t = 0 (about 6 per km and lane,
      as 4lane), going on by their lane at the split; SUMO's flows (exit.rou.xml) feed both
      routes. Fine-tuning holds out lane 0, the exit lane, which no agent prefers. -->
-<scenario name="exit" version="1">
+<scenario name="exit" version="2">
   <description>Highway exit: agents 0-1 prefer the off-ramp, 2-3 the mainline; lanes 3, 1, 2, 3 on top.</description>
   <network name="exit"/>
   <timing step_length="0.1" decision_period="1.0" duration="40" warmup="0"/>
