@@ -16,7 +16,8 @@
      the other branch; nobody reaches the end of a branch within 40 s.
      Background: 24 vehicles laid out along the approach at t = 0 (about 6 per km and lane,
      as 4lane), going on by their lane at the split; SUMO's flows (exit.rou.xml) feed both
-     routes. Fine-tuning holds out lane 0, the exit lane, which no agent prefers. -->
+     routes. Fine-tuning holds out lane 0, the exit lane, which no agent prefers.
+     Version 2: the twin reports the branch once the front passes the split, as SUMO does. -->
 <scenario name="exit" version="2">
   <description>Highway exit: agents 0-1 prefer the off-ramp, 2-3 the mainline; lanes 3, 1, 2, 3 on top.</description>
   <network name="exit"/>
