@@ -1,0 +1,119 @@
+"""The run folder's layout: every path the stages, the catalogue and the report read or
+write under ``out=DIR``, in one object (the run folder is the bus between stages).
+
+    DIR/run.json                         the resolved config, scenario and provenance
+    DIR/<stage>/metrics.json, timing.json, fingerprint
+    DIR/ippo/policies/<learner>/         the IPPO experts (learners.json maps agents)
+    DIR/grid/model/                      the fitted GRID model
+    DIR/record/, DIR/record/expert/      recordings, expert demonstrations
+    DIR/<method folder>/                 each method's policy folder (``study.methods``)
+    DIR/baselines/airl/reward/           AIRL's learnt reward
+    DIR/finetune/curves.csv              fine-tuning curves
+    DIR/evaluate/results.parquet         every policy in both simulators
+    DIR/report/                          the run's report
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from sumo_grid.study.methods import METHODS, Method
+
+
+@dataclass(frozen=True)
+class RunLayout:
+    """The paths of one run folder (nothing is created or read here)."""
+
+    root: Path
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "root", Path(self.root))
+
+    @property
+    def run_json(self) -> Path:
+        """The run's record (``run.json``)."""
+        return self.root / "run.json"
+
+    def stage(self, name: str) -> Path:
+        """A stage's folder."""
+        return self.root / name
+
+    def metrics(self, stage: str) -> Path:
+        """A stage's ``metrics.json``."""
+        return self.stage(stage) / "metrics.json"
+
+    def timing(self, stage: str) -> Path:
+        """A stage's ``timing.json``."""
+        return self.stage(stage) / "timing.json"
+
+    def fingerprint(self, stage: str) -> Path:
+        """A stage's fingerprint file."""
+        return self.stage(stage) / "fingerprint"
+
+    def timings(self) -> list[Path]:
+        """Every stage's ``timing.json`` that exists, sorted."""
+        return sorted(self.root.glob("*/timing.json"))
+
+    # ippo
+    @property
+    def learners_json(self) -> Path:
+        """Agent -> learner mapping of the IPPO population."""
+        return self.stage("ippo") / "learners.json"
+
+    def expert_policy(self, learner: str) -> Path:
+        """One IPPO learner's policy folder."""
+        return self.root / METHODS["ippo"].folder / learner
+
+    # grid and record
+    @property
+    def grid_model(self) -> Path:
+        """The fitted GRID model."""
+        return self.stage("grid") / "model"
+
+    @property
+    def recordings(self) -> Path:
+        """The record stage's recordings."""
+        return self.stage("record")
+
+    @property
+    def expert_demonstrations(self) -> Path:
+        """The expert demonstrations (``record.expert_episodes``)."""
+        return self.stage("record") / "expert"
+
+    # methods
+    def policy(self, method: str | Method) -> Path:
+        """A method's policy folder (``study.methods``)."""
+        record = METHODS[method] if isinstance(method, str) else method
+        if record.folder is None:
+            raise ValueError(f"method {record.name} is built in; it has no policy folder")
+        return self.root / record.folder
+
+    def method_dir(self, method: str | Method) -> Path:
+        """The folder holding a method's policy folder and its training."""
+        return self.policy(method).parent
+
+    @property
+    def airl_reward(self) -> Path:
+        """AIRL's learnt reward."""
+        return self.stage("baselines") / "airl" / "reward"
+
+    @property
+    def finetune_curves(self) -> Path:
+        """The fine-tuning curves."""
+        return self.stage("finetune") / "curves.csv"
+
+    # evaluate and report
+    @property
+    def results(self) -> Path:
+        """Every policy's vehicle-episodes in both simulators."""
+        return self.stage("evaluate") / "results.parquet"
+
+    @property
+    def report(self) -> Path:
+        """The run's own report folder."""
+        return self.root / "report"
+
+    def relative(self, path: Path) -> str:
+        """``path`` relative to the run folder, as the metrics files name it."""
+        return Path(path).relative_to(self.root).as_posix()

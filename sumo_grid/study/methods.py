@@ -1,0 +1,155 @@
+"""One record per method of the study: its name in the results, the paper's label, its
+kind, its policy folder in a run, the stage that trains it, the prior it is fine-tuned
+from and the GRID paper's published figures where the paper has them.
+
+Everything that lists methods reads ``METHODS``: the evaluate stage's catalogue, the
+fine-tuning stage, the cross-simulator report and its figures. Adding a baseline is its
+trainer (a stage writing a policy folder) plus one ``register(Method(...))``.
+
+Kinds: ``reference`` (a built-in policy), ``expert`` (the IPPO demonstrators, each
+driving its own vehicle), ``generalist`` (one policy for every controlled vehicle, also
+evaluated alone) and ``finetune`` (fine-tuned priors, the specialists and the Wrong
+Specialist's prior; one policy for every vehicle).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+Figure = tuple[float, float | None]
+"""A published (mean, s.e.); s.e. None where the paper gives none."""
+
+KINDS: tuple[str, ...] = ("reference", "expert", "generalist", "finetune")
+
+PAPER_SCENARIO = "4lane"
+"""The scenario the paper's figures describe (highway-env, 3 controlled vehicles, 4
+lanes): its columns appear only in reports of this scenario."""
+PAPER_VEHICLES = 3
+"""Controlled vehicles in the paper's evaluation."""
+PAPER_SIMULATOR = "highway"
+"""The paper evaluated in highway-env only."""
+
+
+@dataclass(frozen=True)
+class Method:
+    """One method of the study."""
+
+    name: str
+    """Its name in the results (``results.parquet``'s ``method``/``policy``)."""
+    label: str
+    """The paper's name for it."""
+    kind: str
+    """One of ``KINDS``."""
+    folder: str | None = None
+    """Its policy folder under the run directory (experts: the folder of the learners'
+    folders); None for a built-in."""
+    trainer: str | None = None
+    """The stage that trains it (None for a built-in)."""
+    prior: str | None = None
+    """``finetune``: the method whose policy it starts from (None: from scratch)."""
+    finetune_key: str | None = None
+    """``finetune``: its name in ``finetune.policies`` and its config section."""
+    published: dict[str, Figure] = field(default_factory=dict)
+    """The paper's Table 1 figures (``return``, ``length``, ``entropy_bits``,
+    ``held_out_abs``); empty where the paper has none."""
+
+    @property
+    def qualified_label(self) -> str:
+        """The label telling a fine-tuned prior from its generalist where both appear."""
+        prior = METHODS.get(self.prior or "")
+        if self.kind == "finetune" and prior is not None and prior.kind == "generalist":
+            return f"{self.label} (fine-tuned)"
+        return self.label
+
+
+METHODS: dict[str, Method] = {}
+"""Every method, in the study's order (tables list methods in this order)."""
+
+
+def register(method: Method) -> Method:
+    """Add ``method`` to ``METHODS`` (a new baseline: its record); returns it."""
+    if method.kind not in KINDS:
+        raise ValueError(f"method {method.name}: kind {method.kind!r} is not one of {KINDS}")
+    METHODS[method.name] = method
+    return method
+
+
+def unregister(name: str) -> None:
+    """Remove a method (tests that add a toy one take it away again)."""
+    METHODS.pop(name, None)
+
+
+def label(name: str, qualified: bool = False) -> str:
+    """The paper's name of a method (the name itself when it has no record);
+    ``qualified``: ``GRID (fine-tuned)`` where generalist and fine-tuned share a table."""
+    method = METHODS.get(name)
+    if method is None:
+        return name
+    return method.qualified_label if qualified else method.label
+
+
+def rank(name: str) -> int:
+    """Sort key: the study's order, names without a record last."""
+    order = list(METHODS)
+    return order.index(name) if name in order else len(order)
+
+
+def of_kind(*kinds: str) -> list[Method]:
+    """The methods of the given kinds, in study order."""
+    return [m for m in METHODS.values() if m.kind in kinds]
+
+
+def finetuned_from(prior: str) -> Method | None:
+    """The fine-tuned method whose prior is ``prior`` (None if there is none)."""
+    return next((m for m in of_kind("finetune") if m.prior == prior), None)
+
+
+def by_finetune_key(key: str) -> Method:
+    """The fine-tuned method named ``key`` in ``finetune.policies``; ``KeyError`` naming
+    the valid keys."""
+    for m in of_kind("finetune"):
+        if m.finetune_key == key:
+            return m
+    valid = ", ".join(m.finetune_key for m in of_kind("finetune") if m.finetune_key)
+    raise KeyError(f"unknown fine-tuning policy {key!r}; choose from {valid}")
+
+
+for _method in (
+    Method("ippo", "IPPO experts", "expert", "ippo/policies", "ippo"),
+    Method("generalist", "GRID", "generalist", "generalist/policy", "generalist",
+           published={"return": (34.7, 0.8), "length": (37.9, 0.8),
+                      "entropy_bits": (1.98, None)}),
+    Method("bc", "BC", "generalist", "baselines/bc/policy", "baselines",
+           published={"return": (29.8, 1.8), "length": (31.7, 1.7),
+                      "entropy_bits": (1.93, None)}),
+    Method("airl", "AIRL", "generalist", "baselines/airl/policy", "baselines",
+           published={"return": (28.8, 1.8), "length": (30.4, 1.7),
+                      "entropy_bits": (1.89, None)}),
+    Method("finetune/grid", "GRID", "finetune", "finetune/grid/policy", "finetune",
+           prior="generalist", finetune_key="grid",
+           published={"return": (34.9, 1.0), "length": (37.9, 1.0),
+                      "held_out_abs": (0.349, 0.025)}),
+    Method("finetune/bc", "BC", "finetune", "finetune/bc/policy", "finetune", prior="bc",
+           finetune_key="bc",
+           published={"return": (29.9, 1.8), "length": (32.0, 1.7),
+                      "held_out_abs": (0.272, 0.032)}),
+    Method("finetune/airl", "AIRL", "finetune", "finetune/airl/policy", "finetune",
+           prior="airl", finetune_key="airl",
+           published={"return": (24.3, 2.0), "length": (26.0, 1.9),
+                      "held_out_abs": (0.188, 0.028)}),
+    Method("finetune/right", "Right Specialist", "finetune", "finetune/right/policy",
+           "finetune", finetune_key="right",
+           published={"return": (22.1, 1.7), "length": (23.7, 1.7),
+                      "held_out_abs": (0.232, 0.029)}),
+    Method("finetune/wrong", "Wrong Specialist", "finetune", "finetune/wrong/policy",
+           "finetune", prior="finetune/wrong_specialist", finetune_key="wrong",
+           published={"return": (34.0, 1.6), "length": (34.9, 1.5),
+                      "held_out_abs": (0.302, 0.031)}),
+    # The Wrong Specialist's prior: an IPPO expert on the wrong lane, or trained by the
+    # finetune stage when none passes the expert bar (then it has a folder of its own).
+    Method("finetune/wrong_specialist", "wrong-lane expert (the Wrong Specialist's prior)",
+           "finetune", "finetune/wrong_specialist/policy", "finetune"),
+    Method("random", "random", "reference"),
+    Method("idle", "idle", "reference"),
+):
+    register(_method)
