@@ -62,7 +62,7 @@ def ippo_rate(simulator: str, updates: int, n_steps: int, n_envs: int) -> dict:
     """Train a fresh IPPO population in ``simulator``; the training summary."""
     from sumo_grid.rl.env_pool import EnvPool
     from sumo_grid.rl.training import train
-    from sumo_grid.stages.context import env_spec
+    from sumo_grid.rollout.evaluation import env_spec
 
     run = default_run(simulator, updates, n_steps, n_envs)
     spec = env_spec(run, run.ippo.duration, dict(run.ippo.train_reward))

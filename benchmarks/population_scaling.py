@@ -89,8 +89,8 @@ def ippo_update_seconds(scenario: str, learners: str, updates: int, n_envs: int,
     overrides), the learner count and where an update's time went."""
     from sumo_grid.rl.env_pool import EnvPool
     from sumo_grid.rl.training import train
+    from sumo_grid.rollout.evaluation import env_spec
     from sumo_grid.run import compose
-    from sumo_grid.stages.context import env_spec
 
     run = compose([f"scenario={scenario}", "budget=default", f"ippo.updates={updates}",
                    f"ippo.n_envs={n_envs}", f"ippo.learners={learners}", "ippo.checkpoints=[]",

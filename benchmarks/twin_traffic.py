@@ -65,8 +65,8 @@ def ippo_rate(traffic: str, updates: int, n_steps: int, n_envs: int) -> dict:
     """Train a fresh IPPO population in the twin with background model ``traffic``."""
     from sumo_grid.rl.env_pool import EnvPool
     from sumo_grid.rl.training import train
+    from sumo_grid.rollout.evaluation import env_spec
     from sumo_grid.run import compose
-    from sumo_grid.stages.context import env_spec
 
     run = compose([f"scenario={SCENARIO}", "budget=default", "simulator=highway",
                    f"ippo.updates={updates}", f"ippo.n_steps={n_steps}",

@@ -20,15 +20,15 @@ from typing import Any
 
 import pandas as pd
 
-from sumo_grid.report import paper
-from sumo_grid.report.tables import cell, write_table
+from sumo_grid.report.tables import write_table
 from sumo_grid.rollout import metrics
+from sumo_grid.rollout.metrics import format_pm as cell
 from sumo_grid.scenario import load_scenario
+from sumo_grid.study import methods
+from sumo_grid.study.layout import RunLayout, stage_rank
+from sumo_grid.study.methods import METHODS, Method
 
 SIMULATORS = ("sumo", "highway")
-GENERALISTS = ("generalist", "bc", "airl")
-FINETUNED = ("finetune/grid", "finetune/bc", "finetune/airl", "finetune/right",
-             "finetune/wrong")
 
 
 class ReportError(ValueError):
@@ -67,7 +67,8 @@ class Run:
 def load_run(path: str | Path) -> Run:
     """Read a run directory; ``ReportError`` when it has no evaluation."""
     path = Path(path)
-    info_file, results_file = path / "run.json", path / "evaluate" / "results.parquet"
+    layout = RunLayout(path)
+    info_file, results_file = layout.run_json, layout.results
     if not info_file.is_file():
         raise ReportError(f"{path} is not a run directory (no run.json); pass the folder "
                           "`python -m sumo_grid.run` wrote (out=...)")
@@ -77,12 +78,12 @@ def load_run(path: str | Path) -> Run:
                           "run's other settings)")
     info = json.loads(info_file.read_text())
     timings, cpu = {}, {}
-    for timing in sorted(path.glob("*/timing.json")):
+    for timing in layout.timings():
         record = json.loads(timing.read_text())
         timings[timing.parent.name] = float(record["wall_s"])
         if "cpu_s" in record:
             cpu[timing.parent.name] = float(record["cpu_s"])
-    evaluation = json.loads((path / "evaluate" / "metrics.json").read_text())
+    evaluation = json.loads(layout.metrics("evaluate").read_text())
     results = pd.read_parquet(results_file).assign(run=path.name)
     return Run(path, info, results, evaluation, timings, cpu)
 
@@ -103,6 +104,25 @@ def _figure(s: dict[str, Any] | None, name: str) -> tuple[float | None, float | 
     return f.get("mean"), f.get("se")
 
 
+def simulators_in(frame: pd.DataFrame) -> list[str]:
+    """The simulators a frame's policies were evaluated in: the known ones in their order,
+    then any other (a simulator the report does not know is shown, not dropped)."""
+    seen = set(frame["simulator"]) if "simulator" in frame else set()
+    return [s for s in SIMULATORS if s in seen] + sorted(seen - set(SIMULATORS))
+
+
+def team_size(frame: pd.DataFrame) -> int:
+    """The run's number of controlled vehicles: the largest team evaluated (a policy
+    evaluated alone has ``n_vehicles`` 1 beside it)."""
+    return int(frame["n_vehicles"].max()) if len(frame) else 0
+
+
+def paper_columns(scenario, vehicles: int) -> bool:
+    """Whether the paper's published figures describe this table: its scenario with its
+    number of controlled vehicles."""
+    return scenario.name == methods.PAPER_SCENARIO and vehicles == methods.PAPER_VEHICLES
+
+
 def home(frame: pd.DataFrame, sim: str, vehicles: int) -> pd.DataFrame:
     """Vehicle-episodes of policies trained and evaluated in ``sim`` (plus the built-in
     references evaluated there), with ``vehicles`` controlled vehicles."""
@@ -110,21 +130,34 @@ def home(frame: pd.DataFrame, sim: str, vehicles: int) -> pd.DataFrame:
     return frame[trained & (frame["simulator"] == sim) & (frame["n_vehicles"] == vehicles)]
 
 
+def table1_rows() -> list[tuple[Method | None, Method | None]]:
+    """Table 1's rows: (generalist, the method fine-tuned from it), each generalist with
+    its fine-tuned counterpart (either may be None), then the specialists."""
+    rows: list[tuple[Method | None, Method | None]] = []
+    for gen in methods.of_kind("generalist"):
+        rows.append((gen, methods.finetuned_from(gen.name)))
+    paired = {t.name for _, t in rows if t is not None}
+    rows += [(None, t) for t in methods.of_kind("finetune")
+             if t.finetune_key and t.name not in paired]
+    return rows
+
+
 def table1(frame: pd.DataFrame, sim: str, scenario, vehicles: int
            ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """The paper's Table 1 in ``sim``: generalists (return, length, entropy) and the
-    fine-tuned policies (return, length, held-out-lane absolute), ours beside the paper's.
-    Returns (display, numbers)."""
+    fine-tuned policies (return, length, held-out-lane absolute), ours beside the paper's
+    where the paper describes this scenario. Returns (display, numbers)."""
     data = home(frame, sim, vehicles)
+    with_paper = paper_columns(scenario, vehicles)
     rows, numbers = [], []
-    for gen, tuned in (*zip(GENERALISTS, FINETUNED[:3], strict=True),
-                       (None, "finetune/right"), (None, "finetune/wrong")):
-        g = _summary(data[data["policy"] == gen], scenario) if gen else None
-        t = _summary(data[data["policy"] == tuned], scenario)
+    for gen, tuned in table1_rows():
+        g = _summary(data[data["policy"] == gen.name], scenario) if gen else None
+        t = _summary(data[data["policy"] == tuned.name], scenario) if tuned else None
         if g is None and t is None:
             continue
-        pg, pt = paper.GENERALIST.get(gen or "", {}), paper.FINETUNED[tuned]
-        label = paper.LABELS[tuned]
+        pg = gen.published if gen else {}
+        pt = tuned.published if tuned else {}
+        label = (tuned or gen).label
         num = {"method": label, "simulator": sim, "vehicles": vehicles}
         disp = {"method": label}
         for prefix, s, pub, figs in (("generalist", g, pg, ("return", "length")),
@@ -136,39 +169,54 @@ def table1(frame: pd.DataFrame, sim: str, scenario, vehicles: int
                 pm, ps = pub.get(fig, (None, None))
                 label_fig = "held-out lane abs" if fig == "held_out_abs" else fig
                 disp[f"{prefix} {label_fig}"] = cell(mean, se, digits)
-                disp[f"{prefix} {label_fig} (paper)"] = cell(pm, ps, digits)
-                num |= {f"{prefix}_{fig}": mean, f"{prefix}_{fig}_se": se,
-                        f"paper_{prefix}_{fig}": pm, f"paper_{prefix}_{fig}_se": ps}
+                num |= {f"{prefix}_{fig}": mean, f"{prefix}_{fig}_se": se}
+                if with_paper:
+                    disp[f"{prefix} {label_fig} (paper)"] = cell(pm, ps, digits)
+                    num |= {f"paper_{prefix}_{fig}": pm, f"paper_{prefix}_{fig}_se": ps}
             if prefix == "generalist":
                 ent = None if g is None else g["entropy_bits"]["mean"]
-                pe = pg.get("entropy_bits", (None, None))[0]
                 disp["entropy (bits)"] = cell(ent, None, 2)
-                disp["entropy (paper)"] = cell(pe, None, 2)
-                num |= {"generalist_entropy_bits": ent, "paper_generalist_entropy_bits": pe}
+                num |= {"generalist_entropy_bits": ent}
+                if with_paper:
+                    pe = pg.get("entropy_bits", (None, None))[0]
+                    disp["entropy (paper)"] = cell(pe, None, 2)
+                    num |= {"paper_generalist_entropy_bits": pe}
         rows.append(disp)
         numbers.append(num)
     return pd.DataFrame(rows), pd.DataFrame(numbers)
 
 
+def lane_methods(frame: pd.DataFrame) -> list[str]:
+    """The methods of the lane table: experts, generalists and references in study order,
+    then references without a record."""
+    named = [m.name for m in METHODS.values() if m.kind in ("expert", "generalist",
+                                                            "reference")]
+    refs = frame.loc[frame["trained_in"] == "none", "method"] if len(frame) else []
+    return named + sorted(set(refs) - set(named))
+
+
 def lane_table(frame: pd.DataFrame, sim: str, scenario) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Pooled lane occupancy of the generalists, the experts and the references in ``sim``
-    (home-trained): paper numbering in the display (lane 0 = leftmost), both numberings,
-    labelled, in the numbers."""
+    (home-trained), with the run's team and alone: paper numbering in the display (lane
+    0 = leftmost), both numberings, labelled, in the numbers."""
     lanes = scenario.lanes
+    full = team_size(frame)
     rows, numbers = [], []
-    for method in ("ippo", *GENERALISTS, "random", "idle"):
-        for vehicles in (3, 1):
+    for method in lane_methods(frame):
+        for vehicles in dict.fromkeys((full, 1)):
             data = home(frame, sim, vehicles)
             s = _summary(data[data["method"] == method], scenario)
             if s is None:
                 continue
             occ_paper, occ_sumo = s["lane_occupancy_paper"], s["lane_occupancy_sumo"]
-            rows.append({"method": paper.LABELS.get(method, method), "vehicles": vehicles,
-                         **{f"paper lane {k}": cell(occ_paper[k], None, 2)
-                            for k in range(lanes)},
-                         "entropy (bits)": cell(s["entropy_bits"]["mean"], None, 2),
-                         "paper entropy": cell(paper.GENERALIST.get(method, {}).get(
-                             "entropy_bits", (None, None))[0], None, 2)})
+            row = {"method": methods.label(method), "vehicles": vehicles,
+                   **{f"paper lane {k}": cell(occ_paper[k], None, 2) for k in range(lanes)},
+                   "entropy (bits)": cell(s["entropy_bits"]["mean"], None, 2)}
+            if paper_columns(scenario, full):
+                published = METHODS[method].published if method in METHODS else {}
+                row["paper entropy"] = cell(published.get("entropy_bits", (None,))[0],
+                                            None, 2)
+            rows.append(row)
             numbers.append({"method": method, "simulator": sim, "vehicles": vehicles,
                             **{f"paper_lane_{k}": occ_paper[k] for k in range(lanes)},
                             **{f"sumo_lane_{k}": occ_sumo[k] for k in range(lanes)},
@@ -179,17 +227,21 @@ def lane_table(frame: pd.DataFrame, sim: str, scenario) -> tuple[pd.DataFrame, p
 
 def finetune_table(frame: pd.DataFrame, sim: str, scenario
                    ) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """The fine-tuned policies in ``sim``: return, length, crash rate, held-out-lane
-    absolute occupancy, with the paper's."""
-    data = home(frame, sim, 3)
+    """The fine-tuned policies in ``sim`` with the run's team: return, length, crash
+    rate, held-out-lane absolute occupancy, with the paper's where it describes them."""
+    vehicles = team_size(frame)
+    data = home(frame, sim, vehicles)
+    with_paper = paper_columns(scenario, vehicles)
     rows, numbers = [], []
-    for name in FINETUNED:
-        s = _summary(data[data["policy"] == name], scenario)
+    for method in methods.of_kind("finetune"):
+        if not method.finetune_key:
+            continue
+        s = _summary(data[data["policy"] == method.name], scenario)
         if s is None:
             continue
-        pub = paper.FINETUNED[name]
-        disp = {"method": paper.LABELS[name]}
-        num = {"method": name, "simulator": sim}
+        pub = method.published if with_paper else {}
+        disp = {"method": method.label}
+        num = {"method": method.name, "simulator": sim}
         for fig, digits in (("return", 1), ("length", 1), ("crash_rate", 2),
                             ("held_out_abs", 3)):
             mean, se = _figure(s, fig)
@@ -203,16 +255,20 @@ def finetune_table(frame: pd.DataFrame, sim: str, scenario
     return pd.DataFrame(rows), pd.DataFrame(numbers)
 
 
-def transfer_matrix(frame: pd.DataFrame, scenario, vehicles: int = 3) -> pd.DataFrame:
+def transfer_matrix(frame: pd.DataFrame, scenario, vehicles: int | None = None
+                    ) -> pd.DataFrame:
     """Per learned method: trained-in x evaluated-in mean return (± s.e.) and the
-    retained fraction of its home performance (return there / return at home)."""
+    retained fraction of its home performance (return there / return at home), with
+    ``vehicles`` controlled vehicles (default: the run's team)."""
     out = []
+    vehicles = team_size(frame) if vehicles is None else vehicles
+    sims = simulators_in(frame)
     learned = frame[(frame["trained_in"] != "none") & (frame["n_vehicles"] == vehicles)]
     for method, g in learned.groupby("method", sort=True):
-        for trained in SIMULATORS:
+        for trained in sims:
             at_home = g[(g["trained_in"] == trained) & (g["simulator"] == trained)]
             home_mean = _figure(_summary(at_home, scenario), "return")[0]
-            for evaluated in SIMULATORS:
+            for evaluated in sims:
                 cellframe = g[(g["trained_in"] == trained) & (g["simulator"] == evaluated)]
                 if not len(cellframe):
                     continue
@@ -223,7 +279,7 @@ def transfer_matrix(frame: pd.DataFrame, scenario, vehicles: int = 3) -> pd.Data
                             "return": mean, "return_se": se, "home_return": home_mean,
                             "retained": retained, "vehicle_episodes": len(cellframe),
                             "runs": cellframe["run"].nunique()})
-    out.sort(key=lambda r: (paper.rank(r["method"]), r["method"], r["trained_in"],
+    out.sort(key=lambda r: (methods.rank(r["method"]), r["method"], r["trained_in"],
                             r["evaluated_in"] != r["trained_in"]))
     return pd.DataFrame(out, columns=["method", "trained_in", "evaluated_in", "return",
                                       "return_se", "home_return", "retained",
@@ -234,16 +290,16 @@ def transfer_display(matrix: pd.DataFrame) -> pd.DataFrame:
     """One row per (method, trained in); a column per evaluated-in simulator."""
     rows = []
     groups = sorted(matrix.groupby(["method", "trained_in"], sort=True),
-                    key=lambda item: (paper.rank(item[0][0]), item[0][1]))
+                    key=lambda item: (methods.rank(item[0][0]), item[0][1]))
     for (method, trained), g in groups:
-        row = {"method": paper.label(method, qualified=True), "trained in": trained}
+        row = {"method": methods.label(method, qualified=True), "trained in": trained}
         for _, r in g.iterrows():
             retained = "" if r["retained"] is None or r["retained"] != r["retained"] else (
                 f" ({100 * r['retained']:.0f}%)")
             row[f"in {r['evaluated_in']}"] = cell(r["return"], r["return_se"], 1) + retained
         rows.append(row)
-    columns = ["method", "trained in", *[f"in {s}" for s in SIMULATORS
-                                         if (matrix["evaluated_in"] == s).any()]]
+    evaluated = simulators_in(matrix.rename(columns={"evaluated_in": "simulator"}))
+    columns = ["method", "trained in", *[f"in {s}" for s in evaluated]]
     return pd.DataFrame(rows, columns=columns).fillna("-")
 
 
@@ -254,14 +310,14 @@ def cross_pearson_general(runs: list[Run]) -> tuple[pd.DataFrame, str | None]:
         from sumo_grid.grid.diagnostics import score_general
     except ImportError:
         return pd.DataFrame(), "sumo_grid.grid.diagnostics is not available"
-    models = [r for r in runs if (r.dir / "grid" / "model").is_dir()]
-    records = [r for r in runs if (r.dir / "record" / "manifest.json").is_file()]
+    models = [r for r in runs if RunLayout(r.dir).grid_model.is_dir()]
+    records = [r for r in runs if (RunLayout(r.dir).recordings / "manifest.json").is_file()]
     if not models:
         return pd.DataFrame(), "no run has a fitted GRID model (DIR/grid/model)"
     out = []
     for m in models:
         for rec in records:
-            score = score_general(m.dir / "grid" / "model", rec.dir / "record")
+            score = score_general(RunLayout(m.dir).grid_model, RunLayout(rec.dir).recordings)
             out.append({"model_run": m.dir.name, "model_trained_in": m.simulator,
                         "recordings_run": rec.dir.name, "recordings_from": rec.simulator,
                         "pearson_general": score["pearson_general"], "rows": score["rows"]})
@@ -276,7 +332,7 @@ def _sentences(matrix: pd.DataFrame) -> list[str]:
                 r["retained"] != r["retained"]:
             continue
         lines.append(
-            f"- {paper.label(r['method'], qualified=True)} trained in {r['trained_in']} "
+            f"- {methods.label(r['method'], qualified=True)} trained in {r['trained_in']} "
             f"returns {r['return']:.1f} in {r['evaluated_in']} against {r['home_return']:.1f} "
             f"at home: {100 * r['retained']:.0f}% retained ({r['vehicle_episodes']} "
             f"vehicle-episodes, {r['runs']} run(s)).")
@@ -314,15 +370,16 @@ def build_report(run_dirs: list[str | Path], out: str | Path) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     frame = pooled(runs)
     trained = sorted({r.simulator for r in runs})
+    vehicles = team_size(frame)
     lines = [f"# Cross-simulator report: scenario `{scenario.name}`", "",
              f"Generated by {_provenance()}.", "",
              "## Runs", "", _runs_table(runs).to_markdown(index=False), ""]
     written: dict[str, Any] = {}
     for sim in trained:
         for name, (display, numbers), title in (
-                (f"table1_{sim}", table1(frame, sim, scenario, 3),
-                 f"Table 1 ({sim}, trained and evaluated there, 3 vehicles; paper: "
-                 "highway-env): mean ± s.e. over vehicle-episodes"),
+                (f"table1_{sim}", table1(frame, sim, scenario, vehicles),
+                 f"Table 1 ({sim}, trained and evaluated there, {_vehicles(vehicles)}"
+                 f"{_paper_note(scenario, vehicles)}): mean ± s.e. over vehicle-episodes"),
                 (f"lanes_{sim}", lane_table(frame, sim, scenario),
                  f"Lane occupancy ({sim}; pooled per step; paper numbering, lane 0 = "
                  "leftmost; the CSV also has SUMO numbering)"),
@@ -336,7 +393,8 @@ def build_report(run_dirs: list[str | Path], out: str | Path) -> Path:
     written["transfer"] = write_table(transfer_display(matrix), matrix, out, "transfer",
                                       "### Transfer matrix")
     lines += ["## Transfer matrix", "",
-              "Mean return per vehicle-episode (3 vehicles) by where the policy was trained "
+              f"Mean return per vehicle-episode ({_vehicles(vehicles)}) by where the policy "
+              "was trained "
               "and where it was evaluated; in brackets the share of its home return.", "",
               transfer_display(matrix).to_markdown(index=False) if len(matrix) else "(no data)",
               "", *_sentences(matrix), ""]
@@ -362,17 +420,23 @@ def build_report(run_dirs: list[str | Path], out: str | Path) -> Path:
     return report
 
 
+def _vehicles(n: int) -> str:
+    return "1 vehicle" if n == 1 else f"{n} vehicles"
+
+
+def _paper_note(scenario, vehicles: int) -> str:
+    """Where the paper's columns come from, or why there are none."""
+    if paper_columns(scenario, vehicles):
+        return "; paper: highway-env"
+    return (f"; no paper columns: the paper describes {methods.PAPER_SCENARIO} with "
+            f"{methods.PAPER_VEHICLES} vehicles")
+
+
 def _paper_lane(scenario) -> str:
     from sumo_grid.envs.common import to_highway_lane
 
     held = scenario.held_out_lane
     return "-" if held is None else f"{to_highway_lane(held, scenario.lanes)} (SUMO lane {held})"
-
-
-def _stage_rank(name: str) -> int:
-    from sumo_grid.stages import STUDY
-
-    return STUDY.index(name) if name in STUDY else len(STUDY)
 
 
 def _runs_table(runs: list[Run]) -> pd.DataFrame:
@@ -388,7 +452,7 @@ def _runs_table(runs: list[Run]) -> pd.DataFrame:
             "wall time (min)": f"{sum(r.timings.values()) / 60:.1f}",
             "CPU time (min)": f"{sum(r.cpu.values()) / 60:.1f}" if r.cpu else "-",
             "stages (wall s)": ", ".join(f"{k} {r.timings[k]:.0f}" for k in
-                                         sorted(r.timings, key=_stage_rank)),
+                                         sorted(r.timings, key=stage_rank)),
             "eval seeds": ", ".join(f"{k}: {len(v)}" for k, v in
                                     r.evaluation.get("seeds", {}).items())})
     return pd.DataFrame(rows)
@@ -398,9 +462,11 @@ def headline(run: Run) -> str:
     """The study's headline for one run: Table 1 in its home simulator and its transfer
     matrix (markdown)."""
     scenario = load_scenario(run.scenario)
-    display, _ = table1(run.results, run.simulator, scenario, 3)
+    vehicles = team_size(run.results)
+    display, _ = table1(run.results, run.simulator, scenario, vehicles)
     matrix = transfer_matrix(run.results, scenario)
-    parts = [f"Table 1 ({run.simulator}, 3 vehicles; paper: highway-env):",
+    parts = [f"Table 1 ({run.simulator}, {_vehicles(vehicles)}"
+             f"{_paper_note(scenario, vehicles)}):",
              display.to_markdown(index=False) if len(display) else "(no generalist or "
              "fine-tuned policy in this run)", "",
              "Transfer (mean return; in brackets the share of the home return):",

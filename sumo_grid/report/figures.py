@@ -14,10 +14,16 @@ import numpy as np
 import pandas as pd
 
 from sumo_grid.atomic import atomic_file
-from sumo_grid.report import paper
 from sumo_grid.rollout import metrics
+from sumo_grid.rollout.runner import LocalPool, run_episodes
+from sumo_grid.study import methods
+from sumo_grid.study.layout import RunLayout
 
 SIMULATORS = ("sumo", "highway")
+FONT = {"title": 11, "label": 10, "tick": 9, "legend": 9}
+"""Font sizes (points) legible at the width the report shows a figure (about 900 px)."""
+LINE_STYLES = (("o", "-"), ("s", "--"), ("^", "-."), ("D", ":"), ("v", "-"), ("P", "--"))
+"""(marker, line style) per policy, so that lines that lie on top of each other show."""
 
 
 def _plt():
@@ -36,12 +42,17 @@ def _save(fig, path: Path) -> str:
     return f"![{path.stem}]({path.name})"
 
 
+def _sim_rank(sim: str) -> tuple[int, str]:
+    """Known simulators first, in their order; any other after them, by name."""
+    return (SIMULATORS.index(sim) if sim in SIMULATORS else len(SIMULATORS), sim)
+
+
 def lane_occupancy_bars(frame: pd.DataFrame, scenario, path: Path) -> str:
     """Pooled lane occupancy (paper numbering) per method; a panel per (trained in,
     evaluated in)."""
-    data = frame[frame["n_vehicles"] == 3]
+    data = frame[frame["n_vehicles"] == (frame["n_vehicles"].max() if len(frame) else 0)]
     pairs = sorted({(t, e) for t, e in zip(data["trained_in"], data["simulator"], strict=True)
-                    if t != "none"}, key=lambda p: (SIMULATORS.index(p[0]), p[0] != p[1]))
+                    if t != "none"}, key=lambda p: (_sim_rank(p[0]), p[0] != p[1], p[1]))
     if not pairs:
         return "(no learned policy evaluated)"
     plt = _plt()
@@ -50,14 +61,15 @@ def lane_occupancy_bars(frame: pd.DataFrame, scenario, path: Path) -> str:
     for ax, (trained, evaluated) in zip(axes[0], pairs, strict=True):
         here = data[(data["simulator"] == evaluated)
                     & data["trained_in"].isin([trained, "none"])]
-        methods = [m for m in ("ippo", "generalist", "bc", "airl", "random")
-                   if (here["method"] == m).any()]
-        width = 0.8 / max(1, len(methods))
-        for i, m in enumerate(methods):
+        shown = [m.name for m in methods.of_kind("expert", "generalist")
+                 if (here["method"] == m.name).any()]
+        shown += ["random"] if (here["method"] == "random").any() else []
+        width = 0.8 / max(1, len(shown))
+        for i, m in enumerate(shown):
             occ = metrics.summarise(here[here["method"] == m], scenario)["lane_occupancy_paper"]
-            ax.bar(np.arange(lanes) + (i - (len(methods) - 1) / 2) * width,
+            ax.bar(np.arange(lanes) + (i - (len(shown) - 1) / 2) * width,
                    [np.nan if v is None else v for v in occ], width,
-                   label=paper.LABELS.get(m, m))
+                   label=methods.label(m))
         ax.set_xticks(range(lanes), [f"lane {k}" for k in range(lanes)])
         ax.set_ylim(0, 1)
         ax.set_title(f"trained in {trained}, evaluated in {evaluated}")
@@ -69,25 +81,43 @@ def lane_occupancy_bars(frame: pd.DataFrame, scenario, path: Path) -> str:
 
 
 def finetune_curves(runs: list[Any], path: Path) -> str:
-    """Held-out-lane absolute occupancy against environment steps during fine-tuning
-    (``DIR/finetune/curves.csv``), one panel per run."""
-    curves = [(r, pd.read_csv(r.dir / "finetune" / "curves.csv")) for r in runs
-              if (r.dir / "finetune" / "curves.csv").is_file()]
+    """Held-out-lane absolute occupancy and general return against environment steps
+    during fine-tuning (``DIR/finetune/curves.csv``): a row of two panels per run, a
+    marker and line style per policy so that curves lying on each other stay visible."""
+    curves = [(r, pd.read_csv(RunLayout(r.dir).finetune_curves)) for r in runs
+              if RunLayout(r.dir).finetune_curves.is_file()]
     curves = [(r, c) for r, c in curves if len(c)]
     if not curves:
         return "(no run has fine-tuning curves: DIR/finetune/curves.csv)"
     plt = _plt()
-    fig, axes = plt.subplots(1, len(curves), figsize=(5 * len(curves), 3.6), squeeze=False)
-    for ax, (run, c) in zip(axes[0], curves, strict=True):
-        for name, g in c.groupby("policy", sort=True):
+    fig, axes = plt.subplots(len(curves), 2, figsize=(9.5, 3.4 * len(curves) + 0.6),
+                             squeeze=False)
+    handles = {}
+    for row, (run, c) in zip(axes, curves, strict=True):
+        for k, (name, g) in enumerate(c.groupby("policy", sort=True)):
             g = g.sort_values("env_steps")
-            ax.plot(g["env_steps"], g["held_out_abs"], marker="o", ms=3,
-                    label=paper.LABELS.get(f"finetune/{name}", name))
-        ax.set_title(f"{run.dir.name} ({run.simulator})")
-        ax.set_xlabel("environment steps")
-        ax.set_ylabel("held-out lane absolute occupancy")
-    axes[0][0].legend(fontsize=8)
-    fig.tight_layout()
+            marker, style = LINE_STYLES[k % len(LINE_STYLES)]
+            for ax, col in zip(row, ("held_out_abs", "return"), strict=True):
+                if col not in g:
+                    continue
+                # Later lines thinner and with smaller markers: a curve drawn over an
+                # earlier one leaves it showing around its edges.
+                line, = ax.plot(g["env_steps"], g[col], marker=marker, linestyle=style,
+                                lw=2.6 - 0.35 * k, ms=8 - k, alpha=0.9,
+                                markerfacecolor="none" if k % 2 else None)
+                handles.setdefault(name, line)
+        row[0].set_ylabel("held-out lane abs. occupancy", fontsize=FONT["label"])
+        row[1].set_ylabel("general return", fontsize=FONT["label"])
+        for ax in row:
+            ax.set_title(f"{run.dir.name} (trained in {run.simulator})",
+                         fontsize=FONT["title"])
+            ax.set_xlabel("environment steps", fontsize=FONT["label"])
+            ax.tick_params(labelsize=FONT["tick"])
+            ax.grid(alpha=0.3)
+    fig.legend(list(handles.values()), [methods.finetune_label(n) for n in handles],
+               loc="lower center", ncol=min(5, len(handles)), fontsize=FONT["legend"],
+               frameon=False)
+    fig.tight_layout(rect=(0, 0.1 if len(curves) == 1 else 0.05, 1, 1))
     return _save(fig, path)
 
 
@@ -134,8 +164,9 @@ def transfer_heatmap(matrix: pd.DataFrame, path: Path) -> str:
     matrix = matrix.assign(pair=matrix["trained_in"] + "→" + matrix["evaluated_in"])
     grid = matrix.pivot_table(index="method", columns="pair", values="retained",
                               aggfunc="first")
-    order = [f"{t}→{e}" for t in SIMULATORS for e in (t, *[x for x in SIMULATORS if x != t])]
-    grid = grid.loc[sorted(grid.index, key=paper.rank),
+    sims = sorted(set(matrix["trained_in"]) | set(matrix["evaluated_in"]), key=_sim_rank)
+    order = [f"{t}→{e}" for t in sims for e in (t, *[x for x in sims if x != t])]
+    grid = grid.loc[sorted(grid.index, key=methods.rank),
                     [c for c in order if c in grid.columns]]
     values = grid.to_numpy(dtype=float)
     fig, ax = plt.subplots(figsize=(1.5 * grid.shape[1] + 4.5, 0.4 * grid.shape[0] + 1.8))
@@ -146,7 +177,7 @@ def transfer_heatmap(matrix: pd.DataFrame, path: Path) -> str:
             if np.isfinite(values[i, j]):
                 ax.text(j, i, f"{values[i, j]:.2f}", ha="center", va="center")
     ax.set_xticks(range(grid.shape[1]), [c.replace("→", "\n→ ") for c in grid.columns])
-    ax.set_yticks(range(grid.shape[0]), [paper.label(m, qualified=True) for m in grid.index])
+    ax.set_yticks(range(grid.shape[0]), [methods.label(m, qualified=True) for m in grid.index])
     ax.set_title("return retained (share of home)", fontsize=10)
     ax.set_xlabel("trained in → evaluated in")
     fig.colorbar(image, ax=ax, fraction=0.046)
@@ -154,59 +185,106 @@ def transfer_heatmap(matrix: pd.DataFrame, path: Path) -> str:
     return _save(fig, path)
 
 
-def frame_strip(runs: list[Any], scenario, path: Path, steps: tuple[int, ...] = (0, 4, 8)
-                ) -> str:
-    """The GRID generalist of the first run that has one, driving alone in each simulator:
-    a few rendered frames per simulator (simulators without an RGB renderer are named)."""
-    from sumo_grid.envs import make_env
-    from sumo_grid.rollout.crosseval import policy_loader
+class _Filming(LocalPool):
+    """One environment behind the runner's pool interface that keeps a frame after the
+    reset and after every step (so the strip shows the episode the runner ran)."""
 
-    run = next((r for r in runs if (r.dir / "generalist" / "policy" / "policy.json").is_file()),
-               None)
-    load = policy_loader()
-    if run is None or load is None:
+    def __init__(self, env: Any) -> None:
+        super().__init__(env)
+        self.frames: list[np.ndarray] = []
+
+    def _grab(self) -> None:
+        frame = self.env.render()
+        if frame is not None:
+            self.frames.append(np.asarray(frame))
+
+    def reset(self, seeds: dict[int, int | None]) -> dict[int, tuple[dict, dict]]:
+        """Reset, then keep the first frame."""
+        out = super().reset(seeds)
+        self.frames = []
+        self._grab()
+        return out
+
+    def step(self, actions: dict[int, dict[str, int]]) -> dict:
+        """Step, then keep the frame."""
+        out = super().step(actions)
+        self._grab()
+        return out
+
+
+def frame_strip(runs: list[Any], scenario, path: Path, frames_per_sim: int = 3) -> str:
+    """The GRID generalist of the first run that has one, driving alone in each simulator:
+    the evaluate stage's first single-vehicle episode (its seed, episode length and
+    deterministic setting), replayed through the one runner, ``frames_per_sim`` frames
+    spread over it. Simulators without an RGB renderer are named."""
+    from omegaconf import OmegaConf
+
+    from sumo_grid.envs import make_env
+    from sumo_grid.envs.render import AGENT_COLOURS, OTHER
+    from sumo_grid.rl.policy import load_policy
+    from sumo_grid.rollout.evaluation import env_overrides
+
+    run = next((r for r in runs if (RunLayout(r.dir).policy("generalist") / "policy.json"
+                                    ).is_file()), None)
+    if run is None:
         return "(no GRID generalist policy in these runs)"
-    policy = load(run.dir / "generalist" / "policy")
+    policy = load_policy(RunLayout(run.dir).policy("generalist"))
+    cfg = OmegaConf.create(run.info["config"])
+    duration = OmegaConf.select(cfg, "evaluate.duration", default=None)
+    deterministic = bool(OmegaConf.select(cfg, "evaluate.deterministic", default=False))
     strips, missing = {}, []
     for sim in SIMULATORS:
+        seeds = run.evaluation.get("seeds", {}).get(sim)
+        if not seeds:
+            missing.append(sim)
+            continue
         try:
-            env = make_env(scenario, sim, agents=1, render_mode="rgb_array")
+            env = make_env(scenario, sim, render_mode="rgb_array",
+                           **env_overrides(cfg, sim, duration, agents=1))
         except (ValueError, TypeError, NotImplementedError):
             missing.append(sim)
             continue
-        frames = []
         try:
-            obs, _ = env.reset(seed=int(run.seed) + 1_000_000)
-            for t in range(max(steps) + 1):
-                if t in steps:
-                    frame = env.render()
-                    if frame is not None:
-                        frames.append(np.asarray(frame))
-                agent = env.agents[0] if env.agents else None
-                if agent is None:
-                    break
-                action = policy.act(obs[agent][None], deterministic=True)[0]
-                obs, *_ = env.step({agent: int(action)})
+            filming = _Filming(env)
+            (agent,) = filming.possible_agents
+            for _ in run_episodes(filming, {agent: policy}, seeds[:1],
+                                  deterministic=deterministic):
+                pass
         finally:
             env.close()
-        if frames:
-            strips[sim] = frames
+        if filming.frames:
+            picks = np.unique(np.linspace(0, len(filming.frames) - 1, frames_per_sim
+                                          ).round().astype(int))
+            strips[sim] = (seeds[0], [(int(t), filming.frames[t]) for t in picks])
         else:
             missing.append(sim)
     if not strips:
         return f"(no simulator could render RGB frames: {', '.join(missing)})"
     plt = _plt()
-    cols = max(len(f) for f in strips.values())
-    fig, axes = plt.subplots(len(strips), cols, figsize=(3.2 * cols, 1.6 * len(strips) + 0.6),
+    from matplotlib.patches import Patch
+
+    panels = [(sim, seed, t, f) for sim, (seed, shots) in strips.items() for t, f in shots]
+    height, width = panels[0][3].shape[:2]
+    fig_w = 9.5
+    row_h = fig_w * height / width + 0.35
+    fig, axes = plt.subplots(len(panels), 1, figsize=(fig_w, row_h * len(panels) + 0.7),
                              squeeze=False)
-    for i, (sim, frames) in enumerate(strips.items()):
-        for j in range(cols):
-            ax = axes[i][j]
-            ax.axis("off")
-            if j < len(frames):
-                ax.imshow(frames[j])
-                ax.set_title(f"{sim}, t = {steps[j]} s", fontsize=8)
-    fig.tight_layout()
+    for ax, (sim, seed, t, frame) in zip(axes[:, 0], panels, strict=True):
+        ax.imshow(frame, interpolation="nearest")
+        ax.set_xticks([])
+        ax.set_yticks([])
+        ax.set_title(f"{sim}, t = {t * scenario.timing.decision_period:g} s "
+                     f"(evaluation seed {seed})", fontsize=FONT["label"], loc="left",
+                     pad=3)
+    legend = [Patch(facecolor=np.array(AGENT_COLOURS[0]) / 255, edgecolor="black",
+                    label="the GRID generalist's vehicle (agent 0)"),
+              Patch(facecolor=np.array(OTHER) / 255, edgecolor="black",
+                    label="background traffic"),
+              Patch(facecolor="white", edgecolor="black",
+                    label="arrow at the edge: a controlled vehicle off the picture")]
+    fig.legend(handles=legend, loc="lower center", ncol=3, fontsize=FONT["legend"],
+               frameon=False)
+    fig.tight_layout(rect=(0, 0.6 / (row_h * len(panels) + 0.7), 1, 1), h_pad=0.4)
     note = f" (no RGB renderer: {', '.join(missing)})" if missing else ""
     return _save(fig, path) + note
 

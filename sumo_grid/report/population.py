@@ -10,14 +10,7 @@ import numpy as np
 import pandas as pd
 
 from sumo_grid.atomic import atomic_file
-
-
-def pm(figure: dict[str, Any], digits: int = 2) -> str:
-    """``mean ± s.e.`` of a ``summarise`` figure ('-' where undefined)."""
-    mean, se = figure.get("mean"), figure.get("se")
-    if mean is None:
-        return "-"
-    return f"{mean:.{digits}f}" + (f" ± {se:.{digits}f}" if se is not None else "")
+from sumo_grid.rollout.metrics import format_figure
 
 
 def own_lane_margin(summary: dict[str, Any], preferred: int) -> float | None:
@@ -53,8 +46,10 @@ def agent_table(per_policy: dict[str, dict[str, dict[str, Any]]], preferred: dic
                 **{f"SUMO lane {k}": "-" if occ[k] is None else
                    (f"**{occ[k]:.2f}**" if k == pref else f"{occ[k]:.2f}")
                    for k in range(lanes)},
-                "return": pm(m["return"], 1), "length": pm(m["length"], 1),
-                "crash rate": pm(m["crash_rate"]), "mean speed": pm(m["mean_speed"], 1)})
+                "return": format_figure(m["return"], 1),
+                "length": format_figure(m["length"], 1),
+                "crash rate": format_figure(m["crash_rate"]),
+                "mean speed": format_figure(m["mean_speed"], 1)})
     return pd.DataFrame(rows).to_markdown(index=False)
 
 

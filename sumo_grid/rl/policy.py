@@ -214,8 +214,8 @@ def sample_inverse_cdf(probs: np.ndarray,
                        rng: np.random.Generator | Sequence[np.random.Generator] | None
                        ) -> np.ndarray:
     """One uniform draw per row, inverted through the row's cumulative probabilities (the
-    Policy protocol's one sampling rule, ``sumo_grid.rollout.policy.sample_actions``)."""
-    from sumo_grid.rollout.policy import sample_actions
+    Policy protocol's one sampling rule, ``sumo_grid.rl.sampling.sample_actions``)."""
+    from sumo_grid.rl.sampling import sample_actions
 
     return sample_actions(probs, deterministic=False, rng=rng)
 

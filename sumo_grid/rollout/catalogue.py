@@ -1,15 +1,12 @@
-"""Every policy a run produced, found by its folder layout, plus the reference policies.
+"""Every policy a run produced, found through the method records
+(``sumo_grid.study.methods``) and the run layout (``sumo_grid.study.layout``), plus the
+reference policies; and the one way to load the IPPO team from a run (``load_experts``).
 
-Layout (each learned policy is a ``load_policy`` folder: ``policy.json`` +
-``policy.safetensors``):
-
-    DIR/ippo/policies/<learner>/    IPPO experts, each driving its own vehicle (learner =
-                                    agent, or its group's with ippo.learners=group)
-    DIR/generalist/policy/          the GRID generalist
-    DIR/baselines/{bc,airl}/policy/ the BC and AIRL generalists
-    DIR/finetune/<name>/policy/     fine-tuned priors and the specialists
-
-A policy that is absent is skipped, and ``discover`` says so.
+Each learned policy is a ``load_policy`` folder (``policy.json`` + ``policy.safetensors``)
+at its method's ``folder``; the IPPO experts are one folder per learner under
+``ippo/policies/`` (``learners.json`` maps agents to learners: with
+``ippo.learners=group`` the agents of a preference group share one). A policy that is
+absent is skipped, and ``discover`` says so.
 """
 
 from __future__ import annotations
@@ -20,12 +17,8 @@ from pathlib import Path
 from typing import Any
 
 from sumo_grid.rl.learners import LearnerMap
-
-GENERALISTS: tuple[tuple[str, str], ...] = (
-    ("generalist", "generalist/policy"), ("bc", "baselines/bc/policy"),
-    ("airl", "baselines/airl/policy"))
-"""(name, folder under the run directory) of the policies that drive every vehicle and
-are also evaluated alone (the paper's single car among traffic)."""
+from sumo_grid.study.layout import RunLayout
+from sumo_grid.study.methods import of_kind
 
 
 @dataclass(frozen=True)
@@ -36,8 +29,8 @@ class PolicyEntry:
     """Its name in the results: ``random``, ``ippo/agent_0``, ``generalist``,
     ``finetune/grid`` ..."""
     kind: str
-    """``reference`` (built-in), ``expert`` (drives only ``agent``), ``generalist`` or
-    ``finetune`` (drive every controlled vehicle)."""
+    """Its method's kind (``study.methods.KINDS``): ``reference`` (built-in), ``expert``
+    (drives only ``agent``), ``generalist`` or ``finetune`` (drive every vehicle)."""
     trained_in: str
     """Simulator that trained it (``none`` for a built-in)."""
     path: Path | None = None
@@ -72,12 +65,11 @@ def discover(run_dir: Path, agents: list[str], simulator: str,
     ``simulator`` is the run's training simulator, used where a folder's metadata does
     not name one; ``references`` are built-in policy names (random, idle, ...).
     """
+    layout = RunLayout(run_dir)
     entries = [PolicyEntry(name, "reference", "none") for name in references]
     skipped = []
-    # Agents sharing a learner (ippo.learners=group) share its folder (learners.json).
-    learners = run_dir / "ippo" / "learners.json"
-    owner = dict(LearnerMap.from_json(learners.read_text()).pairs) if learners.is_file() else {}
-    experts = [run_dir / "ippo" / "policies" / owner.get(a, a) for a in agents]
+    owner = expert_folders(layout, agents)
+    experts = [owner[a] for a in agents]
     found = [p for p in experts if is_policy_folder(p)]
     if len(found) == len(experts):
         entries += [PolicyEntry(f"ippo/{a}", "expert", trained_in(p, simulator), p, a)
@@ -85,17 +77,35 @@ def discover(run_dir: Path, agents: list[str], simulator: str,
     else:
         missing = [str(p) for p in experts if not is_policy_folder(p)]
         skipped.append(f"ippo experts: no policy folder at {', '.join(missing)}")
-    for name, rel in GENERALISTS:
-        path = run_dir / rel
+    tuned = 0
+    for method in of_kind("generalist", "finetune"):
+        path = layout.policy(method)
         if is_policy_folder(path):
-            entries.append(PolicyEntry(name, "generalist", trained_in(path, simulator), path))
-        else:
-            skipped.append(f"{name}: no policy folder at {path}")
-    root = run_dir / "finetune"
-    tuned = sorted(p.parent for p in root.glob("*/policy") if is_policy_folder(p))
-    entries += [PolicyEntry(f"finetune/{p.name}", "finetune", trained_in(p / "policy",
-                                                                          simulator), p / "policy")
-                for p in tuned]
+            entries.append(PolicyEntry(method.name, method.kind, trained_in(path, simulator),
+                                       path))
+            tuned += method.kind == "finetune"
+        elif method.kind == "generalist":
+            skipped.append(f"{method.name}: no policy folder at {path}")
     if not tuned:
-        skipped.append(f"finetune: no policy folder under {root}/<name>/policy")
+        skipped.append(f"finetune: no policy folder under {layout.stage('finetune')}"
+                       "/<name>/policy")
     return entries, skipped
+
+
+def expert_folders(layout: RunLayout, agents: list[str]) -> dict[str, Path]:
+    """Agent -> its IPPO learner's policy folder (``learners.json``; without it, each
+    agent its own learner)."""
+    learners = layout.learners_json
+    owner = dict(LearnerMap.from_json(learners.read_text()).pairs) if learners.is_file() else {}
+    return {a: layout.expert_policy(owner.get(a, a)) for a in agents}
+
+
+def load_experts(run_dir: Path) -> dict[str, Any]:
+    """The run's final IPPO population, agent -> its policy (agents sharing a learner
+    share one policy object, so the runner batches them)."""
+    from sumo_grid.rl.policy import load_policy
+
+    layout = RunLayout(run_dir)
+    mapping = LearnerMap.from_json(layout.learners_json.read_text())
+    loaded = {name: load_policy(layout.expert_policy(name)) for name in mapping.learners}
+    return {a: loaded[mapping[a]] for a in mapping.agents}

@@ -22,8 +22,8 @@ from sumo_grid.executor import Executor
 from sumo_grid.rl.env_pool import EnvPool, EnvSpec
 from sumo_grid.rollout import metrics
 from sumo_grid.rollout.catalogue import PolicyEntry
+from sumo_grid.rollout.evaluation import team_episodes, team_of
 from sumo_grid.rollout.policy import Policy, builtin_team
-from sumo_grid.rollout.runner import run_episodes
 
 ID_COLUMNS: tuple[str, ...] = ("policy", "method", "kind", "trained_in", "simulator", "seed",
                                "episode", "vehicle", "n_vehicles", "scenario",
@@ -48,7 +48,7 @@ class Plan:
     seeds: dict[str, list[int]]
     """Evaluation seeds per simulator."""
     overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
-    """``make_env`` overrides per simulator (duration, backend)."""
+    """``make_env`` overrides per simulator (``evaluation.env_overrides``)."""
     n_envs: int = 1
     executor: Executor = field(default_factory=Executor)
     """Where the environment workers that run the seeds live (it changes no result)."""
@@ -78,7 +78,7 @@ def jobs_for(entries: list[PolicyEntry], loaded: dict[str, Policy], scenario,
             jobs.append(Job(builtin_team(e.name, scenario), dict.fromkeys(agents, e),
                             len(agents)))
         elif e.kind in ("generalist", "finetune") and e.name in loaded:
-            jobs.append(Job(dict.fromkeys(agents, loaded[e.name]), dict.fromkeys(agents, e),
+            jobs.append(Job(team_of(loaded[e.name], agents), dict.fromkeys(agents, e),
                             len(agents)))
             if single_vehicle and e.kind == "generalist" and len(agents) > 1:
                 jobs.append(Job({agents[0]: loaded[e.name]}, {agents[0]: e}, 1))
@@ -127,11 +127,9 @@ def evaluate(entries: list[PolicyEntry], plan: Plan,
                        disable=not plan.progress)
             for job in jobs:
                 pool = pools[0] if job.n_vehicles == len(scenario.agent_names) else pools[1]
-                rows = []
-                for ep in run_episodes(pool, job.team, seeds, deterministic=plan.deterministic):
-                    rows += ep
-                    bar.update()
-                ep_frame = metrics.vehicle_episodes(rows, pool.scenario)
+                ep_frame = team_episodes(pool, job.team, seeds,
+                                         deterministic=plan.deterministic,
+                                         on_episode=bar.update)
                 for vehicle, entry in job.names.items():
                     mine = ep_frame[ep_frame["agent"] == vehicle].rename(
                         columns={"agent": "vehicle"})

@@ -233,3 +233,37 @@ def headways(rows: pd.DataFrame | Iterable[dict[str, Any]], scenario: Scenario) 
     dx = np.where(ahead, rel["x"], np.inf).min(axis=1)
     seen = np.isfinite(dx) & (dx < obs_cfg.perception)
     return dx[seen] - scenario.population.vtype.length
+
+
+def format_pm(mean: float | None, se: float | None = None, digits: int = 2) -> str:
+    """The one way a figure is printed: ``mean ± se`` (``mean`` alone without an s.e.,
+    '-' where the mean is undefined: None or NaN)."""
+    if mean is None or mean != mean:
+        return "-"
+    if se is None or se != se:
+        return f"{mean:.{digits}f}"
+    return f"{mean:.{digits}f} ± {se:.{digits}f}"
+
+
+def format_figure(figure: dict[str, Any], digits: int = 2) -> str:
+    """``format_pm`` of a ``summarise`` figure (its ``mean`` and ``se``)."""
+    return format_pm(figure.get("mean"), figure.get("se"), digits)
+
+
+EXPERT_BAR: dict[str, float] = {"own_lane": 0.7, "crash_rate": 0.35}
+"""The demonstrators' expert bar: in its own lane at least 70% of its steps (pooled),
+crashing in at most 35% of its episodes, and faster than the random policy."""
+
+
+def own_lane_share(episodes: pd.DataFrame, lane: int) -> float:
+    """Steps in SUMO lane ``lane`` / all steps, pooled over ``episodes``."""
+    return float(episodes[f"steps_lane_{lane}"].sum() / episodes["length"].sum())
+
+
+def expert_checks(own_lane: float | None, crash_rate: float | None,
+                  mean_speed: float | None, random_speed: float | None) -> dict[str, bool]:
+    """The expert bar's three checks for one driver and whether it passes all three."""
+    checks = {"own_lane": (own_lane or 0.0) >= EXPERT_BAR["own_lane"],
+              "crash_rate": crash_rate is not None and crash_rate <= EXPERT_BAR["crash_rate"],
+              "faster_than_random": (mean_speed or 0.0) > (random_speed or 0.0)}
+    return checks | {"expert": all(checks.values())}

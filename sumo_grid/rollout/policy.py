@@ -9,16 +9,15 @@ only on its own generator, not on which rows share a batch.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from sumo_grid.envs.common import Action
+from sumo_grid.rl.sampling import Rng, sample_actions
 from sumo_grid.scenario.model import Scenario
 
 N_ACTIONS = len(Action)
-Rng = np.random.Generator | Sequence[np.random.Generator] | None
 
 
 @runtime_checkable
@@ -32,29 +31,6 @@ class Policy(Protocol):
         ``rng``: one generator for the batch or one per row; each stochastic row draws
         ``random()`` exactly once from it.
         """
-
-
-def uniforms(rng: Rng, n: int) -> np.ndarray:
-    """One ``random()`` draw per row: from row ``i``'s own generator when ``rng`` is a
-    sequence, else ``n`` draws from the one generator (a fresh unseeded one for None)."""
-    if rng is None:
-        rng = np.random.default_rng()
-    if isinstance(rng, np.random.Generator):
-        return rng.random(n)
-    if len(rng) != n:
-        raise ValueError(f"got {len(rng)} generators for {n} observation rows")
-    return np.array([g.random() for g in rng])
-
-
-def sample_actions(probs: np.ndarray, *, deterministic: bool, rng: Rng) -> np.ndarray:
-    """Actions from per-row probabilities (N, n_actions): the most likely one, or the
-    inverse CDF at one uniform draw per row."""
-    probs = np.asarray(probs, dtype=np.float64)
-    if deterministic:
-        return probs.argmax(axis=1).astype(np.int64)
-    cdf = np.cumsum(probs, axis=1)
-    u = uniforms(rng, len(probs)) * cdf[:, -1]
-    return np.minimum((cdf <= u[:, None]).sum(axis=1), probs.shape[1] - 1).astype(np.int64)
 
 
 class Constant:

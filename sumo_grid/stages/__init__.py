@@ -11,10 +11,9 @@ from sumo_grid.stages import (  # noqa: F401  (each registers its stage)
     record,
     rollout,
 )
+from sumo_grid.study.layout import STAGE_ORDER
 
-# The study, in order: a cheap baseline, the demonstrators and their recordings, GRID and
-# its generalist, the BC/AIRL baselines, fine-tuning, then every policy evaluated in both
-# simulators. Independent of import order; stages not registered yet are passed over.
-STUDY = ("rollout", "ippo", "record", "grid", "generalist", "baselines", "finetune",
-         "evaluate")
+# The study, in the run layout's order (independent of import order; stages not
+# registered yet are passed over).
+STUDY = STAGE_ORDER
 order_stages(STUDY)

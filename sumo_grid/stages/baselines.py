@@ -24,6 +24,7 @@ import torch
 from sumo_grid.data import read_recordings
 from sumo_grid.envs import common
 from sumo_grid.pipeline import StageContext, stage
+from sumo_grid.report.tables import publish_tables
 from sumo_grid.rl import training
 from sumo_grid.rl.airl import (
     Airl,
@@ -38,24 +39,26 @@ from sumo_grid.rl.learners import LearnerMap
 from sumo_grid.rl.policy import load_policy, policy_kwargs, save_policy
 from sumo_grid.rl.ppo_settings import ppo_settings
 from sumo_grid.rl.trajectory import RolloutBatch
-from sumo_grid.scenario import load_scenario
-from sumo_grid.stages.context import (
-    demonstrators,
+from sumo_grid.rollout.catalogue import load_experts
+from sumo_grid.rollout.evaluation import (
     env_spec,
     eval_deterministic,
     eval_duration,
     eval_seeds,
-    evaluate,
-    publish_tables,
-    run_key,
+    evaluate_teams,
+    team_of,
 )
+from sumo_grid.scenario import load_scenario
+from sumo_grid.stages.resume import run_key
+from sumo_grid.study.layout import RunLayout
+from sumo_grid.study.methods import METHODS
 
 LEARNER = "airl"
 
 
 def expert_rows(ctx: StageContext):
     """The expert demonstrations the record stage wrote (``record.expert_episodes``)."""
-    folder = ctx.upstream("record") / "expert"
+    folder = RunLayout(ctx.run_dir).expert_demonstrations
     if not (folder / "shards").is_dir():
         raise RuntimeError(f"no expert demonstrations in {folder}: set record.expert_episodes "
                            "> 0 and rerun the record stage (stages=[record])")
@@ -109,6 +112,7 @@ class AirlReward:
 def run(ctx: StageContext) -> dict[str, Any]:
     """Fit BC, then AIRL from BC; evaluate both next to the demonstrators."""
     cfg, bcfg = ctx.cfg, ctx.cfg.baselines
+    layout = RunLayout(ctx.run_dir)
     methods = [str(m) for m in bcfg.methods]
     unknown = sorted(set(methods) - {"bc", "airl"})
     if unknown:
@@ -132,12 +136,12 @@ def run(ctx: StageContext) -> dict[str, Any]:
                    batch_size=int(bc_cfg.batch_size), epochs=int(bc_cfg.epochs),
                    val_fraction=float(bc_cfg.val_fraction), patience=int(bc_cfg.patience),
                    seed=int(cfg.seed), progress=bool(cfg.progress))
-    save_policy(ctx.dir / "bc" / "policy", fit.policy, scenario=scenario,
+    save_policy(layout.policy("bc"), fit.policy, scenario=scenario,
                 trained_in=str(cfg.simulator), trainer="bc", extra=fit.summary())
     out["bc"] = fit.summary()
-    bc = load_policy(ctx.dir / "bc" / "policy")
+    bc = load_policy(layout.policy("bc"))
     n_envs = training.n_processes(cfg.ippo.n_envs)
-    policies: dict[str, Any] = {"BC": bc} if "bc" in methods else {}
+    policies: dict[str, Any] = {METHODS["bc"].label: bc} if "bc" in methods else {}
     if "airl" in methods:
         acfg = bcfg.airl
         ppo = ppo_settings(cfg.ippo, acfg.ppo, learners="shared")
@@ -146,28 +150,28 @@ def run(ctx: StageContext) -> dict[str, Any]:
         airl = Airl(disc, float(acfg.learning_rate), int(acfg.batch_size), int(cfg.seed))
         hook = AirlReward(airl, transitions_from_rows(frame, obs_space.shape), bc.module,
                           int(acfg.disc_steps))
-        record_print = (ctx.upstream("record") / "fingerprint").read_text().strip()
+        record_print = layout.fingerprint("record").read_text().strip()
         with EnvPool(env_spec(cfg, bcfg.duration), n_envs) as pool:
             agents = list(pool.possible_agents)
-            summary = training.train(ppo, pool, ctx.dir / "airl" / "training",
+            summary = training.train(ppo, pool, layout.method_dir("airl") / "training",
                                      seed=int(cfg.seed),
                                      key=run_key(cfg, ppo, record_print + str(acfg)),
                                      learners=LearnerMap.shared(agents, LEARNER),
                                      relabel=hook, init={LEARNER: bc}, trainer="airl",
                                      progress=bool(cfg.progress),
-                                     policy_dirs={LEARNER: ctx.dir / "airl" / "policy"})
-        save_reward(ctx.dir / "airl" / "reward", disc,
-                    extra={"trained_with": "baselines/airl/policy",
+                                     policy_dirs={LEARNER: layout.policy("airl")})
+        save_reward(layout.airl_reward, disc,
+                    extra={"trained_with": layout.relative(layout.policy("airl")),
                            "env_steps": summary["env_steps"]})
         out["airl"] = {"training": summary, "discriminator": hook.last}
-        policies["AIRL"] = load_policy(ctx.dir / "airl" / "policy")
+        policies[METHODS["airl"].label] = load_policy(layout.policy("airl"))
     with EnvPool(env_spec(cfg, eval_duration(cfg)), n_envs) as pool:
         agents = list(pool.possible_agents)
-        teams = {name: dict.fromkeys(agents, p) for name, p in policies.items()}
-        teams["IPPO demonstrators"] = demonstrators(ctx)
+        teams = {name: team_of(p, agents) for name, p in policies.items()}
+        teams["IPPO demonstrators"] = load_experts(ctx.run_dir)
         seeds = eval_seeds(cfg)
-        summaries, episodes = evaluate(pool, teams, pool.scenario, seeds,
-                                       eval_deterministic(cfg))
+        summaries, episodes = evaluate_teams(pool, teams, seeds,
+                                             deterministic=eval_deterministic(cfg))
     caption = (f"BC and AIRL generalists vs the IPPO demonstrators, {cfg.scenario} "
                f"({cfg.simulator}), {len(seeds)} evaluation seeds, every controlled vehicle "
                f"driven by the policy; {out['expert_episodes']} expert episodes "
@@ -175,5 +179,5 @@ def run(ctx: StageContext) -> dict[str, Any]:
                f"normalised to [0, 1] per step; mean ± s.e. over vehicle-episodes")
     publish_tables(ctx.dir, summaries, episodes, scenario.lanes, caption)
     return out | {"evaluation": summaries, "eval_seeds": seeds,
-                  "policies": {"bc": "baselines/bc/policy", "airl": "baselines/airl/policy"},
-                  "airl_reward": "baselines/airl/reward"}
+                  "policies": {m: layout.relative(layout.policy(m)) for m in ("bc", "airl")},
+                  "airl_reward": layout.relative(layout.airl_reward)}

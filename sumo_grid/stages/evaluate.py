@@ -14,6 +14,7 @@ from sumo_grid.pipeline import StageContext, stage
 from sumo_grid.report.tables import headline_table
 from sumo_grid.rollout import crosseval
 from sumo_grid.rollout.catalogue import discover
+from sumo_grid.rollout.evaluation import env_overrides
 from sumo_grid.scenario import load_scenario
 from sumo_grid.seeding import evaluation_seeds
 
@@ -32,14 +33,8 @@ def run(ctx: StageContext) -> dict[str, Any]:
                 "highway": int(ecfg.highway_episodes if ecfg.highway_episodes is not None
                                else ecfg.episodes)}
     simulators = list(ecfg.simulators)
-    overrides: dict[str, dict[str, Any]] = {}
-    for sim in simulators:
-        over: dict[str, Any] = {}
-        if ecfg.duration is not None:
-            over["duration"] = float(ecfg.duration)
-        if sim == "sumo":
-            over["backend"] = cfg.backend
-        overrides[sim] = over
+    duration = float(ecfg.duration) if ecfg.duration is not None else None
+    overrides = {sim: env_overrides(cfg, sim, duration) for sim in simulators}
     plan = crosseval.Plan(
         scenario=str(cfg.scenario), simulators=simulators,
         seeds={s: evaluation_seeds(int(cfg.seed), episodes[s]) for s in simulators},

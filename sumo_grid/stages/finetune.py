@@ -27,6 +27,8 @@ import pandas as pd
 
 from sumo_grid.atomic import write_text_atomic, write_with_atomic
 from sumo_grid.pipeline import StageContext, stage
+from sumo_grid.report.figures import LINE_STYLES
+from sumo_grid.report.tables import publish_tables
 from sumo_grid.rl import training
 from sumo_grid.rl.env_pool import EnvPool
 from sumo_grid.rl.kl_control import GeneralPlusHeldOutLane, HeldOutLane, KLControl, lane_coefficient
@@ -34,24 +36,24 @@ from sumo_grid.rl.learners import LearnerMap
 from sumo_grid.rl.policy import load_policy
 from sumo_grid.rl.ppo_settings import env_steps, ppo_settings
 from sumo_grid.rl.trajectory import RolloutBatch
-from sumo_grid.rollout import SB3Policy, builtin_team, metrics, run_episodes
-from sumo_grid.seeding import evaluation_seeds
-from sumo_grid.stages.context import (
-    demonstrators,
+from sumo_grid.rollout import SB3Policy, builtin_team, metrics
+from sumo_grid.rollout.catalogue import load_experts
+from sumo_grid.rollout.evaluation import (
     env_spec,
     eval_deterministic,
     eval_duration,
     eval_seeds,
-    evaluate,
-    publish_tables,
-    run_key,
+    evaluate_teams,
+    team_episodes,
+    team_of,
 )
+from sumo_grid.seeding import evaluation_seeds
+from sumo_grid.stages.resume import run_key
+from sumo_grid.study.layout import RunLayout
+from sumo_grid.study.methods import METHODS, Method, by_finetune_key, finetune_label, of_kind
 
-NAMES = ("grid", "bc", "airl", "wrong", "right")
-LABELS = {"grid": "GRID", "bc": "BC", "airl": "AIRL", "wrong": "Wrong Specialist",
-          "right": "Right Specialist"}
-EXPERT_BAR = {"own_lane": 0.7, "crash_rate": 0.35}
-"""The demonstrators issue's bar: own-lane share, crash rate, and faster than random."""
+WRONG_PRIOR = "finetune/wrong_specialist"
+"""The method record of the Wrong Specialist's prior when this stage trains it."""
 CURVE_SEED_SALT = 7
 """Curve seeds are evaluation seeds of a shifted run seed: fixed, and apart from the
 final evaluation's."""
@@ -70,10 +72,8 @@ class CurveHook:
 
     def point(self, update: int, policy: Any) -> dict[str, float]:
         """One curve point: held-out-lane absolute occupancy and general return."""
-        team = dict.fromkeys(self.pool.possible_agents, policy)
-        rows = [r for ep in run_episodes(self.pool, team, self.seeds,
-                                         deterministic=self.deterministic) for r in ep]
-        eps = metrics.vehicle_episodes(rows, self.scenario)
+        eps = team_episodes(self.pool, team_of(policy, self.pool.possible_agents), self.seeds,
+                            deterministic=self.deterministic)
         row = {"update": update, "env_steps": update * self.steps_per_update,
                "held_out_abs": float(eps["held_out_abs"].mean()),
                "held_out_abs_se": metrics.standard_error(eps["held_out_abs"].to_numpy()),
@@ -113,24 +113,24 @@ def leftmost_lane(scenario: Any) -> int:
 
 def ippo_wrong_expert(ctx: StageContext, pool: Any, scenario: Any, lane: int,
                       deterministic: bool) -> tuple[Any | None, dict[str, Any]]:
-    """The IPPO agent preferring ``lane`` if it passes the expert bar, and the figures."""
+    """The IPPO agent preferring ``lane`` if it passes the expert bar
+    (``metrics.EXPERT_BAR``), and the figures."""
     prefers = [a.name for a in scenario.population.agents if a.preferred_lane == lane]
     if not prefers:
         return None, {"ippo_agent": None, "reason": f"no IPPO agent prefers lane {lane}"}
     agent = prefers[0]
-    demos = demonstrators(ctx)
+    demos = load_experts(ctx.run_dir)
     teams = {"ippo": demos, "random": builtin_team("random", scenario)}
-    _, eps = evaluate(pool, teams, scenario, eval_seeds(ctx.cfg), deterministic)
+    _, eps = evaluate_teams(pool, teams, eval_seeds(ctx.cfg), deterministic=deterministic)
     figures = {}
     for name in teams:
         g = eps[(eps["policy"] == name) & (eps["agent"] == agent)]
-        figures[name] = {"own_lane": float(g[f"steps_lane_{lane}"].sum() / g["length"].sum()),
+        figures[name] = {"own_lane": metrics.own_lane_share(g, lane),
                          "crash_rate": float(g["crashed"].mean()),
                          "mean_speed": float(g["mean_speed"].mean())}
     ours = figures["ippo"]
-    passed = (ours["own_lane"] >= EXPERT_BAR["own_lane"]
-              and ours["crash_rate"] <= EXPERT_BAR["crash_rate"]
-              and ours["mean_speed"] > figures["random"]["mean_speed"])
+    passed = metrics.expert_checks(ours["own_lane"], ours["crash_rate"], ours["mean_speed"],
+                                   figures["random"]["mean_speed"])["expert"]
     info = {"ippo_agent": agent, "figures": figures, "expert": passed}
     return (demos[agent] if passed else None), info
 
@@ -140,15 +140,19 @@ def ippo_wrong_expert(ctx: StageContext, pool: Any, scenario: Any, lane: int,
 def run(ctx: StageContext) -> dict[str, Any]:
     """Fine-tune every available prior and train the Right Specialist; curves and table."""
     cfg, fcfg = ctx.cfg, ctx.cfg.finetune
+    layout = RunLayout(ctx.run_dir)
     names = [str(n) for n in fcfg.policies]
-    unknown = sorted(set(names) - set(NAMES))
+    keys = [m.finetune_key for m in of_kind("finetune") if m.finetune_key]
+    unknown = sorted(set(names) - set(keys))
     if unknown:
-        raise ValueError(f"finetune.policies: unknown {unknown}; choose from {', '.join(NAMES)}")
+        raise ValueError(f"finetune.policies: unknown {unknown}; choose from {', '.join(keys)}")
+    records: dict[str, Method] = {n: by_finetune_key(n) for n in names}
     n_envs = training.n_processes(cfg.ippo.n_envs)
-    priors_at = {"grid": ctx.upstream("generalist") / "policy",
-                 "bc": ctx.upstream("baselines") / "bc" / "policy",
-                 "airl": ctx.upstream("baselines") / "airl" / "policy"}
-    upstream = "".join((ctx.upstream(s) / "fingerprint").read_text().strip()
+    # Priors that another stage trained (a generalist); the Wrong Specialist's is found or
+    # trained below, the Right Specialist has none.
+    priors_at = {n: layout.policy(m.prior) for n, m in records.items()
+                 if m.prior is not None and METHODS[m.prior].kind == "generalist"}
+    upstream = "".join(layout.fingerprint(s).read_text().strip()
                        for s in ("ippo", "generalist", "baselines"))
     out: dict[str, Any] = {"policies": {}, "skipped": {}}
     curves: list[pd.DataFrame] = []
@@ -162,7 +166,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
                                        int(fcfg.curve_episodes))
         deterministic = eval_deterministic(cfg)
         priors: dict[str, Any] = {n: load_policy(p) for n, p in priors_at.items()
-                                  if n in names and (p / "policy.json").is_file()}
+                                  if (p / "policy.json").is_file()}
         if "wrong" in names:
             wrong_lane = leftmost_lane(scenario) if fcfg.wrong_lane is None \
                 else int(fcfg.wrong_lane)
@@ -170,7 +174,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
             if expert is None:
                 base = ppo_settings(cfg.ippo, fcfg.ppo, learners="shared",
                                     updates=int(fcfg.wrong_updates))
-                folder = ctx.dir / "wrong_specialist"
+                folder = layout.method_dir(WRONG_PRIOR)
                 summary = training.train(
                     base, pool, folder / "training", seed=int(cfg.seed) + 1,
                     key=run_key(cfg, base, upstream + f"wrong{wrong_lane}"),
@@ -178,19 +182,20 @@ def run(ctx: StageContext) -> dict[str, Any]:
                     relabel=KLControl(GeneralPlusHeldOutLane(wrong_lane,
                                                              lane_coefficient(scenario))),
                     trainer="wrong_specialist", progress=bool(cfg.progress),
-                    policy_dirs={"wrong": folder / "policy"})
-                expert = load_policy(folder / "policy")
+                    policy_dirs={"wrong": layout.policy(WRONG_PRIOR)})
+                expert = load_policy(layout.policy(WRONG_PRIOR))
                 info |= {"trained": True, "lane": wrong_lane, "training": summary}
             else:
                 info |= {"trained": False, "lane": wrong_lane}
             priors["wrong"] = expert
             out["wrong_specialist"] = info
         for name in names:
-            if name != "right" and name not in priors:
+            method = records[name]
+            if method.prior is not None and name not in priors:
                 out["skipped"][name] = f"no prior at {priors_at.get(name)}"
                 continue
             prior = priors.get(name)
-            if name == "right":
+            if method.prior is None:
                 lr, beta = float(fcfg.right_learning_rate), 0.0
                 task = GeneralPlusHeldOutLane(held, lane_coefficient(scenario))
             else:
@@ -201,24 +206,25 @@ def run(ctx: StageContext) -> dict[str, Any]:
                              scenario, curve_seeds, int(fcfg.curve_every),
                              int(ppo.n_steps) * n_envs, deterministic, prior)
             summary = training.train(
-                ppo, pool, ctx.dir / name / "training", seed=int(cfg.seed),
+                ppo, pool, layout.method_dir(method) / "training", seed=int(cfg.seed),
                 key=run_key(cfg, ppo, upstream + name + str(beta)),
                 learners=LearnerMap.shared(agents, name), relabel=hook,
                 init={name: prior} if prior is not None else None, trainer="finetune",
-                progress=bool(cfg.progress), policy_dirs={name: ctx.dir / name / "policy"})
+                progress=bool(cfg.progress), policy_dirs={name: layout.policy(method)})
             curves.append(pd.DataFrame(hook.rows).assign(policy=name))
             out["policies"][name] = {"beta": beta, "learning_rate": lr,
                                      "env_steps": summary["env_steps"],
                                      "seconds": summary["seconds"],
-                                     "policy": f"finetune/{name}/policy"}
-        trained = {LABELS[n]: load_policy(ctx.dir / n / "policy") for n in out["policies"]}
+                                     "policy": layout.relative(layout.policy(method))}
+        trained = {records[n].label: load_policy(layout.policy(records[n]))
+                   for n in out["policies"]}
         seeds = eval_seeds(cfg)
-        teams = {label: dict.fromkeys(agents, p) for label, p in trained.items()}
-        summaries, episodes = evaluate(pool, teams, scenario, seeds, deterministic)
+        teams = {label: team_of(p, agents) for label, p in trained.items()}
+        summaries, episodes = evaluate_teams(pool, teams, seeds, deterministic=deterministic)
     frame = pd.concat(curves, ignore_index=True) if curves else pd.DataFrame()
-    write_text_atomic(ctx.dir / "curves.csv", frame.to_csv(index=False))
+    write_text_atomic(layout.finetune_curves, frame.to_csv(index=False))
     if len(frame):
-        plot_curves(frame, ctx.dir / "curves.png",
+        plot_curves(frame, layout.finetune_curves.with_suffix(".png"),
                     f"Fine-tuning to the held-out lane (SUMO lane {held}), {cfg.scenario} "
                     f"({cfg.simulator})")
     budget = env_steps(ppo_settings(cfg.ippo, fcfg.ppo), n_envs)
@@ -243,13 +249,17 @@ def plot_curves(frame: pd.DataFrame, path: Path, title: str) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    for name, g in frame.groupby("policy", sort=False):
+    for k, (name, g) in enumerate(frame.groupby("policy", sort=False)):
         g = g.sort_values("env_steps")
+        marker, style = LINE_STYLES[k % len(LINE_STYLES)]
         for ax, col in zip(axes, ("held_out_abs", "return"), strict=True):
             x, y = g["env_steps"].to_numpy(), g[col].to_numpy()
             se = np.nan_to_num(g[f"{col}_se"].to_numpy(dtype=float))
-            ax.plot(x, y, marker="o", label=LABELS.get(name, name))
-            ax.fill_between(x, y - se, y + se, alpha=0.2)
+            # A marker and line style per policy, later lines thinner: curves lying on
+            # each other stay visible.
+            ax.plot(x, y, marker=marker, linestyle=style, lw=2.6 - 0.35 * k, ms=8 - k,
+                    label=finetune_label(name))
+            ax.fill_between(x, y - se, y + se, alpha=0.15)
     axes[0].set_ylabel("held-out lane absolute occupancy")
     axes[1].set_ylabel("ground-truth general return")
     for ax in axes:

@@ -18,6 +18,7 @@ from typing import Any
 
 from sumo_grid.grid import GeneralReward
 from sumo_grid.pipeline import StageContext, stage
+from sumo_grid.report.tables import publish_tables
 from sumo_grid.rl import training
 from sumo_grid.rl.env_pool import EnvPool
 from sumo_grid.rl.generalist import GeneralRewardRelabel
@@ -25,16 +26,17 @@ from sumo_grid.rl.learners import LearnerMap
 from sumo_grid.rl.policy import load_policy
 from sumo_grid.rl.ppo_settings import ppo_settings
 from sumo_grid.rollout import builtin_team
-from sumo_grid.stages.context import (
-    demonstrators,
+from sumo_grid.rollout.catalogue import load_experts
+from sumo_grid.rollout.evaluation import (
     env_spec,
     eval_deterministic,
     eval_duration,
     eval_seeds,
-    evaluate,
-    publish_tables,
-    run_key,
+    evaluate_teams,
+    team_of,
 )
+from sumo_grid.stages.resume import run_key
+from sumo_grid.study.layout import RunLayout
 
 LEARNER = "generalist"
 
@@ -46,9 +48,9 @@ def run(ctx: StageContext) -> dict[str, Any]:
     cfg, gcfg = ctx.cfg, ctx.cfg.generalist
     ppo = ppo_settings(cfg.ippo, gcfg.ppo, learners="shared")
     n_envs = training.n_processes(cfg.ippo.n_envs)
-    model_dir = ctx.upstream("grid") / "model"
-    relabel = GeneralRewardRelabel(GeneralReward.from_file(model_dir))
-    grid_print = (ctx.upstream("grid") / "fingerprint").read_text().strip()
+    layout = RunLayout(ctx.run_dir)
+    relabel = GeneralRewardRelabel(GeneralReward.from_file(layout.grid_model))
+    grid_print = layout.fingerprint("grid").read_text().strip()
     with EnvPool(env_spec(cfg, gcfg.duration), n_envs) as pool:
         agents = list(pool.possible_agents)
         summary = training.train(ppo, pool, ctx.dir / "training", seed=int(cfg.seed),
@@ -56,16 +58,16 @@ def run(ctx: StageContext) -> dict[str, Any]:
                                  learners=LearnerMap.shared(agents, LEARNER),
                                  relabel=relabel, trainer="generalist",
                                  progress=bool(cfg.progress),
-                                 policy_dirs={LEARNER: ctx.dir / "policy"})
-    generalist = load_policy(ctx.dir / "policy")
+                                 policy_dirs={LEARNER: layout.policy("generalist")})
+    generalist = load_policy(layout.policy("generalist"))
     with EnvPool(env_spec(cfg, eval_duration(cfg)), n_envs) as pool:
         scenario = pool.scenario
-        teams = {"GRID generalist": dict.fromkeys(agents, generalist),
-                 "IPPO demonstrators": demonstrators(ctx),
+        teams = {"GRID generalist": team_of(generalist, agents),
+                 "IPPO demonstrators": load_experts(ctx.run_dir),
                  "IDLE": builtin_team("idle", scenario)}
         seeds = eval_seeds(cfg)
-        summaries, episodes = evaluate(pool, teams, scenario, seeds,
-                                       eval_deterministic(cfg))
+        summaries, episodes = evaluate_teams(pool, teams, seeds,
+                                             deterministic=eval_deterministic(cfg))
     caption = (f"GRID generalist vs the IPPO demonstrators and IDLE, {cfg.scenario} "
                f"({cfg.simulator}), {len(seeds)} evaluation seeds, every controlled vehicle "
                f"driven by the policy; return = ground-truth general reward normalised to "
@@ -81,4 +83,5 @@ def run(ctx: StageContext) -> dict[str, Any]:
     print("generalist targets: " + ", ".join(f"{k}={v}" for k, v in targets.items()))
     return {"training": summary, "evaluation": summaries, "targets": targets,
             "eval_seeds": seeds, "grid_calls": relabel.calls, "grid_rows": relabel.rows,
-            "policy": "generalist/policy", "simulator": str(cfg.simulator)}
+            "policy": layout.relative(layout.policy("generalist")),
+            "simulator": str(cfg.simulator)}

@@ -25,10 +25,10 @@ from sumo_grid.report.population import (
 from sumo_grid.rl import training as lockstep
 from sumo_grid.rl.env_pool import EnvPool
 from sumo_grid.rl.shaping import HeadwayShaping
-from sumo_grid.rollout import metrics, run_episodes
+from sumo_grid.rollout import metrics
+from sumo_grid.rollout.evaluation import env_spec, team_episodes, team_of
 from sumo_grid.rollout.policy import RandomPolicy
 from sumo_grid.seeding import evaluation_seeds
-from sumo_grid.stages.context import env_spec
 
 # Settings that change what training does; ``updates`` and ``checkpoints`` are left out so
 # that a longer run continues from a shorter one's ``resume.pt``.
@@ -62,16 +62,13 @@ def run(ctx: StageContext) -> dict[str, Any]:
     with EnvPool(env_spec(cfg, icfg.duration), n_envs) as pool:
         agents, scenario = list(pool.possible_agents), pool.scenario
         policies = lockstep.checkpoint_policies(ctx.dir, int(icfg.updates))
-        random = RandomPolicy()
         teams = {"ippo": {a: policies[a] for a in agents},
-                 "random": dict.fromkeys(agents, random)}
+                 "random": team_of(RandomPolicy(), agents)}
         seeds = evaluation_seeds(int(cfg.seed), int(icfg.eval_episodes))
-        tables = {}
-        for name, team in teams.items():
-            rows = [r for ep in run_episodes(pool, team, seeds,
-                                             deterministic=bool(icfg.eval_deterministic))
-                    for r in ep]
-            tables[name] = metrics.vehicle_episodes(rows, scenario).assign(policy=name)
+        tables = {name: team_episodes(pool, team, seeds,
+                                      deterministic=bool(icfg.eval_deterministic)
+                                      ).assign(policy=name)
+                  for name, team in teams.items()}
     lanes = scenario.lanes
     episodes = pd.concat([tables["ippo"], tables["random"]], ignore_index=True)
     episodes.to_csv(ctx.dir / "evaluation.csv", index=False)
@@ -95,16 +92,17 @@ def run(ctx: StageContext) -> dict[str, Any]:
         "faster_than_random": all((ours[a]["mean_speed"]["mean"] or 0)
                                   > (rnd[a]["mean_speed"]["mean"] or 0) for a in ours),
     }
-    # The demonstrators' expert bar (issue 14): every agent in its own lane at least 70% of
-    # its steps, crashing in at most 35% of its episodes, faster than random.
+    # The demonstrators' expert bar (metrics.EXPERT_BAR), every agent.
+    bar = {a: metrics.expert_checks(m["lane_occupancy_sumo"][preferred[a]],
+                                    m["crash_rate"]["mean"], m["mean_speed"]["mean"],
+                                    rnd[a]["mean_speed"]["mean"]) for a, m in ours.items()}
     checks |= {
-        "own_lane_share_at_least_0.7": all(
-            (m["lane_occupancy_sumo"][preferred[a]] or 0) >= 0.7 for a, m in ours.items()),
-        "crash_rate_at_most_0.35": all(m["crash_rate"]["mean"] <= 0.35 for m in ours.values()),
+        f"own_lane_share_at_least_{metrics.EXPERT_BAR['own_lane']}":
+            all(b["own_lane"] for b in bar.values()),
+        f"crash_rate_at_most_{metrics.EXPERT_BAR['crash_rate']}":
+            all(b["crash_rate"] for b in bar.values()),
     }
-    checks["expert"] = all(checks[k] for k in ("own_lane_share_at_least_0.7",
-                                               "crash_rate_at_most_0.35",
-                                               "faster_than_random"))
+    checks["expert"] = all(b["expert"] for b in bar.values())
     print("population checks: " + ", ".join(f"{k}={v}" for k, v in checks.items()))
     return {"training": training, "evaluation": summaries, "checks": checks,
             "eval_seeds": seeds, "n_envs": n_envs, "training_key": training_key(cfg)}

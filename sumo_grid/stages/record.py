@@ -15,8 +15,8 @@ from sumo_grid.pipeline import StageContext, stage
 from sumo_grid.rl import training as lockstep
 from sumo_grid.rl.env_pool import EnvPool
 from sumo_grid.rollout import run_episodes
+from sumo_grid.rollout.evaluation import env_spec
 from sumo_grid.scenario import load_scenario
-from sumo_grid.stages.context import env_spec
 
 
 def recorded_checkpoints(cfg) -> list[int]:

@@ -11,7 +11,8 @@ from sumo_grid.atomic import write_text_atomic
 from sumo_grid.envs import make_env
 from sumo_grid.pipeline import StageContext, stage
 from sumo_grid.report.population import agent_table
-from sumo_grid.rollout import builtin_team, metrics, run_episodes
+from sumo_grid.rollout import builtin_team, metrics
+from sumo_grid.rollout.evaluation import env_overrides, team_episodes
 from sumo_grid.seeding import evaluation_seeds
 
 
@@ -19,12 +20,8 @@ from sumo_grid.seeding import evaluation_seeds
 def run(ctx: StageContext) -> dict[str, Any]:
     """Roll out each built-in policy for ``rollout.episodes`` evaluation seeds."""
     cfg = ctx.cfg
-    overrides: dict[str, Any] = {}
-    if cfg.rollout.duration is not None:
-        overrides["duration"] = cfg.rollout.duration
-    if cfg.simulator == "sumo":
-        overrides["backend"] = cfg.backend
-    env = make_env(cfg.scenario, simulator=cfg.simulator, **overrides)
+    env = make_env(cfg.scenario, simulator=cfg.simulator,
+                   **env_overrides(cfg, duration=cfg.rollout.duration))
     scenario = env.scenario
     seeds = evaluation_seeds(cfg.seed, cfg.rollout.episodes)
     policies = list(cfg.rollout.policies)
@@ -33,12 +30,9 @@ def run(ctx: StageContext) -> dict[str, Any]:
         bar = tqdm(total=len(policies) * len(seeds), desc="rollout", unit="ep",
                    disable=not cfg.progress)
         for name in policies:
-            rows = []
-            for episode in run_episodes(env, builtin_team(name, scenario), seeds,
-                                        deterministic=True):
-                rows += episode
-                bar.update()
-            tables.append(metrics.vehicle_episodes(rows, scenario).assign(policy=name))
+            tables.append(team_episodes(env, builtin_team(name, scenario), seeds,
+                                        deterministic=True, on_episode=bar.update
+                                        ).assign(policy=name))
         bar.close()
     finally:
         env.close()

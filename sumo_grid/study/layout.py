@@ -20,6 +20,17 @@ from pathlib import Path
 
 from sumo_grid.study.methods import METHODS, Method
 
+STAGE_ORDER: tuple[str, ...] = ("rollout", "ippo", "record", "grid", "generalist", "baselines",
+                                "finetune", "evaluate")
+"""The run's stage folders in pipeline order: a cheap baseline, the demonstrators and
+their recordings, GRID and its generalist, the BC/AIRL baselines, fine-tuning, then every
+policy evaluated in both simulators."""
+
+
+def stage_rank(name: str) -> int:
+    """Sort key of a stage folder: pipeline order, unknown names last."""
+    return STAGE_ORDER.index(name) if name in STAGE_ORDER else len(STAGE_ORDER)
+
 
 @dataclass(frozen=True)
 class RunLayout:

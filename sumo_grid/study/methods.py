@@ -63,7 +63,9 @@ class Method:
 
 
 METHODS: dict[str, Method] = {}
-"""Every method, in the study's order (tables list methods in this order)."""
+"""Every method, in the study's order (tables list methods in this order). The published
+figures are the GRID paper's Table 1 (highway-env, mean ± s.e. over 50 seeds; the IPPO
+experts' mean episode length from its text)."""
 
 
 def register(method: Method) -> Method:
@@ -114,8 +116,18 @@ def by_finetune_key(key: str) -> Method:
     raise KeyError(f"unknown fine-tuning policy {key!r}; choose from {valid}")
 
 
+def finetune_label(key: str) -> str:
+    """The label of a fine-tuned method named by its ``finetune.policies`` key (the key
+    itself when no record has it)."""
+    try:
+        return by_finetune_key(key).label
+    except KeyError:
+        return key
+
+
 for _method in (
-    Method("ippo", "IPPO experts", "expert", "ippo/policies", "ippo"),
+    Method("ippo", "IPPO experts", "expert", "ippo/policies", "ippo",
+           published={"length": (33.0, None)}),
     Method("generalist", "GRID", "generalist", "generalist/policy", "generalist",
            published={"return": (34.7, 0.8), "length": (37.9, 0.8),
                       "entropy_bits": (1.98, None)}),

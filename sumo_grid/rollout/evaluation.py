@@ -1,0 +1,97 @@
+"""The one evaluation recipe: the run's environment spec (the one place that knows which
+options go to which simulator) and ``evaluate_teams``, which runs teams of policies on
+seeds through the one episode runner and scores them with the one metrics module.
+
+Every stage, the fine-tuning curves, the evaluate stage and the report's pictures
+evaluate this way: the policy drives its controlled vehicles on the run's evaluation
+seeds, and each figure is a mean ± s.e. over vehicle-episodes (lane occupancy pooled per
+step, entropy in bits), scored on the ground-truth general reward.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import pandas as pd
+from omegaconf import OmegaConf
+
+from sumo_grid import executor
+from sumo_grid.rl.env_pool import EnvSpec
+from sumo_grid.rollout import metrics
+from sumo_grid.rollout.policy import Policy
+from sumo_grid.rollout.runner import run_episodes
+from sumo_grid.seeding import evaluation_seeds
+
+
+def env_overrides(cfg: Any, simulator: str | None = None, duration: float | None = None,
+                  reward: dict[str, float] | None = None, agents: int | None = None
+                  ) -> dict[str, Any]:
+    """``make_env`` options of the run's environments in ``simulator`` (default: the
+    run's): a duration override, reward coefficient overrides, a number of controlled
+    vehicles, and the SUMO backend (for SUMO only: the twin has none)."""
+    sim = str(simulator or cfg.simulator)
+    over: dict[str, Any] = {f"reward_{k}": float(v) for k, v in (reward or {}).items()}
+    if duration is not None:
+        over["duration"] = duration
+    if agents is not None:
+        over["agents"] = int(agents)
+    if sim == "sumo":
+        over["backend"] = cfg.backend
+    return over
+
+
+def env_spec(cfg: Any, duration: float | None, reward: dict[str, float] | None = None,
+             simulator: str | None = None, agents: int | None = None) -> EnvSpec:
+    """The environment every worker of the run builds (``env_overrides``), and where the
+    workers run (``executor``)."""
+    sim = str(simulator or cfg.simulator)
+    return EnvSpec(str(cfg.scenario), sim,
+                   env_overrides(cfg, sim, duration, reward, agents),
+                   executor.from_config(cfg))
+
+
+def eval_seeds(cfg: Any) -> list[int]:
+    """The run's evaluation seeds (``evaluate.episodes``, default 20), apart from training."""
+    episodes = OmegaConf.select(cfg, "evaluate.episodes", default=20)
+    return evaluation_seeds(int(cfg.seed), int(episodes))
+
+
+def eval_duration(cfg: Any) -> float | None:
+    """Evaluation episode length override (``evaluate.duration``; None: the scenario's)."""
+    return OmegaConf.select(cfg, "evaluate.duration", default=None)
+
+
+def eval_deterministic(cfg: Any) -> bool:
+    """Evaluate the most likely action instead of sampling (``evaluate.deterministic``)."""
+    return bool(OmegaConf.select(cfg, "evaluate.deterministic", default=False))
+
+
+def team_episodes(pool: Any, team: dict[str, Policy], seeds: Sequence[int], *,
+                  deterministic: bool, on_episode: Callable[[], None] | None = None
+                  ) -> pd.DataFrame:
+    """The vehicle-episodes (``metrics.vehicle_episodes``) of one team (agent -> policy)
+    on ``seeds``; ``on_episode`` is called after each episode (a progress bar)."""
+    rows: list[dict[str, Any]] = []
+    for episode in run_episodes(pool, team, seeds, deterministic=deterministic):
+        rows += episode
+        if on_episode is not None:
+            on_episode()
+    return metrics.vehicle_episodes(rows, pool.scenario)
+
+
+def evaluate_teams(pool: Any, teams: dict[str, dict[str, Policy]], seeds: Sequence[int], *,
+                   deterministic: bool) -> tuple[dict[str, dict[str, Any]], pd.DataFrame]:
+    """Run each team on ``seeds``: (``metrics.summarise`` per team, every team's
+    vehicle-episodes with a ``policy`` column naming the team)."""
+    frames = [team_episodes(pool, team, seeds, deterministic=deterministic).assign(policy=name)
+              for name, team in teams.items()]
+    episodes = pd.concat(frames, ignore_index=True)
+    summaries = {name: metrics.summarise(episodes[episodes["policy"] == name], pool.scenario)
+                 for name in teams}
+    return summaries, episodes
+
+
+def team_of(policy: Policy, agents: Sequence[str]) -> dict[str, Policy]:
+    """One policy driving every controlled vehicle."""
+    return dict.fromkeys(agents, policy)
