@@ -102,6 +102,7 @@ def check(cfg: DictConfig) -> Any:
     """Refuse a config that cannot run (stages, simulator, executor, scenario) before any
     work starts; return its scenario."""
     import sumo_grid.stages  # noqa: F401  (registers the stages)
+    from sumo_grid.envs import SIMULATORS
     from sumo_grid.executor import from_config
     from sumo_grid.pipeline import select
     from sumo_grid.scenario import load_scenario
@@ -110,8 +111,8 @@ def check(cfg: DictConfig) -> Any:
         select(list(cfg.stages))
     except KeyError as err:
         raise UsageError(err.args[0]) from None
-    if cfg.simulator not in ("sumo", "highway"):
-        raise UsageError(f"simulator={cfg.simulator}: use sumo or highway")
+    if cfg.simulator not in SIMULATORS:
+        raise UsageError(f"simulator={cfg.simulator}: use {' or '.join(SIMULATORS)}")
     if cfg.sweep_jobs is not None and cfg.sweep_jobs < 1:
         raise UsageError(f"sweep_jobs={cfg.sweep_jobs}: use 1 or more (or null: one per CPU)")
     from_config(cfg)

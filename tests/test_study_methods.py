@@ -13,10 +13,11 @@ from omegaconf import OmegaConf
 
 import sumo_grid
 from sumo_grid.envs import common
-from sumo_grid.pipeline import STAGES, StageContext
+from sumo_grid.pipeline import StageContext
 from sumo_grid.report.crosssim import build_report, table1_rows
 from sumo_grid.rl.bc import build_policy
 from sumo_grid.rl.policy import save_policy
+from sumo_grid.stages import evaluate as evaluate_stage
 from sumo_grid.study import methods
 from sumo_grid.study.layout import RunLayout
 from sumo_grid.study.methods import METHODS, Method
@@ -57,7 +58,7 @@ def test_a_toy_method_reaches_results_and_report(tiny_run, tmp_path, toy_method)
     scenario = sumo_grid.load_scenario(str(cfg.scenario))
     train_toy(run, scenario, str(cfg.simulator))
     assert toy_method.name in [m.name for m in methods.of_kind("generalist")]
-    metrics = STAGES["evaluate"].run(StageContext(cfg, run, run / "evaluate"))
+    metrics = evaluate_stage.run(StageContext(cfg, run, run / "evaluate"))
     assert "toy" in metrics["evaluated"]
     results = pd.read_parquet(RunLayout(run).results)
     toy = results[results["policy"] == "toy"]
@@ -65,7 +66,7 @@ def test_a_toy_method_reaches_results_and_report(tiny_run, tmp_path, toy_method)
     assert set(toy["n_vehicles"]) == {len(scenario.agent_names), 1}  # the team, and alone
     assert (toy["kind"] == "generalist").all()
     # Pairs and order of the others are untouched by the new record.
-    assert [t.name for g, t in table1_rows() if g is not None and g.name == "toy"] == [None]
+    assert [t for g, t in table1_rows() if g is not None and g.name == "toy"] == [None]
     out = build_report([run], tmp_path / "report")
     table1 = pd.read_csv(out.parent / f"table1_{cfg.simulator}.csv")
     row = table1[table1["method"] == "Toy baseline"]

@@ -113,6 +113,13 @@ class RecordConfig:
     not changed by it. The paper used 1000; 0 records none."""
 
 
+def _simulators() -> tuple[str, ...]:
+    """The simulators there are (``envs.SIMULATORS``, the one list)."""
+    from sumo_grid.envs import SIMULATORS
+
+    return SIMULATORS
+
+
 @dataclass
 class EvaluateConfig:
     """The ``evaluate`` stage: every policy of the run in both simulators."""
@@ -123,7 +130,7 @@ class EvaluateConfig:
     highway_episodes: int | None = None
     """Evaluation seeds per policy in the highway-env twin (about 10x slower than SUMO);
     None: ``episodes``."""
-    simulators: list[str] = field(default_factory=lambda: ["sumo", "highway"])
+    simulators: list[str] = field(default_factory=lambda: list(_simulators()))
     """Simulators every policy is evaluated in, whichever trained it."""
     references: list[str] = field(default_factory=lambda: ["random", "idle"])
     """Built-in policies evaluated beside the learned ones."""
@@ -303,7 +310,8 @@ class RunConfig:
     scenario: str = "4lane"
     """Scenario name (looked up in scenarios/) or path to a scenario XML file."""
     simulator: str = "sumo"
-    """Simulator that training and recording use: sumo or highway."""
+    """Simulator that training and recording use: one of ``envs.SIMULATORS`` (sumo,
+    highway)."""
     backend: str = "libsumo"
     """SUMO backend: libsumo (fast, one per process) or traci."""
     seed: int = 0

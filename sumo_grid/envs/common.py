@@ -232,6 +232,19 @@ def reward_components(
     }
 
 
+def reward_span(config: RewardConfig, components: Sequence[str] = REWARD_COMPONENTS
+                ) -> tuple[float, float]:
+    """[lo, hi] of the weighted sum of ``components``: lo is a crash step (the collision
+    coefficient when collision is among them, else 0), hi every other component at its
+    best (1 each). The one span every normalisation of the reward uses."""
+    lo = float(config.collision) if "collision" in components else 0.0
+    hi = 0.0
+    for name in components:
+        if name != "collision":
+            hi += getattr(config, name)
+    return lo, hi
+
+
 def combine_reward(
     components: dict[str, float], config: RewardConfig
 ) -> tuple[float, float, float]:
@@ -241,14 +254,11 @@ def combine_reward(
     route] onto [0, 1] as in highway-env; the offset goes to the general part, so
     ``general + specific == reward`` holds either way.
     """
-    coef = {"high_speed": config.high_speed, "collision": config.collision,
-            "lane_preference": config.lane_preference,
-            "route_preference": config.route_preference}
+    coef = {k: getattr(config, k) for k in REWARD_COMPONENTS}  # a component: a coefficient
     general = sum(coef[k] * components[k] for k in GENERAL_COMPONENTS)
     specific = sum(coef[k] * components[k] for k in SPECIFIC_COMPONENTS)
     if config.normalize:
-        lo = config.collision
-        hi = config.high_speed + config.lane_preference + config.route_preference
+        lo, hi = reward_span(config)
         span = hi - lo
         general, specific = (general - lo) / span, specific / span
     return general + specific, general, specific

@@ -20,6 +20,7 @@ from typing import Any
 
 import pandas as pd
 
+from sumo_grid.envs import SIMULATORS
 from sumo_grid.report.tables import write_table
 from sumo_grid.rollout import metrics
 from sumo_grid.rollout.metrics import format_pm as cell
@@ -27,8 +28,6 @@ from sumo_grid.scenario import load_scenario
 from sumo_grid.study import methods
 from sumo_grid.study.layout import RunLayout, stage_rank
 from sumo_grid.study.methods import METHODS, Method
-
-SIMULATORS = ("sumo", "highway")
 
 
 class ReportError(ValueError):

@@ -14,12 +14,12 @@ import numpy as np
 import pandas as pd
 
 from sumo_grid.atomic import atomic_file
+from sumo_grid.envs import SIMULATORS
 from sumo_grid.rollout import metrics
 from sumo_grid.rollout.runner import LocalPool, run_episodes
 from sumo_grid.study import methods
 from sumo_grid.study.layout import RunLayout
 
-SIMULATORS = ("sumo", "highway")
 FONT = {"title": 11, "label": 10, "tick": 9, "legend": 9}
 """Font sizes (points) legible at the width the report shows a figure (about 900 px)."""
 LINE_STYLES = (("o", "-"), ("s", "--"), ("^", "-."), ("D", ":"), ("v", "-"), ("P", "--"))

@@ -1,5 +1,11 @@
 """Per-agent statistics of the episodes that finished during one training update, for
-TensorBoard and the training summary."""
+TensorBoard and the training summary.
+
+``episode/return`` here is the RAW return: the sum of the environment's reward R_p the
+learner collected (before any relabelling hook), not the evaluation's ``return``
+(``rollout.metrics``: the general reward normalised to [0, 1] per step). Lane occupancy
+follows ``rollout.metrics``' convention: the crash step counts in the last lane the car
+was in, so the lane counts add up to the episode length."""
 
 from __future__ import annotations
 
@@ -31,8 +37,7 @@ class EpisodeStats:
         self.length += 1
         for k, v in info["reward_components"].items():
             self.components[k] += v
-        if not info["crashed"]:
-            self.lanes[int(info["lane"])] += 1
+        self.lanes[int(info["lane"])] += 1
         if done:
             self.returns.append(self.ret)
             self.lengths.append(self.length)

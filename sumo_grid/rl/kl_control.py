@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from sumo_grid.envs.common import reward_span
 from sumo_grid.rl.trajectory import RolloutBatch
 
 TaskReward = Callable[[RolloutBatch], np.ndarray]
@@ -82,8 +83,8 @@ def lane_coefficient(scenario: Any) -> float:
     r = scenario.reward
     if not r.normalize:
         return float(r.lane_preference)
-    span = r.high_speed + r.lane_preference + r.route_preference - r.collision
-    return float(r.lane_preference / span)
+    lo, hi = reward_span(r)
+    return float(r.lane_preference / (hi - lo))
 
 
 class KLControl:

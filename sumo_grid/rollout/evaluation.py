@@ -95,3 +95,23 @@ def evaluate_teams(pool: Any, teams: dict[str, dict[str, Policy]], seeds: Sequen
 def team_of(policy: Policy, agents: Sequence[str]) -> dict[str, Policy]:
     """One policy driving every controlled vehicle."""
     return dict.fromkeys(agents, policy)
+
+
+def evaluate_run(cfg: Any, make_teams: Callable[[Any], dict[str, dict[str, Policy]]],
+                 pool: Any = None) -> tuple[dict[str, dict[str, Any]], pd.DataFrame, Any,
+                                            list[int]]:
+    """A stage's evaluation: the run's evaluation pool (``pool``, or one opened on the
+    run's evaluation env spec), the teams ``make_teams(pool)`` builds on it, evaluated on
+    the run's evaluation seeds. Returns (summaries, vehicle-episodes, the scenario the
+    episodes ran in, the seeds)."""
+    seeds = eval_seeds(cfg)
+    if pool is None:
+        from sumo_grid.rl import training
+        from sumo_grid.rl.env_pool import EnvPool
+
+        with EnvPool(env_spec(cfg, eval_duration(cfg)),
+                     training.n_processes(cfg.ippo.n_envs)) as opened:
+            return evaluate_run(cfg, make_teams, opened)
+    summaries, episodes = evaluate_teams(pool, make_teams(pool), seeds,
+                                         deterministic=eval_deterministic(cfg))
+    return summaries, episodes, pool.scenario, seeds

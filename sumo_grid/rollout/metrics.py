@@ -46,7 +46,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from sumo_grid.envs.common import to_highway_lane
+from sumo_grid.envs.common import GENERAL_COMPONENTS, reward_span, to_highway_lane
 from sumo_grid.scenario.model import Scenario
 
 FIGURES: tuple[str, ...] = ("return", "raw_return", "length", "crash_rate", "mean_speed",
@@ -62,14 +62,15 @@ def as_frame(rows: pd.DataFrame | Iterable[dict[str, Any]]) -> pd.DataFrame:
 
 
 def normalised_general(rows: pd.DataFrame, scenario: Scenario) -> np.ndarray:
-    """Per-step general reward mapped from [collision, high_speed] onto [0, 1]."""
+    """Per-step general reward (the weighted sum of the general components) mapped from
+    its span (``envs.common.reward_span``: [collision, high_speed]) onto [0, 1]."""
     coef = scenario.reward
-    lo, hi = coef.collision, coef.high_speed
+    lo, hi = reward_span(coef, GENERAL_COMPONENTS)
     if hi <= lo:
         raise ValueError(f"the reward's high_speed ({hi}) must exceed its collision "
                          f"coefficient ({lo}) to normalise the general reward")
-    general = (coef.high_speed * rows["rc_high_speed"].to_numpy(float)
-               + coef.collision * rows["rc_collision"].to_numpy(float))
+    general = sum(getattr(coef, k) * rows[f"rc_{k}"].to_numpy(float)
+                  for k in GENERAL_COMPONENTS)
     return (general - lo) / (hi - lo)
 
 

@@ -40,14 +40,7 @@ from sumo_grid.rl.policy import load_policy, policy_kwargs, save_policy
 from sumo_grid.rl.ppo_settings import ppo_settings
 from sumo_grid.rl.trajectory import RolloutBatch
 from sumo_grid.rollout.catalogue import load_experts
-from sumo_grid.rollout.evaluation import (
-    env_spec,
-    eval_deterministic,
-    eval_duration,
-    eval_seeds,
-    evaluate_teams,
-    team_of,
-)
+from sumo_grid.rollout.evaluation import env_spec, evaluate_run, team_of
 from sumo_grid.scenario import load_scenario
 from sumo_grid.stages.resume import run_key
 from sumo_grid.study.layout import RunLayout
@@ -165,13 +158,9 @@ def run(ctx: StageContext) -> dict[str, Any]:
                            "env_steps": summary["env_steps"]})
         out["airl"] = {"training": summary, "discriminator": hook.last}
         policies[METHODS["airl"].label] = load_policy(layout.policy("airl"))
-    with EnvPool(env_spec(cfg, eval_duration(cfg)), n_envs) as pool:
-        agents = list(pool.possible_agents)
-        teams = {name: team_of(p, agents) for name, p in policies.items()}
-        teams["IPPO demonstrators"] = load_experts(ctx.run_dir)
-        seeds = eval_seeds(cfg)
-        summaries, episodes = evaluate_teams(pool, teams, seeds,
-                                             deterministic=eval_deterministic(cfg))
+    summaries, episodes, _, seeds = evaluate_run(cfg, lambda pool: {
+        **{name: team_of(p, pool.possible_agents) for name, p in policies.items()},
+        "IPPO demonstrators": load_experts(ctx.run_dir)})
     caption = (f"BC and AIRL generalists vs the IPPO demonstrators, {cfg.scenario} "
                f"({cfg.simulator}), {len(seeds)} evaluation seeds, every controlled vehicle "
                f"driven by the policy; {out['expert_episodes']} expert episodes "

@@ -43,6 +43,7 @@ from sumo_grid.rollout.evaluation import (
     eval_deterministic,
     eval_duration,
     eval_seeds,
+    evaluate_run,
     evaluate_teams,
     team_episodes,
     team_of,
@@ -218,9 +219,9 @@ def run(ctx: StageContext) -> dict[str, Any]:
                                      "policy": layout.relative(layout.policy(method))}
         trained = {records[n].label: load_policy(layout.policy(records[n]))
                    for n in out["policies"]}
-        seeds = eval_seeds(cfg)
-        teams = {label: team_of(p, agents) for label, p in trained.items()}
-        summaries, episodes = evaluate_teams(pool, teams, seeds, deterministic=deterministic)
+        summaries, episodes, _, seeds = evaluate_run(
+            cfg, lambda pool: {label: team_of(p, agents) for label, p in trained.items()},
+            pool)
     frame = pd.concat(curves, ignore_index=True) if curves else pd.DataFrame()
     write_text_atomic(layout.finetune_curves, frame.to_csv(index=False))
     if len(frame):

@@ -27,14 +27,7 @@ from sumo_grid.rl.policy import load_policy
 from sumo_grid.rl.ppo_settings import ppo_settings
 from sumo_grid.rollout import builtin_team
 from sumo_grid.rollout.catalogue import load_experts
-from sumo_grid.rollout.evaluation import (
-    env_spec,
-    eval_deterministic,
-    eval_duration,
-    eval_seeds,
-    evaluate_teams,
-    team_of,
-)
+from sumo_grid.rollout.evaluation import env_spec, evaluate_run, team_of
 from sumo_grid.stages.resume import run_key
 from sumo_grid.study.layout import RunLayout
 
@@ -60,14 +53,10 @@ def run(ctx: StageContext) -> dict[str, Any]:
                                  progress=bool(cfg.progress),
                                  policy_dirs={LEARNER: layout.policy("generalist")})
     generalist = load_policy(layout.policy("generalist"))
-    with EnvPool(env_spec(cfg, eval_duration(cfg)), n_envs) as pool:
-        scenario = pool.scenario
-        teams = {"GRID generalist": team_of(generalist, agents),
-                 "IPPO demonstrators": load_experts(ctx.run_dir),
-                 "IDLE": builtin_team("idle", scenario)}
-        seeds = eval_seeds(cfg)
-        summaries, episodes = evaluate_teams(pool, teams, seeds,
-                                             deterministic=eval_deterministic(cfg))
+    summaries, episodes, scenario, seeds = evaluate_run(cfg, lambda pool: {
+        "GRID generalist": team_of(generalist, agents),
+        "IPPO demonstrators": load_experts(ctx.run_dir),
+        "IDLE": builtin_team("idle", pool.scenario)})
     caption = (f"GRID generalist vs the IPPO demonstrators and IDLE, {cfg.scenario} "
                f"({cfg.simulator}), {len(seeds)} evaluation seeds, every controlled vehicle "
                f"driven by the policy; return = ground-truth general reward normalised to "
