@@ -13,7 +13,7 @@ from sumo_grid.conf.schema import IppoConfig
 from sumo_grid.grid import GeneralReward, GridDataset, fit, load_preset
 from sumo_grid.rl import training
 from sumo_grid.rl.env_pool import EnvPool, EnvSpec
-from sumo_grid.rl.generalist import GeneralRewardRelabel
+from sumo_grid.rl.general_reward_hook import GeneralRewardRelabel
 from sumo_grid.rl.kl_control import (
     GeneralPlusHeldOutLane,
     HeldOutLane,

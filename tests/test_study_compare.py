@@ -65,3 +65,21 @@ def test_a_missing_weights_file_is_a_difference(tmp_path):
 def test_bad_input_is_one_line(tmp_path, capsys):
     assert main([str(tmp_path), str(tmp_path)]) == 2
     assert "not a run folder" in capsys.readouterr().err
+
+
+def test_table_padding_is_not_a_difference(tmp_path):
+    make_run(tmp_path / "a", policy="finetune/wrong_specialist")
+    make_run(tmp_path / "b", policy="finetune/wrong_prior")
+    (tmp_path / "a" / "evaluate" / "results.md").write_text(
+        "| policy                    | x |\n|:--------------------------|--:|\n"
+        "| finetune/wrong_specialist | 1 |\n")
+    (tmp_path / "b" / "evaluate" / "results.md").write_text(
+        "| policy               | x |\n|:---------------------|--:|\n"
+        "| finetune/wrong_prior | 1 |\n")
+    renames = {"finetune/wrong_specialist": "finetune/wrong_prior"}
+    assert compare_runs(tmp_path / "a", tmp_path / "b", renames) == []
+    (tmp_path / "b" / "evaluate" / "results.md").write_text(
+        "| policy               | x |\n|:---------------------|--:|\n"
+        "| finetune/wrong_prior | 2 |\n")
+    assert compare_runs(tmp_path / "a", tmp_path / "b", renames) == [
+        "evaluate/results.md: differs from line 3"]

@@ -81,4 +81,4 @@ def test_finetune_trains_all_five_with_one_budget_and_writes_curves(tiny_run):
     assert (out / "finetune" / "curves.png").stat().st_size > 0
     assert m["held_out_lane"] == 0 and len(m["ranking_by_held_out_abs"]) == 5
     assert "held-out lane abs." in (out / "finetune" / "table.md").read_text()
-    assert "trained" in m["wrong_specialist"]
+    assert "trained" in m["wrong_prior"]

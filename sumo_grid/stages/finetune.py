@@ -10,7 +10,8 @@ collision rewards withdrawn), plus beta * (log pi_prior - log pi), with the pape
 per-prior beta and learning rate. ``right`` learns from scratch on the true general
 reward plus the held-out lane preference. One policy drives every controlled vehicle.
 
-Writes ``finetune/<name>/policy/`` for each, ``curves.csv`` and ``curves.png`` (held-out
+Writes ``finetune/<name>/policy/`` for each (and ``finetune/wrong_prior/policy/``, the
+Wrong Specialist's prior, when it is trained here), ``curves.csv`` and ``curves.png`` (held-out
 lane absolute occupancy and ground-truth general return against env steps, on fixed
 evaluation seeds every ``curve_every`` updates; also in each training folder's
 TensorBoard under ``hook/``) and ``table.md`` (the final policies on the run's evaluation
@@ -53,7 +54,7 @@ from sumo_grid.stages.resume import run_key
 from sumo_grid.study.layout import RunLayout
 from sumo_grid.study.methods import METHODS, Method, by_finetune_key, finetune_label, of_kind
 
-WRONG_PRIOR = "finetune/wrong_specialist"
+WRONG_PRIOR = "finetune/wrong_prior"
 """The method record of the Wrong Specialist's prior when this stage trains it."""
 CURVE_SEED_SALT = 7
 """Curve seeds are evaluation seeds of a shifted run seed: fixed, and apart from the
@@ -182,14 +183,14 @@ def run(ctx: StageContext) -> dict[str, Any]:
                     learners=LearnerMap.shared(agents, "wrong"),
                     relabel=KLControl(GeneralPlusHeldOutLane(wrong_lane,
                                                              lane_coefficient(scenario))),
-                    trainer="wrong_specialist", progress=bool(cfg.progress),
+                    trainer="wrong_prior", progress=bool(cfg.progress),
                     policy_dirs={"wrong": layout.policy(WRONG_PRIOR)})
                 expert = load_policy(layout.policy(WRONG_PRIOR))
                 info |= {"trained": True, "lane": wrong_lane, "training": summary}
             else:
                 info |= {"trained": False, "lane": wrong_lane}
             priors["wrong"] = expert
-            out["wrong_specialist"] = info
+            out["wrong_prior"] = info
         for name in names:
             method = records[name]
             if method.prior is not None and name not in priors:

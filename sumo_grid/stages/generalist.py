@@ -1,7 +1,7 @@
 """Stage ``generalist``: PPO on GRID's rescaled general reward R_g only, one policy shared
 by every controlled vehicle (parameter sharing), without access to the true rewards.
 
-Rewards: the learner-side relabelling hook (``sumo_grid.rl.generalist``) evaluates
+Rewards: the learner-side relabelling hook (``sumo_grid.rl.general_reward_hook``) evaluates
 ``GeneralReward.from_file(DIR/grid/model)`` once per update for all the transitions of
 all vehicles. The run's simulator decides where it trains and which recordings GRID was
 fitted on (``simulator=highway``: the twin, from the twin's recordings).
@@ -21,7 +21,7 @@ from sumo_grid.pipeline import StageContext, stage
 from sumo_grid.report.tables import publish_tables
 from sumo_grid.rl import training
 from sumo_grid.rl.env_pool import EnvPool
-from sumo_grid.rl.generalist import GeneralRewardRelabel
+from sumo_grid.rl.general_reward_hook import GeneralRewardRelabel
 from sumo_grid.rl.learners import LearnerMap
 from sumo_grid.rl.policy import load_policy
 from sumo_grid.rl.ppo_settings import ppo_settings

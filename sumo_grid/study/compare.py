@@ -92,8 +92,17 @@ def _table_text(path: Path, renames: dict[str, str], root: Path) -> list[str]:
     lines = path.read_text().splitlines()
     if path.name == "report.md":
         lines = _report_body(lines)
-    return [_rename(line.replace(str(root), "DIR"), renames) for line in lines
+    return [_cells(_rename(line.replace(str(root), "DIR"), renames)) for line in lines
             if not VOLATILE_LINE.match(line)]
+
+
+def _cells(line: str) -> str:
+    """A markdown table row with its cells stripped (padding follows the widest cell, so
+    a renamed policy would change every row's spacing); other lines as they are."""
+    if not line.startswith("|"):
+        return line
+    cells = [c.strip() for c in line.strip().strip("|").split("|")]
+    return "|".join(re.sub(r"^(:?)-+(:?)$", r"\1-\2", c) for c in cells)
 
 
 def _report_body(lines: list[str]) -> list[str]:

@@ -154,13 +154,13 @@ for _method in (
            published={"return": (22.1, 1.7), "length": (23.7, 1.7),
                       "held_out_abs": (0.232, 0.029)}),
     Method("finetune/wrong", "Wrong Specialist", "finetune", "finetune/wrong/policy",
-           "finetune", prior="finetune/wrong_specialist", finetune_key="wrong",
+           "finetune", prior="finetune/wrong_prior", finetune_key="wrong",
            published={"return": (34.0, 1.6), "length": (34.9, 1.5),
                       "held_out_abs": (0.302, 0.031)}),
     # The Wrong Specialist's prior: an IPPO expert on the wrong lane, or trained by the
     # finetune stage when none passes the expert bar (then it has a folder of its own).
-    Method("finetune/wrong_specialist", "wrong-lane expert (the Wrong Specialist's prior)",
-           "finetune", "finetune/wrong_specialist/policy", "finetune"),
+    Method("finetune/wrong_prior", "wrong-lane expert (the Wrong Specialist's prior)",
+           "finetune", "finetune/wrong_prior/policy", "finetune"),
     Method("random", "random", "reference"),
     Method("idle", "idle", "reference"),
 ):
