@@ -476,7 +476,7 @@ def headline(run: Run) -> str:
 def finish_run(run_dir: str | Path) -> str:
     """Build ``run_dir/report`` for one finished run; the headline and where it is."""
     run_dir = Path(run_dir)
-    report = build_report([run_dir], run_dir / "report")
+    report = build_report([run_dir], RunLayout(run_dir).report)
     return f"{headline(load_run(run_dir))}\n\nreport: {report}"
 
 

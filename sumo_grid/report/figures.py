@@ -75,7 +75,7 @@ def lane_occupancy_bars(frame: pd.DataFrame, scenario, path: Path) -> str:
         ax.set_title(f"trained in {trained}, evaluated in {evaluated}")
         ax.set_xlabel("paper lane (0 = leftmost)")
     axes[0][0].set_ylabel("share of steps (pooled)")
-    axes[0][0].legend(fontsize=8)
+    axes[0][0].legend(fontsize=FONT["legend"])
     fig.tight_layout()
     return _save(fig, path)
 
@@ -128,15 +128,15 @@ def general_reward_vs_speed(runs: list[Any], path: Path) -> str:
         from sumo_grid.grid.diagnostics import as_rows, decompose
     except ImportError:
         return "(sumo_grid.grid.diagnostics is not available)"
-    models = [r for r in runs if (r.dir / "grid" / "model").is_dir()]
-    records = [r for r in runs if (r.dir / "record" / "manifest.json").is_file()]
+    models = [r for r in runs if RunLayout(r.dir).grid_model.is_dir()]
+    records = [r for r in runs if (RunLayout(r.dir).recordings / "manifest.json").is_file()]
     if not models or not records:
         return "(no run has both a GRID model and recordings)"
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
     bins = np.arange(0, 42, 2.0)
     for rec in records:
-        data = as_rows(rec.dir / "record")
+        data = as_rows(RunLayout(rec.dir).recordings)
         speed = data.rows["speed"].to_numpy(float)
         idx = np.digitize(speed, bins)
         centres = [(bins[i - 1] + 1.0) for i in sorted(set(idx)) if 0 < i < len(bins)]
@@ -144,14 +144,14 @@ def general_reward_vs_speed(runs: list[Any], path: Path) -> str:
         ax.plot(centres, [truth[idx == i].mean() for i in sorted(set(idx)) if 0 < i < len(bins)],
                 "k--", lw=1, alpha=0.6)
         for m in models:
-            general = decompose(m.dir / "grid" / "model", data)["general"]
+            general = decompose(RunLayout(m.dir).grid_model, data)["general"]
             ax.plot(centres, [general[idx == i].mean() for i in sorted(set(idx))
                               if 0 < i < len(bins)], marker="o", ms=3,
                     label=f"R_g of {m.dir.name} on {rec.simulator} recordings ({rec.dir.name})")
     ax.set_xlabel("speed after the step (m/s)")
     ax.set_ylabel("mean reward in the speed bin")
     ax.set_title("learned R_g against speed (dashed: true general reward)")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=FONT["legend"])
     fig.tight_layout()
     return _save(fig, path)
 

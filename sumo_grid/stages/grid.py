@@ -14,6 +14,7 @@ from sumo_grid.grid import GridConfig, GridDataset, load_preset, save
 from sumo_grid.grid.assessment import assess, diagnostics_markdown
 from sumo_grid.grid.diagnostics import embedding_spread, plot_diagnostics, state_overlap
 from sumo_grid.pipeline import StageContext, stage
+from sumo_grid.study.layout import RunLayout
 
 
 @stage("grid", inputs=("seed", "grid"), after=("record",))
@@ -41,8 +42,8 @@ def run(ctx: StageContext) -> dict[str, Any]:
     fitted, ceiling = kept
     fitted.extra = {"preset": str(gcfg.preset), "seed": blocks[gcfg.preset]["kept_seed"],
                     "split": {k: v for k, v in split.items() if k != "held_out_episodes"},
-                    "recordings": str(ctx.upstream("record"))}
-    save(fitted, ctx.dir / "model")
+                    "recordings": str(RunLayout(ctx.run_dir).recordings)}
+    save(fitted, RunLayout(ctx.run_dir).grid_model)
     plots = []
     if gcfg.plots:
         title = f"{gcfg.preset}, seed {fitted.extra['seed']}, held-out episodes"

@@ -17,6 +17,7 @@ from sumo_grid.rl.env_pool import EnvPool
 from sumo_grid.rollout import run_episodes
 from sumo_grid.rollout.evaluation import env_spec
 from sumo_grid.scenario import load_scenario
+from sumo_grid.study.layout import RunLayout
 
 
 def recorded_checkpoints(cfg) -> list[int]:
@@ -37,7 +38,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
     cfg, rcfg = ctx.cfg, ctx.cfg.record
     checkpoints = recorded_checkpoints(cfg)
     train_dir = ctx.upstream("ippo")
-    fingerprint = (train_dir / "fingerprint").read_text().strip()
+    fingerprint = RunLayout(ctx.run_dir).fingerprint("ippo").read_text().strip()
     meta = {"run_id": f"{cfg.scenario}-{cfg.simulator}-seed{cfg.seed}-{fingerprint[:8]}",
             "simulator": str(cfg.simulator), "scenario": str(cfg.scenario),
             "scenario_version": load_scenario(cfg.scenario).version,
@@ -106,7 +107,7 @@ def record_experts(ctx: StageContext, meta: dict[str, Any]) -> dict[str, Any]:
     if episodes < 1:
         return {"episodes": 0}
     final = int(lockstep.kept_checkpoints(cfg.ippo)[-1])
-    folder = ctx.dir / "expert"
+    folder = RunLayout(ctx.run_dir).expert_demonstrations
     plan = plan_shards([final], episodes, int(rcfg.episodes_per_shard),
                        int(cfg.seed) + EXPERT_SEED_SHIFT)
     writer = RecordingWriter(folder, meta | {"tag": "expert", "checkpoints": [final],
