@@ -83,3 +83,24 @@ def test_unknown_method_kind_is_refused():
     with pytest.raises(ValueError, match="kind"):
         methods.register(Method("bad", "Bad", "teacher"))
     assert "bad" not in METHODS
+
+
+def test_a_simulator_the_report_does_not_know_is_shown(tiny_run, tmp_path):
+    """A third simulator cannot be run here: its rows are the twin's, relabelled."""
+    from sumo_grid.report.crosssim import simulators_in, transfer_display, transfer_matrix
+
+    source, _ = tiny_run
+    frame = pd.read_parquet(RunLayout(source).results).assign(run="run")
+    third = frame[frame["simulator"] == "highway"].assign(simulator="carla")
+    frame = pd.concat([frame, third], ignore_index=True)
+    assert simulators_in(frame) == ["sumo", "highway", "carla"]
+    scenario = sumo_grid.load_scenario("4lane")
+    matrix = transfer_matrix(frame, scenario)
+    assert "carla" in set(matrix["evaluated_in"])
+    assert "in carla" in transfer_display(matrix).columns
+    run = tmp_path / "run"
+    shutil.copytree(source, run)
+    frame.drop(columns="run").to_parquet(RunLayout(run).results, index=False)
+    report = build_report([run], tmp_path / "report").read_text()
+    assert "Simulator(s) carla: not in the simulator registry" in report
+    assert "in carla" in (tmp_path / "report" / "transfer.md").read_text()

@@ -389,6 +389,11 @@ def build_report(run_dirs: list[str | Path], out: str | Path) -> Path:
             lines += [f"### {title}", "",
                       display.to_markdown(index=False) if len(display) else "(no data)", ""]
     matrix = transfer_matrix(frame, scenario)
+    unknown = [sim for sim in simulators_in(frame) if sim not in SIMULATORS]
+    if unknown:
+        lines += [f"Simulator(s) {', '.join(unknown)}: not in the simulator registry "
+                  f"(`sumo_grid.envs.SIMULATORS`: {', '.join(SIMULATORS)}); shown after "
+                  "the known ones.", ""]
     written["transfer"] = write_table(transfer_display(matrix), matrix, out, "transfer",
                                       "### Transfer matrix")
     lines += ["## Transfer matrix", "",
