@@ -23,6 +23,7 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
+from sumo_grid.envs.common import REWARD_COMPONENTS, Action
 from sumo_grid.rl import checkpoint as ckpt
 from sumo_grid.rl.env_pool import EnvPool
 from sumo_grid.rl.episode_stats import EpisodeStats
@@ -83,70 +84,79 @@ class Cohort:
     def collect(self, pool: EnvPool, update: int
                 ) -> tuple[dict[str, Trajectories], dict[str, EpisodeStats], int]:
         """``n_steps`` lockstep decisions in every environment: each learner's transitions,
-        each agent's episode statistics, and the env steps taken."""
+        each agent's episode statistics, and the env steps taken.
+
+        The pool answers in arrays (``EnvPool.step_arrays``); live (environment, agent)
+        rows are taken in environment order, then in the order of ``self.agents``."""
         cfg, n = self.cfg, pool.n
         clock = {"policy": 0.0, "env": 0.0, "env_compute": 0.0, "reset": 0.0,
                  "bookkeeping": 0.0}
         t0 = time.perf_counter()
         traj = {name: Trajectories(cfg.gamma, cfg.gae_lambda) for name in self.names}
         stats = {a: EpisodeStats() for a in self.agents}
-        answers = pool.reset({w: training_seed(self.seed, w, update) for w in range(n)})
-        obs = {w: answers[w][0] for w in range(n)}
-        alive = {w: list(self.agents) for w in range(n)}
+        col = np.array([pool.possible_agents.index(a) for a in self.agents])
+        learner_of = np.array([self._index[a] for a in self.agents])
+        names = [self.map[a] for a in self.agents]
+        out = pool.reset_arrays({w: training_seed(self.seed, w, update) for w in range(n)})
+        obs = out.obs[:, col].copy()  # (n, agents, V, F): each agent's current observation
+        alive = np.ones((n, len(self.agents)), dtype=bool)
+        actions = np.full((n, len(pool.possible_agents)), int(Action.IDLE), dtype=np.int64)
         clock["reset"] += time.perf_counter() - t0
         steps = 0
         for _ in range(cfg.n_steps):
             t = time.perf_counter()
-            rows = [(w, a) for w in range(n) for a in alive[w]]
-            batch = np.stack([obs[w][a] for w, a in rows])
-            index = np.array([self._index[a] for _, a in rows])
-            acts, values, logps = self.stack.step(batch, index)
-            actions: dict[int, dict[str, int]] = {w: {} for w in range(n)}
-            for (w, a), act in zip(rows, acts, strict=True):
-                actions[w][a] = int(act)
+            ws, ks = np.nonzero(alive)
+            batch = obs[ws, ks]
+            acts, values, logps = self.stack.step(batch, learner_of[ks])
+            actions[ws, col[ks]] = acts
             t1 = time.perf_counter()
-            results = pool.step(actions)
+            out = pool.step_arrays(actions)
             t2 = time.perf_counter()
+            compute = float(out.seconds.max())
             steps += n
+            cols = col[ks]
+            next_obs = out.obs[ws, cols]  # a copy (fancy indexing)
+            term, trunc = out.terminated[ws, cols], out.truncated[ws, cols]
+            rewards, general = out.rewards[ws, cols], out.general[ws, cols]
+            lanes, crashed = out.lane[ws, cols], out.crashed[ws, cols]
+            comps = out.components[ws, cols]
             # Truncated agents bootstrap from V(final observation): one batch for all.
-            cut = [(i, w, a) for i, (w, a) in enumerate(rows)
-                   if results[w].truncated[a] and not results[w].terminated[a]]
-            final = np.zeros(len(rows))
-            if cut:
-                final[[i for i, _, _ in cut]] = self.stack.values(
-                    np.stack([results[w].obs[a] for _, w, a in cut]),
-                    np.array([self._index[a] for _, _, a in cut]))
+            cut = np.flatnonzero(trunc & ~term)
+            final = np.zeros(len(ws))
+            if len(cut):
+                final[cut] = self.stack.values(next_obs[cut], learner_of[ks[cut]])
             t3 = time.perf_counter()
-            for i, (w, a) in enumerate(rows):
-                res = results[w]
-                term, trunc = bool(res.terminated[a]), bool(res.truncated[a])
-                reward = float(res.rewards[a])
-                traj[self.map[a]].add(w, a, obs[w][a], acts[i], values[i], logps[i], reward,
-                                      term, trunc, final[i], res.obs[a], res.infos[a])
-                stats[a].step(reward, res.infos[a], term or trunc)
-            for w in range(n):
-                res = results[w]
-                alive[w] = [a for a in alive[w] if not (res.terminated[a] or res.truncated[a])]
-                obs[w] = res.obs
+            for i in range(len(ws)):
+                w, k = int(ws[i]), int(ks[i])
+                reward, done = float(rewards[i]), bool(term[i] or trunc[i])
+                comp = dict(zip(REWARD_COMPONENTS, comps[i].tolist(), strict=True))
+                info = {"lane": int(lanes[i]), "general_reward": float(general[i]),
+                        "reward_components": comp, "crashed": bool(crashed[i])}
+                traj[names[k]].add(w, self.agents[k], batch[i], acts[i], values[i], logps[i],
+                                   reward, bool(term[i]), bool(trunc[i]), final[i],
+                                   next_obs[i], info)
+                stats[self.agents[k]].step(reward, info, done)
+            alive[ws, ks] = ~(term | trunc)
+            obs[ws, ks] = next_obs
             t4 = time.perf_counter()
-            finished = [w for w in range(n) if results[w].done]
-            if finished:  # the next episode continues the flowing traffic
-                for w, (o, _) in pool.reset(dict.fromkeys(finished)).items():
-                    obs[w], alive[w] = o, list(self.agents)
+            finished = np.flatnonzero(out.done)
+            if len(finished):  # the next episode continues the flowing traffic
+                out = pool.reset_arrays(dict.fromkeys(finished.tolist()))
+                obs[finished] = out.obs[finished][:, col]
+                alive[finished] = True
             t5 = time.perf_counter()
             clock["policy"] += (t1 - t) + (t3 - t2)
             clock["env"] += t2 - t1
             # The slowest worker's own stepping; the rest of "env" is IPC and waiting.
-            clock["env_compute"] += max(r.seconds for r in results.values())
+            clock["env_compute"] += compute
             clock["bookkeeping"] += t4 - t3
             clock["reset"] += t5 - t4
         # Episodes still running at the end of the rollout bootstrap from V(current obs).
-        rows = [(w, a) for w in range(n) for a in alive[w]]
-        if rows:
-            v = self.stack.values(np.stack([obs[w][a] for w, a in rows]),
-                                  np.array([self._index[a] for _, a in rows]))
-            for (w, a), x in zip(rows, v, strict=True):
-                traj[self.map[a]].set_last_value(w, a, float(x))
+        ws, ks = np.nonzero(alive)
+        if len(ws):
+            v = self.stack.values(obs[ws, ks], learner_of[ks])
+            for w, k, x in zip(ws.tolist(), ks.tolist(), v, strict=True):
+                traj[names[k]].set_last_value(w, self.agents[k], float(x))
         clock["collect"] = time.perf_counter() - t0
         self.timing = {f"time/{k}": v for k, v in clock.items()}
         return traj, stats, steps

@@ -7,6 +7,16 @@ is unsafe) or a Ray actor, which Ray also runs in a process of its own, here or 
 node of a cluster (``executor=ray``). Both serve the same ``_Worker``, and the pool speaks
 to them through one send/receive link, so the executor chooses where environments live
 and nothing else.
+
+Two ways to step. ``step``/``reset`` answer with the environments' own dicts (every info
+key; the episode runner records them). ``step_arrays``/``reset_arrays`` are the training
+loop's: one message per worker per step, and the answer in ``StepArrays``, fixed (n,
+agents, ...) arrays of what training reads. For the local executor those arrays are numpy
+views over one ``multiprocessing.shared_memory`` block that the workers write into, so a
+step's message is a few bytes and nothing is pickled or rebuilt per step; a Ray actor
+returns its row of the arrays (Ray keeps its own transport) and the pool copies it in.
+``inline=True`` steps environment 0 in this process while the workers step the others
+(on 2 cores: one worker process, and the learner's own core is not left idle).
 """
 
 from __future__ import annotations
@@ -18,10 +28,12 @@ import socket
 import time
 import traceback
 from dataclasses import dataclass, field
+from multiprocessing import shared_memory
 from typing import Any
 
 import numpy as np
 
+from sumo_grid.envs.common import REWARD_COMPONENTS
 from sumo_grid.executor import Executor, connect
 
 
@@ -54,6 +66,67 @@ class StepResult:
     and waiting)."""
 
 
+class StepArrays:
+    """The last reset or step of every environment of a pool, as (n, agents, ...) arrays.
+
+    Column ``i`` is ``possible_agents[i]``. A row of an agent that was not live in that
+    step (finished earlier in its episode) keeps stale values: the caller tracks who is
+    live. With ``buffer`` the arrays are views over it (a shared-memory block); the
+    layout depends only on (n, agents, observation shape).
+    """
+
+    def __init__(self, n: int, agents: int, obs_shape: tuple[int, ...],
+                 buffer: Any = None) -> None:
+        k = len(REWARD_COMPONENTS)
+        self.shape = (n, agents, tuple(obs_shape))
+        fields = [("actions", np.int64, (n, agents)), ("obs", np.float32, (n, agents, *obs_shape)),
+                  ("rewards", np.float64, (n, agents)), ("general", np.float64, (n, agents)),
+                  ("components", np.float64, (n, agents, k)), ("lane", np.int64, (n, agents)),
+                  ("terminated", np.bool_, (n, agents)), ("truncated", np.bool_, (n, agents)),
+                  ("crashed", np.bool_, (n, agents)), ("done", np.bool_, (n,)),
+                  ("seconds", np.float64, (n,))]
+        offset, spans = 0, []
+        for name, dtype, shape in fields:
+            size = int(np.prod(shape)) * np.dtype(dtype).itemsize
+            spans.append((name, dtype, shape, offset))
+            offset += -(-size // 8) * 8  # keep every field 8-byte aligned
+        self.nbytes = offset
+        if buffer is None:
+            buffer = bytearray(max(1, offset))
+        for name, dtype, shape, start in spans:
+            setattr(self, name, np.ndarray(shape, dtype=dtype, buffer=buffer, offset=start))
+        self.names = tuple(name for name, _, _ in fields)
+
+    actions: np.ndarray
+    """(n, agents) int64: the actions of the next step (written by the pool)."""
+    obs: np.ndarray
+    """(n, agents, vehicles, features) float32: the observation after the step/reset."""
+    rewards: np.ndarray
+    """(n, agents) float64: the environment's reward."""
+    general: np.ndarray
+    """(n, agents) float64: its general part (``info["general_reward"]``)."""
+    components: np.ndarray
+    """(n, agents, len(REWARD_COMPONENTS)) float64 (``info["reward_components"]``)."""
+    lane: np.ndarray
+    """(n, agents) int64 (``info["lane"]``)."""
+    terminated: np.ndarray
+    truncated: np.ndarray
+    crashed: np.ndarray
+    done: np.ndarray
+    """(n,) bool: every agent of that episode has finished."""
+    seconds: np.ndarray
+    """(n,) float64: time the worker spent inside ``env.step``."""
+
+    def row(self, w: int) -> dict[str, np.ndarray]:
+        """Environment ``w``'s part of every array but the actions (copies)."""
+        return {name: getattr(self, name)[w].copy() for name in self.names if name != "actions"}
+
+    def set_row(self, w: int, row: dict[str, np.ndarray]) -> None:
+        """Write a ``row`` answer into environment ``w``'s part."""
+        for name, value in row.items():
+            getattr(self, name)[w] = value
+
+
 class _Worker:
     """One environment and the commands a pool sends it, in a worker process or actor."""
 
@@ -64,12 +137,60 @@ class _Worker:
         from sumo_grid.envs import make_env
 
         self.env = make_env(spec.scenario, simulator=spec.simulator, **spec.overrides)
+        self.out: StepArrays | None = None
+        self.row, self.shared = 0, False
+        self._shm: shared_memory.SharedMemory | None = None
+
+    def attach(self, out: StepArrays, row: int, shared: bool) -> None:
+        """Answer array commands in row ``row`` of ``out``; ``shared``: the pool reads
+        ``out`` itself (shared memory, or this process), so nothing is sent back."""
+        self.out, self.row, self.shared = out, row, shared
+
+    def _attach_shared(self, arg: tuple[str, int, int]) -> None:
+        name, n, row = arg
+        self._shm = shared_memory.SharedMemory(name=name)  # the pool owns and unlinks it
+        shape = self.env.observation_space(self.env.possible_agents[0]).shape
+        self.attach(StepArrays(n, len(self.env.possible_agents), shape, self._shm.buf),
+                    row, shared=True)
+
+    def _private(self) -> None:
+        shape = self.env.observation_space(self.env.possible_agents[0]).shape
+        self.attach(StepArrays(1, len(self.env.possible_agents), shape), 0, shared=False)
+
+    def _write(self, obs: dict, rewards: dict | None = None, term: dict | None = None,
+               trunc: dict | None = None, infos: dict | None = None, seconds: float = 0.0
+               ) -> dict[str, np.ndarray] | None:
+        out, w = self.out, self.row
+        for i, agent in enumerate(self.env.possible_agents):
+            if agent not in obs:
+                continue
+            out.obs[w, i] = obs[agent]
+            if rewards is None:  # a reset
+                out.rewards[w, i] = out.general[w, i] = 0.0
+                out.components[w, i] = 0.0
+                out.terminated[w, i] = out.truncated[w, i] = out.crashed[w, i] = False
+                out.lane[w, i] = infos[agent]["lane"] if infos else -1
+                continue
+            info = infos[agent]
+            comps = info["reward_components"]
+            out.rewards[w, i] = rewards[agent]
+            out.general[w, i] = info["general_reward"]
+            out.components[w, i] = [comps[k] for k in REWARD_COMPONENTS]
+            out.lane[w, i] = info["lane"]
+            out.terminated[w, i] = term[agent]
+            out.truncated[w, i] = trunc[agent]
+            out.crashed[w, i] = info["crashed"]
+        out.done[w] = not self.env.agents
+        out.seconds[w] = seconds
+        return None if self.shared else out.row(w)
 
     def handle(self, cmd: str, arg: Any) -> Any:
-        """Answer one command (``hello``, ``reset``, ``step``, ``where``, ``close``)."""
+        """Answer one command (``hello``, ``reset``, ``step``, ``attach``, ``reset_arrays``,
+        ``step_arrays``, ``where``, ``close``)."""
         env = self.env
         if cmd == "hello":
-            return env.possible_agents, env.scenario
+            return env.possible_agents, env.scenario, \
+                env.observation_space(env.possible_agents[0]).shape
         if cmd == "reset":
             # A seed means one episode: placement never fails, so nothing is retried.
             return env.reset(seed=arg)
@@ -78,6 +199,18 @@ class _Worker:
             obs, rew, term, trunc, infos = env.step(arg)
             return StepResult(obs, rew, term, trunc, infos, not env.agents,
                               time.perf_counter() - started)
+        if cmd == "attach":
+            return self._attach_shared(arg) if arg is not None else self._private()
+        if cmd == "reset_arrays":
+            obs, infos = env.reset(seed=arg)
+            return self._write(obs, infos=infos)
+        if cmd == "step_arrays":
+            actions = self.out.actions[self.row] if arg is None else arg
+            live = set(env.agents)
+            started = time.perf_counter()
+            result = env.step({a: int(actions[i]) for i, a in enumerate(env.possible_agents)
+                               if a in live})
+            return self._write(*result, seconds=time.perf_counter() - started)
         if cmd == "where":
             return socket.gethostname(), os.getpid()
         if cmd == "close":
@@ -90,6 +223,10 @@ class _Worker:
         if self.env is not None:
             self.env.close()
             self.env = None
+        if self._shm is not None:
+            self.out = None  # the views must go before the block closes
+            self._shm.close()
+            self._shm = None
 
 
 def _worker(remote, spec: EnvSpec) -> None:
@@ -185,31 +322,103 @@ class _ActorLink:
             self.ray.kill(self.actor)  # frees its process: one libsumo simulation each
 
 
-def _links(spec: EnvSpec, n: int) -> list[_PipeLink | _ActorLink]:
+class _InlineLink:
+    """An environment in this process: a command runs when its answer is asked for, so
+    the pool's other workers step meanwhile."""
+
+    def __init__(self, spec: EnvSpec) -> None:
+        self.worker: _Worker | None = None
+        self.failure: str | None = None
+        try:
+            self.worker = _Worker(spec)
+        except Exception:
+            self.failure = traceback.format_exc()
+        self.pending: list[tuple[str, Any]] = []
+
+    def send(self, cmd: str, arg: Any) -> None:
+        self.pending.append((cmd, arg))
+
+    def recv(self) -> tuple[str, Any]:
+        cmd, arg = self.pending.pop(0)
+        if self.failure is not None:
+            return "error", self.failure
+        try:
+            return "ok", self.worker.handle(cmd, arg)
+        except Exception:
+            return "error", traceback.format_exc()
+
+    def stop(self) -> None:
+        if self.worker is not None:
+            self.worker.close()
+            self.worker = None
+
+
+_Link = _PipeLink | _ActorLink | _InlineLink
+
+
+def _links(spec: EnvSpec, n: int, inline: bool) -> list[_Link]:
+    # The workers start first (they take seconds to import), the inline env meanwhile.
+    remote = n - 1 if inline else n
     if spec.executor.is_ray:
         ray = connect(spec.executor)
         actor_class = ray.remote(_ActorWorker)
-        return [_ActorLink(ray, actor_class, spec) for _ in range(n)]
-    ctx = mp.get_context("spawn")
-    return [_PipeLink(ctx, spec) for _ in range(n)]
+        links: list[_Link] = [_ActorLink(ray, actor_class, spec) for _ in range(remote)]
+    else:
+        ctx = mp.get_context("spawn")
+        links = [_PipeLink(ctx, spec) for _ in range(remote)]
+    return ([_InlineLink(spec)] if inline else []) + links
 
 
 class EnvPool:
-    """``n`` environments in ``n`` workers; every call addresses all of them at once."""
+    """``n`` environments in ``n`` workers; every call addresses all of them at once.
 
-    def __init__(self, spec: EnvSpec, n: int) -> None:
+    ``inline``: environment 0 lives in this process (a libsumo simulation then runs here:
+    no other may be open in this process meanwhile); the other ``n - 1`` in workers.
+    ``shared``: the local executor's array answers travel through shared memory (False:
+    pickled like a Ray actor's, the plain path the equivalence tests compare against).
+    """
+
+    def __init__(self, spec: EnvSpec, n: int, inline: bool = False,
+                 shared: bool = True) -> None:
         if n < 1:
             raise ValueError(f"an environment pool needs n >= 1 processes, got {n}")
         self.n, self.spec, self.simulator = n, spec, spec.simulator
-        self._links = _links(spec, n)
+        self.inline = bool(inline)
+        self._shm: shared_memory.SharedMemory | None = None
+        self._links = _links(spec, n, self.inline)
         for link in self._links:
             link.send("hello", None)
         answers = self._gather(range(n))
-        self.possible_agents, self.scenario = answers[0]
+        self.possible_agents, self.scenario, obs_shape = answers[0]
+        self._attach(obs_shape, shared and not spec.executor.is_ray)
         for link in self._links:
             link.send("where", None)
         here = socket.gethostname()
-        self._pids = [pid for host, pid in self._gather(range(n)) if host == here]
+        self._pids = [pid for i, (host, pid) in enumerate(self._gather(range(n)))
+                      if host == here and not (self.inline and i == 0)]
+
+    def _attach(self, obs_shape: tuple[int, ...], shared: bool) -> None:
+        """Give every worker its row of the pool's ``StepArrays``."""
+        agents = len(self.possible_agents)
+        size = StepArrays(self.n, agents, obs_shape).nbytes
+        if shared:
+            self._shm = shared_memory.SharedMemory(create=True, size=max(1, size))
+            self.arrays = StepArrays(self.n, agents, obs_shape, self._shm.buf)
+        else:
+            self.arrays = StepArrays(self.n, agents, obs_shape)
+        self._copied = [True] * self.n
+        for i, link in enumerate(self._links):
+            if isinstance(link, _InlineLink):
+                if link.worker is not None:
+                    link.worker.attach(self.arrays, i, shared=True)
+                self._copied[i] = False
+                link.send("where", None)  # nothing to attach remotely; keeps answers paired
+            elif shared:
+                link.send("attach", (self._shm.name, self.n, i))
+                self._copied[i] = False
+            else:
+                link.send("attach", None)
+        self._gather(range(self.n))
 
     def _gather(self, indices) -> list[Any]:
         out = []
@@ -238,11 +447,39 @@ class EnvPool:
             self._links[i].send("step", act)
         return dict(zip(actions, self._gather(actions), strict=True))
 
+    def reset_arrays(self, seeds: dict[int, int | None]) -> StepArrays:
+        """``reset`` with the answer in ``self.arrays`` (rows of the environments named)."""
+        for i, seed in seeds.items():
+            self._links[i].send("reset_arrays", seed)
+        self._store(seeds)
+        return self.arrays
+
+    def step_arrays(self, actions: np.ndarray) -> StepArrays:
+        """Step every environment with ``actions`` ((n, agents) ints, column i for
+        ``possible_agents[i]``; an agent that is not live is ignored); the answer is in
+        ``self.arrays`` until the next call."""
+        self.arrays.actions[:] = actions
+        for i, link in enumerate(self._links):  # the inline env steps when gathered,
+            link.send("step_arrays",               # so after every worker has been sent
+                      self.arrays.actions[i].copy() if self._copied[i] else None)
+        self._store(range(self.n))
+        return self.arrays
+
+    def _store(self, indices) -> None:
+        for i, row in zip(indices, self._gather(indices), strict=True):
+            if self._copied[i]:
+                self.arrays.set_row(i, row)
+
     def close(self) -> None:
         """Stop every worker (idempotent)."""
         for link in self._links:
             link.stop()
         self._links = []
+        if self._shm is not None:
+            self.arrays = None  # views into the block must go before it closes
+            self._shm.close()
+            self._shm.unlink()
+            self._shm = None
 
     def __enter__(self) -> EnvPool:
         return self
