@@ -1,33 +1,48 @@
 """IPPO training throughput (simulation plus learning) against the SUMO env's own decision
-rate, and against IPPO in the highway twin, measured in one run on one machine.
+rate, with the environments placed in different ways, and IPPO in the highway twin,
+measured in one run on one machine.
 
-    python benchmarks/ippo_throughput.py [--n-envs CORES] [--n-steps 512] [--updates 2]
+    python benchmarks/ippo_throughput.py [--repeats 3] [--updates 4] [--n-steps 512]
+                                         [--simulator both|sumo|highway]
                                          [--highway-n-steps 64] [--env-decisions 2000]
 
-Three figures, all on 4lane with 3 agents:
+All on 4lane with 3 agents, at the default budget's settings (``budget=default``: learning
+rate, obs_scale, training reward) with ``n_steps`` decisions per environment per update:
 
 - ``env``: the SUMO env alone in this process, random meta-actions (no policy), one seeded
   reset and then unseeded resets at episode ends, as training does: lockstep decisions/s;
-- ``ippo sumo``: IPPO training at the default budget's settings (``budget=default``:
-  n_steps, learning rate, obs_scale, training reward) with ``n_envs`` worker processes,
-  env steps/s including the PPO updates;
-- ``ippo highway``: the same in the highway-env twin (shorter rollouts: it is slow).
+- ``2 workers``: IPPO with two worker processes (the default on 2 cores);
+- ``1 worker``: IPPO with one worker process;
+- ``inline + 1 worker``: two environments, the learner stepping one itself while a worker
+  steps the other (``EnvPool(inline=True)``);
+- ``inline``: one environment stepped by the learner itself (no IPC at all);
+- ``highway 2 workers``: IPPO in the twin with two workers (``--highway-n-steps``: it is
+  slower), and the twin env alone (``highway env``).
 
-An env step is one lockstep decision of one environment (all its live agents act). Printed:
-the three rates, ``ippo sumo / env`` (target >= 0.5) and ``ippo sumo / ippo highway``
-(target >= 30), and where an IPPO update's time went: policy forward passes
-(``policy``), the slowest worker's own ``env.step`` (``env_compute``), the rest of the
-lockstep step's wall time (``ipc``: pickling, pipes, waiting for the slowest worker),
-resets, bookkeeping and the PPO epochs (``learn``).
+An env step is one lockstep decision of one environment (all its live agents act). Each
+configuration's rate counts the updates after the first (which carries one-off costs);
+CPU-seconds per env step add the learner's process time to its workers' (``/proc``).
+The configurations are interleaved ``--repeats`` times, so that a load that comes and goes
+shifts them alike; printed are the median and the spread (min-max) over the repeats of
+each rate and of each ratio to the env rate of the same repeat, the load average before
+and after, and where an IPPO update's time went (median over repeats of the per-update
+means): policy forward passes (``policy``), the slowest worker's own ``env.step``
+(``env_compute``), the rest of the lockstep step's wall time (``ipc``: messages and
+waiting for the slowest worker), resets, bookkeeping and the PPO epochs (``learn``).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import tempfile
 import time
 from pathlib import Path
+
+SUMO_CONFIGS = {"2 workers": (2, False), "1 worker": (1, False),
+                "inline + 1 worker": (2, True), "inline": (1, True)}
+"""Name -> (environments, the learner steps environment 0 itself)."""
 
 
 def default_run(simulator: str, updates: int, n_steps: int, n_envs: int):
@@ -39,71 +54,134 @@ def default_run(simulator: str, updates: int, n_steps: int, n_envs: int):
                     f"ippo.n_envs={n_envs}", "ippo.checkpoints=[]"])
 
 
-def env_rate(decisions: int) -> float:
-    """Lockstep decisions/s of one SUMO env in this process, random actions."""
+def cpu_seconds(pid: int) -> float:
+    """User plus system CPU seconds of process ``pid`` so far (Linux ``/proc``)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def env_rate(simulator: str, decisions: int) -> dict[str, float]:
+    """Lockstep decisions/s and CPU-seconds per decision of one env in this process,
+    random actions, unseeded resets at episode ends."""
     import numpy as np
 
     from sumo_grid.envs import make_env
 
-    env = make_env("4lane")
+    env = make_env("4lane", simulator=simulator)
     rng = np.random.default_rng(0)
     env.reset(seed=0)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     for _ in range(decisions):
         env.step({a: int(rng.integers(5)) for a in env.agents})
         if not env.agents:
             env.reset()
-    seconds = time.perf_counter() - start
+    seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
     env.close()
-    return decisions / seconds
+    return {"rate": decisions / seconds, "cpu_per_step": cpu / decisions}
 
 
-def ippo_rate(simulator: str, updates: int, n_steps: int, n_envs: int) -> dict:
-    """Train a fresh IPPO population in ``simulator``; the training summary."""
+class _Clock:
+    """An identity relabelling hook (the update is exactly the one without a hook) whose
+    ``after_update`` notes the wall time and the CPU time of the learner and workers."""
+
+    def __init__(self, pids: list[int]) -> None:
+        self.pids, self.marks = pids, []
+
+    def __call__(self, _name, batch):
+        return batch.rewards
+
+    def after_update(self, *_args) -> None:
+        self.marks.append((time.perf_counter(),
+                           time.process_time() + sum(cpu_seconds(p) for p in self.pids)))
+
+
+def ippo_rate(simulator: str, updates: int, n_steps: int, n_envs: int,
+              inline: bool = False) -> dict:
+    """Train a fresh IPPO population: env steps/s and CPU-seconds per env step over the
+    updates after the first, and the mean time breakdown per update."""
     from sumo_grid.rl.env_pool import EnvPool
     from sumo_grid.rl.training import train
     from sumo_grid.stages.context import env_spec
 
     run = default_run(simulator, updates, n_steps, n_envs)
     spec = env_spec(run, run.ippo.duration, dict(run.ippo.train_reward))
-    with tempfile.TemporaryDirectory() as tmp, EnvPool(spec, n_envs) as pool:
-        return train(run.ippo, pool, Path(tmp), seed=0, key=simulator, progress=False,
-                     log=lambda _: None)
+    with tempfile.TemporaryDirectory() as tmp, EnvPool(spec, n_envs, inline=inline) as pool:
+        clock = _Clock(pool.pids)
+        out = train(run.ippo, pool, Path(tmp), seed=0, key=simulator, relabel=clock,
+                    progress=False, log=lambda _: None)
+    (w0, c0), (w1, c1) = clock.marks[0], clock.marks[-1]
+    steps = (len(clock.marks) - 1) * n_steps * n_envs
+    return {"rate": steps / (w1 - w0), "cpu_per_step": (c1 - c0) / steps, "summary": out}
+
+
+def _line(name: str, rates: list[float], cpus: list[float], ratios: list[float] | None
+          ) -> str:
+    med = statistics.median
+    text = (f"{name:22s} {med(rates):7.1f} steps/s [{min(rates):6.1f}-{max(rates):6.1f}]  "
+            f"{1000 * med(cpus):6.2f} ms CPU/step")
+    if ratios is not None:
+        text += f"  / env {med(ratios):5.2f} [{min(ratios):.2f}-{max(ratios):.2f}]"
+    return text
 
 
 def main() -> None:
-    """Measure and print the three rates, both ratios and the time breakdown."""
+    """Measure and print every rate, the ratios, the CPU cost and the time breakdown."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--n-envs", type=int, default=os.cpu_count() or 1,
-                        help="IPPO worker processes (default: the machine's cores)")
+    parser.add_argument("--simulator", choices=("both", "sumo", "highway"), default="both")
     parser.add_argument("--n-steps", type=int, default=512,
                         help="lockstep decisions per environment per update (SUMO)")
     parser.add_argument("--highway-n-steps", type=int, default=64,
-                        help="the same for the twin (it is about 100x slower)")
-    parser.add_argument("--updates", type=int, default=2)
+                        help="the same for the twin (it is slower)")
+    parser.add_argument("--updates", type=int, default=4,
+                        help="updates per configuration; the first is not counted")
+    parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--env-decisions", type=int, default=2000)
     args = parser.parse_args()
-    print(f"4lane, {args.n_envs} IPPO workers, {args.updates} updates, budget=default "
-          f"settings otherwise; {os.cpu_count()} cores")
-    env = env_rate(args.env_decisions)
-    print(f"env           {env:8.1f} decisions/s (SUMO env alone, one process, random "
-          f"actions)")
-    runs = {"sumo": ippo_rate("sumo", args.updates, args.n_steps, args.n_envs),
-            "highway": ippo_rate("highway", args.updates, args.highway_n_steps, args.n_envs)}
-    for sim, out in runs.items():
-        print(f"ippo {sim:8s} {out['env_steps_per_s']:8.1f} env steps/s "
-              f"({out['env_steps']} env steps in {out['seconds']:.1f} s)")
-    sumo, hw = runs["sumo"]["env_steps_per_s"], runs["highway"]["env_steps_per_s"]
-    print(f"ratio ippo sumo / env:          {sumo / env:6.2f}  (target >= 0.5)")
-    print(f"ratio ippo sumo / ippo highway: {sumo / hw:6.1f}  (target >= 30)")
-    for sim, out in runs.items():
-        t = out["time_per_update"]
-        total = t["time/collect"] + t["time/learn"]
-        t = t | {"time/ipc": t["time/env"] - t["time/env_compute"]}
-        parts = ", ".join(f"{k.split('/')[1]} {t[k]:.2f} s ({100 * t[k] / total:.0f}%)"
-                          for k in ("time/policy", "time/env_compute", "time/ipc",
-                                    "time/reset", "time/bookkeeping", "time/learn"))
-        print(f"per update, {sim}: {total:.2f} s = {parts}")
+    load0 = os.getloadavg()
+    print(f"4lane, {args.updates} updates x {args.n_steps} steps per environment (the "
+          f"first update not counted), {args.repeats} repeats interleaved, budget=default "
+          f"settings otherwise; {os.cpu_count()} cores; load average before "
+          f"{load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}")
+    results: dict[str, list[dict]] = {}
+    for _ in range(args.repeats):
+        plan = []
+        if args.simulator in ("both", "sumo"):
+            plan.append(("env", lambda: env_rate("sumo", args.env_decisions)))
+            plan += [(name, lambda n=n, i=i: ippo_rate("sumo", args.updates, args.n_steps,
+                                                        n, i))
+                     for name, (n, i) in SUMO_CONFIGS.items()]
+        if args.simulator in ("both", "highway"):
+            plan.append(("highway env", lambda: env_rate("highway",
+                                                         max(50, args.env_decisions // 20))))
+            plan.append(("highway 2 workers", lambda: ippo_rate(
+                "highway", args.updates, args.highway_n_steps, 2)))
+        for name, fn in plan:
+            results.setdefault(name, []).append(fn())
+    load1 = os.getloadavg()
+    print("rate: median [min-max] over repeats; CPU: learner + workers per env step; "
+          "/ env: ratio to the env rate of the same repeat and simulator")
+    for name, runs in results.items():
+        base = "highway env" if name.startswith("highway") else "env"
+        ratios = None if name == base else [r["rate"] / e["rate"] for r, e in
+                                            zip(runs, results[base], strict=True)]
+        print(_line(name, [r["rate"] for r in runs], [r["cpu_per_step"] for r in runs],
+                    ratios))
+    print(f"load average after {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
+    for name, runs in results.items():
+        if "summary" not in runs[0]:
+            continue
+        keys = ("time/policy", "time/env_compute", "time/ipc", "time/reset",
+                "time/bookkeeping", "time/learn")
+        per = []
+        for r in runs:
+            t = r["summary"]["time_per_update"]
+            per.append(t | {"time/ipc": t["time/env"] - t["time/env_compute"],
+                            "total": t["time/collect"] + t["time/learn"]})
+        total = statistics.median(p["total"] for p in per)
+        parts = ", ".join(f"{k.split('/')[1]} {statistics.median(p[k] for p in per):.2f} s "
+                          f"({100 * statistics.median(p[k] / p['total'] for p in per):.0f}%)"
+                          for k in keys)
+        print(f"per update, {name}: {total:.2f} s = {parts}")
 
 
 if __name__ == "__main__":
