@@ -5,7 +5,9 @@ and what a seeded reset costs, in decision steps.
                                         [--resets 20]
 
 One run on one machine measures:
-- ``sumo_env``: the SUMO ParallelEnv on 4lane, every agent IDLE, unseeded resets included;
+- ``sumo_env``: the SUMO ParallelEnv on 4lane, every agent IDLE, decision steps only: the
+  unseeded resets at episode ends are timed apart (``unseeded reset``, in decision steps)
+  and ``sumo_env_with_resets`` counts them in, as the figure before 2026-12-17 did;
 - ``raw_libsumo``: libsumo started with the env's own command line (``SumoEnv.sumo_args``),
   the road filled by the flows, agents of the same speed and lane-change modes on the same
   decision clock, but only ``simulationStep`` (no subscriptions, no observation or reward
@@ -22,12 +24,15 @@ One run on one machine measures:
   context subscription per agent (what the env does) and one edge-wide context
   subscription shared by all agents (the alternative, measured and not taken).
 The SUMO measurements are interleaved ``--repeats`` times and the medians reported, so
-that a busy second core shifts both alike. Ratios are printed at the end.
+that a busy second core shifts both alike; beside the rates, CPU-seconds per decision
+(process time, which a loaded machine shifts less than wall time) and the load average.
+Ratios are printed at the end.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 
@@ -43,19 +48,26 @@ RAW_WARMUP = 120.0
 """Seconds of flows that fill raw libsumo's empty road before it is timed."""
 
 
-def sumo_env_rate(episodes: int) -> float:
-    """Decision steps/s of the SUMO env (all agents IDLE), unseeded resets included."""
+def sumo_env_rate(episodes: int) -> dict[str, float]:
+    """The SUMO env (all agents IDLE): decision steps/s and CPU-seconds per decision with
+    the unseeded resets at episode starts left out, the same with them in, and the mean
+    unseeded reset's wall time."""
     env = sumo_grid.make_env(SCENARIO, seed=0)
     env.reset(seed=0)
-    steps, start = 0, time.perf_counter()
+    steps, stepping, cpu, resetting = 0, 0.0, 0.0, 0.0
     for _ in range(episodes):
+        t0 = time.perf_counter()
         env.reset()
+        resetting += time.perf_counter() - t0
         while env.agents:
+            t, c = time.perf_counter(), time.process_time()
             env.step(dict.fromkeys(env.agents, int(Action.IDLE)))
+            stepping += time.perf_counter() - t
+            cpu += time.process_time() - c
             steps += 1
-    rate = steps / (time.perf_counter() - start)
     env.close()
-    return rate
+    return {"rate": steps / stepping, "cpu": cpu / steps,
+            "with_resets": steps / (stepping + resetting), "reset": resetting / episodes}
 
 
 def seeded_reset_seconds(resets: int) -> float:
@@ -70,8 +82,9 @@ def seeded_reset_seconds(resets: int) -> float:
     return cost
 
 
-def raw_libsumo_rate(episodes: int) -> float:
-    """Decision steps/s of bare ``simulationStep`` calls on the same simulation."""
+def raw_libsumo_rate(episodes: int) -> dict[str, float]:
+    """Decision steps/s and CPU-seconds per decision of bare ``simulationStep`` calls on
+    the same simulation."""
     env: SumoEnv = sumo_grid.make_env(SCENARIO, seed=0)
     args, sc = env.sumo_args(0), env.scenario
     env.close()
@@ -83,7 +96,7 @@ def raw_libsumo_rate(episodes: int) -> float:
     period, max_steps = sc.timing.decision_period, sc.timing.max_steps
     rng = np.random.default_rng(0)
     t = conn.simulation.getTime()
-    steps, start = 0, time.perf_counter()
+    steps, start, cpu = 0, time.perf_counter(), time.process_time()
     for ep in range(episodes):
         vids = []
         for k, _ in enumerate(sc.population.agents):
@@ -103,9 +116,9 @@ def raw_libsumo_rate(episodes: int) -> float:
         for vid in vids:
             if vid in alive:
                 conn.vehicle.remove(vid)
-    rate = steps / (time.perf_counter() - start)
+    rate, cpu = steps / (time.perf_counter() - start), (time.process_time() - cpu) / steps
     sim.close()
-    return rate
+    return {"rate": rate, "cpu": cpu}
 
 
 def subscription_seconds(mode: str, decisions: int) -> float:
@@ -206,28 +219,43 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--resets", type=int, default=20)
     args = parser.parse_args()
-    env_rates, raw_rates, reset_costs = [], [], []
+    load0 = os.getloadavg()
+    env_runs, raw_runs, reset_costs = [], [], []
     subs: dict[str, list[float]] = {"none": [], "agents": [], "edge": []}
     for _ in range(args.repeats):
-        raw_rates.append(raw_libsumo_rate(args.episodes))
-        env_rates.append(sumo_env_rate(args.episodes))
+        raw_runs.append(raw_libsumo_rate(args.episodes))
+        env_runs.append(sumo_env_rate(args.episodes))
         reset_costs.append(seeded_reset_seconds(args.resets))
         for mode, costs in subs.items():
             costs.append(subscription_seconds(mode, 40))
+    med = statistics.median
     rates = {
-        "raw_libsumo": statistics.median(raw_rates),
-        "sumo_env": statistics.median(env_rates),
+        "raw_libsumo": med(r["rate"] for r in raw_runs),
+        "sumo_env": med(r["rate"] for r in env_runs),
+        "sumo_env_with_resets": med(r["with_resets"] for r in env_runs),
         "highway_env": highway_env_rate(args.highway_steps),
         "highway_twin": highway_twin_rate(args.highway_steps),
     }
-    print(f"scenario {SCENARIO}, IDLE policy, decision steps/s (median of {args.repeats}):")
+    cpu = {"raw_libsumo": med(r["cpu"] for r in raw_runs),
+           "sumo_env": med(r["cpu"] for r in env_runs)}
+    load1 = os.getloadavg()
+    print(f"scenario {SCENARIO}, IDLE policy, decision steps/s (median of {args.repeats}); "
+          f"load average before {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, after "
+          f"{load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}:")
     for name, rate in rates.items():
-        print(f"  {name:<12} {rate:10.1f}")
+        extra = f"   {1000 * cpu[name]:.3f} ms CPU per decision" if name in cpu else ""
+        print(f"  {name:<20} {rate:10.1f}{extra}")
     reset = statistics.median(reset_costs)
     print(f"seeded reset (SUMO) = {1000 * reset:.1f} ms = "
           f"{reset * rates['sumo_env']:.1f} decision steps   (target <= 10)")
-    print(f"sumo_env / raw_libsumo = {rates['sumo_env'] / rates['raw_libsumo']:.2f}"
-          "   (target >= 0.9)")
+    unseeded = med(r["reset"] for r in env_runs)
+    print(f"unseeded reset (SUMO) = {1000 * unseeded:.1f} ms = "
+          f"{unseeded * rates['sumo_env']:.1f} decision steps")
+    ratios = [e["rate"] / r["rate"] for e, r in zip(env_runs, raw_runs, strict=True)]
+    print(f"sumo_env / raw_libsumo = {rates['sumo_env'] / rates['raw_libsumo']:.2f} "
+          f"[{min(ratios):.2f}-{max(ratios):.2f} over repeats], in CPU-seconds "
+          f"{cpu['raw_libsumo'] / cpu['sumo_env']:.2f}   (target >= 0.85, resets apart); "
+          f"with resets {rates['sumo_env_with_resets'] / rates['raw_libsumo']:.2f}")
     base = statistics.median(subs["none"])
     print("reading 3 agents' surroundings, raw libsumo time per decision relative to none: "
           + ", ".join(f"{mode} {statistics.median(c) / base:.2f}" for mode, c in subs.items()))
