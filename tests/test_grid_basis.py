@@ -96,3 +96,22 @@ def test_stacked_seeds_equal_one_seed_fits():
         assert abs(alone.history[-1]["train/total"] - t.history[-1]["train/total"]) < 1e-5
     with pytest.raises(ValueError, match="only in their seed"):
         fit_seeds(data, [configs[0], load_preset("synthetic", [*over, "seed=3"])])
+
+
+def test_variants_in_two_processes_give_the_same_metrics(tmp_path: Path):
+    """workers=2 fits the variants in two processes (one thread each): every variant's
+    per-seed figures equal those of one process fitting them one after another."""
+    tiny = ["seeds=[0,1]", "epochs=1", "n_samples=60", "progress=false", "plots=false",
+            "threads=1", "+grid.general.hidden=8", "+grid.general.depth=1",
+            "+grid.embedding_net.hidden=8"]
+    runs = {}
+    for workers in (1, 2):
+        out = tmp_path / f"w{workers}"
+        subprocess.run([sys.executable, "-m", "sumo_grid.analysis.grid_basis", f"out={out}",
+                        f"workers={workers}", *tiny], check=True, capture_output=True,
+                       timeout=300)
+        runs[workers] = json.loads((out / "metrics.json").read_text())
+    for name, variant in runs[1]["variants"].items():
+        assert runs[2]["variants"][name]["metrics"] == variant["metrics"], name
+    assert {k: v for k, v in runs[2].items() if k not in ("settings", "variants")} == \
+        {k: v for k, v in runs[1].items() if k not in ("settings", "variants")}

@@ -14,10 +14,13 @@ CLI (Hydra-style ``key=value`` overrides, typed: a typo fails)::
 
     python -m sumo_grid.analysis.grid_basis out=DIR [seeds=[0,1,2]] [variant=NAME]
         [extra_variants=[synthetic_centred]] [epochs=20] [general_hidden=1024]
-        [+grid.specific.hidden=8] [threads=1] [stacked=false]
+        [+grid.specific.hidden=8] [threads=1] [stacked=false] [workers=1]
 
 The default runs the four variants on seeds 0-9 at R_g 256x4, the seeds of each variant
-fitted together; ``general_hidden=1024`` is the paper's exact width (README: measured times).
+fitted together, the variants in as many processes as there are idle cores (``workers``;
+each process then fits with one thread, so a variant's numbers are those of
+``workers=1 threads=1``); ``general_hidden=1024`` is the paper's exact width (README:
+measured times).
 
 writes DIR/metrics.json, DIR/variants/<preset>.json (per-seed figures) with the seed-0
 model beside it (both reused by a rerun with the same settings), and DIR/<preset>.png
@@ -28,9 +31,11 @@ from __future__ import annotations
 
 import json
 import math
+import multiprocessing as mp
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -46,7 +51,7 @@ from sumo_grid.grid.config import GridConfig, config_to_dict, load_preset
 from sumo_grid.grid.dataset import GridDataset
 from sumo_grid.grid.fitted import FittedGrid
 from sumo_grid.grid.model import GridModel
-from sumo_grid.grid.train import fit, fit_seeds
+from sumo_grid.grid.train import fit, fit_seeds, idle_cores
 
 SLOPES = (1.0, 0.0, -1.0)
 """The specific linear terms of the three agents."""
@@ -163,7 +168,10 @@ class BasisConfig:
     """GridConfig overrides applied to every variant, e.g. ``+grid.general.hidden=256``
     (checked against the GridConfig schema, so a typo still fails)."""
     threads: int = 0
-    """torch CPU threads; 0 uses every core."""
+    """torch CPU threads; 0 uses every core (one per process when ``workers`` > 1)."""
+    workers: int = 0
+    """Variants fitted at once, each in a process of its own; 0: the idle cores
+    (``grid.train.idle_cores``), at most the number of variants to fit."""
     general_hidden: int = 256
     """Width of R_g in every variant (the ablations' R_s follows it). The paper's is
     1024: ``general_hidden=1024`` runs the full paper-width set (README: its time)."""
@@ -284,37 +292,63 @@ def _block(summary: dict[str, Any], keys: list[str]) -> dict[str, Any]:
     return {k: summary["metrics"][k]["mean"] for k in keys}
 
 
+def _settings(name: str, cfg: BasisConfig) -> dict[str, Any]:
+    """What a cached variant must match to be reused."""
+    return {"config": config_to_dict(variant_config(name, cfg.seeds[0], cfg)),
+            "seeds": list(cfg.seeds), "n_samples": cfg.n_samples}
+
+
+def _fit_and_store(name: str, cfg: BasisConfig, settings: dict[str, Any]) -> dict[str, Any]:
+    """Fit preset ``name`` and write its cache (``settings``: the command's, so that a
+    rerun of the same command reuses it) and seed-0 model into ``cfg.out``; the summary
+    (in a process of its own when the variants run in parallel)."""
+    out = Path(cfg.out)
+    summary, fitted, _ = run_variant(name, cfg)
+    summary["settings"] = settings
+    save(fitted, out / "variants" / f"{name}_seed{cfg.seeds[0]}")  # to redraw the plot
+    (out / "variants" / f"{name}.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def _cost(name: str, cfg: BasisConfig) -> int:
+    """Rough cost of a variant (its hidden widths): the dearest start first."""
+    c = variant_config(name, cfg.seeds[0], cfg)
+    return c.general.hidden * c.general.depth + c.specific.hidden * c.specific.depth
+
+
 def run(cfg: BasisConfig) -> dict[str, Any]:
     """Run every variant and write DIR/metrics.json (and plots); returns the metrics."""
     out = Path(cfg.out)
     (out / "variants").mkdir(parents=True, exist_ok=True)
     names = [cfg.variant, cfg.paper, cfg.ablation_capacity, cfg.ablation_emphasis]
     names += [n for n in cfg.extra_variants if n not in names]
+    unique = list(dict.fromkeys(names))
     summaries: dict[str, dict[str, Any]] = {}
-    for name in dict.fromkeys(names):
+    for name in unique:
         cache = out / "variants" / f"{name}.json"
-        settings = {
-            "config": config_to_dict(variant_config(name, cfg.seeds[0], cfg)),
-            "seeds": list(cfg.seeds),
-            "n_samples": cfg.n_samples,
-        }
         model_dir = out / "variants" / f"{name}_seed{cfg.seeds[0]}"
         if cfg.reuse and cache.is_file() and (model_dir / "grid.json").is_file():
             cached = json.loads(cache.read_text())
-            if cached.get("settings") == settings:
+            if cached.get("settings") == _settings(name, cfg):
                 summaries[name] = cached
-                if cfg.plots and not (out / f"{name}.png").is_file():
-                    x = make_dataset(cfg.n_samples, cfg.seeds[0])[1]
-                    title = f"{name} (seed {cfg.seeds[0]})"
-                    plot_variant(load(model_dir).model, x, title, out / f"{name}.png")
-                continue
-        summary, fitted, x = run_variant(name, cfg)
-        summary["settings"] = settings
-        save(fitted, model_dir)  # the seed-0 fit, so a rerun can redraw the plot
-        cache.write_text(json.dumps(summary, indent=2) + "\n")
-        summaries[name] = summary
-        if cfg.plots:
-            plot_variant(fitted.model, x, f"{name} (seed {cfg.seeds[0]})", out / f"{name}.png")
+    todo = [n for n in unique if n not in summaries]
+    workers = max(1, min(len(todo), cfg.workers or idle_cores()))
+    if workers > 1:
+        # One thread per process: the processes share the cores, and a torch thread that
+        # shares its core with another process stalls the others (grid.train.idle_cores).
+        sub = replace(cfg, threads=cfg.threads or 1, progress=False)
+        todo.sort(key=lambda n: -_cost(n, sub))
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+            jobs = {n: pool.submit(_fit_and_store, n, sub, _settings(n, cfg)) for n in todo}
+            summaries |= {n: job.result() for n, job in jobs.items()}
+    else:
+        summaries |= {n: _fit_and_store(n, cfg, _settings(n, cfg)) for n in todo}
+    if cfg.plots:
+        x = make_dataset(cfg.n_samples, cfg.seeds[0])[1]
+        for name in unique:
+            if name in todo or not (out / f"{name}.png").is_file():
+                model = load(out / "variants" / f"{name}_seed{cfg.seeds[0]}").model
+                plot_variant(model, x, f"{name} (seed {cfg.seeds[0]})", out / f"{name}.png")
     full, cap, emp = (summaries[n] for n in names[:1] + names[2:4])
     metrics = {
         "full": _block(full, ["r2_general", "r2_specific", "r2_reconstruction"]),
