@@ -5,13 +5,17 @@ and what a seeded reset costs, in decision steps.
                                         [--resets 20]
 
 One run on one machine measures:
-- ``sumo_env``: the SUMO ParallelEnv on 4lane, every agent IDLE, decision steps only: the
-  unseeded resets at episode ends are timed apart (``unseeded reset``, in decision steps)
-  and ``sumo_env_with_resets`` counts them in, as the figure before 2026-12-17 did;
-- ``raw_libsumo``: libsumo started with the env's own command line (``SumoEnv.sumo_args``),
-  the road filled by the flows, agents of the same speed and lane-change modes on the same
-  decision clock, but only ``simulationStep`` (no subscriptions, no observation or reward
-  work): the ceiling for any wrapper;
+- ``sumo_env``: the SUMO ParallelEnv on 4lane, every agent IDLE, episodes from
+  ``reset(seed=s)``, decision steps only (the resets are timed apart);
+- ``sumo_env_unseeded``: the same env, episodes one after another from unseeded resets,
+  which ``sumo_env_with_resets`` counts in, as the figure before 2026-12-17 did;
+- ``raw_libsumo``: the same episodes as ``sumo_env`` (each placed by ``reset(seed=s)``, so
+  the same traffic and agents), then only ``simulationStep`` on the same decision clock for
+  as many decisions as the env's episode took, every subscription dropped (no reads, no
+  observation or reward work): the ceiling for any wrapper;
+- ``raw_libsumo_flows``: the figure before 2026-12-17: libsumo started with the env's own
+  command line, the road filled by 120 s of the flows (not the env's t = 0 layout, so less
+  traffic), agents of the same speed and lane-change modes, only ``simulationStep``;
 - ``highway_env``: highway-env's own multi-agent highway-v0 with the same agents, lanes
   and background vehicle count, IDLE, collision checks as upstream ships them;
 - ``highway_twin``: our highway-env ParallelEnv on 4lane (``simulator="highway"``: the same
@@ -68,6 +72,42 @@ def sumo_env_rate(episodes: int) -> dict[str, float]:
     env.close()
     return {"rate": steps / stepping, "cpu": cpu / steps,
             "with_resets": steps / (stepping + resetting), "reset": resetting / episodes}
+
+
+def same_episodes(episodes: int) -> dict[str, dict[str, float]]:
+    """The SUMO env and bare libsumo on the same ``episodes`` seeded episodes (IDLE):
+    decision steps/s and CPU-seconds per decision of each, resets not timed."""
+    env = sumo_grid.make_env(SCENARIO, seed=0)
+    from traci import constants as tc
+
+    period = env.scenario.timing.decision_period
+    perception = env.scenario.observation.perception
+    lengths, wall, cpu = [], 0.0, 0.0
+    for seed in range(episodes):
+        env.reset(seed=seed)
+        n, t, c = 0, time.perf_counter(), time.process_time()
+        while env.agents:
+            env.step(dict.fromkeys(env.agents, int(Action.IDLE)))
+            n += 1
+        wall, cpu = wall + time.perf_counter() - t, cpu + time.process_time() - c
+        lengths.append(n)
+    raw_wall, raw_cpu = 0.0, 0.0
+    for seed, n in enumerate(lengths):
+        env.reset(seed=seed)
+        conn = env.sim.conn
+        for vid in env.vehicle_ids.values():
+            conn.vehicle.unsubscribeContext(vid, tc.CMD_GET_VEHICLE_VARIABLE, perception)
+        conn.simulation.unsubscribe("")
+        now = conn.simulation.getTime()
+        t, c = time.perf_counter(), time.process_time()
+        for _ in range(n):
+            now = round(now + period, 6)
+            conn.simulationStep(now)
+        raw_wall, raw_cpu = raw_wall + time.perf_counter() - t, raw_cpu + time.process_time() - c
+    env.close()
+    steps = sum(lengths)
+    return {"env": {"rate": steps / wall, "cpu": cpu / steps},
+            "raw": {"rate": steps / raw_wall, "cpu": raw_cpu / steps}}
 
 
 def seeded_reset_seconds(resets: int) -> float:
@@ -220,9 +260,10 @@ def main() -> None:
     parser.add_argument("--resets", type=int, default=20)
     args = parser.parse_args()
     load0 = os.getloadavg()
-    env_runs, raw_runs, reset_costs = [], [], []
+    same_runs, env_runs, raw_runs, reset_costs = [], [], [], []
     subs: dict[str, list[float]] = {"none": [], "agents": [], "edge": []}
     for _ in range(args.repeats):
+        same_runs.append(same_episodes(args.episodes))
         raw_runs.append(raw_libsumo_rate(args.episodes))
         env_runs.append(sumo_env_rate(args.episodes))
         reset_costs.append(seeded_reset_seconds(args.resets))
@@ -230,14 +271,18 @@ def main() -> None:
             costs.append(subscription_seconds(mode, 40))
     med = statistics.median
     rates = {
-        "raw_libsumo": med(r["rate"] for r in raw_runs),
-        "sumo_env": med(r["rate"] for r in env_runs),
+        "raw_libsumo": med(r["raw"]["rate"] for r in same_runs),
+        "sumo_env": med(r["env"]["rate"] for r in same_runs),
+        "raw_libsumo_flows": med(r["rate"] for r in raw_runs),
+        "sumo_env_unseeded": med(r["rate"] for r in env_runs),
         "sumo_env_with_resets": med(r["with_resets"] for r in env_runs),
         "highway_env": highway_env_rate(args.highway_steps),
         "highway_twin": highway_twin_rate(args.highway_steps),
     }
-    cpu = {"raw_libsumo": med(r["cpu"] for r in raw_runs),
-           "sumo_env": med(r["cpu"] for r in env_runs)}
+    cpu = {"raw_libsumo": med(r["raw"]["cpu"] for r in same_runs),
+           "sumo_env": med(r["env"]["cpu"] for r in same_runs),
+           "raw_libsumo_flows": med(r["cpu"] for r in raw_runs),
+           "sumo_env_unseeded": med(r["cpu"] for r in env_runs)}
     load1 = os.getloadavg()
     print(f"scenario {SCENARIO}, IDLE policy, decision steps/s (median of {args.repeats}); "
           f"load average before {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, after "
@@ -251,11 +296,14 @@ def main() -> None:
     unseeded = med(r["reset"] for r in env_runs)
     print(f"unseeded reset (SUMO) = {1000 * unseeded:.1f} ms = "
           f"{unseeded * rates['sumo_env']:.1f} decision steps")
-    ratios = [e["rate"] / r["rate"] for e, r in zip(env_runs, raw_runs, strict=True)]
-    print(f"sumo_env / raw_libsumo = {rates['sumo_env'] / rates['raw_libsumo']:.2f} "
-          f"[{min(ratios):.2f}-{max(ratios):.2f} over repeats], in CPU-seconds "
-          f"{cpu['raw_libsumo'] / cpu['sumo_env']:.2f}   (target >= 0.85, resets apart); "
-          f"with resets {rates['sumo_env_with_resets'] / rates['raw_libsumo']:.2f}")
+    ratios = [r["env"]["rate"] / r["raw"]["rate"] for r in same_runs]
+    print(f"sumo_env / raw_libsumo (same episodes) = "
+          f"{rates['sumo_env'] / rates['raw_libsumo']:.2f} [{min(ratios):.2f}-"
+          f"{max(ratios):.2f} over repeats], in CPU-seconds "
+          f"{cpu['raw_libsumo'] / cpu['sumo_env']:.2f}   (target >= 0.85, resets apart)")
+    print(f"sumo_env_unseeded / raw_libsumo_flows (the figure before 2026-12-17) = "
+          f"{rates['sumo_env_unseeded'] / rates['raw_libsumo_flows']:.2f}; with resets "
+          f"{rates['sumo_env_with_resets'] / rates['raw_libsumo_flows']:.2f}")
     base = statistics.median(subs["none"])
     print("reading 3 agents' surroundings, raw libsumo time per decision relative to none: "
           + ", ".join(f"{mode} {statistics.median(c) / base:.2f}" for mode, c in subs.items()))
