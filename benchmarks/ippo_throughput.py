@@ -5,6 +5,7 @@ measured in one run on one machine.
     python benchmarks/ippo_throughput.py [--repeats 3] [--updates 4] [--n-steps 512]
                                          [--simulator both|sumo|highway]
                                          [--highway-n-steps 64] [--env-decisions 2000]
+                                         [--configs "2 workers,1 worker"]
 
 All on 4lane with 3 agents, at the default budget's settings (``budget=default``: learning
 rate, obs_scale, training reward) with ``n_steps`` decisions per environment per update:
@@ -105,7 +106,8 @@ def ippo_rate(simulator: str, updates: int, n_steps: int, n_envs: int,
 
     run = default_run(simulator, updates, n_steps, n_envs)
     spec = env_spec(run, run.ippo.duration, dict(run.ippo.train_reward))
-    with tempfile.TemporaryDirectory() as tmp, EnvPool(spec, n_envs, inline=inline) as pool:
+    extra = {"inline": True} if inline else {}  # so that the two worker rows run on main too
+    with tempfile.TemporaryDirectory() as tmp, EnvPool(spec, n_envs, **extra) as pool:
         clock = _Clock(pool.pids)
         out = train(run.ippo, pool, Path(tmp), seed=0, key=simulator, relabel=clock,
                     progress=False, log=lambda _: None)
@@ -136,7 +138,11 @@ def main() -> None:
                         help="updates per configuration; the first is not counted")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--env-decisions", type=int, default=2000)
+    parser.add_argument("--configs", default=",".join(SUMO_CONFIGS),
+                        help="the SUMO IPPO configurations to run, comma-separated "
+                             "(``2 workers,1 worker`` runs on a pool without ``inline``)")
     args = parser.parse_args()
+    configs = {name: SUMO_CONFIGS[name] for name in args.configs.split(",")}
     load0 = os.getloadavg()
     print(f"4lane, {args.updates} updates x {args.n_steps} steps per environment (the "
           f"first update not counted), {args.repeats} repeats interleaved, budget=default "
@@ -149,7 +155,7 @@ def main() -> None:
             plan.append(("env", lambda: env_rate("sumo", args.env_decisions)))
             plan += [(name, lambda n=n, i=i: ippo_rate("sumo", args.updates, args.n_steps,
                                                         n, i))
-                     for name, (n, i) in SUMO_CONFIGS.items()]
+                     for name, (n, i) in configs.items()]
         if args.simulator in ("both", "highway"):
             plan.append(("highway env", lambda: env_rate("highway",
                                                          max(50, args.env_decisions // 20))))
