@@ -75,14 +75,15 @@ def sumo_env_rate(episodes: int) -> dict[str, float]:
 
 
 def same_episodes(episodes: int) -> dict[str, dict[str, float]]:
-    """The SUMO env and bare libsumo on the same ``episodes`` seeded episodes (IDLE):
+    """The SUMO env and bare libsumo on the same ``episodes`` seeded episodes (IDLE), one
+    episode of each in turn (so that a load that comes and goes shifts both alike):
     decision steps/s and CPU-seconds per decision of each, resets not timed."""
-    env = sumo_grid.make_env(SCENARIO, seed=0)
     from traci import constants as tc
 
+    env = sumo_grid.make_env(SCENARIO, seed=0)
     period = env.scenario.timing.decision_period
     perception = env.scenario.observation.perception
-    lengths, wall, cpu = [], 0.0, 0.0
+    steps, wall, cpu, raw_wall, raw_cpu = 0, 0.0, 0.0, 0.0, 0.0
     for seed in range(episodes):
         env.reset(seed=seed)
         n, t, c = 0, time.perf_counter(), time.process_time()
@@ -90,10 +91,7 @@ def same_episodes(episodes: int) -> dict[str, dict[str, float]]:
             env.step(dict.fromkeys(env.agents, int(Action.IDLE)))
             n += 1
         wall, cpu = wall + time.perf_counter() - t, cpu + time.process_time() - c
-        lengths.append(n)
-    raw_wall, raw_cpu = 0.0, 0.0
-    for seed, n in enumerate(lengths):
-        env.reset(seed=seed)
+        env.reset(seed=seed)  # the same episode again, stepped bare
         conn = env.sim.conn
         for vid in env.vehicle_ids.values():
             conn.vehicle.unsubscribeContext(vid, tc.CMD_GET_VEHICLE_VARIABLE, perception)
@@ -104,8 +102,8 @@ def same_episodes(episodes: int) -> dict[str, dict[str, float]]:
             now = round(now + period, 6)
             conn.simulationStep(now)
         raw_wall, raw_cpu = raw_wall + time.perf_counter() - t, raw_cpu + time.process_time() - c
+        steps += n
     env.close()
-    steps = sum(lengths)
     return {"env": {"rate": steps / wall, "cpu": cpu / steps},
             "raw": {"rate": steps / raw_wall, "cpu": raw_cpu / steps}}
 
