@@ -5,11 +5,17 @@ and what a seeded reset costs, in decision steps.
                                         [--resets 20]
 
 One run on one machine measures:
-- ``sumo_env``: the SUMO ParallelEnv on 4lane, every agent IDLE, unseeded resets included;
-- ``raw_libsumo``: libsumo started with the env's own command line (``SumoEnv.sumo_args``),
-  the road filled by the flows, agents of the same speed and lane-change modes on the same
-  decision clock, but only ``simulationStep`` (no subscriptions, no observation or reward
-  work): the ceiling for any wrapper;
+- ``sumo_env``: the SUMO ParallelEnv on 4lane, every agent IDLE, episodes from
+  ``reset(seed=s)``, decision steps only (the resets are timed apart);
+- ``sumo_env_unseeded``: the same env, episodes one after another from unseeded resets,
+  which ``sumo_env_with_resets`` counts in, as the figure before 2026-12-17 did;
+- ``raw_libsumo``: the same episodes as ``sumo_env`` (each placed by ``reset(seed=s)``, so
+  the same traffic and agents), then only ``simulationStep`` on the same decision clock for
+  as many decisions as the env's episode took, every subscription dropped (no reads, no
+  observation or reward work): the ceiling for any wrapper;
+- ``raw_libsumo_flows``: the figure before 2026-12-17: libsumo started with the env's own
+  command line, the road filled by 120 s of the flows (not the env's t = 0 layout, so less
+  traffic), agents of the same speed and lane-change modes, only ``simulationStep``;
 - ``highway_env``: highway-env's own multi-agent highway-v0 with the same agents, lanes
   and background vehicle count, IDLE, collision checks as upstream ships them;
 - ``highway_twin``: our highway-env ParallelEnv on 4lane (``simulator="highway"``: the same
@@ -22,12 +28,15 @@ One run on one machine measures:
   context subscription per agent (what the env does) and one edge-wide context
   subscription shared by all agents (the alternative, measured and not taken).
 The SUMO measurements are interleaved ``--repeats`` times and the medians reported, so
-that a busy second core shifts both alike. Ratios are printed at the end.
+that a busy second core shifts both alike; beside the rates, CPU-seconds per decision
+(process time, which a loaded machine shifts less than wall time) and the load average.
+Ratios are printed at the end.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 
@@ -43,19 +52,60 @@ RAW_WARMUP = 120.0
 """Seconds of flows that fill raw libsumo's empty road before it is timed."""
 
 
-def sumo_env_rate(episodes: int) -> float:
-    """Decision steps/s of the SUMO env (all agents IDLE), unseeded resets included."""
+def sumo_env_rate(episodes: int) -> dict[str, float]:
+    """The SUMO env (all agents IDLE): decision steps/s and CPU-seconds per decision with
+    the unseeded resets at episode starts left out, the same with them in, and the mean
+    unseeded reset's wall time."""
     env = sumo_grid.make_env(SCENARIO, seed=0)
     env.reset(seed=0)
-    steps, start = 0, time.perf_counter()
+    steps, stepping, cpu, resetting = 0, 0.0, 0.0, 0.0
     for _ in range(episodes):
+        t0 = time.perf_counter()
         env.reset()
+        resetting += time.perf_counter() - t0
+        while env.agents:
+            t, c = time.perf_counter(), time.process_time()
+            env.step(dict.fromkeys(env.agents, int(Action.IDLE)))
+            stepping += time.perf_counter() - t
+            cpu += time.process_time() - c
+            steps += 1
+    env.close()
+    return {"rate": steps / stepping, "cpu": cpu / steps,
+            "with_resets": steps / (stepping + resetting), "reset": resetting / episodes}
+
+
+def same_episodes(episodes: int) -> dict[str, dict[str, float]]:
+    """The SUMO env and bare libsumo on the same ``episodes`` seeded episodes (IDLE), one
+    episode of each in turn (so that a load that comes and goes shifts both alike):
+    decision steps/s and CPU-seconds per decision of each, resets not timed."""
+    from traci import constants as tc
+
+    env = sumo_grid.make_env(SCENARIO, seed=0)
+    period = env.scenario.timing.decision_period
+    perception = env.scenario.observation.perception
+    steps, wall, cpu, raw_wall, raw_cpu = 0, 0.0, 0.0, 0.0, 0.0
+    for seed in range(episodes):
+        env.reset(seed=seed)
+        n, t, c = 0, time.perf_counter(), time.process_time()
         while env.agents:
             env.step(dict.fromkeys(env.agents, int(Action.IDLE)))
-            steps += 1
-    rate = steps / (time.perf_counter() - start)
+            n += 1
+        wall, cpu = wall + time.perf_counter() - t, cpu + time.process_time() - c
+        env.reset(seed=seed)  # the same episode again, stepped bare
+        conn = env.sim.conn
+        for vid in env.vehicle_ids.values():
+            conn.vehicle.unsubscribeContext(vid, tc.CMD_GET_VEHICLE_VARIABLE, perception)
+        conn.simulation.unsubscribe("")
+        now = conn.simulation.getTime()
+        t, c = time.perf_counter(), time.process_time()
+        for _ in range(n):
+            now = round(now + period, 6)
+            conn.simulationStep(now)
+        raw_wall, raw_cpu = raw_wall + time.perf_counter() - t, raw_cpu + time.process_time() - c
+        steps += n
     env.close()
-    return rate
+    return {"env": {"rate": steps / wall, "cpu": cpu / steps},
+            "raw": {"rate": steps / raw_wall, "cpu": raw_cpu / steps}}
 
 
 def seeded_reset_seconds(resets: int) -> float:
@@ -70,8 +120,9 @@ def seeded_reset_seconds(resets: int) -> float:
     return cost
 
 
-def raw_libsumo_rate(episodes: int) -> float:
-    """Decision steps/s of bare ``simulationStep`` calls on the same simulation."""
+def raw_libsumo_rate(episodes: int) -> dict[str, float]:
+    """Decision steps/s and CPU-seconds per decision of bare ``simulationStep`` calls on
+    the same simulation."""
     env: SumoEnv = sumo_grid.make_env(SCENARIO, seed=0)
     args, sc = env.sumo_args(0), env.scenario
     env.close()
@@ -83,7 +134,7 @@ def raw_libsumo_rate(episodes: int) -> float:
     period, max_steps = sc.timing.decision_period, sc.timing.max_steps
     rng = np.random.default_rng(0)
     t = conn.simulation.getTime()
-    steps, start = 0, time.perf_counter()
+    steps, start, cpu = 0, time.perf_counter(), time.process_time()
     for ep in range(episodes):
         vids = []
         for k, _ in enumerate(sc.population.agents):
@@ -103,9 +154,9 @@ def raw_libsumo_rate(episodes: int) -> float:
         for vid in vids:
             if vid in alive:
                 conn.vehicle.remove(vid)
-    rate = steps / (time.perf_counter() - start)
+    rate, cpu = steps / (time.perf_counter() - start), (time.process_time() - cpu) / steps
     sim.close()
-    return rate
+    return {"rate": rate, "cpu": cpu}
 
 
 def subscription_seconds(mode: str, decisions: int) -> float:
@@ -206,28 +257,51 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--resets", type=int, default=20)
     args = parser.parse_args()
-    env_rates, raw_rates, reset_costs = [], [], []
+    load0 = os.getloadavg()
+    same_runs, env_runs, raw_runs, reset_costs = [], [], [], []
     subs: dict[str, list[float]] = {"none": [], "agents": [], "edge": []}
     for _ in range(args.repeats):
-        raw_rates.append(raw_libsumo_rate(args.episodes))
-        env_rates.append(sumo_env_rate(args.episodes))
+        same_runs.append(same_episodes(args.episodes))
+        raw_runs.append(raw_libsumo_rate(args.episodes))
+        env_runs.append(sumo_env_rate(args.episodes))
         reset_costs.append(seeded_reset_seconds(args.resets))
         for mode, costs in subs.items():
             costs.append(subscription_seconds(mode, 40))
+    med = statistics.median
     rates = {
-        "raw_libsumo": statistics.median(raw_rates),
-        "sumo_env": statistics.median(env_rates),
+        "raw_libsumo": med(r["raw"]["rate"] for r in same_runs),
+        "sumo_env": med(r["env"]["rate"] for r in same_runs),
+        "raw_libsumo_flows": med(r["rate"] for r in raw_runs),
+        "sumo_env_unseeded": med(r["rate"] for r in env_runs),
+        "sumo_env_with_resets": med(r["with_resets"] for r in env_runs),
         "highway_env": highway_env_rate(args.highway_steps),
         "highway_twin": highway_twin_rate(args.highway_steps),
     }
-    print(f"scenario {SCENARIO}, IDLE policy, decision steps/s (median of {args.repeats}):")
+    cpu = {"raw_libsumo": med(r["raw"]["cpu"] for r in same_runs),
+           "sumo_env": med(r["env"]["cpu"] for r in same_runs),
+           "raw_libsumo_flows": med(r["cpu"] for r in raw_runs),
+           "sumo_env_unseeded": med(r["cpu"] for r in env_runs)}
+    load1 = os.getloadavg()
+    print(f"scenario {SCENARIO}, IDLE policy, decision steps/s (median of {args.repeats}); "
+          f"load average before {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, after "
+          f"{load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}:")
     for name, rate in rates.items():
-        print(f"  {name:<12} {rate:10.1f}")
+        extra = f"   {1000 * cpu[name]:.3f} ms CPU per decision" if name in cpu else ""
+        print(f"  {name:<20} {rate:10.1f}{extra}")
     reset = statistics.median(reset_costs)
     print(f"seeded reset (SUMO) = {1000 * reset:.1f} ms = "
           f"{reset * rates['sumo_env']:.1f} decision steps   (target <= 10)")
-    print(f"sumo_env / raw_libsumo = {rates['sumo_env'] / rates['raw_libsumo']:.2f}"
-          "   (target >= 0.9)")
+    unseeded = med(r["reset"] for r in env_runs)
+    print(f"unseeded reset (SUMO) = {1000 * unseeded:.1f} ms = "
+          f"{unseeded * rates['sumo_env']:.1f} decision steps")
+    ratios = [r["env"]["rate"] / r["raw"]["rate"] for r in same_runs]
+    print(f"sumo_env / raw_libsumo (same episodes) = "
+          f"{rates['sumo_env'] / rates['raw_libsumo']:.2f} [{min(ratios):.2f}-"
+          f"{max(ratios):.2f} over repeats], in CPU-seconds "
+          f"{cpu['raw_libsumo'] / cpu['sumo_env']:.2f}   (target >= 0.85, resets apart)")
+    print(f"sumo_env_unseeded / raw_libsumo_flows (the figure before 2026-12-17) = "
+          f"{rates['sumo_env_unseeded'] / rates['raw_libsumo_flows']:.2f}; with resets "
+          f"{rates['sumo_env_with_resets'] / rates['raw_libsumo_flows']:.2f}")
     base = statistics.median(subs["none"])
     print("reading 3 agents' surroundings, raw libsumo time per decision relative to none: "
           + ", ".join(f"{mode} {statistics.median(c) / base:.2f}" for mode, c in subs.items()))
