@@ -4,6 +4,13 @@
 A stage is skipped when its folder holds a ``metrics.json`` and a fingerprint equal to the
 current one: a hash of the config sections the stage reads and of its upstream stages'
 fingerprints, so changing an input reruns that stage and everything after it.
+
+A stage also records, in ``upstream.json``, the fingerprints its upstream stages' folders
+held when it ran. It runs, or is skipped, only while every upstream folder holds the
+output of the current configuration: an upstream folder that is missing, unfinished or
+another configuration's (a later run with other settings rewrote it) refuses the stage,
+naming the stages to run first; a skipped stage whose recorded upstream prints differ
+from what the upstream folders hold now runs again.
 """
 
 from __future__ import annotations
@@ -104,6 +111,48 @@ def select(names: list[str]) -> list[Stage]:
     return [s for n, s in STAGES.items() if not names or n in names]
 
 
+UPSTREAM = "upstream.json"
+"""In a stage's folder: the fingerprints its upstream stages' folders held when it ran."""
+
+
+class StaleUpstreamError(RuntimeError):
+    """A stage's upstream folder is missing, unfinished or holds another configuration."""
+
+
+def finished_print(folder: Path) -> str | None:
+    """The fingerprint of a finished stage's folder (None: missing or unfinished)."""
+    print_file = folder / "fingerprint"
+    if not ((folder / "metrics.json").is_file() and print_file.is_file()):
+        return None
+    return print_file.read_text().strip()
+
+
+def _read_upstream(folder: Path) -> dict[str, str] | None:
+    """The recorded upstream prints (None: a folder from before they were recorded)."""
+    try:
+        recorded = json.loads((folder / UPSTREAM).read_text())
+    except (OSError, ValueError):
+        return None
+    return recorded if isinstance(recorded, dict) else None
+
+
+def _stale_text(name: str, stale: list[str], run_dir: Path) -> str:
+    """Why stage ``name`` cannot run on its upstream folders, and what to run first."""
+    how = []
+    for u in stale:
+        folder = run_dir / u
+        if not folder.is_dir():
+            how.append(f"{folder} is missing")
+        elif finished_print(folder) is None:
+            how.append(f"{folder} is unfinished")
+        else:
+            how.append(f"{folder} holds the output of another configuration")
+    return (f"stage {name} needs the output of {', '.join(stale)} as this configuration "
+            f"makes it, but {'; '.join(how)}. Fix: run "
+            f"{'it' if len(stale) == 1 else 'them'} first "
+            f"(stages=[{','.join([*stale, name])}])")
+
+
 def _cpu_seconds() -> float:
     """User + system CPU time of this process and of its waited-for children."""
     import resource
@@ -124,17 +173,21 @@ def run_stages(cfg: DictConfig, run_dir: Path, names: list[str], force: bool = F
     for st in chosen:
         folder = run_dir / st.name
         metrics_file, print_file = folder / "metrics.json", folder / "fingerprint"
-        done = (metrics_file.is_file() and print_file.is_file()
-                and print_file.read_text().strip() == prints[st.name])
+        upstream = {u: finished_print(run_dir / u) for u in st.after if u in STAGES}
+        stale = [u for u, p in upstream.items() if p != prints[u]]
+        if stale:
+            raise StaleUpstreamError(_stale_text(st.name, stale, run_dir))
+        done = finished_print(folder) == prints[st.name]
         if done and not force:
-            log(f"[{st.name}] up to date, not rerun ({metrics_file})")
-            results[st.name] = json.loads(metrics_file.read_text())
-            continue
-        missing = [u for u in st.after
-                   if u in STAGES and not (run_dir / u / "metrics.json").is_file()]
-        if missing:
-            raise RuntimeError(f"stage {st.name} needs the output of {', '.join(missing)}; "
-                               f"run it first (stages=[{','.join([*missing, st.name])}])")
+            recorded = _read_upstream(folder)
+            changed = [u for u in upstream if recorded is not None
+                       and recorded.get(u) != upstream[u]]
+            if not changed:
+                log(f"[{st.name}] up to date, not rerun ({metrics_file})")
+                results[st.name] = json.loads(metrics_file.read_text())
+                continue
+            log(f"[{st.name}] ran against other output of {', '.join(changed)} than "
+                f"{'it holds' if len(changed) == 1 else 'they hold'} now; running again")
         folder.mkdir(parents=True, exist_ok=True)
         print_file.unlink(missing_ok=True)
         log(f"[{st.name}] running -> {folder}")
@@ -147,6 +200,7 @@ def run_stages(cfg: DictConfig, run_dir: Path, names: list[str], force: bool = F
                            "cpu_s": _cpu_seconds() - cpu,
                            "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
         write_json_atomic(metrics_file, metrics)
+        write_json_atomic(folder / UPSTREAM, upstream)
         # The fingerprint is written last: a stage interrupted before it reruns next time.
         write_text_atomic(print_file, prints[st.name] + "\n")
         results[st.name] = metrics

@@ -9,7 +9,9 @@ Errors print one line and exit non-zero; set HYDRA_FULL_ERROR=1 for the tracebac
 
 from __future__ import annotations
 
+import hashlib
 import itertools
+import json
 import os
 import re
 import sys
@@ -123,6 +125,7 @@ def run(cfg: DictConfig) -> dict:
     from sumo_grid.atomic import write_json_atomic, write_text_atomic
     from sumo_grid.pipeline import run_stages
     from sumo_grid.provenance import provenance
+    from sumo_grid.run_lock import hold_run_lock
     from sumo_grid.scenario.loader import describe
     from sumo_grid.scenario.population import population_csv
     from sumo_grid.seeding import seed_everything
@@ -130,20 +133,23 @@ def run(cfg: DictConfig) -> dict:
     scenario = check(cfg)  # fail before any work on a bad config or scenario
     seed_everything(cfg.seed)
     run_dir = Path(cfg.out)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(run_dir / "run.json", {
-        "config": OmegaConf.to_container(cfg, resolve=True),
-        "scenario": describe(scenario),
-        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        "provenance": provenance(),
-    })
-    # The resolved population (drawn preferences included), one row per agent.
-    write_text_atomic(run_dir / "population.csv", population_csv(scenario.population.agents))
-    results = run_stages(cfg, run_dir, list(cfg.stages), force=cfg.force)
-    if "evaluate" in results:  # the study's end: the headline and the run's own report
-        from sumo_grid.report.crosssim import finish_run
+    config = OmegaConf.to_container(cfg, resolve=True)
+    digest = hashlib.sha256(json.dumps(config, sort_keys=True, default=str).encode())
+    with hold_run_lock(run_dir, digest.hexdigest()[:16]):  # one writer per run folder
+        write_json_atomic(run_dir / "run.json", {
+            "config": config,
+            "scenario": describe(scenario),
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "provenance": provenance(),
+        })
+        # The resolved population (drawn preferences included), one row per agent.
+        write_text_atomic(run_dir / "population.csv",
+                          population_csv(scenario.population.agents))
+        results = run_stages(cfg, run_dir, list(cfg.stages), force=cfg.force)
+        if "evaluate" in results:  # the study's end: the headline and the run's own report
+            from sumo_grid.report.crosssim import finish_run
 
-        print(finish_run(run_dir))
+            print(finish_run(run_dir))
     return results
 
 
@@ -222,11 +228,14 @@ def main(argv: list[str] | None = None) -> int:
 
 def error_text(err: BaseException) -> str:
     """The CLI's one ``error:`` line for a failure (the exception's type named unless it is
-    a usage, scenario or executor error, whose text says all)."""
+    a usage, scenario, executor, artefact or run-lock error, whose text says all)."""
     from sumo_grid.executor import ExecutorError
+    from sumo_grid.integrity import ArtifactError
+    from sumo_grid.run_lock import RunLockedError
     from sumo_grid.scenario import ScenarioError
 
-    plain = isinstance(err, ScenarioError | UsageError | ExecutorError)
+    plain = isinstance(err, ScenarioError | UsageError | ExecutorError | ArtifactError
+                       | RunLockedError)
     kind = "" if plain else f"{type(err).__name__}: "
     return f"error: {kind}{' '.join(str(err).split())}"
 

@@ -4,6 +4,11 @@ The shards are plain Parquet, so no code of ours is needed to read them::
 
     pandas.read_parquet("out/record/shards")
     duckdb.sql("SELECT * FROM 'out/record/shards/*.parquet'")
+
+Ours checks them first: where the recording folder has its ``manifest.json``, every shard
+must be listed there, with the sha256 and row count the manifest records; a shard that
+differs, is missing, is not listed or does not parse is an ``ArtifactError`` naming the
+shard file (rerun the record stage).
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
 from sumo_grid.data.schema import ADDED, METADATA_PREFIX, SCHEMA_VERSION
+from sumo_grid.integrity import ArtifactError, sha256_file
 
 SORT_KEYS = ["simulator", "checkpoint", "episode", "t", "p"]
 
@@ -27,7 +33,10 @@ def _dataset(root: Path) -> ds.Dataset:
     if not files:
         raise FileNotFoundError(f"no recording shards in {shard_dir}; run the record stage "
                                 "(python -m sumo_grid.run stages=[record])")
-    schemas = [pq.read_schema(f) for f in files]
+    manifest = shard_dir.parent / "manifest.json"
+    if manifest.is_file():
+        verify_shards(manifest, [Path(f) for f in files])
+    schemas = [_schema(Path(f)) for f in files]
     key = f"{METADATA_PREFIX}schema_version".encode()
     version = max(int((sc.metadata or {}).get(key, b"0")) for sc in schemas)
     if version > SCHEMA_VERSION:
@@ -36,6 +45,49 @@ def _dataset(root: Path) -> ds.Dataset:
     # Shards of older versions lack the columns added since; those read as null here and
     # get their documented value in ``read_recordings``.
     return ds.dataset(files, schema=pa.unify_schemas(schemas), format="parquet")
+
+
+def _schema(path: Path) -> pa.Schema:
+    try:
+        return pq.read_schema(path)
+    except (pa.ArrowException, OSError) as err:
+        raise ArtifactError(path, f"not a readable Parquet shard ({err})") from None
+
+
+def verify_shards(manifest: Path, files: list[Path]) -> None:
+    """Refuse shards that differ from what ``manifest`` (a recording's manifest.json)
+    records: each file listed, its sha256 and its row count as recorded, none missing."""
+    import json
+
+    try:
+        entries = json.loads(manifest.read_text()).get("shards", [])
+        listed = {(manifest.parent / e["file"]).name: e for e in entries}
+    except (OSError, ValueError, AttributeError, KeyError, TypeError) as err:
+        raise ArtifactError(manifest, f"not a readable recording manifest ({err})") from None
+    for path in files:
+        entry = listed.pop(path.name, None)
+        if entry is None:
+            raise ArtifactError(path, f"a shard that {manifest.name} does not list (left "
+                                      "by another run, or by a write the manifest missed)")
+        if entry.get("sha256") and sha256_file(path) != entry["sha256"]:
+            raise ArtifactError(path, f"its sha256 differs from the one {manifest.name} "
+                                      "records (the shard changed or is damaged)")
+        rows = _schema_rows(path)
+        if entry.get("rows") is not None and rows != int(entry["rows"]):
+            raise ArtifactError(path, f"{rows} rows; {manifest.name} records "
+                                      f"{entry['rows']}")
+    if listed:
+        missing = sorted(listed)
+        raise ArtifactError(manifest.parent / "shards" / missing[0],
+                            f"is missing ({len(missing)} shard(s) {manifest.name} lists "
+                            "are not on disk)")
+
+
+def _schema_rows(path: Path) -> int:
+    try:
+        return pq.ParquetFile(path).metadata.num_rows
+    except (pa.ArrowException, OSError) as err:
+        raise ArtifactError(path, f"not a readable Parquet shard ({err})") from None
 
 
 def _fill_added(frame: pd.DataFrame, names: list[str]) -> pd.DataFrame:

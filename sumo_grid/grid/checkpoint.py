@@ -2,8 +2,10 @@
 
 A saved model is a folder holding ``grid.safetensors`` (every tensor, nothing pickled)
 and ``grid.json`` (format marker, schema version, sizes, configuration, rescaling,
-training summary). Loading checks the marker and the version and fails with
-GridFileError, a ValueError that names the file and what is wrong with it.
+training summary, ``weights_sha256``: the digest of the weights file). Loading checks the
+marker, the version, the digest and that every weight is finite, and fails with
+GridFileError, an ``ArtifactError`` (a ValueError) that names the file, what is wrong with
+it and the remedy. A model saved before digests existed loads with an ``ArtifactWarning``.
 """
 
 from __future__ import annotations
@@ -13,14 +15,14 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from safetensors import SafetensorError
-from safetensors.torch import load_file, save_file
+from safetensors.torch import save_file
 
 from sumo_grid.atomic import atomic_dir
 from sumo_grid.grid.config import config_from_dict, config_to_dict
 from sumo_grid.grid.fitted import FittedGrid
 from sumo_grid.grid.model import GridModel
 from sumo_grid.grid.rescaling import Rescaling
+from sumo_grid.integrity import DIGEST_KEY, ArtifactError, load_tensors, sha256_file
 
 FORMAT = "sumo_grid.grid"
 SCHEMA_VERSION = 1
@@ -28,12 +30,11 @@ WEIGHTS_FILE = "grid.safetensors"
 META_FILE = "grid.json"
 
 
-class GridFileError(ValueError):
+class GridFileError(ArtifactError):
     """A path that does not hold a loadable GRID model."""
 
     def __init__(self, path: Path | str, problem: str):
-        super().__init__(f"{path}: not a GRID model ({problem})")
-        self.path = Path(path)
+        super().__init__(path, f"not a GRID model ({problem})")
         self.problem = problem
 
 
@@ -61,6 +62,7 @@ def save(fitted: FittedGrid, path: str | Path) -> Path:
     }
     with atomic_dir(folder) as tmp:
         save_file(tensors, str(tmp / WEIGHTS_FILE), metadata={"format": FORMAT})
+        meta[DIGEST_KEY] = sha256_file(tmp / WEIGHTS_FILE)
         (tmp / META_FILE).write_text(json.dumps(meta, indent=2) + "\n")
     return folder
 
@@ -100,9 +102,9 @@ def load(path: str | Path, device: str | torch.device = "cpu") -> FittedGrid:
     if not weights.is_file():
         raise GridFileError(folder, f"{WEIGHTS_FILE} is missing")
     try:
-        tensors = load_file(str(weights))
-    except (SafetensorError, OSError, ValueError) as err:
-        raise GridFileError(weights, f"unreadable safetensors file: {err}") from None
+        tensors = load_tensors(weights, meta.get(DIGEST_KEY), folder / META_FILE)
+    except ArtifactError as err:
+        raise GridFileError(err.path, err.problem) from None
     try:
         config = config_from_dict(meta["config"])
         model = GridModel(config, meta["state_dim"], meta["n_agents"], meta["n_actions"])

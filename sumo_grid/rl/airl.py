@@ -23,10 +23,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import torch
-from safetensors.torch import load_file, save_file
+from safetensors.torch import save_file
 from torch import nn
 
 from sumo_grid.atomic import atomic_dir
+from sumo_grid.integrity import DIGEST_KEY, ArtifactError, load_tensors, sha256_file
 
 REWARD_FORMAT = "sumo_grid.airl_reward"
 REWARD_VERSION = 1
@@ -194,22 +195,33 @@ def save_reward(folder: str | Path, disc: AirlDiscriminator, extra: dict | None 
         tensors = {k: v.detach().cpu().contiguous() for k, v in disc.state_dict().items()}
         save_file(tensors, str(tmp / "reward.safetensors"), metadata={"format": REWARD_FORMAT})
         meta = {"format": REWARD_FORMAT, "version": REWARD_VERSION, **disc.config(),
-                "extra": extra or {}}
+                "extra": extra or {}, DIGEST_KEY: sha256_file(tmp / "reward.safetensors")}
         (tmp / "reward.json").write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
     return folder
 
 
 def load_reward(folder: str | Path) -> AirlDiscriminator:
-    """Rebuild a discriminator written by ``save_reward`` (nothing unpickled)."""
+    """Rebuild a discriminator written by ``save_reward`` (nothing unpickled; the weights'
+    digest and finiteness checked, failures an ``ArtifactError`` naming the file)."""
     folder = Path(folder)
     meta_path = folder / "reward.json"
     if not meta_path.is_file():
         raise FileNotFoundError(f"{folder}: no reward.json; expected a folder written by "
                                 "sumo_grid.rl.airl.save_reward")
-    meta = json.loads(meta_path.read_text())
-    if meta.get("format") != REWARD_FORMAT or meta.get("version") != REWARD_VERSION:
-        raise ValueError(f"{meta_path}: not an AIRL reward of version {REWARD_VERSION}")
-    disc = AirlDiscriminator(tuple(meta["obs_shape"]), meta["n_actions"], meta["gamma"],
-                             meta["hidden"], meta["obs_scale"])
-    disc.load_state_dict(load_file(str(folder / "reward.safetensors")), strict=True)
+    try:
+        meta = json.loads(meta_path.read_text())
+    except json.JSONDecodeError as err:
+        raise ArtifactError(meta_path, f"not valid JSON ({err.msg})", line=err.lineno) from None
+    if not isinstance(meta, dict) or meta.get("format") != REWARD_FORMAT \
+            or meta.get("version") != REWARD_VERSION:
+        raise ArtifactError(meta_path, f"not an AIRL reward of version {REWARD_VERSION}")
+    weights = folder / "reward.safetensors"
+    tensors = load_tensors(weights, meta.get(DIGEST_KEY), meta_path)
+    try:
+        disc = AirlDiscriminator(tuple(meta["obs_shape"]), meta["n_actions"], meta["gamma"],
+                                 meta["hidden"], meta["obs_scale"])
+        disc.load_state_dict(tensors, strict=True)
+    except (KeyError, RuntimeError, TypeError, ValueError) as err:
+        raise ArtifactError(weights, "the weights do not fit reward.json: "
+                                     f"{' '.join(str(err).split())}") from None
     return disc.eval()

@@ -39,8 +39,18 @@ def save_torch_atomic(path: Path, data: Any) -> None:
 
 
 def load_weights(path: Path) -> Any:
-    """Read a file written by ``save_torch_atomic`` without executing pickled code."""
-    return torch.load(path, map_location="cpu", weights_only=True)
+    """Read a file written by ``save_torch_atomic`` without executing pickled code; a file
+    that does not read is an ``ArtifactError`` naming it."""
+    import pickle
+
+    from sumo_grid.integrity import ArtifactError
+
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except (OSError, EOFError, RuntimeError, ValueError, pickle.UnpicklingError) as err:
+        reason = " ".join(str(err).split())[:200]
+        raise ArtifactError(path, f"not a readable training state ({reason})",
+                            f"delete {path}; the rerun trains from the first update") from None
 
 
 def save_checkpoint(root: Path, update: int, policies: dict[str, Any], *, scenario: Any,

@@ -7,11 +7,16 @@ A policy folder holds two files and nothing that is unpickled on load:
                          version, ``net_arch``, ``activation``, ``obs_scale``, the
                          observation space (shape, low, high), the number of actions,
                          the scenario (name, version), ``trained_in`` (sumo|highway),
-                         ``trainer`` (ippo, generalist, bc, airl, finetune, ...) and
-                         ``extra`` (the trainer's own notes)
+                         ``trainer`` (ippo, generalist, bc, airl, finetune, ...),
+                         ``extra`` (the trainer's own notes) and ``weights_sha256``
+                         (the sha256 of policy.safetensors, checked at load)
 
-``load_policy(folder)`` returns a ``NeuralPolicy``, which follows the Policy protocol of
-``sumo_grid.rollout`` (``act(obs, *, deterministic, rng)``) and adds ``log_prob``,
+``load_policy(folder)`` refuses a folder whose weights changed since they were saved
+(their sha256 differs from ``policy.json``'s), whose weights are not finite, or whose files
+do not parse, with ``sumo_grid.integrity.ArtifactError`` naming the file and the remedy;
+a folder saved before digests existed loads with an ``ArtifactWarning``. It returns a
+``NeuralPolicy``, which follows the Policy protocol of ``sumo_grid.rollout``
+(``act(obs, *, deterministic, rng)``) and adds ``log_prob``,
 ``probs``, ``value``, ``meta`` and ``sb3_policy`` (a trainable copy, for warm starts and
 KL priors). ``export_sb3_zip`` writes the same policy as a ``.zip`` that SB3's
 ``PPO.load`` reads, for users of plain SB3 (loading a ``.zip`` unpickles part of it, which
@@ -36,6 +41,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor
 
 from sumo_grid.atomic import atomic_dir, atomic_file, write_json_atomic
+from sumo_grid.integrity import DIGEST_KEY, ArtifactError, load_tensors, sha256_file
 
 FORMAT = "sumo_grid.policy"
 VERSION = 1
@@ -128,7 +134,7 @@ def save_policy(folder: str | Path, sb3_policy: ActorCriticPolicy, *, scenario: 
     folder = Path(folder)
     with atomic_dir(folder) as tmp:
         save_file(weights, str(tmp / WEIGHTS), metadata={"format": FORMAT})
-        write_json_atomic(tmp / META, meta)
+        write_json_atomic(tmp / META, meta | {DIGEST_KEY: sha256_file(tmp / WEIGHTS)})
     return folder
 
 
@@ -142,14 +148,20 @@ def read_meta(folder: str | Path) -> dict[str, Any]:
     try:
         meta = json.loads(path.read_text())
     except json.JSONDecodeError as err:
-        raise ValueError(f"{path}:{err.lineno}: not valid JSON ({err.msg})") from None
-    if meta.get("format") != FORMAT or int(meta.get("version", -1)) > VERSION:
-        raise ValueError(f"{path}: format {meta.get('format')!r} version "
-                         f"{meta.get('version')!r} is not a {FORMAT} policy of version "
-                         f"<= {VERSION}; re-save it with this sumo_grid")
+        raise ArtifactError(path, f"not valid JSON ({err.msg})", line=err.lineno) from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ArtifactError(path, f"cannot be read ({err})") from None
+    if not isinstance(meta, dict):
+        raise ArtifactError(path, "not a JSON object")
+    if meta.get("format") != FORMAT or not isinstance(meta.get("version"), int) \
+            or meta["version"] > VERSION:
+        raise ArtifactError(path, f"format {meta.get('format')!r} version "
+                                  f"{meta.get('version')!r} is not a {FORMAT} policy of "
+                                  f"version <= {VERSION}",
+                            "re-save it with this sumo_grid")
     missing = [k for k in ("net_arch", "observation", "actions") if k not in meta]
     if missing:
-        raise ValueError(f"{path}: missing keys {missing}")
+        raise ArtifactError(path, f"missing keys {missing}")
     return meta
 
 
@@ -222,18 +234,17 @@ def sample_inverse_cdf(probs: np.ndarray,
 
 def load_policy(path: str | Path) -> NeuralPolicy:
     """The policy saved in folder ``path`` (weights read with safetensors: nothing is
-    unpickled)."""
-    from safetensors.torch import load_file
-
+    unpickled), its weights checked against their digest and for finite values."""
     folder = Path(path)
     meta = read_meta(folder)
-    policy = build_sb3_policy(meta)
-    weights = load_file(str(folder / WEIGHTS), device="cpu")
+    weights = load_tensors(folder / WEIGHTS, meta.get(DIGEST_KEY), folder / META)
     try:
+        policy = build_sb3_policy(meta)
         policy.load_state_dict(weights)
-    except RuntimeError as err:
-        raise ValueError(f"{folder / WEIGHTS}: the weights do not fit the architecture in "
-                         f"{META}: {err}") from None
+    except (RuntimeError, KeyError, TypeError, ValueError) as err:
+        raise ArtifactError(folder / WEIGHTS, f"the weights do not fit the architecture "
+                                              f"in {META}: {' '.join(str(err).split())}"
+                            ) from None
     return NeuralPolicy(policy, meta)
 
 

@@ -9,16 +9,18 @@ Layout (each learned policy is a ``load_policy`` folder: ``policy.json`` +
     DIR/baselines/{bc,airl}/policy/ the BC and AIRL generalists
     DIR/finetune/<name>/policy/     fine-tuned priors and the specialists
 
-A policy that is absent is skipped, and ``discover`` says so.
+A policy whose folder does not exist (its method was not trained) is skipped, and
+``discover`` says so; a folder that exists but does not hold a whole policy is an
+``ArtifactError`` (never a silent skip), as is one whose ``policy.json`` does not read.
 """
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from sumo_grid.integrity import ArtifactError
 from sumo_grid.rl.learners import LearnerMap
 
 GENERALISTS: tuple[tuple[str, str], ...] = (
@@ -52,16 +54,24 @@ class PolicyEntry:
 
 
 def is_policy_folder(path: Path) -> bool:
-    """A folder ``load_policy`` can read."""
-    return (path / "policy.json").is_file() and (path / "policy.safetensors").is_file()
+    """A folder holding a policy's two files; False where nothing is there (the method
+    was not trained); an ``ArtifactError`` where something is there but not both files."""
+    files = [(path / "policy.json").is_file(), (path / "policy.safetensors").is_file()]
+    if all(files):
+        return True
+    if path.exists() or path.is_symlink():
+        lacks = [n for n, ok in zip(("policy.json", "policy.safetensors"), files,
+                                    strict=True) if not ok]
+        raise ArtifactError(path, f"a policy folder without {' and '.join(lacks)}")
+    return False
 
 
 def trained_in(path: Path, default: str) -> str:
-    """The ``trained_in`` of a policy folder's metadata (``default`` when it has none)."""
-    try:
-        meta: dict[str, Any] = json.loads((path / "policy.json").read_text())
-    except (OSError, ValueError):
-        return default
+    """The ``trained_in`` of a policy folder's metadata (``default`` when it has none);
+    a ``policy.json`` that does not read is an ``ArtifactError``."""
+    from sumo_grid.rl.policy import read_meta
+
+    meta: dict[str, Any] = read_meta(path)
     return str(meta.get("trained_in") or default)
 
 

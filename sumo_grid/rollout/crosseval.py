@@ -103,10 +103,7 @@ def evaluate(entries: list[PolicyEntry], plan: Plan,
         if load is None:
             failed.append(f"{e.name}: sumo_grid.rl.policy.load_policy is not available")
             continue
-        try:
-            loaded[e.name] = load(e.path)
-        except (OSError, ValueError, KeyError, RuntimeError) as err:
-            failed.append(f"{e.name}: {err}")
+        loaded[e.name] = load(e.path)  # a folder that does not load fails the stage
     for line in failed:
         log(f"evaluate: skipped {line}")
     frames, walls, scenarios = [], {}, {}
