@@ -64,7 +64,7 @@ def test_nan_weights_are_refused(tmp_path, scenario):
         policy.action_net.weight[0, 0] = float("nan")
         policy.value_net.bias[0] = float("inf")
     folder = saved(tmp_path, scenario, policy)  # a valid digest of invalid weights
-    with pytest.raises(ArtifactError, match="not finite .*action_net.weight") as err:
+    with pytest.raises(ArtifactError, match=r"not finite .*action_net\.weight") as err:
         load_policy(folder)
     assert "value_net.bias" in str(err.value)
     assert err.value.path == folder / "policy.safetensors"

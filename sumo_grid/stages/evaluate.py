@@ -53,6 +53,8 @@ def run(ctx: StageContext) -> dict[str, Any]:
     aggregates = crosseval.aggregate(results, work["scenarios"]) if len(results) else {
         "policies": {}, "methods": {}}
     table = headline_table(aggregates["policies"], simulators)
+    # A method this run did not train is named, never left out in silence.
+    table += "".join(f"\n\nNot evaluated: {line}" for line in skipped + work["not_loaded"])
     write_text_atomic(ctx.dir / "results.md", table + "\n")
     print(table)
     return {**aggregates, "seeds": plan.seeds, "skipped": skipped + work["not_loaded"],
