@@ -45,15 +45,17 @@ def _strip_timing(value):
 
 def results(folder) -> dict[str, str]:
     """What must be identical between two runs of a stage: weights, Parquet, the CSV tables
-    (less ``updates.csv``, which holds timings) and ``metrics.json`` less its timings."""
-    out = {}
+    (less ``updates.csv``, which holds timings) and ``metrics.json`` less its timings and
+    with the run folder's path (it names its policy folders) made relative."""
+    out, run = {}, str(folder.parent)
     for path in sorted(folder.rglob("*")):
         rel = str(path.relative_to(folder))
         if path.suffix in (".safetensors", ".parquet") or (
                 path.suffix == ".csv" and path.name != "updates.csv"):
             out[rel] = hashlib.sha256(path.read_bytes()).hexdigest()
         elif path.name == "metrics.json":
-            out[rel] = json.dumps(_strip_timing(json.loads(path.read_text())), sort_keys=True)
+            metrics = _strip_timing(json.loads(path.read_text().replace(run, "RUN")))
+            out[rel] = json.dumps(metrics, sort_keys=True)
     return out
 
 

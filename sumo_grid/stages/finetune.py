@@ -162,7 +162,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
                                        int(fcfg.curve_episodes))
         deterministic = eval_deterministic(cfg)
         priors: dict[str, Any] = {n: load_policy(p) for n, p in priors_at.items()
-                                  if n in names and (p / "policy.json").is_file()}
+                                  if n in names and p.exists()}  # exists: loads or fails
         if "wrong" in names:
             wrong_lane = leftmost_lane(scenario) if fcfg.wrong_lane is None \
                 else int(fcfg.wrong_lane)
