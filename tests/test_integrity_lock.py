@@ -81,3 +81,14 @@ def test_a_lock_left_by_another_host_is_refused_and_kept(tmp_path):
             hold_run_lock(tmp_path, "mine"):
         pass
     assert read_lock(tmp_path) == left
+
+
+def test_sweep_runs_into_one_folder_go_in_turn(tmp_path):
+    out = tmp_path / "one"
+    proc = subprocess.run([sys.executable, "-m", "sumo_grid.run", "-m", "seed=0,1",
+                           "stages=[rollout]", "budget=tiny", f"out={out}", "progress=false"],
+                          capture_output=True, text=True, timeout=600, check=False)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert proc.stdout.count("[rollout] running") == 2  # each took the lock in turn
+    assert "StaleLockWarning" not in proc.stderr and not (out / LOCK).exists()
+    assert json.loads((out / "run.json").read_text())["config"]["seed"] == 1
