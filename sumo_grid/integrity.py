@@ -35,6 +35,17 @@ class ArtifactError(ValueError):
         where = f"{self.path}:{line}" if line is not None else str(self.path)
         super().__init__(f"{where}: {problem}. Fix: {self.remedy}")
 
+    def __reduce__(self) -> tuple:
+        # Crosses process boundaries (sweep workers, Ray) whatever a subclass's arguments.
+        return _restore, (type(self), self.args, dict(self.__dict__))
+
+
+def _restore(cls: type, args: tuple, state: dict) -> ArtifactError:
+    err = cls.__new__(cls)
+    Exception.__init__(err, *args)
+    err.__dict__.update(state)
+    return err
+
 
 class ArtifactWarning(UserWarning):
     """An artefact that loads but cannot be checked (written before digests existed)."""

@@ -56,6 +56,11 @@ def test_flipped_bytes_in_the_weights_are_refused(tmp_path, scenario):
         load_policy(folder)
     assert err.value.path == folder / "policy.safetensors"
     assert "Fix: delete" in str(err.value)
+    import pickle  # the error crosses process boundaries intact (sweep workers, Ray)
+
+    again = pickle.loads(pickle.dumps(err.value))
+    assert type(again) is ArtifactError and str(again) == str(err.value)
+    assert again.path == err.value.path
 
 
 def test_nan_weights_are_refused(tmp_path, scenario):
@@ -132,6 +137,9 @@ def test_grid_models_are_checked_alike(tmp_path):
                                             r"sha256") as err:
         load(folder)
     assert isinstance(err.value, ArtifactError)
+    import pickle
+
+    assert str(pickle.loads(pickle.dumps(err.value))) == str(err.value)
     # NaN weights with a digest that matches them
     from safetensors.torch import load_file, save_file
 
