@@ -228,14 +228,16 @@ def main(argv: list[str] | None = None) -> int:
 
 def error_text(err: BaseException) -> str:
     """The CLI's one ``error:`` line for a failure (the exception's type named unless it is
-    a usage, scenario, executor, artefact or run-lock error, whose text says all)."""
+    a usage, scenario, executor, artefact, run-lock or stale-upstream error, whose text
+    says all)."""
     from sumo_grid.executor import ExecutorError
     from sumo_grid.integrity import ArtifactError
+    from sumo_grid.pipeline import StaleUpstreamError
     from sumo_grid.run_lock import RunLockedError
     from sumo_grid.scenario import ScenarioError
 
     plain = isinstance(err, ScenarioError | UsageError | ExecutorError | ArtifactError
-                       | RunLockedError)
+                       | RunLockedError | StaleUpstreamError)
     kind = "" if plain else f"{type(err).__name__}: "
     return f"error: {kind}{' '.join(str(err).split())}"
 

@@ -85,3 +85,18 @@ def test_a_kept_stage_whose_recorded_upstream_differs_runs_again(tmp_path, two_s
     (tmp_path / "use" / "upstream.json").unlink()  # a folder from before the record
     run(tmp_path, ["use"])
     assert two_stages == ["make", "use", "use"]
+
+
+def test_the_cli_refuses_in_one_line_naming_the_stages(tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "sumo_grid.run", "stages=[record]",
+                           "budget=tiny", f"out={out}", "progress=false"],
+                          capture_output=True, text=True, timeout=300, check=False)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines()[-1] == (
+        f"error: stage record needs the output of ippo as this configuration makes it, but "
+        f"{out / 'ippo'} is missing. Fix: run it first (stages=[ippo,record])")
+    assert "Traceback" not in proc.stderr and not (out / "run.lock").exists()
