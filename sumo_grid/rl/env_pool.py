@@ -324,33 +324,23 @@ class _ActorLink:
 
 class _InlineLink:
     """An environment in this process: a command runs when its answer is asked for, so
-    the pool's other workers step meanwhile."""
+    the pool's other workers step meanwhile. It is served like a Ray actor's worker (a
+    failure becomes the ``("error", traceback)`` answer), without Ray."""
 
     def __init__(self, spec: EnvSpec) -> None:
-        self.worker: _Worker | None = None
-        self.failure: str | None = None
-        try:
-            self.worker = _Worker(spec)
-        except Exception:
-            self.failure = traceback.format_exc()
+        self.served = _ActorWorker(spec)
         self.pending: list[tuple[str, Any]] = []
 
     def send(self, cmd: str, arg: Any) -> None:
         self.pending.append((cmd, arg))
 
     def recv(self) -> tuple[str, Any]:
-        cmd, arg = self.pending.pop(0)
-        if self.failure is not None:
-            return "error", self.failure
-        try:
-            return "ok", self.worker.handle(cmd, arg)
-        except Exception:
-            return "error", traceback.format_exc()
+        return self.served.call(*self.pending.pop(0))
 
     def stop(self) -> None:
-        if self.worker is not None:
-            self.worker.close()
-            self.worker = None
+        if self.served.worker is not None:
+            self.served.worker.close()
+            self.served.worker = None
 
 
 _Link = _PipeLink | _ActorLink | _InlineLink
@@ -409,8 +399,8 @@ class EnvPool:
         self._copied = [True] * self.n
         for i, link in enumerate(self._links):
             if isinstance(link, _InlineLink):
-                if link.worker is not None:
-                    link.worker.attach(self.arrays, i, shared=True)
+                if link.served.worker is not None:
+                    link.served.worker.attach(self.arrays, i, shared=True)
                 self._copied[i] = False
                 link.send("where", None)  # nothing to attach remotely; keeps answers paired
             elif shared:
