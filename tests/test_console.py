@@ -34,10 +34,10 @@ def test_error_line_never_shares_a_line_with_a_progress_bar():
     assert "error: broken" in [ln.strip() for ln in lines]
 
 
-def test_human_render_without_a_display_fails_at_once(monkeypatch):
+def test_sumo_gui_without_a_display_fails_at_once(monkeypatch):
     if not sys.platform.startswith("linux"):
         pytest.skip("the display check applies to Linux")
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     with pytest.raises(RuntimeError, match="needs a display"):  # before SUMO starts
-        sumo_grid.make_env("4lane", render_mode="human")
+        sumo_grid.make_env("4lane", gui=True)

@@ -50,13 +50,28 @@ def test_a_gymnasium_id_per_shipped_scenario():
 
 @pytest.mark.parametrize("simulator", ["sumo", "highway"])
 def test_single_agent_view_passes_gymnasium_and_sb3_checks(simulator, monkeypatch):
-    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")  # the twin's human window, headless
+    # Headless, as in CI: the checker's render_mode="human" env must still work.
+    for var in ("DISPLAY", "WAYLAND_DISPLAY", "SDL_VIDEODRIVER"):
+        monkeypatch.delenv(var, raising=False)
     env = gymnasium.make("sumo_grid/4lane-v0", simulator=simulator, duration=4)
     try:
         assert env.unwrapped.env.possible_agents == ["agent_0"]
-        # sumo's "human" mode is sumo-gui, which needs a display: rgb_array is tested below.
-        check_env(env.unwrapped, skip_render_check=simulator == "sumo")
+        check_env(env.unwrapped)  # plain: the render check included
         sb3_check_env(env.unwrapped)
+    finally:
+        env.close()
+
+
+def test_human_mode_draws_the_shared_renderer_in_sumo_headless(monkeypatch):
+    for var in ("DISPLAY", "WAYLAND_DISPLAY", "SDL_VIDEODRIVER"):
+        monkeypatch.delenv(var, raising=False)
+    env = sumo_grid.make_env("4lane", seed=0, duration=2, render_mode="human")
+    try:
+        env.reset(seed=0)
+        assert env.render() is None
+        assert env.renderer.window_size == (1000, env.renderer.row_height * 3)
+        env.step(dict.fromkeys(env.agents, 1))
+        assert env.render() is None
     finally:
         env.close()
 

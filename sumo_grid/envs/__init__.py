@@ -19,14 +19,15 @@ from sumo_grid.scenario import Scenario, load_scenario
 from sumo_grid.scenario.shipped import shipped_scenarios
 
 SIMULATORS = ("sumo", "highway")
-ENV_OPTIONS = ("backend", "render_mode", "traffic")
+ENV_OPTIONS = ("backend", "gui", "render_mode", "traffic")
 
 
 def make_env(scenario: Scenario | str | Path, simulator: str = "sumo", seed: int | None = None,
              **overrides: Any) -> DrivingEnv:
     """Build a PettingZoo ParallelEnv for ``scenario`` in ``simulator`` ("sumo"/"highway").
 
-    ``overrides`` are environment options (``backend="traci"``, ``render_mode``, and for the
+    ``overrides`` are environment options (``backend="traci"``, ``render_mode``, for SUMO
+    ``gui=True`` (sumo-gui, needs a display), and for the
     twin ``traffic="auto"`` (default: batched unless the road splits), ``"batched"`` or
     ``"upstream"``: its background's model) or
     scenario settings (see ``Scenario.with_overrides``: ``duration=10``, ``agents=2``...).
@@ -48,8 +49,9 @@ def make_env(scenario: Scenario | str | Path, simulator: str = "sumo", seed: int
             from sumo_grid.envs.highway import HighwayEnv
         except ImportError as err:  # pragma: no cover - until the twin lands
             raise NotImplementedError("the highway-env twin is not available yet") from err
-        if "backend" in options:
-            raise TypeError("backend= applies to simulator='sumo' only")
+        for key in ("backend", "gui"):
+            if key in options:
+                raise TypeError(f"{key}= applies to simulator='sumo' only")
         return HighwayEnv(scenario, seed=seed, **options)
     raise ValueError(f"simulator={simulator!r}; use one of {SIMULATORS}")
 

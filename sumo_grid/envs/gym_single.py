@@ -23,7 +23,10 @@ class SingleAgentEnv(gymnasium.Env):
     """One controlled vehicle of ``scenario`` in ``simulator`` as a ``gymnasium.Env``.
 
     ``overrides`` are ``make_env``'s (``duration=20``, ``backend="traci"``, ...);
-    ``agents`` is fixed to 1. ``env`` is the underlying ParallelEnv.
+    ``agents`` is fixed to 1. ``env`` is the underlying ParallelEnv. A rendering SUMO view
+    runs over TraCI unless ``backend`` is given: libsumo holds one simulation per process,
+    and a view to watch or record usually sits beside a training env (as in Gymnasium's
+    ``check_env``, which makes one per render mode while the checked env is open).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"],
@@ -37,6 +40,8 @@ class SingleAgentEnv(gymnasium.Env):
             raise ValueError("the single-agent view controls one vehicle; use "
                              "sumo_grid.parallel_env for several")
         overrides["agents"] = 1
+        if simulator == "sumo" and render_mode is not None:
+            overrides.setdefault("backend", "traci")
         self.env: DrivingEnv = make_env(scenario, simulator, render_mode=render_mode,
                                         **overrides)
         self.agent = self.env.possible_agents[0]

@@ -11,8 +11,11 @@ light blue; an agent outside a row is an arrow at the edge of its lane.
 Vehicles beyond every agent's perception are not drawn: the SUMO environment reads only
 those (one context subscription per agent), and the twin is drawn by the same rule.
 
-``render_mode="human"`` shows the frames in a pygame window (pygame comes with
-highway-env). ``record_video`` writes an episode as a GIF (Pillow) or mp4 (imageio-ffmpeg,
+``render_mode="human"`` shows the frames in a pygame window, in both simulators; without a
+display (no ``DISPLAY`` or ``WAYLAND_DISPLAY`` on Linux, ``SDL_VIDEODRIVER`` unset) the
+window opens on SDL's ``dummy`` driver, so the mode works headless (Gymnasium's
+``check_env`` makes a ``"human"`` env). sumo-gui is a separate option (``gui=True``).
+``record_video`` writes an episode as a GIF (Pillow) or mp4 (imageio-ffmpeg,
 the ``video`` extra) through imageio; ``python -m sumo_grid.envs.render`` (the
 ``sumo-grid-video`` command) does it from the command line.
 """
@@ -21,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -64,6 +68,8 @@ class Renderer:
         self.centres = [start] * len(scenario.agent_names)
         self._window: Any = None
         self._clock: Any = None
+        self.window_size: tuple[int, int] | None = None
+        """(width, height) of the open window; ``None`` before ``show``."""
 
     def _px(self, centre: float, x: float, y: float) -> tuple[float, float]:
         left = centre - self.width / self.scale / 2
@@ -160,12 +166,15 @@ class Renderer:
         import pygame
 
         if self._window is None:
+            if headless():
+                os.environ["SDL_VIDEODRIVER"] = "dummy"  # an off-screen window, no display
             pygame.display.init()
             pygame.display.set_caption("sumo_grid")
             self._window = pygame.display.set_mode((frame.shape[1], frame.shape[0]))
             self._clock = pygame.time.Clock()
         pygame.event.pump()
         self._window.blit(pygame.surfarray.make_surface(frame.swapaxes(0, 1)), (0, 0))
+        self.window_size = self._window.get_size()
         pygame.display.flip()
         self._clock.tick(fps)
 
@@ -175,7 +184,14 @@ class Renderer:
             import pygame
 
             pygame.display.quit()
-            self._window = None
+            self._window = self.window_size = None
+
+
+def headless() -> bool:
+    """Whether a pygame window has no display to go to (Linux without X11 or Wayland, and no
+    SDL video driver chosen by the user)."""
+    return (sys.platform.startswith("linux") and not os.environ.get("SDL_VIDEODRIVER")
+            and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")))
 
 
 def save_strip(frames: Sequence[np.ndarray], path: str | Path) -> Path:

@@ -79,23 +79,28 @@ def density_routes(scenario: Scenario) -> str:
 
 
 class SumoEnv(DrivingEnv):
-    """PettingZoo ParallelEnv over SUMO; see the module docstring for the control model."""
+    """PettingZoo ParallelEnv over SUMO; see the module docstring for the control model.
+
+    ``render_mode`` draws with the renderer both simulators share (``"human"``: in a pygame
+    window, headless on SDL's dummy driver); ``gui=True`` runs sumo-gui instead of SUMO
+    (TraCI, needs a display), which draws every step itself.
+    """
 
     metadata: ClassVar[dict[str, Any]] = {
         "name": "sumo_grid_sumo_v0", "render_modes": ["human", "rgb_array"], "render_fps": 1}
     simulator = "sumo"
 
     def __init__(self, scenario: Scenario, seed: int | None = None,
-                 render_mode: str | None = None, backend: str = "libsumo") -> None:
+                 render_mode: str | None = None, backend: str = "libsumo",
+                 gui: bool = False) -> None:
         super().__init__(scenario, seed, render_mode)
-        gui = render_mode == "human"
         if gui and sys.platform.startswith("linux") and not (
                 os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
             # sumo-gui would exit at once and TraCI would keep retrying to connect.
             raise RuntimeError(
-                "render_mode='human' opens sumo-gui, which needs a display, and neither "
-                "DISPLAY nor WAYLAND_DISPLAY is set. Fix: run in a desktop session or under "
-                "xvfb-run, or leave render_mode unset")
+                "gui=True opens sumo-gui, which needs a display, and neither DISPLAY nor "
+                "WAYLAND_DISPLAY is set. Fix: run in a desktop session or under xvfb-run, "
+                "or use render_mode='human' (the shared renderer's window, headless too)")
         self.sim = Simulator("traci" if gui else backend, gui=gui)
         self._tmp = tempfile.TemporaryDirectory(prefix="sumo_grid_")
         routes = scenario.traffic.routes_file
@@ -425,11 +430,6 @@ class SumoEnv(DrivingEnv):
                                  offset + conn.vehicle.getLanePosition(vid),
                                  conn.vehicle.getSpeed(vid)))
         return np.array(rows, dtype=float).reshape(-1, 3)
-
-    def render(self) -> np.ndarray | None:
-        """With ``render_mode="human"`` sumo-gui draws every step itself; ``"rgb_array"``
-        frames come from the renderer both simulators share (``DrivingEnv.render``)."""
-        return None if self.render_mode == "human" else super().render()
 
     def _shutdown(self) -> None:
         self.sim.close()
