@@ -1,8 +1,10 @@
-"""What the command line writes: an error on a line of its own, output that outlives a reader.
+"""What the command line writes: an error on a line of its own, output that outlives a reader,
+progress bars only where someone watches them.
 
-Two failures a user meets in the first hour: the ``error:`` line glued to the end of a
-progress bar (tqdm draws bars without a newline), and ``python -m sumo_grid.run ... | head``
-ending the stage with ``BrokenPipeError`` as soon as ``head`` has read enough.
+Three failures a user meets in the first hour: the ``error:`` line glued to the end of a
+progress bar (tqdm draws bars without a newline), ``python -m sumo_grid.run ... | head``
+ending the stage with ``BrokenPipeError`` as soon as ``head`` has read enough, and a log
+redirected to a file filled with redrawn bars.
 """
 
 from __future__ import annotations
@@ -12,15 +14,42 @@ import os
 import sys
 from typing import Any
 
+PROGRESS_ENV = "SUMO_GRID_PROGRESS"
+"""Environment variable that turns progress bars on (1) or off (0) where the config leaves
+it to the terminal (``progress=null``, the default)."""
+
 
 def error_line(text: str) -> None:
-    """Write ``text`` to stderr on a line of its own, even while a tqdm bar is drawn.
+    """Write ``text`` to stderr on a line of its own, the last thing on it.
 
-    ``tqdm.write`` clears the bars on that stream, writes the line and redraws them.
+    The bars still open (the failed stage's) are closed first: ``tqdm.write`` alone would
+    redraw them after the line, and their closing at exit would draw them once more.
     """
     from tqdm import tqdm
 
-    tqdm.write(text, file=sys.stderr)
+    with tqdm.get_lock():
+        # tqdm keeps no public list of its open bars; _instances is the one it redraws.
+        bars = list(getattr(tqdm, "_instances", ()))
+    for bar in bars:
+        bar.close()
+    print(text, file=sys.stderr, flush=True)
+
+
+def show_progress(setting: bool | None) -> bool:
+    """Whether to draw progress bars: ``setting`` if given, else ``SUMO_GRID_PROGRESS``
+    (1/0, true/false) if set, else only when stderr is a terminal, so that a redirected
+    log holds results, not thousands of redrawn bars."""
+    if setting is not None:
+        return bool(setting)
+    value = os.environ.get(PROGRESS_ENV, "").strip().lower()
+    if value in ("1", "true", "yes", "on"):
+        return True
+    if value in ("0", "false", "no", "off"):
+        return False
+    if value:
+        raise ValueError(f"{PROGRESS_ENV}={value!r}: use 1 or 0 (or unset it: bars only "
+                         "when stderr is a terminal)")
+    return bool(sys.stderr is not None and sys.stderr.isatty())
 
 
 class _PipeSafe(io.TextIOBase):

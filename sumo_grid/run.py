@@ -17,9 +17,12 @@ import time
 from pathlib import Path
 from typing import Any
 
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 
 USAGE = """usage: sumo-grid [-m] [--cfg job] [key=value ...]   (or: python -m sumo_grid.run ...)
+       sumo-grid validate FILE...       check scenario files without running them
+       sumo-grid list                   the shipped scenarios and networks
+       sumo-grid build-networks [NAME]  netconvert the plain-XML network sources (--help)
 
 Runs the study's stages into out/<stage>/; a stage whose inputs have not changed is skipped.
 
@@ -49,12 +52,30 @@ def compose(overrides: list[str], resolve: bool = True) -> DictConfig:
     GlobalHydra.instance().clear()
     try:
         with initialize_config_module(config_module="sumo_grid.conf", version_base="1.3"):
-            cfg = hydra_compose(config_name="config", overrides=overrides)
+            cfg = hydra_compose(config_name="config", overrides=quote_values(overrides),
+                                return_hydra_config=True)
+        budget = cfg.hydra.runtime.choices.budget
+        with open_dict(cfg):
+            del cfg["hydra"]
+        cfg.budget = budget  # the record of the preset this run was composed with
         if resolve:
             OmegaConf.resolve(cfg)
     except (HydraException, OmegaConfBaseException) as err:
         raise UsageError(_one_line(err, tuple(overrides))) from None
     return cfg
+
+
+def quote_values(overrides: list[str]) -> list[str]:
+    """Quote a plain value that holds ``=`` (``out=runs/lr=0.1``), which Hydra's grammar
+    takes for a second assignment; a value with quotes, brackets or commas (a sweep) is
+    left for Hydra, whose error then names the key (``_one_line``)."""
+    quoted = []
+    for ov in overrides:
+        key, sep, value = ov.partition("=")
+        if sep and "=" in value and not any(c in value for c in "'\"[]{}(),\\ "):
+            ov = f"{key}='{value}'"
+        quoted.append(ov)
+    return quoted
 
 
 def _one_line(err: BaseException, overrides: tuple[str, ...] = ()) -> str:
@@ -74,6 +95,18 @@ def _one_line(err: BaseException, overrides: tuple[str, ...] = ()) -> str:
         key = unknown.group(1)
         return (f"unknown key '{key}'. Fix: check its spelling; every key is listed in "
                 "sumo_grid/conf/schema.py (python -m sumo_grid.run --help)")
+    missing = re.search(r"Could not find '([^'/]+)/([^']+)' Available options in '[^']+': "
+                        r"([^\n]*?)(?: Config search path|$)", text)
+    if missing:
+        group, name, options = missing.groups()
+        return (f"{group}={name}: no such preset. Fix: use one of {', '.join(options.split())} "
+                f"(sumo_grid/conf/{group}/)")
+    if "mismatched input '='" in text or "extraneous input '='" in text:
+        bad = next((o for o in overrides if o.partition("=")[2].count("=")), None)
+        if bad is not None:
+            key, _, value = bad.partition("=")
+            return (f"{bad}: the value of '{key}' holds '=', which Hydra reads as a second "
+                    f"assignment. Fix: quote the value, \"{key}='{value}'\"")
     text = re.split(r" full_key:| object_type=| Config search path:", text)[0]
     return text
 
@@ -85,9 +118,9 @@ def expand_sweeps(overrides: list[str]) -> list[list[str]]:
 
     parser = OverridesParser.create()
     try:
-        parsed = parser.parse_overrides(overrides)
+        parsed = parser.parse_overrides(quote_values(overrides))
     except HydraException as err:
-        raise UsageError(_one_line(err)) from None
+        raise UsageError(_one_line(err, tuple(overrides))) from None
     choices = []
     for ov in parsed:
         if ov.is_sweep_override():
@@ -121,6 +154,7 @@ def check(cfg: DictConfig) -> Any:
 def run(cfg: DictConfig) -> dict:
     """Run the configured stages into ``cfg.out``; return their metrics."""
     from sumo_grid.atomic import write_json_atomic, write_text_atomic
+    from sumo_grid.console import show_progress
     from sumo_grid.pipeline import run_stages
     from sumo_grid.provenance import provenance
     from sumo_grid.scenario.loader import describe
@@ -128,6 +162,7 @@ def run(cfg: DictConfig) -> dict:
     from sumo_grid.seeding import seed_everything
 
     scenario = check(cfg)  # fail before any work on a bad config or scenario
+    cfg.progress = show_progress(cfg.progress)  # null: bars only on a terminal
     seed_everything(cfg.seed)
     run_dir = Path(cfg.out)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -183,6 +218,8 @@ def main(argv: list[str] | None = None) -> int:
     from sumo_grid.console import error_line, survive_closed_pipe
 
     survive_closed_pipe()
+    if argv and argv[0] in SUBCOMMANDS:
+        return subcommand(argv[0], argv[1:])
     try:
         if any(a in ("-h", "--help") for a in argv):
             print(help_text())
@@ -218,6 +255,28 @@ def main(argv: list[str] | None = None) -> int:
         error_line(error_text(err))  # never after a bar
         return 2
     return 0
+
+
+SUBCOMMANDS = ("validate", "list", "build-networks")
+
+
+def subcommand(name: str, argv: list[str]) -> int:
+    """``sumo-grid validate|list|build-networks ...`` (``sumo_grid.authoring``)."""
+    from sumo_grid import authoring
+    from sumo_grid.console import error_line
+
+    try:
+        if name == "validate":
+            return authoring.validate(argv)
+        if name == "list":
+            print(authoring.listing())
+            return 0
+        return authoring.build_networks(argv)
+    except Exception as err:  # the CLI's contract: one line, no traceback
+        if os.environ.get("HYDRA_FULL_ERROR") == "1":
+            raise
+        error_line(error_text(err))
+        return 2
 
 
 def error_text(err: BaseException) -> str:

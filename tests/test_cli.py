@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -27,7 +28,8 @@ def test_rollout_stage_smoke(tmp_path):
     assert idle["length"]["mean"] == 5 and len(idle["lane_occupancy_sumo"]) == 4
     assert metrics["policies"]["idle"]["all"]["vehicle_episodes"] == 3
     assert (out / "rollout" / "table.md").read_text().startswith("| policy")
-    assert json.loads((out / "run.json").read_text())["config"]["seed"] == 0
+    record = json.loads((out / "run.json").read_text())
+    assert record["config"]["seed"] == 0 and record["config"]["budget"] == "tiny"
     again = run_cli("scenario=4lane", "budget=tiny", f"out={out}", "stages=[rollout]",
                     "progress=false")
     assert again.returncode == 0 and "up to date" in again.stdout
@@ -41,7 +43,9 @@ def test_rollout_stage_smoke(tmp_path):
     (["seed=abc"], "could not be converted"),
     (["scenario=nope"], "no scenario named 'nope'"),
     (["stages=[train]"], "unknown stage(s) train"),
-    (["budget=huge"], "budget/huge"),
+    (["budget=huge"], "budget=huge: no such preset. Fix: use one of default, paper, tiny, twin"),
+    (["budget=tinyy"], "Fix: use one of default, paper, tiny, twin"),
+    (["-m", "out=/tmp/a=b,c"], "the value of 'out' holds '='"),
     (["simulator=carla"], "simulator=carla"),
     (["ippo.train_reward.speed=1"], "+ippo.train_reward.speed=1"),
 ])
@@ -56,7 +60,14 @@ def test_bad_command_line_is_one_line(tmp_path, args, fragment):
 def test_compose_typed_and_budgets():
     cfg = compose(["scenario=4lane", "budget=paper", "seed=3"])
     assert cfg.seed == 3 and cfg.rollout.episodes == 50 and cfg.out.endswith("seed3")
-    assert compose([]).rollout.episodes == 3
+    assert cfg.budget == "paper"  # the resolved config names its preset
+    assert compose([]).rollout.episodes == 3 and compose([]).budget == "default"
+
+
+def test_a_value_holding_an_equals_sign_needs_no_quotes(tmp_path):
+    cfg = compose([f"out={tmp_path}/lr=0.1"])
+    assert cfg.out == f"{tmp_path}/lr=0.1"
+    assert compose([f"out='{tmp_path}/a=b'"]).out == f"{tmp_path}/a=b"  # quoted still works
 
 
 def test_sweeps_expand():
@@ -91,6 +102,33 @@ def test_help_lists_groups_stages_and_every_key_with_its_docstring(capsys):
         if not key.endswith("."):
             assert f" {key} = " in text, key
         assert doc and doc in text, key  # every field of the schema has its docstring
+
+
+def test_progress_bars_only_on_a_terminal_unless_asked(tmp_path, monkeypatch):
+    from sumo_grid.console import PROGRESS_ENV, show_progress
+
+    monkeypatch.delenv(PROGRESS_ENV, raising=False)
+    assert compose([]).progress is None  # the default: decided at run time
+    assert show_progress(None) is sys.stderr.isatty()
+    assert show_progress(True) and not show_progress(False)
+    monkeypatch.setenv(PROGRESS_ENV, "1")
+    assert show_progress(None) and not show_progress(False)
+    monkeypatch.setenv(PROGRESS_ENV, "maybe")
+    with pytest.raises(ValueError, match="use 1 or 0"):
+        show_progress(None)
+    # A run with stderr in a file: no bar in it, and run.json records that choice.
+    out = tmp_path / "run"
+    env = {k: v for k, v in os.environ.items() if k != PROGRESS_ENV}
+    proc = subprocess.run([sys.executable, "-m", "sumo_grid.run", "budget=tiny", f"out={out}",
+                           "stages=[rollout]"], capture_output=True, text=True, timeout=300,
+                          check=False, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert "it/s" not in proc.stderr and "%|" not in proc.stderr, proc.stderr
+    assert json.loads((out / "run.json").read_text())["config"]["progress"] is False
+    asked = subprocess.run([sys.executable, "-m", "sumo_grid.run", "budget=tiny", f"out={out}",
+                            "stages=[rollout]", "force=true"], capture_output=True, text=True,
+                           timeout=300, check=False, env={**env, PROGRESS_ENV: "1"})
+    assert asked.returncode == 0 and "%|" in asked.stderr, asked.stderr
 
 
 def test_cfg_job_prints_the_resolved_config(capsys):

@@ -30,8 +30,10 @@ def test_error_line_never_shares_a_line_with_a_progress_bar():
             "bar = tqdm(total=10, desc='stage')\nbar.update(3)\nerror_line('error: broken')\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=60, check=True)
-    lines = proc.stderr.replace("\r", "\n").split("\n")
-    assert "error: broken" in [ln.strip() for ln in lines]
+    lines = [ln.strip() for ln in proc.stderr.replace("\r", "\n").split("\n")]
+    assert "error: broken" in lines
+    # The bar, still open when the error is reported, is not drawn again after the line.
+    assert [ln for ln in lines if ln][-1] == "error: broken", proc.stderr
 
 
 def test_sumo_gui_without_a_display_fails_at_once(monkeypatch):

@@ -315,8 +315,12 @@ class RunConfig:
     """Stages to run, in pipeline order; empty runs all of them."""
     force: bool = False
     """Rerun stages even when their inputs have not changed."""
-    progress: bool = True
-    """Show progress bars."""
+    budget: str = "default"
+    """The budget preset this run was composed with (``budget=NAME`` picks one of
+    sumo_grid/conf/budget/; the command line records its choice here)."""
+    progress: bool | None = None
+    """Show progress bars: true, false, or null (the default) for only when stderr is a
+    terminal (the SUMO_GRID_PROGRESS environment variable, 1 or 0, decides a null too)."""
     executor: str = "local"
     """Where environment workers, evaluation seeds and the runs of a ``-m`` sweep live:
     local (processes of this machine) or ray (Ray actors and tasks; needs

@@ -42,6 +42,7 @@ from sumo_grid.scenario.shipped import (
     shipped_networks,
     shipped_scenarios,
 )
+from sumo_grid.scenario.spelling import suggestion
 from sumo_grid.sumo_home import sumo_xsd
 
 SCENARIOS_DIR = scenarios_dir()
@@ -89,7 +90,8 @@ def parse_xml(path: Path, schema: Path | None = None, what: str = "file") -> etr
             element = match.group(1) if match else None
             remedy = (SCHEMA_REMEDY if schema == SCHEMA_PATH
                       else f"make it valid against SUMO's {schema.name}")
-            raise ScenarioError(path, first.line, element, first.message.rstrip("."), remedy)
+            problem = first.message.rstrip(".") + suggestion(first.message, schema)
+            raise ScenarioError(path, first.line, element, problem, remedy)
     return tree
 
 
@@ -653,7 +655,7 @@ def load_network(net_file: Path) -> Network:
         ]
     if not edges:
         raise ScenarioError(net_file, 1, "net", "the network has no edges",
-                            "build it from plain XML with netconvert (see networks/build.py)")
+                            "build it from plain XML with netconvert (sumo-grid build-networks)")
     first = next(iter(edges))
     lane_shapes = shapes[first]
     widths = [float(ln.get("width", 3.2)) for ln in tree.getroot().iter("lane")]
