@@ -8,6 +8,7 @@ Skipped where Ray is not installed (``pip install "sumo_grid[ray]"``); run with
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -105,11 +106,13 @@ def test_a_seed_sweep_on_ray_tasks_equals_the_one_on_processes(tmp_path):
 
 
 def test_the_rllib_example_trains_one_iteration(tmp_path):
+    # --save relative to the working directory: RLlib alone fails on it after training.
     proc = subprocess.run(
-        [sys.executable, str(ROOT / "examples" / "rllib_ppo.py"), "--iterations", "1",
+        [sys.executable, "-m", "sumo_grid.examples.rllib_ppo", "--iterations", "1",
          "--duration", "5", "--batch", "100", "--epochs", "1", "--env-runners", "1",
-         "--save", str(tmp_path / "ckpt")],
-        capture_output=True, text=True, timeout=900, check=False)
+         "--save", "ckpt"],
+        capture_output=True, text=True, timeout=900, check=False, cwd=tmp_path,
+        env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert proc.returncode == 0, proc.stderr[-3000:]
     lines = [json.loads(ln) for ln in proc.stdout.splitlines() if ln.startswith("{")]
     assert [r["iteration"] for r in lines] == [1]

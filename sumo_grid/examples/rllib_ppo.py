@@ -1,10 +1,10 @@
 """RLlib's PPO on the sumo_grid ParallelEnv, through RLlib's PettingZoo wrapper.
 
     pip install "sumo_grid[ray]"
-    python examples/rllib_ppo.py --iterations 20                  # one policy per agent
-    python examples/rllib_ppo.py --iterations 20 --shared         # one policy for all
-    python examples/rllib_ppo.py --iterations 1 --duration 10 --batch 200   # a smoke test
-    python examples/rllib_ppo.py --env-runners 4 --address auto   # on a Ray cluster
+    python -m sumo_grid.examples.rllib_ppo --iterations 20            # one policy per agent
+    python -m sumo_grid.examples.rllib_ppo --iterations 20 --shared   # one policy for all
+    python -m sumo_grid.examples.rllib_ppo --iterations 1 --duration 10 --batch 200  # smoke
+    python -m sumo_grid.examples.rllib_ppo --env-runners 4 --address auto  # a Ray cluster
 
 RLlib's new API stack (RLModules, EnvRunners, ConnectorV2), as RLlib 2.61 documents it.
 The env is wrapped by ``ray.rllib.env.wrappers.pettingzoo_env.ParallelPettingZooEnv``;
@@ -13,40 +13,47 @@ connector (RLlib's default networks take 1-D observations). With ``--env-runners
 simulation runs in this process; each of N > 0 EnvRunners is a Ray actor, a process of its
 own, which libsumo needs (one simulation per process). sumo_grid's own trainer
 (``sumo-grid stages=[ippo]``) is the one the study uses; this example shows the same
-environment in RLlib.
+environment in RLlib. Ray is imported only once the arguments are read, so ``--help``
+works without it and a missing Ray is one ``error:`` line.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
+import sys
+from pathlib import Path
 from typing import Any
-
-from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
 
 ENV_NAME = "sumo_grid"
 
 
-class DrivingPettingZooEnv(ParallelPettingZooEnv):
+@functools.cache
+def wrapper_class() -> type:
     """``ParallelPettingZooEnv`` that also ends the episode when the last vehicles finish
     in different ways (one crashes as another reaches the end): the wrapper sets
     ``__all__`` only when every agent of the step is terminated, or every one truncated,
     and RLlib would go on stepping an episode with no vehicles left."""
+    from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
 
-    def step(self, action_dict: dict[str, Any]):
-        """RLlib's step, with ``__all__`` set once no vehicle is left."""
-        obs, rewards, terminated, truncated, infos = super().step(action_dict)
-        if not self.par_env.agents and not terminated["__all__"]:
-            truncated["__all__"] = True
-        return obs, rewards, terminated, truncated, infos
+    class DrivingPettingZooEnv(ParallelPettingZooEnv):
+        def step(self, action_dict: dict[str, Any]):
+            """RLlib's step, with ``__all__`` set once no vehicle is left."""
+            obs, rewards, terminated, truncated, infos = super().step(action_dict)
+            if not self.par_env.agents and not terminated["__all__"]:
+                truncated["__all__"] = True
+            return obs, rewards, terminated, truncated, infos
+
+    return DrivingPettingZooEnv
 
 
-def make_env(config: dict[str, Any]) -> DrivingPettingZooEnv:
+def make_env(config: dict[str, Any]) -> Any:
     """RLlib's env creator: the scenario's ParallelEnv, wrapped for RLlib."""
     import sumo_grid
 
     overrides = {k: v for k, v in config.items() if k not in ("scenario", "simulator")}
-    return DrivingPettingZooEnv(sumo_grid.parallel_env(
+    return wrapper_class()(sumo_grid.parallel_env(
         config["scenario"], simulator=config["simulator"], **overrides))
 
 
@@ -98,9 +105,11 @@ def build_config(args: argparse.Namespace) -> Any:
     )
 
 
-def main(argv: list[str] | None = None) -> None:
-    """Train ``--iterations`` PPO iterations; print one JSON line per iteration."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The example's command line; ``--save`` comes back absolute (RLlib reads a relative
+    path as a URI without a scheme and fails after training)."""
+    parser = argparse.ArgumentParser(prog="python -m sumo_grid.examples.rllib_ppo",
+                                     description=__doc__.split("\n")[0])
     parser.add_argument("--iterations", type=int, default=10, help="PPO iterations")
     parser.add_argument("--scenario", default="4lane", help="scenario name or XML path")
     parser.add_argument("--simulator", default="sumo", choices=["sumo", "highway"])
@@ -116,12 +125,25 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--address", default=None,
                         help="Ray cluster to join (default: a new local Ray instance)")
-    parser.add_argument("--save", default=None, help="folder for the final checkpoint")
+    parser.add_argument("--save", type=Path, default=None,
+                        help="folder for the final checkpoint (relative to the current one)")
     args = parser.parse_args(argv)
     if args.iterations < 1 or args.batch < 1 or args.epochs < 1 or args.env_runners < 0:
         parser.error("--iterations, --batch and --epochs must be >= 1, --env-runners >= 0")
+    if args.save is not None:
+        args.save = args.save.expanduser().resolve()
+    return args
 
-    import ray
+
+def main(argv: list[str] | None = None) -> int:
+    """Train ``--iterations`` PPO iterations; print one JSON line per iteration."""
+    args = parse_args(argv)
+    try:
+        import ray
+    except ImportError:
+        print('error: this example needs Ray. Fix: pip install "sumo_grid[ray]" (in a venv '
+              "of its own: make setup-ray)", file=sys.stderr)
+        return 2
 
     ray.init(address=args.address, include_dashboard=False, logging_level="warning")
     algo = build_config(args).build_algo()
@@ -136,12 +158,13 @@ def main(argv: list[str] | None = None) -> None:
                 "episode_return_mean": runners.get("episode_return_mean"),
                 "agent_return_mean": runners.get("agent_episode_returns_mean"),
             }, default=float), flush=True)
-        if args.save:
-            print(f"saved {algo.save_to_path(args.save)}")
+        if args.save is not None:
+            print(f"saved {algo.save_to_path(str(args.save))}")
     finally:
         algo.stop()
         ray.shutdown()
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
