@@ -20,7 +20,6 @@ works without it and a missing Ray is one ``error:`` line.
 from __future__ import annotations
 
 import argparse
-import functools
 import json
 import sys
 from pathlib import Path
@@ -29,7 +28,6 @@ from typing import Any
 ENV_NAME = "sumo_grid"
 
 
-@functools.cache
 def wrapper_class() -> type:
     """``ParallelPettingZooEnv`` that also ends the episode when the last vehicles finish
     in different ways (one crashes as another reaches the end): the wrapper sets
@@ -73,7 +71,10 @@ def build_config(args: argparse.Namespace) -> Any:
         env_config["duration"] = args.duration
     agents = list(sumo_grid.load_scenario(args.scenario).agent_names)
     modules = ["shared"] if args.shared else agents
-    register_env(ENV_NAME, make_env)
+    # By its package path, not this file's __main__: EnvRunner actors import it from there.
+    from sumo_grid.examples.rllib_ppo import make_env as creator
+
+    register_env(ENV_NAME, creator)
     return (
         PPOConfig()
         .environment(ENV_NAME, env_config=env_config)
