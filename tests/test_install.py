@@ -140,6 +140,14 @@ def test_examples_run_as_modules_of_the_install(installed, tmp_path, module, ext
     assert "Traceback" not in proc.stderr
 
 
+@pytest.mark.parametrize("command", [
+    ["-m", "sumo_grid.analysis.parity_report"], ["-m", "sumo_grid.analysis.grid_basis"],
+    ["-m", "sumo_grid.analysis.expert_bounds"], ["-m", "sumo_grid.envs.render"]])
+def test_the_readmes_other_commands_answer_help_from_an_install(installed, tmp_path, command):
+    proc = run_outside([str(installed / "python"), *command, "--help"], tmp_path)
+    assert proc.returncode == 0 and proc.stdout.strip(), proc.stderr
+
+
 def test_crosssim_report_of_a_tiny_run_from_an_install(installed, tiny_run, tmp_path):
     run, _ = tiny_run  # the session's tiny study (conftest), read only
     out = tmp_path / "report"

@@ -338,6 +338,9 @@ def run(cfg: BasisConfig) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Parse Hydra-style overrides (``out=DIR seeds=[0,1]``) and run the experiment."""
     args = sys.argv[1:] if argv is None else argv
+    if any(a in ("-h", "--help") for a in args):  # Hydra's grammar would refuse it
+        print(__doc__)
+        return {}
     conf_dir = str(Path(__file__).resolve().parents[1] / "conf")
     GlobalHydra.instance().clear()
     # compose() rather than @hydra.main: no output folder or log files, no change of cwd.
