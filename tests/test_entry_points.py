@@ -132,3 +132,8 @@ def test_public_reads_of_the_vehicle(empty_road):
            - env.scenario.population.vtype.length)
     assert env.headway(back) == pytest.approx(gap) and env.headway(front) is None
     assert env.vehicle_state(back).lane == 1 and env.vehicle_state(back).status == "alive"
+
+
+def test_gui_is_a_sumo_option():
+    with pytest.raises(TypeError, match="gui= applies to simulator='sumo' only"):
+        sumo_grid.make_env("4lane", "highway", gui=True)
