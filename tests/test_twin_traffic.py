@@ -1,4 +1,5 @@
-"""The twin's batched background (envs/twin_traffic.py) against highway-env's own vehicles:
+"""The twin's batched background (envs/twin_traffic.py) against highway-env's own vehicles
+(the compiled one: test_twin_kernel.py):
 IDM and MOBIL decision for decision on constructed states, trajectories, statistics,
 determinism, collisions with agents, and the option that selects it. All real highway-env."""
 
@@ -182,7 +183,7 @@ def test_statistically_equivalent_small():
 def test_same_seed_same_trajectories(scenario):
     env = sumo_grid.make_env(scenario, "highway", seed=0, duration=10)
     twin = sumo_grid.make_env(scenario, "highway", seed=0, duration=10)
-    assert env.core.road.traffic is not None  # batched is the default
+    assert env.core.road.traffic is not None  # a batch (compiled) is the default
     first = random_trace(env, seed=4, steps=10)
     assert_same(first, random_trace(env, seed=4, steps=10))
     assert_same(first, random_trace(twin, seed=4, steps=10))
@@ -203,17 +204,17 @@ def test_placement_at_reset_is_the_upstream_models(scenario):
 
 
 def test_agent_crashes_into_batched_background(scenario):
-    """An agent driving into a slow batched car crashes at the same decision as into an
-    upstream IDM car; both vehicles leave the road."""
+    """An agent driving into a slow batched car (numpy or compiled) crashes at the same
+    decision as into an upstream IDM car; both vehicles leave the road."""
     crash = {}
-    for t in ("upstream", "batched"):
+    for t in ("upstream", "batched", "compiled"):
         env = sumo_grid.make_env(scenario, "highway", seed=0, density=0, traffic=t)
         env.reset(seed=0)
         ego = env._vehicles["agent_0"]
         ego.target_speed = 30.0
         x, y = float(ego.position[0]) + 40.0, float(ego.position[1])
         road = env.core.road
-        if t == "batched":
+        if t != "upstream":
             lane = road.network.get_closest_lane_index(np.array([x, y]), 0.0)[2]
             (vid,) = road.traffic.add([lane], [x], [2.0], [2.0])
         else:
@@ -230,7 +231,7 @@ def test_agent_crashes_into_batched_background(scenario):
         assert infos["agent_0"]["crashed"]
         assert vid not in env.background_lanes()
         env.close()
-    assert crash["upstream"] == crash["batched"]
+    assert crash["upstream"] == crash["batched"] == crash["compiled"]
 
 
 def test_option_is_checked(scenario):
@@ -242,17 +243,18 @@ def test_option_is_checked(scenario):
     assert env.core.road.traffic is None
 
 
-def test_auto_is_batched_on_a_straight_road_and_upstream_where_the_road_splits(scenario):
+def test_auto_is_compiled_on_a_straight_road_and_upstream_where_the_road_splits(scenario):
     straight = sumo_grid.make_env(scenario, "highway")
     split = sumo_grid.make_env("exit", "highway")
     try:
-        assert straight.traffic == "batched" and straight.core.road.traffic is not None
+        assert straight.traffic == "compiled" and straight.core.road.traffic is not None
         assert split.traffic == "upstream" and split.core.road.traffic is None
     finally:
         straight.close()
         split.close()
-    with pytest.raises(ValueError, match="splits at 'approach'"):
-        sumo_grid.make_env("exit", "highway", traffic="batched")
+    for model in ("compiled", "batched"):
+        with pytest.raises(ValueError, match="splits at 'approach'"):
+            sumo_grid.make_env("exit", "highway", traffic=model)
 
 
 def test_refuses_lanes_it_cannot_batch():

@@ -28,8 +28,8 @@ def make_env(scenario: Scenario | str | Path, simulator: str = "sumo", seed: int
 
     ``overrides`` are environment options (``backend="traci"``, ``render_mode``, for SUMO
     ``gui=True`` (sumo-gui, needs a display), and for the
-    twin ``traffic="auto"`` (default: batched unless the road splits), ``"batched"`` or
-    ``"upstream"``: its background's model) or
+    twin ``traffic="auto"`` (default: compiled unless the road splits), ``"compiled"``,
+    ``"batched"`` or ``"upstream"``: its background's model) or
     scenario settings (see ``Scenario.with_overrides``: ``duration=10``, ``agents=2``...).
     """
     if not isinstance(scenario, Scenario):

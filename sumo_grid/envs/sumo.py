@@ -12,7 +12,8 @@ A seeded reset reloads SUMO with the seed, lays the background out along the roa
 simulates ``timing.warmup`` seconds (0 in the shipped scenarios) and inserts the agents
 into gaps of that traffic (``placement.place_agents``); the route file's flows keep
 feeding the start of the road. An unseeded reset puts the agents into the traffic as it
-is. Neither ever retries: SUMO takes every placed vehicle at its spot.
+is. Neither ever retries: SUMO takes every placed vehicle at its spot (the loader refuses
+what it would not take: spacing below the background's minGap, agents wider than a lane).
 
 Per decision the environment makes one ``simulationStep`` call (all substeps inside SUMO),
 one command per agent whose target changed, and reads state through subscriptions: the
@@ -35,7 +36,7 @@ import numpy as np
 from sumo_grid.envs import placement
 from sumo_grid.envs.base import AgentState, Command, DrivingEnv
 from sumo_grid.envs.simulator import Simulator, constants
-from sumo_grid.scenario.model import Scenario
+from sumo_grid.scenario.model import DENSITY_MIN_GAP, Scenario
 
 AGENT_TYPE = "sumo_grid_agent"
 AGENT_ROUTE = "sumo_grid_agents"
@@ -72,7 +73,8 @@ def density_routes(scenario: Scenario) -> str:
     return (
         "<routes>\n"
         f'  <vType id="background" carFollowModel="IDM" accel="3.0" decel="5.0" '
-        f'emergencyDecel="9.0" tau="1.5" minGap="5.0" delta="4" length="5.0" width="2.0" '
+        f'emergencyDecel="9.0" tau="1.5" minGap="{DENSITY_MIN_GAP}" delta="4" length="5.0" '
+        'width="2.0" '
         f'sigma="0" speedFactor="normc({(lo + hi) / 2:.4f},{(hi - lo) / 4:.4f},{lo:.4f},'
         f'{hi:.4f})" {MOBIL_LIKE}/>\n'
         f'  <route id="bg" edges="{" ".join(tr.route)}"/>\n{flows}\n</routes>\n')
@@ -133,6 +135,7 @@ class SumoEnv(DrivingEnv):
         net = scenario.network
         self._split = net.split
         self._offset = net.lane_offset
+        self._internal = net.internal
         self._ranges = {e: net.scenario_lanes(e) for e in net.edges} if net.split else {}
         self._edge: dict[str, str] = {}  # the edge each agent was on at the last decision
         self._branch: dict[str, str] = {}  # the branch each agent's route now ends with
@@ -197,12 +200,14 @@ class SumoEnv(DrivingEnv):
         for k in range(len(route)):  # the placed background starts on any edge of its route
             conn.route.add(f"{BACKGROUND_ROUTE}{k}", list(route[k:]))
             for branch in self._split.branches if self._split else ():
-                conn.route.add(f"{BACKGROUND_ROUTE}{k}.{branch}", [*route[k:], branch])
+                conn.route.add(f"{BACKGROUND_ROUTE}{k}.{branch}",
+                               [*route[k:], *self._split.path(branch)])
 
     def _route_by_lane(self, route: tuple[str, ...], lane: int) -> list[str]:
         """``route`` continued onto the branch that ``lane`` leads to at the split: our
         vehicles take the route of their lane, never the other way round."""
-        return [*route, self._split.branch_of(lane)] if self._split else list(route)
+        return ([*route, *self._split.path(self._split.branch_of(lane))] if self._split
+                else list(route))
 
     def _where(self, front: float) -> tuple[int, str, float]:
         """(edge index, edge, position) of ``front`` m along the traffic route."""
@@ -383,15 +388,17 @@ class SumoEnv(DrivingEnv):
         for (agent, own), n in zip(alive, spans, strict=True):
             ego, others = rows[start], rows[start + 1 : start + 1 + n, :4]
             start += 1 + n
-            edge = own[tc.VAR_ROAD_ID]
+            road = own[tc.VAR_ROAD_ID]
+            # On a junction's internal lane: numbered as, and counted on, the lane ahead.
+            edge = self._internal.get(road, road)
             self._edge[agent] = edge
             states[agent] = AgentState(
                 "alive", ego=ego[:4], others=others,
-                lane=int(own[tc.VAR_LANE_INDEX]) + self._offset.get(edge, 0),
+                lane=int(own[tc.VAR_LANE_INDEX]) + self._offset.get(road, 0),
                 speed=float(ego[4]),
                 # Without the sublane model a SUMO vehicle always points along its lane.
                 forward_speed=float(ego[4]),
-                route=edge if self._split and edge in self._split.branches else "",
+                route=self._split.route_of(edge) if self._split else "",
                 lane_range=self._ranges.get(edge),
             )
         return states
