@@ -46,6 +46,7 @@ from sumo_grid.scenario.shipped import (
     shipped_networks,
     shipped_scenarios,
 )
+from sumo_grid.scenario.spelling import suggestion
 from sumo_grid.sumo_home import sumo_xsd
 
 SCENARIOS_DIR = scenarios_dir()
@@ -93,7 +94,8 @@ def parse_xml(path: Path, schema: Path | None = None, what: str = "file") -> etr
             element = match.group(1) if match else None
             remedy = (SCHEMA_REMEDY if schema == SCHEMA_PATH
                       else f"make it valid against SUMO's {schema.name}")
-            raise ScenarioError(path, first.line, element, first.message.rstrip("."), remedy)
+            problem = first.message.rstrip(".") + suggestion(first.message, schema)
+            raise ScenarioError(path, first.line, element, problem, remedy)
     return tree
 
 
@@ -722,7 +724,7 @@ def load_network(net_file: Path) -> Network:
         ]
     if not edges:
         raise ScenarioError(net_file, 1, "net", "the network has no edges",
-                            "build it from plain XML with netconvert (see networks/build.py)")
+                            "build it from plain XML with netconvert (sumo-grid build-networks)")
     pairs: dict[tuple[str, str], set[tuple[int, int]]] = {}
     vias: list[tuple[str, str, int]] = []  # (internal lane, to edge, to lane)
     for conn in tree.getroot().iter("connection"):
