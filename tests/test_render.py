@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import sumo_grid
-from sumo_grid.envs.render import TITLE_HEIGHT, record_video, save_strip, write_video
+from sumo_grid.envs.render import TITLE_HEIGHT, save_strip, write_video
+from sumo_grid.rollout.video import record_video
 
 
 def frames_of(simulator: str, steps: int, **overrides) -> list[np.ndarray]:
@@ -72,6 +73,29 @@ def test_video_is_deterministic(tmp_path):
     assert iio.imread(first).shape[0] == 4  # the reset and three decisions
 
 
+def test_video_films_the_runners_episode():
+    """A stochastic policy's video is the episode the runner (and so the evaluation) ran
+    on that seed: a frame after the reset and one per decision of that episode."""
+    from sumo_grid.rollout.policy import builtin
+    from sumo_grid.rollout.runner import run_episodes
+    from sumo_grid.rollout.video import episode_frames
+
+    # One vehicle: the episode ends when it crashes, so its length depends on its draws.
+    env = sumo_grid.make_env("4lane", seed=0, agents=1, render_mode="rgb_array")
+    try:
+        policy = builtin("random", env.scenario)
+        lengths = set()
+        for seed in (1, 2, 3):
+            frames = episode_frames(env, policy, seed, deterministic=False)
+            (rows,) = run_episodes(env, dict.fromkeys(env.possible_agents, policy), [seed],
+                                   deterministic=False)
+            assert len(frames) == max(r["t"] for r in rows) + 2
+            lengths.add(len(frames))
+    finally:
+        env.close()
+    assert len(lengths) > 1  # random driving ends the episodes at different steps
+
+
 def test_video_refuses_what_it_cannot_write(tmp_path):
     frame = np.zeros((8, 8, 3), np.uint8)
     with pytest.raises(ValueError, match="gif"):
@@ -85,7 +109,7 @@ def test_video_refuses_what_it_cannot_write(tmp_path):
 
 
 def test_video_command_line(tmp_path, capsys):
-    from sumo_grid.envs.render import main
+    from sumo_grid.rollout.video import main
 
     out = tmp_path / "ep.gif"
     assert main(["4lane", "--duration", "2", "--out", str(out)]) == 0

@@ -1,4 +1,4 @@
-"""One renderer for both simulators, drawn from the common state, and episode videos.
+"""One renderer for both simulators, drawn from the common state, and video files.
 
 Both environments hand the same thing to ``Renderer.frame``: each agent's ``AgentState``
 (its vehicle and the vehicles it perceives, in the common frame of ``common``), so a SUMO
@@ -15,14 +15,13 @@ those (one context subscription per agent), and the twin is drawn by the same ru
 display (no ``DISPLAY`` or ``WAYLAND_DISPLAY`` on Linux, ``SDL_VIDEODRIVER`` unset) the
 window opens on SDL's ``dummy`` driver, so the mode works headless (Gymnasium's
 ``check_env`` makes a ``"human"`` env). sumo-gui is a separate option (``gui=True``).
-``record_video`` writes an episode as a GIF (Pillow) or mp4 (imageio-ffmpeg,
-the ``video`` extra) through imageio; ``python -m sumo_grid.envs.render`` (the
-``sumo-grid-video`` command) does it from the command line.
+``write_video`` writes frames as a GIF (Pillow) or mp4 (imageio-ffmpeg, the ``video``
+extra) through imageio. This module draws states and knows no policy: episodes are filmed
+through the one episode runner (``sumo_grid.rollout.video``, ``sumo-grid-video``).
 """
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import sys
@@ -34,11 +33,10 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from sumo_grid.atomic import write_with_atomic
-from sumo_grid.envs.common import Action
 from sumo_grid.scenario.model import Scenario
 
 if TYPE_CHECKING:
-    from sumo_grid.envs.base import AgentState, DrivingEnv
+    from sumo_grid.envs.base import AgentState
 
 SCALE = 5.0
 """Pixels per metre (highway-env's viewer uses 5.5)."""
@@ -227,92 +225,3 @@ def write_video(frames: Sequence[np.ndarray], path: str | Path, fps: float = 4.0
     stack = np.stack(list(frames))
     write_with_atomic(path, lambda tmp: iio.imwrite(tmp, stack, extension=suffix, **options))
     return path
-
-
-def episode_frames(env: DrivingEnv, policy: Any = None, seed: int = 0, *,
-                   deterministic: bool = True) -> list[np.ndarray]:
-    """Frames of one episode from ``reset(seed=seed)``: one at the start, one per decision.
-
-    ``policy``: ``None`` (every agent IDLE), one policy for all agents, or a dict
-    agent -> policy; a policy has ``act(obs (N, V, F), deterministic=, rng=) -> (N,)``
-    (``sumo_grid.load_policy`` gives one). Agent k draws from ``default_rng([seed, k])``,
-    the episode runner's convention, so a stochastic policy gives the same video per seed.
-    """
-    if env.render_mode != "rgb_array":
-        raise ValueError("record with render_mode='rgb_array' (make_env(..., "
-                         "render_mode='rgb_array'))")
-    obs, _ = env.reset(seed=seed)
-    index = {a: k for k, a in enumerate(env.possible_agents)}
-    rngs = [np.random.default_rng([seed, k]) for k in range(len(index))]
-    frames = [env.render()]
-    while env.agents:
-        live = list(env.agents)
-        actions: dict[str, int] = {}
-        if policy is None:
-            actions = dict.fromkeys(live, int(Action.IDLE))
-        else:
-            groups = ({a: policy[a] for a in live} if isinstance(policy, Mapping)
-                      else dict.fromkeys(live, policy))
-            for pol in {id(p): p for p in groups.values()}.values():
-                mine = [a for a in live if groups[a] is pol]
-                acts = pol.act(np.stack([obs[a] for a in mine]), deterministic=deterministic,
-                               rng=[rngs[index[a]] for a in mine])
-                actions.update({a: int(x) for a, x in zip(mine, acts, strict=True)})
-        obs, *_ = env.step(actions)
-        frames.append(env.render())
-    return frames
-
-
-def record_video(env: DrivingEnv, policy: Any = None, seed: int = 0,
-                 path: str | Path = "episode.gif", *, fps: float = 4.0,
-                 deterministic: bool = True) -> Path:
-    """Play one episode (see ``episode_frames``) and write it to ``path`` (.gif or .mp4).
-
-    One frame per decision: at a 1 s decision period ``fps=4`` plays four times real time.
-    The same seed and policy give the same file.
-    """
-    return write_video(episode_frames(env, policy, seed, deterministic=deterministic),
-                       path, fps)
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``sumo-grid-video SCENARIO [--simulator S] [--seed N] [--policy DIR] [--out F]``."""
-    parser = argparse.ArgumentParser(
-        prog="sumo-grid-video", description="Record one episode as a GIF or mp4.")
-    parser.add_argument("scenario", help="shipped scenario name or path to a scenario XML")
-    parser.add_argument("--simulator", default="sumo", choices=("sumo", "highway"))
-    parser.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
-    parser.add_argument("--policy", type=Path, default=None,
-                        help="a saved policy folder (sumo_grid.load_policy), shared by all "
-                             "agents; default: every agent IDLE")
-    parser.add_argument("--out", type=Path, default=Path("episode.gif"),
-                        help="output file, .gif or .mp4 (default episode.gif)")
-    parser.add_argument("--fps", type=float, default=4.0, help="frames (decisions) a second")
-    parser.add_argument("--duration", type=float, default=None, help="episode length (s)")
-    args = parser.parse_args(argv)
-    from sumo_grid.envs import make_env
-    from sumo_grid.scenario import ScenarioError
-
-    try:
-        if args.fps <= 0:
-            raise ValueError(f"--fps {args.fps}: must be > 0")
-        policy = None
-        if args.policy is not None:
-            from sumo_grid import load_policy
-
-            policy = load_policy(args.policy)
-        overrides = {} if args.duration is None else {"duration": args.duration}
-        env = make_env(args.scenario, args.simulator, render_mode="rgb_array", **overrides)
-        try:
-            out = record_video(env, policy, args.seed, args.out, fps=args.fps)
-        finally:
-            env.close()
-    except (ScenarioError, ValueError, RuntimeError, OSError, ImportError) as err:
-        print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
-        return 2
-    print(f"wrote {out}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

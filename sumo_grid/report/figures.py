@@ -16,7 +16,8 @@ import pandas as pd
 from sumo_grid.atomic import atomic_file
 from sumo_grid.envs import SIMULATORS
 from sumo_grid.rollout import metrics
-from sumo_grid.rollout.runner import LocalPool, run_episodes
+from sumo_grid.rollout.runner import run_episodes
+from sumo_grid.rollout.video import FilmingPool
 from sumo_grid.study import methods
 from sumo_grid.study.layout import RunLayout
 
@@ -185,33 +186,6 @@ def transfer_heatmap(matrix: pd.DataFrame, path: Path) -> str:
     return _save(fig, path)
 
 
-class _Filming(LocalPool):
-    """One environment behind the runner's pool interface that keeps a frame after the
-    reset and after every step (so the strip shows the episode the runner ran)."""
-
-    def __init__(self, env: Any) -> None:
-        super().__init__(env)
-        self.frames: list[np.ndarray] = []
-
-    def _grab(self) -> None:
-        frame = self.env.render()
-        if frame is not None:
-            self.frames.append(np.asarray(frame))
-
-    def reset(self, seeds: dict[int, int | None]) -> dict[int, tuple[dict, dict]]:
-        """Reset, then keep the first frame."""
-        out = super().reset(seeds)
-        self.frames = []
-        self._grab()
-        return out
-
-    def step(self, actions: dict[int, dict[str, int]]) -> dict:
-        """Step, then keep the frame."""
-        out = super().step(actions)
-        self._grab()
-        return out
-
-
 def frame_strip(runs: list[Any], scenario, path: Path, frames_per_sim: int = 3) -> str:
     """The GRID generalist of the first run that has one, driving alone in each simulator:
     the evaluate stage's first single-vehicle episode (its seed, episode length and
@@ -245,7 +219,7 @@ def frame_strip(runs: list[Any], scenario, path: Path, frames_per_sim: int = 3) 
             missing.append(sim)
             continue
         try:
-            filming = _Filming(env)
+            filming = FilmingPool(env)
             (agent,) = filming.possible_agents
             for _ in run_episodes(filming, {agent: policy}, seeds[:1],
                                   deterministic=deterministic):
