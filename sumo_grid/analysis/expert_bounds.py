@@ -21,8 +21,8 @@ import pandas as pd
 
 from sumo_grid.atomic import write_text_atomic
 from sumo_grid.rl.env_pool import EnvPool, EnvSpec
-from sumo_grid.rl.policy import load_policy
 from sumo_grid.rollout import metrics, run_episodes
+from sumo_grid.rollout.catalogue import load_experts
 from sumo_grid.rollout.drivers import CarefulLaneKeeping, Overtaking
 from sumo_grid.rollout.policy import Policy, RandomPolicy
 from sumo_grid.scenario.model import Scenario
@@ -42,8 +42,8 @@ def teams(scenario: Scenario, run: Path | None) -> dict[str, dict[str, Policy]]:
         out[f"overtaking (below {trigger:g} s of headway)"] = {
             a.name: Overtaking(a.preferred_lane, scenario, trigger=trigger) for a in agents}
     if run is not None:
-        root = run / "ippo" / "policies"
-        out[f"IPPO ({run})"] = {a.name: load_policy(root / a.name) for a in agents}
+        # learners.json maps agents to learners (ippo.learners=group shares one per group)
+        out[f"IPPO ({run})"] = load_experts(run)
     return out
 
 
