@@ -73,7 +73,8 @@ from sumo_grid.rl.policy import NeuralPolicy, load_policy, save_policy
 
 
 def n_processes(requested: int | None) -> int:
-    """Environment processes: the configured number, or the machine's CPU count."""
+    """Environment processes: the configured number, or the machine's CPU count (the one
+    rule for training, recording and evaluation pools)."""
     return int(requested) if requested else max(1, os.cpu_count() or 1)
 
 

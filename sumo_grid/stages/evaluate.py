@@ -5,13 +5,13 @@ simulator, seed and vehicle), ``results.md`` and ``metrics.json`` (the aggregate
 
 from __future__ import annotations
 
-import os
 from typing import Any
 
 from sumo_grid import executor
 from sumo_grid.atomic import write_text_atomic, write_with_atomic
 from sumo_grid.pipeline import StageContext, stage
 from sumo_grid.report.tables import headline_table
+from sumo_grid.rl import training
 from sumo_grid.rollout import crosseval
 from sumo_grid.rollout.catalogue import discover
 from sumo_grid.rollout.evaluation import env_overrides
@@ -38,7 +38,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
     plan = crosseval.Plan(
         scenario=str(cfg.scenario), simulators=simulators,
         seeds={s: evaluation_seeds(int(cfg.seed), episodes[s]) for s in simulators},
-        overrides=overrides, n_envs=int(ecfg.n_envs or os.cpu_count() or 1),
+        overrides=overrides, n_envs=training.n_processes(ecfg.n_envs),
         executor=executor.from_config(cfg),
         deterministic=bool(ecfg.deterministic), single_vehicle=bool(ecfg.single_vehicle),
         progress=bool(cfg.progress))
