@@ -26,6 +26,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from sumo_grid.atomic import write_json_atomic, write_text_atomic
+from sumo_grid.study.layout import RunLayout
 
 
 @dataclass(frozen=True)
@@ -38,7 +39,7 @@ class StageContext:
 
     def upstream(self, name: str) -> Path:
         """Folder of an earlier stage of the same run."""
-        return self.run_dir / name
+        return RunLayout(self.run_dir).stage(name)
 
 
 @dataclass(frozen=True)
@@ -111,39 +112,35 @@ def select(names: list[str]) -> list[Stage]:
     return [s for n, s in STAGES.items() if not names or n in names]
 
 
-UPSTREAM = "upstream.json"
-"""In a stage's folder: the fingerprints its upstream stages' folders held when it ran."""
-
-
 class StaleUpstreamError(RuntimeError):
     """A stage's upstream folder is missing, unfinished or holds another configuration."""
 
 
-def finished_print(folder: Path) -> str | None:
+def finished_print(layout: RunLayout, stage: str) -> str | None:
     """The fingerprint of a finished stage's folder (None: missing or unfinished)."""
-    print_file = folder / "fingerprint"
-    if not ((folder / "metrics.json").is_file() and print_file.is_file()):
+    print_file = layout.fingerprint(stage)
+    if not (layout.metrics(stage).is_file() and print_file.is_file()):
         return None
     return print_file.read_text().strip()
 
 
-def _read_upstream(folder: Path) -> dict[str, str] | None:
+def _read_upstream(layout: RunLayout, stage: str) -> dict[str, str] | None:
     """The recorded upstream prints (None: a folder from before they were recorded)."""
     try:
-        recorded = json.loads((folder / UPSTREAM).read_text())
+        recorded = json.loads(layout.upstream(stage).read_text())
     except (OSError, ValueError):
         return None
     return recorded if isinstance(recorded, dict) else None
 
 
-def _stale_text(name: str, stale: list[str], run_dir: Path) -> str:
+def _stale_text(name: str, stale: list[str], layout: RunLayout) -> str:
     """Why stage ``name`` cannot run on its upstream folders, and what to run first."""
     how = []
     for u in stale:
-        folder = run_dir / u
+        folder = layout.stage(u)
         if not folder.is_dir():
             how.append(f"{folder} is missing")
-        elif finished_print(folder) is None:
+        elif finished_print(layout, u) is None:
             how.append(f"{folder} is unfinished")
         else:
             how.append(f"{folder} holds the output of another configuration")
@@ -170,16 +167,17 @@ def run_stages(cfg: DictConfig, run_dir: Path, names: list[str], force: bool = F
     for st in STAGES.values():  # fingerprints of all stages, so upstream ones are known
         prints[st.name] = fingerprint(cfg, st, prints)
     results = {}
+    layout = RunLayout(run_dir)
     for st in chosen:
-        folder = run_dir / st.name
-        metrics_file, print_file = folder / "metrics.json", folder / "fingerprint"
-        upstream = {u: finished_print(run_dir / u) for u in st.after if u in STAGES}
+        folder = layout.stage(st.name)
+        metrics_file, print_file = layout.metrics(st.name), layout.fingerprint(st.name)
+        upstream = {u: finished_print(layout, u) for u in st.after if u in STAGES}
         stale = [u for u, p in upstream.items() if p != prints[u]]
         if stale:
-            raise StaleUpstreamError(_stale_text(st.name, stale, run_dir))
-        done = finished_print(folder) == prints[st.name]
+            raise StaleUpstreamError(_stale_text(st.name, stale, layout))
+        done = finished_print(layout, st.name) == prints[st.name]
         if done and not force:
-            recorded = _read_upstream(folder)
+            recorded = _read_upstream(layout, st.name)
             changed = [u for u in upstream if recorded is not None
                        and recorded.get(u) != upstream[u]]
             if not changed:
@@ -195,12 +193,12 @@ def run_stages(cfg: DictConfig, run_dir: Path, names: list[str], force: bool = F
         metrics = st.run(StageContext(cfg, run_dir, folder))
         # CPU seconds (this process and its finished workers) beside the wall time: on a
         # shared machine they say more about the stage's cost than the wall clock does.
-        write_json_atomic(folder / "timing.json",
+        write_json_atomic(layout.timing(st.name),
                           {"wall_s": time.perf_counter() - started,
                            "cpu_s": _cpu_seconds() - cpu,
                            "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
         write_json_atomic(metrics_file, metrics)
-        write_json_atomic(folder / UPSTREAM, upstream)
+        write_json_atomic(layout.upstream(st.name), upstream)
         # The fingerprint is written last: a stage interrupted before it reruns next time.
         write_text_atomic(print_file, prints[st.name] + "\n")
         results[st.name] = metrics

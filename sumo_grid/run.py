@@ -164,6 +164,7 @@ def run(cfg: DictConfig) -> dict:
     from sumo_grid.scenario.loader import describe
     from sumo_grid.scenario.population import population_csv
     from sumo_grid.seeding import seed_everything
+    from sumo_grid.study.layout import RunLayout
 
     scenario = check(cfg)  # fail before any work on a bad config or scenario
     cfg.progress = show_progress(cfg.progress)  # null: bars only on a terminal
@@ -172,14 +173,14 @@ def run(cfg: DictConfig) -> dict:
     config = OmegaConf.to_container(cfg, resolve=True)
     digest = hashlib.sha256(json.dumps(config, sort_keys=True, default=str).encode())
     with hold_run_lock(run_dir, digest.hexdigest()[:16]):  # one writer per run folder
-        write_json_atomic(run_dir / "run.json", {
+        write_json_atomic(RunLayout(run_dir).run_json, {
             "config": config,
             "scenario": describe(scenario),
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "provenance": provenance(),
         })
         # The resolved population (drawn preferences included), one row per agent.
-        write_text_atomic(run_dir / "population.csv",
+        write_text_atomic(RunLayout(run_dir).population_csv,
                           population_csv(scenario.population.agents))
         results = run_stages(cfg, run_dir, list(cfg.stages), force=cfg.force)
         if "evaluate" in results:  # the study's end: the headline and the run's own report

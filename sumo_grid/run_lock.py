@@ -22,7 +22,10 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-LOCK = "run.lock"
+from sumo_grid.study.layout import RunLayout
+
+LOCK = RunLayout(Path()).lock.name
+"""The lock file's name in a run folder (``RunLayout.lock``)."""
 
 
 class RunLockedError(RuntimeError):
@@ -36,7 +39,7 @@ class StaleLockWarning(UserWarning):
 def read_lock(run_dir: str | Path) -> dict[str, Any] | None:
     """The holder recorded in ``run_dir``'s lock file (None: no lock file, or unreadable)."""
     try:
-        info = json.loads((Path(run_dir) / LOCK).read_text())
+        info = json.loads(RunLayout(Path(run_dir)).lock.read_text())
     except (OSError, ValueError):
         return None
     return info if isinstance(info, dict) else None
@@ -78,7 +81,7 @@ def hold_run_lock(run_dir: str | Path, config: str) -> Iterator[dict[str, Any]]:
     holds it; takes over, with a ``StaleLockWarning``, a lock its dead holder left."""
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    path = run_dir / LOCK
+    path = RunLayout(run_dir).lock
     fd = _open_locked(path)
     host = socket.gethostname()
     previous = read_lock(run_dir)

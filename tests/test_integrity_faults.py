@@ -28,6 +28,7 @@ from conftest import run_pipeline
 import sumo_grid
 from sumo_grid.pipeline import finished_print
 from sumo_grid.rl.policy import load_policy, save_policy
+from sumo_grid.study.layout import RunLayout
 
 ARGS = ("scenario=4lane", "simulator=sumo", "budget=tiny")  # the tiny_run's command
 STAGE_ORDER = ("rollout", "ippo", "record", "grid", "generalist", "baselines", "finetune",
@@ -96,7 +97,7 @@ def test_a_policy_that_does_not_load_fails_evaluate_and_the_remedy_restores_it(r
     assert line.startswith(f"error: {meta}:") and "not valid JSON" in line
     assert line.endswith(f"Fix: delete the folder {run / 'finetune'} and rerun the same "
                          "command: stage finetune runs again and rewrites it")
-    assert finished_print(run / "evaluate") is None  # not fingerprinted as done
+    assert finished_print(RunLayout(run), "evaluate") is None  # not fingerprinted as done
     shutil.rmtree(run / "finetune")  # the remedy
     proc = cli(run)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -124,7 +125,7 @@ def test_nan_and_flipped_weights_fail_the_stage_that_reads_them(run_copy):
     line = one_error(cli(run))
     assert line.startswith(f"error: {weights}: its sha256 ")
     assert f"Fix: delete the folder {run / 'ippo'} and rerun" in line
-    assert finished_print(run / "evaluate") is None
+    assert finished_print(RunLayout(run), "evaluate") is None
 
 
 def test_a_corrupt_shard_fails_grid_and_the_remedy_restores_it(run_copy):
@@ -183,7 +184,7 @@ def test_a_second_run_is_refused_and_a_kill_during_evaluate_resumes(run_copy):
     finally:
         kill_group(first)
     assert first.returncode == -signal.SIGKILL
-    assert finished_print(run / "evaluate") is None
+    assert finished_print(RunLayout(run), "evaluate") is None
     proc = cli(run)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert f"took over the lock of process {first.pid}" in proc.stderr

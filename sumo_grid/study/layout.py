@@ -46,6 +46,11 @@ class RunLayout:
         """The run's record (``run.json``)."""
         return self.root / "run.json"
 
+    @property
+    def population_csv(self) -> Path:
+        """Every controlled vehicle's preferences, one row each (``population.csv``)."""
+        return self.root / "population.csv"
+
     def stage(self, name: str) -> Path:
         """A stage's folder."""
         return self.root / name
@@ -61,6 +66,15 @@ class RunLayout:
     def fingerprint(self, stage: str) -> Path:
         """A stage's fingerprint file."""
         return self.stage(stage) / "fingerprint"
+
+    def upstream(self, stage: str) -> Path:
+        """The fingerprints a stage's upstream folders held when it ran (``upstream.json``)."""
+        return self.stage(stage) / "upstream.json"
+
+    @property
+    def lock(self) -> Path:
+        """The run's lock file, held by the one process writing the folder."""
+        return self.root / "run.lock"
 
     def timings(self) -> list[Path]:
         """Every stage's ``timing.json`` that exists, sorted."""
