@@ -19,7 +19,15 @@ from enum import IntEnum
 import numpy as np
 from gymnasium import spaces
 
-from sumo_grid.scenario.model import AgentSpec, RewardConfig, Scenario
+from sumo_grid.scenario.model import (
+    GENERAL_COMPONENTS,
+    REWARD_COMPONENTS,
+    SPECIFIC_COMPONENTS,
+    AgentSpec,
+    RewardConfig,
+    Scenario,
+    reward_span,
+)
 
 
 class Action(IntEnum):
@@ -32,12 +40,6 @@ class Action(IntEnum):
     SLOWER = 4
 
 
-REWARD_COMPONENTS: tuple[str, ...] = ("high_speed", "collision", "lane_preference",
-                                      "route_preference")
-GENERAL_COMPONENTS: tuple[str, ...] = ("high_speed", "collision")
-"""Shared by every driver: drive briskly, do not crash."""
-SPECIFIC_COMPONENTS: tuple[str, ...] = ("lane_preference", "route_preference")
-"""The agent's own preference."""
 
 
 # --- lanes -------------------------------------------------------------------------------
@@ -230,19 +232,6 @@ def reward_components(
         "lane_preference": float(agent.preferred_lane is not None and lane == agent.preferred_lane),
         "route_preference": float(bool(agent.preferred_route) and on_preferred_route),
     }
-
-
-def reward_span(config: RewardConfig, components: Sequence[str] = REWARD_COMPONENTS
-                ) -> tuple[float, float]:
-    """[lo, hi] of the weighted sum of ``components``: lo is a crash step (the collision
-    coefficient when collision is among them, else 0), hi every other component at its
-    best (1 each). The one span every normalisation of the reward uses."""
-    lo = float(config.collision) if "collision" in components else 0.0
-    hi = 0.0
-    for name in components:
-        if name != "collision":
-            hi += getattr(config, name)
-    return lo, hi
 
 
 def combine_reward(

@@ -63,7 +63,7 @@ def as_frame(rows: pd.DataFrame | Iterable[dict[str, Any]]) -> pd.DataFrame:
 
 def normalised_general(rows: pd.DataFrame, scenario: Scenario) -> np.ndarray:
     """Per-step general reward (the weighted sum of the general components) mapped from
-    its span (``envs.common.reward_span``: [collision, high_speed]) onto [0, 1]."""
+    its span (``reward_span``: [collision, high_speed]) onto [0, 1]."""
     coef = scenario.reward
     lo, hi = reward_span(coef, GENERAL_COMPONENTS)
     if hi <= lo:

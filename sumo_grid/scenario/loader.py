@@ -36,6 +36,7 @@ from sumo_grid.scenario.model import (
     Traffic,
     VehicleType,
     background_count,
+    reward_span,
     spacing_problem,
     substeps_problem,
 )
@@ -449,12 +450,11 @@ def _reward(r: _Reader, el: etree._Element | None) -> RewardConfig:
     where = el if el is not None else etree.Element("reward")
     if reward.speed_min >= reward.speed_max:
         raise r.fail(where, "reward speed_min must be below speed_max", "fix the speed range")
-    span = reward.high_speed + reward.lane_preference + reward.route_preference - reward.collision
-    if reward.normalize and span <= 0:
+    lo, hi = reward_span(reward)
+    if reward.normalize and hi <= lo:
         raise r.fail(where, f"normalize=\"true\" maps [collision, high_speed + lane_preference "
-                     f"+ route_preference] = [{reward.collision:g}, {span + reward.collision:g}]"
-                     " onto [0, 1], an empty range", "give the coefficients a positive span or "
-                     "set normalize=\"false\"")
+                     f"+ route_preference] = [{lo:g}, {hi:g}] onto [0, 1], an empty range",
+                     "give the coefficients a positive span or set normalize=\"false\"")
     return reward
 
 

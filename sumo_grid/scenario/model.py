@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -295,6 +296,31 @@ class RewardConfig:
     speed_max: float = 30.0
     normalize: bool = False
     """Map the weighted sum onto [0, 1] like highway-env's ``normalize_reward``."""
+
+
+# The reward is data: a weighted sum over these components, each paid in [0, 1] (collision
+# is 1 on a crash step), their coefficients the RewardConfig fields of the same names. A new
+# component is its XSD attribute, its field here, its name below and its function in
+# envs.common.reward_components.
+REWARD_COMPONENTS: tuple[str, ...] = ("high_speed", "collision", "lane_preference",
+                                      "route_preference")
+GENERAL_COMPONENTS: tuple[str, ...] = ("high_speed", "collision")
+"""Shared by every driver: drive briskly, do not crash."""
+SPECIFIC_COMPONENTS: tuple[str, ...] = ("lane_preference", "route_preference")
+"""The agent's own preference."""
+
+
+def reward_span(config: RewardConfig, components: Sequence[str] = REWARD_COMPONENTS
+                ) -> tuple[float, float]:
+    """[lo, hi] of the weighted sum of ``components``: lo is a crash step (the collision
+    coefficient when collision is among them, else 0), hi every other component at its
+    best (1 each). The one span every normalisation of the reward uses."""
+    lo = float(config.collision) if "collision" in components else 0.0
+    hi = 0.0
+    for name in components:
+        if name != "collision":
+            hi += getattr(config, name)
+    return lo, hi
 
 
 @dataclass(frozen=True)
