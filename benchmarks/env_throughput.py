@@ -44,8 +44,8 @@ import numpy as np
 
 import sumo_grid
 from sumo_grid.envs.common import Action
-from sumo_grid.envs.simulator import Simulator
 from sumo_grid.envs.sumo import LANE_CHANGE_MODE_UNSAFE, SPEED_MODE_UNSAFE, SumoEnv
+from sumo_grid.envs.sumo_connection import Simulator
 
 SCENARIO = "4lane"
 RAW_WARMUP = 120.0

@@ -13,7 +13,7 @@ from sumo_grid.conf.schema import IppoConfig
 from sumo_grid.integrity import ArtifactError
 from sumo_grid.rl.learners import build_learner
 from sumo_grid.rl.policy import save_policy
-from sumo_grid.rollout import crosseval
+from sumo_grid.rollout import both_simulators
 from sumo_grid.rollout.catalogue import discover
 
 AGENTS = ["agent_0", "agent_1", "agent_2"]
@@ -58,7 +58,7 @@ def test_weights_that_do_not_load_fail_the_evaluation(run_dir):
     data = bytearray(weights.read_bytes())
     data[-1] ^= 0xFF
     weights.write_bytes(bytes(data))
-    plan = crosseval.Plan(scenario="4lane", simulators=["sumo"], seeds={"sumo": [0]},
+    plan = both_simulators.Plan(scenario="4lane", simulators=["sumo"], seeds={"sumo": [0]},
                           progress=False)
     with pytest.raises(ArtifactError, match=r"bc/policy/policy\.safetensors: its sha256"):
-        crosseval.evaluate(entries, plan, log=lambda _: None)
+        both_simulators.evaluate(entries, plan, log=lambda _: None)

@@ -22,7 +22,7 @@ from sumo_grid.conf.schema import IppoConfig  # noqa: E402
 from sumo_grid.executor import Executor  # noqa: E402
 from sumo_grid.rl import training  # noqa: E402
 from sumo_grid.rl.env_pool import EnvPool, EnvSpec  # noqa: E402
-from sumo_grid.rollout import crosseval  # noqa: E402
+from sumo_grid.rollout import both_simulators  # noqa: E402
 from sumo_grid.rollout.catalogue import PolicyEntry  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -57,10 +57,10 @@ def test_evaluation_numbers_are_the_same_as_the_process_pool():
                PolicyEntry("idle", "reference", "none")]
     results = {}
     for executor in (LOCAL, RAY):
-        plan = crosseval.Plan("4lane", ["sumo"], {"sumo": [1_000_000, 1_000_001, 1_000_002]},
+        plan = both_simulators.Plan("4lane", ["sumo"], {"sumo": [1_000_000, 1_000_001, 1_000_002]},
                               {"sumo": SHORT}, n_envs=2, executor=executor,
                               progress=False)
-        results[executor.kind], _ = crosseval.evaluate(entries, plan, log=lambda _: None)
+        results[executor.kind], _ = both_simulators.evaluate(entries, plan, log=lambda _: None)
     assert len(results["ray"]) == 2 * 3 * 3  # policies x seeds x vehicles
     assert results["ray"]["return"].std() > 0  # random: the seeds differ
     pd.testing.assert_frame_equal(results["local"], results["ray"])

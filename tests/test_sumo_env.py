@@ -11,7 +11,7 @@ from traces import assert_same, random_trace
 import sumo_grid
 from sumo_grid.envs import common
 from sumo_grid.envs.common import Action
-from sumo_grid.envs.simulator import SimulatorInUseError
+from sumo_grid.envs.sumo_connection import SimulatorInUseError
 from sumo_grid.scenario.loader import SCENARIOS_DIR
 
 SHIPPED = sorted(p.stem for p in SCENARIOS_DIR.glob("*.xml") if "." not in p.stem)

@@ -46,11 +46,11 @@ from hydra.core.config_store import ConfigStore
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import OmegaConf
 
-from sumo_grid.grid.checkpoint import load, save
 from sumo_grid.grid.config import GridConfig, config_to_dict, load_preset
 from sumo_grid.grid.dataset import GridDataset
 from sumo_grid.grid.fitted import FittedGrid
 from sumo_grid.grid.model import GridModel
+from sumo_grid.grid.model_file import load, save
 from sumo_grid.grid.train import fit, fit_seeds, idle_cores
 
 SLOPES = (1.0, 0.0, -1.0)

@@ -35,7 +35,7 @@ import numpy as np
 
 from sumo_grid.envs import placement
 from sumo_grid.envs.base import AgentState, Command, DrivingEnv
-from sumo_grid.envs.simulator import Simulator, constants
+from sumo_grid.envs.sumo_connection import Simulator, constants
 from sumo_grid.scenario.model import DENSITY_MIN_GAP, Scenario
 
 AGENT_TYPE = "sumo_grid_agent"

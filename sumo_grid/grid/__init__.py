@@ -13,11 +13,11 @@ Typical use::
     reward = GeneralReward.from_file("run/grid/model")       # reward(s, a) in [-1, 1]
 """
 
-from sumo_grid.grid.checkpoint import GridFileError, load, save
 from sumo_grid.grid.config import GridConfig, MLPConfig, load_preset, preset_names
 from sumo_grid.grid.dataset import GridDataset
 from sumo_grid.grid.fitted import FittedGrid
 from sumo_grid.grid.model import GridModel
+from sumo_grid.grid.model_file import GridFileError, load, save
 from sumo_grid.grid.rescaling import Rescaling
 from sumo_grid.grid.reward import GeneralReward
 from sumo_grid.grid.train import fit, fit_general_only

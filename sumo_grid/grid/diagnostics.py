@@ -39,10 +39,10 @@ import numpy as np
 import pandas as pd
 import torch
 
-from sumo_grid.grid.checkpoint import load
 from sumo_grid.grid.dataset import GridDataset
 from sumo_grid.grid.fitted import FittedGrid
 from sumo_grid.grid.model import GridModel
+from sumo_grid.grid.model_file import load
 from sumo_grid.grid.reward import GeneralReward
 
 ModelLike = FittedGrid | GeneralReward | GridModel | str | Path

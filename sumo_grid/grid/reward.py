@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from sumo_grid.grid.checkpoint import load
 from sumo_grid.grid.fitted import FittedGrid
+from sumo_grid.grid.model_file import load
 
 # Batches up to this many rows are evaluated on a single CPU thread (see _general).
 _ONE_THREAD_ROWS = 64

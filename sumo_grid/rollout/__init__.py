@@ -8,7 +8,7 @@
   the expert bar and the one ``mean ± s.e.`` formatter;
 - ``evaluation``: the run's env spec (which options go to which simulator) and
   ``evaluate_teams``, the one way a stage evaluates;
-- ``catalogue`` and ``crosseval``: a run's policies, found through the method records,
+- ``catalogue`` and ``both_simulators``: a run's policies, found through the method records,
   evaluated in every simulator (the evaluate stage).
 """
 

@@ -12,7 +12,7 @@ from sumo_grid.atomic import write_text_atomic, write_with_atomic
 from sumo_grid.pipeline import StageContext, stage
 from sumo_grid.report.tables import headline_table
 from sumo_grid.rl import training
-from sumo_grid.rollout import crosseval
+from sumo_grid.rollout import both_simulators
 from sumo_grid.rollout.catalogue import discover
 from sumo_grid.rollout.evaluation import env_overrides
 from sumo_grid.scenario import load_scenario
@@ -35,17 +35,17 @@ def run(ctx: StageContext) -> dict[str, Any]:
     simulators = list(ecfg.simulators)
     duration = float(ecfg.duration) if ecfg.duration is not None else None
     overrides = {sim: env_overrides(cfg, sim, duration) for sim in simulators}
-    plan = crosseval.Plan(
+    plan = both_simulators.Plan(
         scenario=str(cfg.scenario), simulators=simulators,
         seeds={s: evaluation_seeds(int(cfg.seed), episodes[s]) for s in simulators},
         overrides=overrides, n_envs=training.n_processes(ecfg.n_envs),
         executor=executor.from_config(cfg),
         deterministic=bool(ecfg.deterministic), single_vehicle=bool(ecfg.single_vehicle),
         progress=bool(cfg.progress))
-    results, work = crosseval.evaluate(entries, plan)
+    results, work = both_simulators.evaluate(entries, plan)
     write_with_atomic(ctx.dir / "results.parquet",
                       lambda tmp: results.to_parquet(tmp, index=False))
-    aggregates = crosseval.aggregate(results, work["scenarios"]) if len(results) else {
+    aggregates = both_simulators.aggregate(results, work["scenarios"]) if len(results) else {
         "policies": {}, "methods": {}}
     table = headline_table(aggregates["policies"], simulators)
     # A method this run did not train is named, never left out in silence.
