@@ -17,7 +17,7 @@ import argparse
 import statistics
 import time
 
-from sumo_grid.rl.env_pool import EnvPool, EnvSpec
+from sumo_grid.envs.pool import EnvPool, EnvSpec
 
 
 def rate(pool: EnvPool, steps: int) -> tuple[float, float]:

@@ -100,7 +100,7 @@ def ippo_rate(simulator: str, updates: int, n_steps: int, n_envs: int,
               inline: bool = False) -> dict:
     """Train a fresh IPPO population: env steps/s and CPU-seconds per env step over the
     updates after the first, and the mean time breakdown per update."""
-    from sumo_grid.rl.env_pool import EnvPool
+    from sumo_grid.envs.pool import EnvPool
     from sumo_grid.rl.training import train
     from sumo_grid.rollout.evaluation import env_spec
 

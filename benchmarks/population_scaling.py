@@ -87,7 +87,7 @@ def ippo_update_seconds(scenario: str, learners: str, updates: int, n_envs: int,
                         extra: list[str]) -> tuple[float, int, dict[str, float]]:
     """Mean wall seconds per IPPO update (budget=default settings, then ``extra``
     overrides), the learner count and where an update's time went."""
-    from sumo_grid.rl.env_pool import EnvPool
+    from sumo_grid.envs.pool import EnvPool
     from sumo_grid.rl.training import train
     from sumo_grid.rollout.evaluation import env_spec
     from sumo_grid.run import compose

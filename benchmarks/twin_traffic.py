@@ -79,7 +79,7 @@ def env_rate(traffic: str, episodes: int) -> tuple[float, float, int]:
 
 def ippo_rate(traffic: str, updates: int, n_steps: int, n_envs: int) -> dict:
     """Train a fresh IPPO population in the twin with background model ``traffic``."""
-    from sumo_grid.rl.env_pool import EnvPool
+    from sumo_grid.envs.pool import EnvPool
     from sumo_grid.rl.training import train
     from sumo_grid.rollout.evaluation import env_spec
     from sumo_grid.run import compose

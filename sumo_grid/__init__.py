@@ -14,13 +14,13 @@ from sumo_grid.provenance import provenance
 from sumo_grid.scenario import Scenario, ScenarioError, load_scenario
 
 if TYPE_CHECKING:
-    from sumo_grid.rl.policy import NeuralPolicy
+    from sumo_grid.policies.folder import NeuralPolicy
 
 
 def load_policy(path: str | Path) -> NeuralPolicy:
-    """A saved policy folder as a ``NeuralPolicy`` (``sumo_grid.rl.policy.load_policy``;
+    """A saved policy folder as a ``NeuralPolicy`` (``sumo_grid.policies.folder.load_policy``;
     imported on first use, so ``import sumo_grid`` stays free of torch)."""
-    from sumo_grid.rl.policy import load_policy as load
+    from sumo_grid.policies.folder import load_policy as load
 
     return load(path)
 

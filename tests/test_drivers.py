@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from sumo_grid.envs.common import Action, KinematicsObserver
+from sumo_grid.policies.drivers import CarefulLaneKeeping, Overtaking
 from sumo_grid.rollout import run_episodes
-from sumo_grid.rollout.drivers import CarefulLaneKeeping, Overtaking
 
 
 def observation(scenario, lane: int, others: list[tuple[float, int, float]], speed=25.0):

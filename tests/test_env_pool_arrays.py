@@ -15,9 +15,9 @@ from gymnasium import spaces
 from sumo_grid.conf.schema import IppoConfig
 from sumo_grid.envs import common
 from sumo_grid.envs.common import REWARD_COMPONENTS
+from sumo_grid.envs.pool import EnvPool, EnvSpec
+from sumo_grid.policies.team import LearnerMap
 from sumo_grid.rl.cohort import Cohort
-from sumo_grid.rl.env_pool import EnvPool, EnvSpec
-from sumo_grid.rl.learners import LearnerMap
 
 # Short episodes with traffic, so that a few dozen steps cross an episode end.
 SHORT = {"duration": 6}

@@ -12,8 +12,8 @@ import sys
 
 import pytest
 
+from sumo_grid.envs.pool import EnvPool, EnvSpec
 from sumo_grid.executor import Executor, ExecutorError
-from sumo_grid.rl.env_pool import EnvPool, EnvSpec
 
 WITHOUT_RAY = "import sys; sys.modules['ray'] = None; "
 
@@ -25,7 +25,7 @@ def python(code: str) -> subprocess.CompletedProcess:
 
 def test_importing_sumo_grid_does_not_import_ray():
     proc = python("import sys, sumo_grid, sumo_grid.run, sumo_grid.sweep, "
-                  "sumo_grid.rl.env_pool, sumo_grid.rollout.both_simulators, sumo_grid.stages; "
+                  "sumo_grid.envs.pool, sumo_grid.rollout.both_simulators, sumo_grid.stages; "
                   "print(sorted(m for m in sys.modules if m == 'ray' or "
                   "m.startswith('ray.')))")
     assert proc.returncode == 0, proc.stderr

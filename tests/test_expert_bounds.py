@@ -8,8 +8,9 @@ from gymnasium import spaces
 
 from sumo_grid.analysis.expert_bounds import teams
 from sumo_grid.conf.schema import IppoConfig
-from sumo_grid.rl.learners import LearnerMap, build_learner
-from sumo_grid.rl.policy import save_policy
+from sumo_grid.policies.folder import save_policy
+from sumo_grid.policies.team import LearnerMap
+from sumo_grid.rl.learners import build_learner
 
 
 def test_group_learners_are_found_through_learners_json(tmp_path, scenario):

@@ -19,9 +19,9 @@ from sumo_grid.data.writer import RecordingWriter
 from sumo_grid.grid import GridDataset
 from sumo_grid.grid.assessment import summarise_route
 from sumo_grid.grid.diagnostics import route_figures
+from sumo_grid.policies import RandomPolicy
 from sumo_grid.rollout import run_episodes
 from sumo_grid.rollout.metrics import summarise, vehicle_episodes
-from sumo_grid.rollout.policy import RandomPolicy
 
 
 @pytest.fixture(scope="module")

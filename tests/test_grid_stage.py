@@ -14,12 +14,12 @@ from sumo_grid.conf.schema import RunConfig
 from sumo_grid.data import plan_shards
 from sumo_grid.data.writer import RecordingWriter
 from sumo_grid.envs.common import REWARD_COMPONENTS
+from sumo_grid.envs.pool import EnvPool, EnvSpec
 from sumo_grid.grid import GeneralReward, GridDataset, fit, load, load_preset, save
 from sumo_grid.grid.diagnostics import score_general, state_overlap
 from sumo_grid.pipeline import StageContext
-from sumo_grid.rl.env_pool import EnvPool, EnvSpec
+from sumo_grid.policies import RandomPolicy
 from sumo_grid.rollout import run_episodes
-from sumo_grid.rollout.policy import RandomPolicy
 from sumo_grid.stages import grid as grid_stage
 
 META = {"run_id": "synthetic", "simulator": "sumo", "scenario": "4lane"}

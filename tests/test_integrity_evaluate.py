@@ -11,8 +11,8 @@ from gymnasium import spaces
 
 from sumo_grid.conf.schema import IppoConfig
 from sumo_grid.integrity import ArtifactError
+from sumo_grid.policies.folder import save_policy
 from sumo_grid.rl.learners import build_learner
-from sumo_grid.rl.policy import save_policy
 from sumo_grid.rollout import both_simulators
 from sumo_grid.rollout.catalogue import discover
 

@@ -27,7 +27,7 @@ from conftest import run_pipeline
 
 import sumo_grid
 from sumo_grid.pipeline import finished_print
-from sumo_grid.rl.policy import load_policy, save_policy
+from sumo_grid.policies.folder import load_policy, save_policy
 from sumo_grid.study.layout import RunLayout
 
 ARGS = ("scenario=4lane", "simulator=sumo", "budget=tiny")  # the tiny_run's command

@@ -15,8 +15,8 @@ import sumo_grid
 from sumo_grid.data import plan_shards, read_recordings
 from sumo_grid.data.writer import RecordingWriter
 from sumo_grid.integrity import ArtifactError, sha256_file
+from sumo_grid.policies import RandomPolicy
 from sumo_grid.rollout import run_episodes
-from sumo_grid.rollout.policy import RandomPolicy
 
 
 @pytest.fixture(scope="module")

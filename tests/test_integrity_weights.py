@@ -15,10 +15,10 @@ from gymnasium import spaces
 
 from sumo_grid.conf.schema import IppoConfig
 from sumo_grid.integrity import DIGEST_KEY, ArtifactError, ArtifactWarning, sha256_file
+from sumo_grid.policies.folder import load_policy, save_policy
 from sumo_grid.rl.airl import AirlDiscriminator, load_reward, save_reward
 from sumo_grid.rl.checkpoint import load_weights, save_torch_atomic
 from sumo_grid.rl.learners import build_learner
-from sumo_grid.rl.policy import load_policy, save_policy
 
 SPACE = spaces.Box(-1, 1, (5, 5), np.float32)
 

@@ -12,12 +12,13 @@ from stable_baselines3.common.buffers import RolloutBuffer
 
 from sumo_grid.conf.schema import IppoConfig
 from sumo_grid.envs import common
+from sumo_grid.envs.pool import EnvPool, EnvSpec
+from sumo_grid.policies.folder import load_policy
+from sumo_grid.policies.team import LearnerMap
 from sumo_grid.rl import checkpoint as ckpt
 from sumo_grid.rl import training
 from sumo_grid.rl.cohort import Cohort
-from sumo_grid.rl.env_pool import EnvPool, EnvSpec
-from sumo_grid.rl.learners import LearnerMap, build_learner
-from sumo_grid.rl.policy import load_policy
+from sumo_grid.rl.learners import build_learner
 from sumo_grid.rl.trajectory import Trajectories
 from sumo_grid.rollout import run_episodes
 

@@ -10,9 +10,11 @@ from omegaconf import OmegaConf
 from safetensors.torch import load_file
 
 from sumo_grid.conf.schema import IppoConfig
+from sumo_grid.envs.pool import EnvPool, EnvSpec
 from sumo_grid.grid import GeneralReward, GridDataset, fit, load_preset
+from sumo_grid.policies.folder import load_policy
+from sumo_grid.policies.team import LearnerMap
 from sumo_grid.rl import training
-from sumo_grid.rl.env_pool import EnvPool, EnvSpec
 from sumo_grid.rl.general_reward_hook import GeneralRewardRelabel
 from sumo_grid.rl.kl_control import (
     GeneralPlusHeldOutLane,
@@ -20,8 +22,6 @@ from sumo_grid.rl.kl_control import (
     KLControl,
     kl_bonus,
 )
-from sumo_grid.rl.learners import LearnerMap
-from sumo_grid.rl.policy import load_policy
 from sumo_grid.rl.trajectory import Trajectories
 
 OBS = spaces.Box(-1.0, 1.0, shape=(5, 5), dtype=np.float32)

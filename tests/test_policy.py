@@ -13,8 +13,10 @@ from gymnasium import spaces
 
 import sumo_grid
 from sumo_grid.conf.schema import IppoConfig
-from sumo_grid.rl.learners import LearnerMap, build_learner
-from sumo_grid.rl.policy import export_sb3_zip, load_policy, sample_inverse_cdf, save_policy
+from sumo_grid.policies.folder import load_policy, sample_inverse_cdf, save_policy
+from sumo_grid.policies.team import LearnerMap
+from sumo_grid.rl.learners import build_learner
+from sumo_grid.rl.sb3_adapter import export_sb3_zip
 from sumo_grid.rl.stacked import StackedPolicies
 
 SPACE = spaces.Box(-1, 1, (5, 5), np.float32)

@@ -21,9 +21,9 @@ import torch
 import sumo_grid
 from sumo_grid.conf.schema import IppoConfig
 from sumo_grid.envs.common import KinematicsObserver
+from sumo_grid.envs.pool import EnvPool, EnvSpec
+from sumo_grid.policies.team import LearnerMap
 from sumo_grid.rl import training
-from sumo_grid.rl.env_pool import EnvPool, EnvSpec
-from sumo_grid.rl.learners import LearnerMap
 from sumo_grid.scenario import ScenarioError
 from sumo_grid.scenario.loader import SCENARIOS_DIR, describe
 from sumo_grid.scenario.population import population_csv, preference_key, quota_counts

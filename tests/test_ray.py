@@ -19,9 +19,9 @@ import pytest
 ray = pytest.importorskip("ray")
 
 from sumo_grid.conf.schema import IppoConfig  # noqa: E402
+from sumo_grid.envs.pool import EnvPool, EnvSpec  # noqa: E402
 from sumo_grid.executor import Executor  # noqa: E402
 from sumo_grid.rl import training  # noqa: E402
-from sumo_grid.rl.env_pool import EnvPool, EnvSpec  # noqa: E402
 from sumo_grid.rollout import both_simulators  # noqa: E402
 from sumo_grid.rollout.catalogue import PolicyEntry  # noqa: E402
 

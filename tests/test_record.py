@@ -15,10 +15,10 @@ from sumo_grid.data import writer as writer_mod
 from sumo_grid.data.schema import SCHEMA_VERSION
 from sumo_grid.data.writer import RecordingWriter
 from sumo_grid.envs.common import REWARD_COMPONENTS
+from sumo_grid.envs.pool import EnvPool, EnvSpec
 from sumo_grid.grid import GridDataset
-from sumo_grid.rl.env_pool import EnvPool, EnvSpec
+from sumo_grid.policies import RandomPolicy
 from sumo_grid.rollout import run_episodes
-from sumo_grid.rollout.policy import RandomPolicy
 
 META = {"run_id": "test-run", "simulator": "sumo", "scenario": "4lane"}
 REQUIRED = ["run_id", "simulator", "scenario", "checkpoint", "seed", "episode", "t", "agent",

@@ -19,8 +19,8 @@ from sumo_grid.data import columns, plan_shards, read_recordings
 from sumo_grid.data.schema import ADDED, METADATA_PREFIX, SCHEMA_VERSION
 from sumo_grid.data.writer import RecordingWriter
 from sumo_grid.grid import GridDataset
+from sumo_grid.policies import RandomPolicy
 from sumo_grid.rollout import run_episodes
-from sumo_grid.rollout.policy import RandomPolicy
 
 ROUTE_COLUMNS = ["preferred_route", "route", "on_preferred_route"]
 

@@ -76,7 +76,7 @@ def test_video_is_deterministic(tmp_path):
 def test_video_films_the_runners_episode():
     """A stochastic policy's video is the episode the runner (and so the evaluation) ran
     on that seed: a frame after the reset and one per decision of that episode."""
-    from sumo_grid.rollout.policy import builtin
+    from sumo_grid.policies import builtin
     from sumo_grid.rollout.runner import run_episodes
     from sumo_grid.rollout.video import episode_frames
 

@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from sumo_grid.policies import RandomPolicy, sample_actions
 from sumo_grid.rollout import metrics
-from sumo_grid.rollout.policy import RandomPolicy, sample_actions
 
 
 def step(agent, p, seed, t, lane, hs, crashed=False, speed=25.0):

@@ -9,9 +9,9 @@ import pandas as pd
 
 import sumo_grid
 from sumo_grid.data import columns
-from sumo_grid.rl.env_pool import EnvPool, EnvSpec
+from sumo_grid.envs.pool import EnvPool, EnvSpec
+from sumo_grid.policies import LaneKeeping, RandomPolicy
 from sumo_grid.rollout import LocalPool, builtin_team, run_episodes
-from sumo_grid.rollout.policy import LaneKeeping, RandomPolicy
 
 SHORT = {"duration": 5}
 SEEDS = [11, 12, 13]

@@ -14,9 +14,9 @@ from omegaconf import OmegaConf
 import sumo_grid
 from sumo_grid.envs import common
 from sumo_grid.pipeline import StageContext
+from sumo_grid.policies.folder import save_policy
 from sumo_grid.report.crosssim import build_report, table1_rows
 from sumo_grid.rl.bc import build_policy
-from sumo_grid.rl.policy import save_policy
 from sumo_grid.stages import evaluate as evaluate_stage
 from sumo_grid.study import methods
 from sumo_grid.study.layout import RunLayout

@@ -2,7 +2,7 @@
 
 The bar (own lane >= 0.7 of the steps, crash rate <= 0.35, mean speed above the random
 policy's) is checked here for reference drivers that read only their own observation
-(``sumo_grid.rollout.drivers``), next to the random policy and, with ``--run``, a run's IPPO
+(``sumo_grid.policies.drivers``), next to the random policy and, with ``--run``, a run's IPPO
 population::
 
     python -m sumo_grid.analysis.expert_bounds --episodes 100 --out docs/results/expert_bounds.md
@@ -20,11 +20,11 @@ from pathlib import Path
 import pandas as pd
 
 from sumo_grid.atomic import write_text_atomic
-from sumo_grid.rl.env_pool import EnvPool, EnvSpec
+from sumo_grid.envs.pool import EnvPool, EnvSpec
+from sumo_grid.policies import Policy, RandomPolicy
+from sumo_grid.policies.drivers import CarefulLaneKeeping, Overtaking
+from sumo_grid.policies.team import load_team
 from sumo_grid.rollout import metrics, run_episodes
-from sumo_grid.rollout.catalogue import load_experts
-from sumo_grid.rollout.drivers import CarefulLaneKeeping, Overtaking
-from sumo_grid.rollout.policy import Policy, RandomPolicy
 from sumo_grid.scenario.model import Scenario
 from sumo_grid.seeding import evaluation_seeds
 
@@ -43,7 +43,7 @@ def teams(scenario: Scenario, run: Path | None) -> dict[str, dict[str, Policy]]:
             a.name: Overtaking(a.preferred_lane, scenario, trigger=trigger) for a in agents}
     if run is not None:
         # learners.json maps agents to learners (ippo.learners=group shares one per group)
-        out[f"IPPO ({run})"] = load_experts(run)
+        out[f"IPPO ({run})"] = load_team(run)
     return out
 
 

@@ -2,7 +2,7 @@
 
     python -m sumo_grid.analysis.parity_report --scenario 4lane --episodes 10 [--out outputs/parity]
 
-Policies (``sumo_grid.rollout.policy``): IDLE, always FASTER, uniformly random, and the
+Policies (``sumo_grid.policies``): IDLE, always FASTER, uniformly random, and the
 lane-keeping rule (go to the preferred lane, then hold it at the top of the ladder). Each
 runs ``--episodes`` episodes per simulator from the same seeds with the one episode runner
 (``sumo_grid.rollout.run_episodes``): each agent draws from its own generator seeded by

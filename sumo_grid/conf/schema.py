@@ -20,7 +20,7 @@ class RolloutConfig:
     episodes: int = 3
     """Episodes per policy."""
     policies: list[str] = field(default_factory=lambda: ["idle", "random"])
-    """Built-in policies (``sumo_grid.rollout.policy.BUILTIN``): idle, faster, random,
+    """Built-in policies (``sumo_grid.policies.BUILTIN``): idle, faster, random,
     lane_keeping."""
     duration: float | None = None
     """Episode length override in seconds (None: the scenario's)."""

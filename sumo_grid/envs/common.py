@@ -251,3 +251,46 @@ def combine_reward(
         span = hi - lo
         general, specific = (general - lo) / span, specific / span
     return general + specific, general, specific
+
+
+# --- headway, read from an observation ---------------------------------------------------
+
+class HeadwayReader:
+    """The time headway to the leader in the ego's lane, read from Kinematics observations
+    (the same in both simulators, since both build the same observation)::
+
+        headway = (leader's x - ego x - vehicle length) / max(ego speed, 1 m/s)
+
+    the leader being the nearest present vehicle ahead whose lateral offset is under half
+    a lane; +inf where none is seen."""
+
+    FEATURES = ("presence", "x", "y", "vx")
+
+    def __init__(self, scenario: Scenario) -> None:
+        features = list(scenario.observation.features)
+        missing = [f for f in self.FEATURES if f not in features]
+        if missing:
+            raise ValueError(f"the headway is read from presence, x, y and vx in the "
+                             f"observation; the scenario's observation lacks {missing}")
+        self._col = {f: features.index(f) for f in self.FEATURES}
+        self._range = scenario.feature_ranges()
+        self._normalized = bool(scenario.observation.normalize)
+        self._half_lane = 0.5 * float(scenario.network.lane_width)
+        self._length = float(scenario.population.vtype.length)
+
+    def metres(self, obs: np.ndarray, feature: str) -> np.ndarray:
+        """Column ``feature`` of observation rows, un-normalised to metres (m/s)."""
+        v = obs[..., self._col[feature]].astype(np.float64)
+        if not self._normalized:
+            return v
+        lo, hi = self._range[feature]
+        return (v + 1.0) * 0.5 * (hi - lo) + lo
+
+    def headway(self, obs: np.ndarray) -> np.ndarray:
+        """Time headway (s) for each observation (T, V, F); +inf where no leader is seen."""
+        present = obs[:, 1:, self._col["presence"]] > 0.5
+        dx, dy = self.metres(obs[:, 1:], "x"), self.metres(obs[:, 1:], "y")
+        speed = np.maximum(self.metres(obs[:, 0], "vx"), 1.0)
+        ahead = present & (dx > 0) & (np.abs(dy) < self._half_lane)
+        gap = np.where(ahead, dx - self._length, np.inf).min(axis=1)
+        return np.maximum(gap, 0.0) / speed

@@ -195,7 +195,7 @@ def frame_strip(runs: list[Any], scenario, path: Path, frames_per_sim: int = 3) 
 
     from sumo_grid.envs import make_env
     from sumo_grid.envs.render import AGENT_COLOURS, OTHER
-    from sumo_grid.rl.policy import load_policy
+    from sumo_grid.policies.folder import load_policy
     from sumo_grid.rollout.evaluation import env_overrides
 
     run = next((r for r in runs if (RunLayout(r.dir).policy("generalist") / "policy.json"

@@ -4,7 +4,7 @@ Layout under a training folder::
 
     learners.json                            which learner drives which agent
     checkpoints/update_000010/<learner>/     each learner's policy after 10 updates, a
-                                             policy folder (``rl.policy``: safetensors +
+                                             policy folder (``policies.folder``: safetensors +
                                              json), loadable with ``load_policy``
     resume.pt                                everything needed to continue: every
                                              learner's weights and optimiser state,
@@ -60,7 +60,7 @@ def save_checkpoint(root: Path, update: int, policies: dict[str, Any], *, scenar
     The folder is assembled under a temporary name and renamed into place, so a reader
     sees every learner's policy or no checkpoint at all.
     """
-    from sumo_grid.rl.policy import save_policy
+    from sumo_grid.policies.folder import save_policy
 
     final = root / checkpoint_name(update)
     with atomic_dir(final) as tmp:  # a rerun of the same update replaces the old folder

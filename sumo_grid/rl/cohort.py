@@ -24,11 +24,12 @@ import torch
 from gymnasium import spaces
 
 from sumo_grid.envs.common import REWARD_COMPONENTS, Action
+from sumo_grid.envs.pool import EnvPool
+from sumo_grid.policies.folder import NeuralPolicy
+from sumo_grid.policies.team import LearnerMap
 from sumo_grid.rl import checkpoint as ckpt
-from sumo_grid.rl.env_pool import EnvPool
 from sumo_grid.rl.episode_stats import EpisodeStats
-from sumo_grid.rl.learners import LearnerMap, build_learner
-from sumo_grid.rl.policy import NeuralPolicy
+from sumo_grid.rl.learners import build_learner
 from sumo_grid.rl.stacked import StackedPolicies
 from sumo_grid.rl.trajectory import RolloutBatch, Trajectories
 from sumo_grid.seeding import seed_everything, training_seed

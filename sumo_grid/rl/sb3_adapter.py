@@ -12,6 +12,7 @@ sumo_grid uses them.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import torch
@@ -19,6 +20,8 @@ from gymnasium import spaces
 from stable_baselines3 import PPO
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.logger import Logger
+
+from sumo_grid.atomic import atomic_file
 
 
 def new_ppo(obs_space: spaces.Space, act_space: spaces.Space, policy_kwargs: dict[str, Any],
@@ -84,3 +87,21 @@ class PpoLearner:
     def load_weights(self, state_dict: dict[str, torch.Tensor]) -> None:
         """Warm start: take these policy weights (the optimiser starts afresh)."""
         self.model.policy.load_state_dict(state_dict)
+
+
+def export_sb3_zip(policy_folder: str | Path, zip_path: str | Path,
+                   **ppo_kwargs: Any) -> Path:
+    """Write the policy in ``policy_folder`` as an SB3 ``.zip`` that ``PPO.load`` reads
+    (``ppo_kwargs``: hyperparameters stored with it, e.g. ``learning_rate``)."""
+    from sumo_grid.policies.folder import load_policy, policy_kwargs
+
+    neural = load_policy(policy_folder)
+    meta = neural.meta
+    model = new_ppo(neural.module.observation_space, neural.module.action_space,
+                    policy_kwargs(meta["net_arch"], meta.get("obs_scale"),
+                                  meta.get("activation", "tanh")), **ppo_kwargs)
+    model.policy.load_state_dict(neural.module.state_dict())
+    zip_path = Path(zip_path)
+    with atomic_file(zip_path, "wb") as fh:
+        model.save(fh)
+    return zip_path

@@ -22,7 +22,7 @@ import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import FlattenExtractor
 
-from sumo_grid.rl.policy import ScaledFlatten
+from sumo_grid.policies.folder import ScaledFlatten
 
 
 def _mlp(seq: torch.nn.Sequential) -> tuple[list[torch.nn.Linear], list[torch.nn.Module]]:

@@ -65,11 +65,11 @@ from tqdm import tqdm
 
 from sumo_grid.atomic import write_text_atomic
 from sumo_grid.envs import common
+from sumo_grid.envs.pool import EnvPool
+from sumo_grid.policies.folder import NeuralPolicy, load_policy, save_policy
+from sumo_grid.policies.team import LearnerMap
 from sumo_grid.rl import checkpoint as ckpt
 from sumo_grid.rl.cohort import Cohort, Relabel
-from sumo_grid.rl.env_pool import EnvPool
-from sumo_grid.rl.learners import LearnerMap
-from sumo_grid.rl.policy import NeuralPolicy, load_policy, save_policy
 
 
 def n_processes(requested: int | None) -> int:

@@ -1,7 +1,7 @@
-"""Policies, the one episode runner, and the metrics every reported figure comes from.
+"""The one episode runner, the metrics every reported figure comes from, and evaluation.
 
-- ``policy``: the ``Policy`` protocol and its one sampling rule, and the built-in
-  idle/faster/random/lane_keeping policies (learned policies: ``sumo_grid.load_policy``);
+- the ``Policy`` protocol and the built-in policies, re-exported from
+  ``sumo_grid.policies`` (learned policies: ``sumo_grid.load_policy``);
 - ``runner``: ``run_episodes`` over one environment or an ``EnvPool`` of workers, whose
   rows are the recording rows;
 - ``metrics``: per vehicle-episode figures and their aggregates (the paper's definitions),
@@ -12,7 +12,7 @@
   evaluated in every simulator (the evaluate stage).
 """
 
-from sumo_grid.rollout.policy import (
+from sumo_grid.policies import (
     BUILTIN,
     Policy,
     SB3Policy,

@@ -18,12 +18,12 @@ from typing import Any
 import pandas as pd
 from tqdm import tqdm
 
+from sumo_grid.envs.pool import EnvPool, EnvSpec
 from sumo_grid.executor import Executor
-from sumo_grid.rl.env_pool import EnvPool, EnvSpec
+from sumo_grid.policies import Policy, builtin_team
 from sumo_grid.rollout import metrics
 from sumo_grid.rollout.catalogue import PolicyEntry
 from sumo_grid.rollout.evaluation import team_episodes, team_of
-from sumo_grid.rollout.policy import Policy, builtin_team
 
 ID_COLUMNS: tuple[str, ...] = ("policy", "method", "kind", "trained_in", "simulator", "seed",
                                "episode", "vehicle", "n_vehicles", "scenario",
@@ -31,9 +31,9 @@ ID_COLUMNS: tuple[str, ...] = ("policy", "method", "kind", "trained_in", "simula
 
 
 def policy_loader() -> Callable[[Any], Policy] | None:
-    """``load_policy`` of ``sumo_grid.rl.policy`` (None while it is not installed)."""
+    """``load_policy`` of ``sumo_grid.policies.folder`` (None while it is not installed)."""
     try:
-        from sumo_grid.rl.policy import load_policy
+        from sumo_grid.policies.folder import load_policy
     except ImportError:
         return None
     return load_policy
@@ -101,7 +101,7 @@ def evaluate(entries: list[PolicyEntry], plan: Plan,
         if e.path is None:
             continue
         if load is None:
-            failed.append(f"{e.name}: sumo_grid.rl.policy.load_policy is not available")
+            failed.append(f"{e.name}: sumo_grid.policies.folder.load_policy is not available")
             continue
         loaded[e.name] = load(e.path)  # a folder that does not load fails the stage
     for line in failed:

@@ -1,6 +1,6 @@
 """Every policy a run produced, found through the method records
 (``sumo_grid.study.methods``) and the run layout (``sumo_grid.study.layout``), plus the
-reference policies; and the one way to load the IPPO team from a run (``load_experts``).
+reference policies; and the one way to load the IPPO team from a run (``load_team``).
 
 Each learned policy is a ``load_policy`` folder (``policy.json`` + ``policy.safetensors``)
 at its method's ``folder``; the IPPO experts are one folder per learner under
@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from sumo_grid.integrity import ArtifactError
-from sumo_grid.rl.learners import LearnerMap
+from sumo_grid.policies.team import LearnerMap
 from sumo_grid.study.layout import RunLayout
 from sumo_grid.study.methods import of_kind
 
@@ -62,7 +62,7 @@ def is_policy_folder(path: Path) -> bool:
 def trained_in(path: Path, default: str) -> str:
     """The ``trained_in`` of a policy folder's metadata (``default`` when it has none);
     a ``policy.json`` that does not read is an ``ArtifactError``."""
-    from sumo_grid.rl.policy import read_meta
+    from sumo_grid.policies.folder import read_meta
 
     meta: dict[str, Any] = read_meta(path)
     return str(meta.get("trained_in") or default)
@@ -108,14 +108,3 @@ def expert_folders(layout: RunLayout, agents: list[str]) -> dict[str, Path]:
     learners = layout.learners_json
     owner = dict(LearnerMap.from_json(learners.read_text()).pairs) if learners.is_file() else {}
     return {a: layout.expert_policy(owner.get(a, a)) for a in agents}
-
-
-def load_experts(run_dir: Path) -> dict[str, Any]:
-    """The run's final IPPO population, agent -> its policy (agents sharing a learner
-    share one policy object, so the runner batches them)."""
-    from sumo_grid.rl.policy import load_policy
-
-    layout = RunLayout(run_dir)
-    mapping = LearnerMap.from_json(layout.learners_json.read_text())
-    loaded = {name: load_policy(layout.expert_policy(name)) for name in mapping.learners}
-    return {a: loaded[mapping[a]] for a in mapping.agents}

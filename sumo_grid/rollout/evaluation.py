@@ -17,9 +17,9 @@ import pandas as pd
 from omegaconf import OmegaConf
 
 from sumo_grid import executor
-from sumo_grid.rl.env_pool import EnvSpec
+from sumo_grid.envs.pool import EnvSpec
+from sumo_grid.policies import Policy
 from sumo_grid.rollout import metrics
-from sumo_grid.rollout.policy import Policy
 from sumo_grid.rollout.runner import run_episodes
 from sumo_grid.seeding import evaluation_seeds
 
@@ -106,8 +106,8 @@ def evaluate_run(cfg: Any, make_teams: Callable[[Any], dict[str, dict[str, Polic
     episodes ran in, the seeds)."""
     seeds = eval_seeds(cfg)
     if pool is None:
+        from sumo_grid.envs.pool import EnvPool
         from sumo_grid.rl import training
-        from sumo_grid.rl.env_pool import EnvPool
 
         with EnvPool(env_spec(cfg, eval_duration(cfg)),
                      training.n_processes(cfg.ippo.n_envs)) as opened:

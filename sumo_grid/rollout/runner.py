@@ -18,8 +18,8 @@ import numpy as np
 
 from sumo_grid.envs.base import DrivingEnv
 from sumo_grid.envs.common import REWARD_COMPONENTS
-from sumo_grid.rl.env_pool import EnvPool, StepResult
-from sumo_grid.rollout.policy import Policy
+from sumo_grid.envs.pool import EnvPool, StepResult
+from sumo_grid.policies import Policy
 
 
 class LocalPool:

@@ -20,7 +20,7 @@ import numpy as np
 
 from sumo_grid.envs.base import DrivingEnv
 from sumo_grid.envs.render import write_video
-from sumo_grid.rollout.policy import Policy, builtin
+from sumo_grid.policies import Policy, builtin
 from sumo_grid.rollout.runner import LocalPool, run_episodes
 
 

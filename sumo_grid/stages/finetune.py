@@ -27,18 +27,17 @@ import numpy as np
 import pandas as pd
 
 from sumo_grid.atomic import write_text_atomic, write_with_atomic
+from sumo_grid.envs.pool import EnvPool
 from sumo_grid.pipeline import StageContext, stage
+from sumo_grid.policies.folder import load_policy
+from sumo_grid.policies.team import LearnerMap, load_team
 from sumo_grid.report.figures import LINE_STYLES
 from sumo_grid.report.tables import publish_tables
 from sumo_grid.rl import training
-from sumo_grid.rl.env_pool import EnvPool
 from sumo_grid.rl.kl_control import GeneralPlusHeldOutLane, HeldOutLane, KLControl, lane_coefficient
-from sumo_grid.rl.learners import LearnerMap
-from sumo_grid.rl.policy import load_policy
 from sumo_grid.rl.ppo_settings import env_steps, ppo_settings
 from sumo_grid.rl.trajectory import RolloutBatch
 from sumo_grid.rollout import SB3Policy, builtin_team, metrics
-from sumo_grid.rollout.catalogue import load_experts
 from sumo_grid.rollout.evaluation import (
     env_spec,
     eval_deterministic,
@@ -121,7 +120,7 @@ def ippo_wrong_expert(ctx: StageContext, pool: Any, scenario: Any, lane: int,
     if not prefers:
         return None, {"ippo_agent": None, "reason": f"no IPPO agent prefers lane {lane}"}
     agent = prefers[0]
-    demos = load_experts(ctx.run_dir)
+    demos = load_team(ctx.run_dir)
     teams = {"ippo": demos, "random": builtin_team("random", scenario)}
     _, eps = evaluate_teams(pool, teams, eval_seeds(ctx.cfg), deterministic=deterministic)
     figures = {}

@@ -16,17 +16,16 @@ from __future__ import annotations
 
 from typing import Any
 
+from sumo_grid.envs.pool import EnvPool
 from sumo_grid.grid import GeneralReward
 from sumo_grid.pipeline import StageContext, stage
+from sumo_grid.policies.folder import load_policy
+from sumo_grid.policies.team import LearnerMap, load_team
 from sumo_grid.report.tables import publish_tables
 from sumo_grid.rl import training
-from sumo_grid.rl.env_pool import EnvPool
 from sumo_grid.rl.general_reward_hook import GeneralRewardRelabel
-from sumo_grid.rl.learners import LearnerMap
-from sumo_grid.rl.policy import load_policy
 from sumo_grid.rl.ppo_settings import ppo_settings
 from sumo_grid.rollout import builtin_team
-from sumo_grid.rollout.catalogue import load_experts
 from sumo_grid.rollout.evaluation import env_spec, evaluate_run, team_of
 from sumo_grid.stages.resume import run_key
 from sumo_grid.study.layout import RunLayout
@@ -55,7 +54,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
     generalist = load_policy(layout.policy("generalist"))
     summaries, episodes, scenario, seeds = evaluate_run(cfg, lambda pool: {
         "GRID generalist": team_of(generalist, agents),
-        "IPPO demonstrators": load_experts(ctx.run_dir),
+        "IPPO demonstrators": load_team(ctx.run_dir),
         "IDLE": builtin_team("idle", pool.scenario)})
     caption = (f"GRID generalist vs the IPPO demonstrators and IDLE, {cfg.scenario} "
                f"({cfg.simulator}), {len(seeds)} evaluation seeds, every controlled vehicle "

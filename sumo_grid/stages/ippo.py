@@ -15,7 +15,9 @@ import pandas as pd
 from omegaconf import OmegaConf
 
 from sumo_grid.atomic import write_text_atomic
+from sumo_grid.envs.pool import EnvPool
 from sumo_grid.pipeline import StageContext, stage
+from sumo_grid.policies import RandomPolicy
 from sumo_grid.report.population import (
     agent_table,
     lane_counts_table,
@@ -23,11 +25,9 @@ from sumo_grid.report.population import (
     plot_agent_occupancy,
 )
 from sumo_grid.rl import training as lockstep
-from sumo_grid.rl.env_pool import EnvPool
 from sumo_grid.rl.shaping import HeadwayShaping
 from sumo_grid.rollout import metrics
 from sumo_grid.rollout.evaluation import env_spec, team_episodes, team_of
-from sumo_grid.rollout.policy import RandomPolicy
 from sumo_grid.seeding import evaluation_seeds
 
 # Settings that change what training does; ``updates`` and ``checkpoints`` are left out so

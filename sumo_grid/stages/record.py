@@ -11,9 +11,9 @@ import pandas as pd
 from tqdm import tqdm
 
 from sumo_grid.data import RecordingWriter, plan_shards, read_recordings
+from sumo_grid.envs.pool import EnvPool
 from sumo_grid.pipeline import StageContext, stage
 from sumo_grid.rl import training as lockstep
-from sumo_grid.rl.env_pool import EnvPool
 from sumo_grid.rollout import run_episodes
 from sumo_grid.rollout.evaluation import env_spec
 from sumo_grid.scenario import load_scenario

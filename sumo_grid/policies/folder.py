@@ -18,9 +18,9 @@ a folder saved before digests existed loads with an ``ArtifactWarning``. It retu
 ``NeuralPolicy``, which follows the Policy protocol of ``sumo_grid.rollout``
 (``act(obs, *, deterministic, rng)``) and adds ``log_prob``,
 ``probs``, ``value``, ``meta`` and ``sb3_policy`` (a trainable copy, for warm starts and
-KL priors). ``export_sb3_zip`` writes the same policy as a ``.zip`` that SB3's
-``PPO.load`` reads, for users of plain SB3 (loading a ``.zip`` unpickles part of it, which
-is why the study itself never reads one).
+KL priors). ``sumo_grid.rl.sb3_adapter.export_sb3_zip`` writes the same policy as a ``.zip`` that
+SB3's ``PPO.load`` reads, for users of plain SB3 (loading a ``.zip`` unpickles part of it,
+which is why the study itself never reads one).
 
 Sampling (``deterministic=False``) takes exactly one ``rng.random()`` draw per row and
 inverts the cumulative action probabilities, as the built-in random policy does, so that
@@ -40,7 +40,7 @@ from gymnasium import spaces
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor
 
-from sumo_grid.atomic import atomic_dir, atomic_file, write_json_atomic
+from sumo_grid.atomic import atomic_dir, write_json_atomic
 from sumo_grid.integrity import DIGEST_KEY, ArtifactError, load_tensors, sha256_file
 
 FORMAT = "sumo_grid.policy"
@@ -144,7 +144,7 @@ def read_meta(folder: str | Path) -> dict[str, Any]:
     path = folder / META
     if not path.is_file():
         raise FileNotFoundError(f"{folder} is not a policy folder: {META} is missing "
-                                f"(policies are written by sumo_grid.rl.policy.save_policy)")
+                                f"(policies are written by sumo_grid.policies.folder.save_policy)")
     try:
         meta = json.loads(path.read_text())
     except json.JSONDecodeError as err:
@@ -226,8 +226,8 @@ def sample_inverse_cdf(probs: np.ndarray,
                        rng: np.random.Generator | Sequence[np.random.Generator] | None
                        ) -> np.ndarray:
     """One uniform draw per row, inverted through the row's cumulative probabilities (the
-    Policy protocol's one sampling rule, ``sumo_grid.rl.sampling.sample_actions``)."""
-    from sumo_grid.rl.sampling import sample_actions
+    Policy protocol's one sampling rule, ``sumo_grid.policies.protocol.sample_actions``)."""
+    from sumo_grid.policies.protocol import sample_actions
 
     return sample_actions(probs, deterministic=False, rng=rng)
 
@@ -246,21 +246,3 @@ def load_policy(path: str | Path) -> NeuralPolicy:
                                               f"in {META}: {' '.join(str(err).split())}"
                             ) from None
     return NeuralPolicy(policy, meta)
-
-
-def export_sb3_zip(policy_folder: str | Path, zip_path: str | Path,
-                   **ppo_kwargs: Any) -> Path:
-    """Write the policy in ``policy_folder`` as an SB3 ``.zip`` that ``PPO.load`` reads
-    (``ppo_kwargs``: hyperparameters stored with it, e.g. ``learning_rate``)."""
-    from sumo_grid.rl.sb3_adapter import new_ppo
-
-    neural = load_policy(policy_folder)
-    meta = neural.meta
-    model = new_ppo(neural.module.observation_space, neural.module.action_space,
-                    policy_kwargs(meta["net_arch"], meta.get("obs_scale"),
-                                  meta.get("activation", "tanh")), **ppo_kwargs)
-    model.policy.load_state_dict(neural.module.state_dict())
-    zip_path = Path(zip_path)
-    with atomic_file(zip_path, "wb") as fh:
-        model.save(fh)
-    return zip_path

@@ -1,16 +1,34 @@
-"""The Policy protocol's one sampling rule: exactly one ``rng.random()`` draw per row,
-turned into an action by the inverse CDF of the row's action probabilities. Learned
-(``sumo_grid.rl.policy``) and built-in (``sumo_grid.rollout.policy``) policies both draw
-through it, so an episode's actions depend only on its own generator."""
+"""The policy protocol every rollout uses, and its one sampling rule.
+
+A policy maps a batch of raw Kinematics observations ``(N, vehicles, features)`` to ``N``
+meta-actions. Stochastic choices use exactly one ``rng.random()`` draw per row, turned into
+an action by the inverse CDF of the row's action probabilities (``sample_actions``). Learned
+(``policies.folder``) and built-in (``policies.builtin``, ``policies.drivers``) policies
+all draw through it, so an episode's actions depend only on its own generator, not on
+which rows share a batch."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 Rng = np.random.Generator | Sequence[np.random.Generator] | None
 """One generator for a batch, one per row, or None (a fresh unseeded one)."""
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """Chooses one meta-action per observation row."""
+
+    def act(self, obs: np.ndarray, *, deterministic: bool = True, rng: Rng = None
+            ) -> np.ndarray:
+        """(N,) int64 actions for ``obs`` (N, vehicles, features) float32.
+
+        ``rng``: one generator for the batch or one per row; each stochastic row draws
+        ``random()`` exactly once from it.
+        """
 
 
 def uniforms(rng: Rng, n: int) -> np.ndarray:

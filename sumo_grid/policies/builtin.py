@@ -1,36 +1,15 @@
-"""The policy protocol every rollout uses, and the built-in reference policies.
-
-A policy maps a batch of raw Kinematics observations ``(N, vehicles, features)`` to ``N``
-meta-actions. Stochastic choices use exactly one ``rng.random()`` draw per row, turned into
-an action by the inverse CDF of the action probabilities (``sample_actions``), so every
-policy (built-in or learned) consumes a generator alike and an episode's actions depend
-only on its own generator, not on which rows share a batch.
-"""
+"""The built-in reference policies (idle, faster, random, lane keeping) and SB3's, behind
+the ``Policy`` protocol (``policies.protocol``)."""
 
 from __future__ import annotations
-
-from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from sumo_grid.envs.common import Action
-from sumo_grid.rl.sampling import Rng, sample_actions
+from sumo_grid.policies.protocol import Policy, Rng, sample_actions
 from sumo_grid.scenario.model import Scenario
 
 N_ACTIONS = len(Action)
-
-
-@runtime_checkable
-class Policy(Protocol):
-    """Chooses one meta-action per observation row."""
-
-    def act(self, obs: np.ndarray, *, deterministic: bool = True, rng: Rng = None
-            ) -> np.ndarray:
-        """(N,) int64 actions for ``obs`` (N, vehicles, features) float32.
-
-        ``rng``: one generator for the batch or one per row; each stochastic row draws
-        ``random()`` exactly once from it.
-        """
 
 
 class Constant:

@@ -18,9 +18,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from sumo_grid.envs.common import Action
-from sumo_grid.rl.shaping import HeadwayShaping
-from sumo_grid.rollout.policy import LaneKeeping, Rng
+from sumo_grid.envs.common import Action, HeadwayReader
+from sumo_grid.policies.builtin import LaneKeeping
+from sumo_grid.policies.protocol import Rng
 from sumo_grid.scenario.model import Scenario
 
 
@@ -34,7 +34,7 @@ class CarefulLaneKeeping:
             raise ValueError(f"need 0 < slower_below <= faster_above, got {slower_below} and "
                              f"{faster_above}")
         self.keep = LaneKeeping(preferred_lane, scenario)
-        self.reader = HeadwayShaping(scenario, 0.0, 1.0)
+        self.reader = HeadwayReader(scenario)
         self.preferred = preferred_lane
         self.faster_above, self.slower_below = faster_above, slower_below
 
