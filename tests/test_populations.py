@@ -385,15 +385,22 @@ def test_embedding_spread_measures_groups_of_known_embeddings():
 def test_evaluation_finds_each_agents_group_policy(tmp_path):
     """With group learners the experts' folders are the learners'; the evaluation's
     catalogue maps every agent to its group's folder through learners.json."""
+    from gymnasium import spaces
+
+    from sumo_grid.conf.schema import IppoConfig
+    from sumo_grid.policies.folder import save_policy
+    from sumo_grid.rl.learners import build_learner
     from sumo_grid.rollout.catalogue import discover
 
     mapping = LearnerMap((("agent_0", "lane_1"), ("agent_1", "lane_2"), ("agent_2", "lane_1")))
     ippo = tmp_path / "ippo"
+    # Real policy folders: the catalogue checks what it lists (a stub folder is an error).
+    policy = build_learner(IppoConfig(net_arch=[8]), spaces.Box(-1, 1, (5, 5), np.float32),
+                           spaces.Discrete(5), 0).policy
     for learner in mapping.learners:
-        folder = ippo / "policies" / learner
-        folder.mkdir(parents=True)
-        (folder / "policy.json").write_text('{"trained_in": "sumo"}')
-        (folder / "policy.safetensors").write_bytes(b"")
+        save_policy(ippo / "policies" / learner, policy,
+                    scenario=sumo_grid.load_scenario("4lane"), trained_in="sumo",
+                    trainer="ippo")
     (ippo / "learners.json").write_text(mapping.to_json())
     found, skipped = discover(tmp_path, mapping.agents, "sumo", [])
     experts = {e.agent: e.path.name for e in found if e.kind == "expert"}
