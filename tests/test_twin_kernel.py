@@ -179,17 +179,3 @@ def test_compiled_is_the_default_and_deterministic(scenario):
     finally:
         env.close()
         twin.close()
-
-
-def test_placement_at_reset_is_the_upstream_models(scenario):
-    """Reset lays out and warms up the same traffic in both (to float rounding)."""
-    rows = {}
-    for t in ("upstream", "compiled"):
-        env = sumo_grid.make_env(scenario, "highway", seed=0, traffic=t)
-        obs, _ = env.reset(seed=6)
-        bg = env.background()
-        rows[t] = (bg[np.lexsort((bg[:, 1], bg[:, 0]))], obs)
-        env.close()
-    np.testing.assert_allclose(rows["compiled"][0], rows["upstream"][0], atol=1e-6)
-    for agent, o in rows["upstream"][1].items():
-        np.testing.assert_allclose(rows["compiled"][1][agent], o, atol=1e-6)

@@ -191,16 +191,20 @@ def test_same_seed_same_trajectories(scenario):
         assert_same(first, random_trace(env, seed=5, steps=10))
 
 
-def test_placement_at_reset_is_the_upstream_models(scenario):
+@pytest.mark.parametrize(("traffic", "atol"), [("batched", 0.0), ("compiled", 1e-6)])
+def test_placement_at_reset_is_the_upstream_models(scenario, traffic, atol):
+    """Reset lays out and warms up the same traffic as upstream's vehicles: bit for bit in
+    the numpy batch, to float rounding in the compiled kernel (C library trigonometry)."""
     rows = {}
-    for t in ("upstream", "batched"):
+    for t in ("upstream", traffic):
         env = sumo_grid.make_env(scenario, "highway", seed=0, traffic=t)
         obs, _ = env.reset(seed=6)
         bg = env.background()
         rows[t] = (bg[np.lexsort((bg[:, 1], bg[:, 0]))], obs)
-    np.testing.assert_array_equal(rows["upstream"][0], rows["batched"][0])
+        env.close()
+    np.testing.assert_allclose(rows[traffic][0], rows["upstream"][0], rtol=0, atol=atol)
     for agent, o in rows["upstream"][1].items():
-        np.testing.assert_array_equal(o, rows["batched"][1][agent])
+        np.testing.assert_allclose(rows[traffic][1][agent], o, rtol=0, atol=atol)
 
 
 def test_agent_crashes_into_batched_background(scenario):
