@@ -105,7 +105,7 @@ def ippo_rate(simulator: str, updates: int, n_steps: int, n_envs: int,
     from sumo_grid.rollout.evaluation import env_spec
 
     run = default_run(simulator, updates, n_steps, n_envs)
-    spec = env_spec(run, run.ippo.duration, dict(run.ippo.train_reward))
+    spec = env_spec(run, run.ippo.duration)
     extra = {"inline": True} if inline else {}  # so that the two worker rows run on main too
     with tempfile.TemporaryDirectory() as tmp, EnvPool(spec, n_envs, **extra) as pool:
         clock = _Clock(pool.pids)

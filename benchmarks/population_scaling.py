@@ -95,7 +95,7 @@ def ippo_update_seconds(scenario: str, learners: str, updates: int, n_envs: int,
     run = compose([f"scenario={scenario}", "budget=default", f"ippo.updates={updates}",
                    f"ippo.n_envs={n_envs}", f"ippo.learners={learners}", "ippo.checkpoints=[]",
                    *extra])
-    spec = env_spec(run, run.ippo.duration, dict(run.ippo.train_reward))
+    spec = env_spec(run, run.ippo.duration)
     with tempfile.TemporaryDirectory() as tmp, EnvPool(spec, n_envs) as pool:
         out = train(run.ippo, pool, Path(tmp), seed=0, key="bench", progress=False,
                     log=lambda _: None)

@@ -87,7 +87,7 @@ def ippo_rate(traffic: str, updates: int, n_steps: int, n_envs: int) -> dict:
     run = compose([f"scenario={SCENARIO}", "budget=default", "simulator=highway",
                    f"ippo.updates={updates}", f"ippo.n_steps={n_steps}",
                    f"ippo.n_envs={n_envs}", "ippo.checkpoints=[]"])
-    spec = env_spec(run, run.ippo.duration, dict(run.ippo.train_reward))
+    spec = env_spec(run, run.ippo.duration)
     spec = dataclasses.replace(spec, overrides={**spec.overrides, "traffic": traffic})
     with tempfile.TemporaryDirectory() as tmp, EnvPool(spec, n_envs) as pool:
         return train(run.ippo, pool, Path(tmp), seed=0, key=f"highway-{traffic}",

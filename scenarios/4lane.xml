@@ -17,8 +17,17 @@
      keep the density constant, highway-env's background thins behind the agents. That is the
      order of highway-v0's 50 other vehicles. Version 2: traffic laid out at t = 0 instead of
      a 120 s warm-up, agents placed in the gaps of the traffic, and LC2013 background drivers
-     set towards highway-env's MOBIL (see 4lane.rou.xml). -->
-<scenario name="4lane" version="2">
+     set towards highway-env's MOBIL (see 4lane.rou.xml).
+
+     Version 3: the reward the demonstrators are trained on, recorded with and judged on
+     (docs/notes/one_reward.md): lane preference 1.0, high speed 1.0, collision -7 and a
+     headway penalty of 3 * clip(1 - time headway / 1.5 s, 0, 1), the coefficients that made
+     IPPO's agents experts at the default budget when they were a training-only reward. The
+     paper's coefficients (lane 0.1, speed 1, collision -0.5) pay speed and barely penalise
+     a crash: IPPO trained on them does not keep its lane safely, and the demonstrators it
+     did train scored below IDLE on that reward. They are kept in 4lane_paper.xml.
+     MEASURED_PLACEHOLDER -->
+<scenario name="4lane" version="3">
   <description>Paper setting: 3 agents prefer lanes 3, 2, 1 (SUMO numbering); lane 0 held out.</description>
   <network name="4lane"/>
   <timing step_length="0.1" decision_period="1.0" duration="40" warmup="0"/>
@@ -29,8 +38,8 @@
     <agent preferred_lane="2"/>
     <agent preferred_lane="1"/>
   </population>
-  <reward high_speed="1.0" collision="-0.5" lane_preference="0.1" route_preference="0.0"
-          speed_min="20" speed_max="30" normalize="false"/>
+  <reward high_speed="1.0" collision="-7.0" lane_preference="1.0" route_preference="0.0"
+          headway="-3.0" min_headway="1.5" speed_min="20" speed_max="30" normalize="false"/>
   <observation vehicles="5" features="presence x y vx vy" perception="200" see_behind="false">
     <range feature="x" min="-200" max="200"/>
     <range feature="y" min="-16" max="16"/>

@@ -47,7 +47,8 @@ def test_rollout_stage_smoke(tmp_path):
     (["budget=tinyy"], "Fix: use one of default, paper, tiny, twin"),
     (["-m", "out=/tmp/a=b,c"], "the value of 'out' holds '='"),
     (["simulator=carla"], "simulator=carla"),
-    (["ippo.train_reward.speed=1"], "+ippo.train_reward.speed=1"),
+    (["grid.overrides.epochs=1"], "+grid.overrides.epochs=1"),
+    (["ippo.headway_penalty=3"], "unknown key 'ippo.headway_penalty'"),
 ])
 def test_bad_command_line_is_one_line(tmp_path, args, fragment):
     proc = run_cli(*args, f"out={tmp_path}")

@@ -114,7 +114,8 @@ def test_crash_removes_both_vehicles_and_only_that_agent_leaves(scenario):
             break
     assert terms["agent_0"] and infos["agent_0"]["crashed"]
     assert infos["agent_0"]["reward_components"] == {
-        "high_speed": 0.0, "collision": 1.0, "lane_preference": 0.0, "route_preference": 0.0}
+        "high_speed": 0.0, "collision": 1.0, "lane_preference": 0.0, "route_preference": 0.0,
+        "headway": 0.0}
     assert rewards["agent_0"] == scenario.reward.collision
     assert wall not in env.core.road.vehicles and ego not in env.core.road.vehicles
     assert "agent_0" not in env.agents and set(env.agents) == {"agent_1", "agent_2"}

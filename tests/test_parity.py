@@ -124,8 +124,8 @@ def situation(pair, extra, step_reward: float, lane: int = 1, specific: float = 
     assert infos["sumo"]["reward_components"] == infos["highway"]["reward_components"]
     assert infos["sumo"]["general_reward"] == infos["highway"]["general_reward"]
     assert infos["sumo"]["specific_reward"] == infos["highway"]["specific_reward"]
-    assert infos["sumo"]["general_reward"] == step_reward
-    assert infos["sumo"]["specific_reward"] == specific
+    assert infos["sumo"]["general_reward"] == pytest.approx(step_reward, abs=1e-6)
+    assert infos["sumo"]["specific_reward"] == pytest.approx(specific)
     after = {sim: env._observe("agent_0") for sim, env in envs.items()}
     return envs, obs, after
 
@@ -151,7 +151,8 @@ def test_ego_alone(pair):
 
 
 def test_leader_30_m_ahead_in_the_same_lane(pair):
-    envs, obs, after = situation(pair, [(1, 30.0, 25.0)], step_reward=0.5)
+    # 25 m bumper gap at 25 m/s: a 1 s headway, 1/3 of 4lane's headway penalty of 3.
+    envs, obs, after = situation(pair, [(1, 30.0, 25.0)], step_reward=0.5 - 3.0 / 3)
     compare(envs, obs)
     row = obs["highway"]["agent_0"][1]
     assert row[0] == 1 and row[1] == pytest.approx(30.0 / 200) and row[2] == 0
@@ -167,8 +168,8 @@ def test_vehicle_in_the_left_lane(pair):
 
 
 def test_preferred_lane_reward_agrees(pair):
-    # agent_0 prefers lane 3: driving there adds the lane-preference component.
-    envs, obs, _ = situation(pair, [], step_reward=0.5, lane=3, specific=0.1)
+    # agent_0 prefers lane 3: driving there adds the lane-preference component (1.0).
+    envs, obs, _ = situation(pair, [], step_reward=0.5, lane=3, specific=1.0)
     compare(envs, obs)
 
 
@@ -298,3 +299,86 @@ def test_policy_fitted_on_sumo_steps_highway_without_adapter(scenario):
         steps += 1
     assert steps > 0
     hw.close()
+
+
+# --- the headway component: one function, both simulators ---------------------------------
+
+def headway_by_hand(obs: np.ndarray, scenario) -> float:
+    """``clip(1 - h / min_headway, 0, 1)`` from one Kinematics observation, written out:
+    the columns are presence, x, y, vx, vy, normalised from [-200, 200] m (x), [-16, 16] m
+    (y) and [-80, 80] m/s (vx); the leader is the nearest present row ahead within half a
+    lane (2 m) of the ego's y."""
+    ego_speed = max(obs[0, 3] * 80.0, 1.0)
+    gaps = [row[1] * 200.0 - scenario.population.vtype.length for row in obs[1:]
+            if row[0] > 0.5 and row[1] > 0 and abs(row[2] * 16.0) < 2.0]
+    if not gaps:
+        return 0.0
+    h = max(min(gaps), 0.0) / ego_speed
+    return min(max(1.0 - h / scenario.reward.min_headway, 0.0), 1.0)
+
+
+def test_headway_reader_on_built_observations(scenario):
+    observe = common.KinematicsObserver(scenario).observe
+    lane = scenario.network.lane_width
+    ego = np.array([500.0, lane, 25.0, 0.0])  # (x, y, vx, vy), common frame
+    obs = np.stack([
+        # leader 30 m ahead in the same lane (25 m bumper gap at 25 m/s: 1 s), a car
+        # beside it in the next lane and one behind (neither counts)
+        observe(ego, np.array([[530.0, lane, 22.0, 0.0], [510.0, 2 * lane, 22.0, 0.0],
+                               [480.0, lane, 30.0, 0.0]])),
+        observe(ego, np.array([[520.0, 2 * lane, 22.0, 0.0]])),  # no leader
+        observe(ego, np.array([[504.0, lane, 22.0, 0.0]])),  # touching: headway 0
+    ])
+    h = common.HeadwayReader(scenario).headway(obs)
+    np.testing.assert_allclose(h, [1.0, np.inf, 0.0], atol=1e-5)
+    np.testing.assert_allclose(common.headway_component(h, 1.5), [1 / 3, 0.0, 1.0], atol=1e-5)
+    assert [headway_by_hand(o, scenario) for o in obs] == pytest.approx([1 / 3, 0.0, 1.0],
+                                                                        abs=1e-5)
+
+
+def test_headway_component_up_to_a_crash_in_both(pair):
+    """Driving at 25 m/s onto a standing car: the component grows from the returned
+    observation as the gap closes, and the crash step pays only the collision."""
+    envs = pair(1, 2, agents=2)
+    paid = {}
+    for sim, env in envs.items():
+        sc = env.scenario
+        assert sc.reward.headway < 0 and sc.reward.min_headway == 1.5  # 4lane's penalty
+        env.reset(seed=0)
+        add_vehicle(env, 1, 100.0, 0.0)
+        settle(env)
+        paid[sim] = []
+        for _ in range(8):
+            obs, rewards, terms, _, infos = env.step(dict.fromkeys(env.agents, 1))
+            info = infos["agent_0"]
+            comps = info["reward_components"]
+            if terms.get("agent_0"):
+                assert info["crashed"] and comps["headway"] == 0.0
+                assert rewards["agent_0"] == sc.reward.collision
+                break
+            assert comps["headway"] == pytest.approx(headway_by_hand(obs["agent_0"], sc),
+                                                     abs=1e-6)
+            assert info["general_reward"] == pytest.approx(
+                sc.reward.high_speed * comps["high_speed"] + sc.reward.headway * comps["headway"])
+            paid[sim].append(comps["headway"])
+        else:
+            raise AssertionError(f"{sim}: agent_0 never reached the standing car")
+        assert max(paid[sim]) > 0.3  # the approach was paid
+
+
+@pytest.mark.parametrize("sim", SIMULATORS)
+def test_headway_component_in_traffic_matches_the_observation(sim):
+    env = sumo_grid.make_env("4lane", sim, seed=0, duration=15)
+    try:
+        env.reset(seed=0)
+        seen = []
+        while env.agents:
+            obs, _, terms, _, infos = env.step(dict.fromkeys(env.agents, int(Action.FASTER)))
+            for agent, info in infos.items():
+                expected = 0.0 if terms[agent] else headway_by_hand(obs[agent], env.scenario)
+                assert info["reward_components"]["headway"] == pytest.approx(expected,
+                                                                            abs=1e-6)
+                seen.append(expected)
+        assert max(seen) > 0  # someone followed closely
+    finally:
+        env.close()

@@ -24,17 +24,29 @@ NET = (NETWORKS_DIR / "4lane.net.xml").read_text()
 
 
 def test_shipped_scenario_types(scenario):
-    assert scenario.name == "4lane" and scenario.version == 2
+    assert scenario.name == "4lane" and scenario.version == 3
     assert scenario.lanes == 4
     assert [a.preferred_lane for a in scenario.population.agents] == [3, 2, 1]
     assert scenario.held_out_lane == 0
-    assert scenario.reward.lane_preference == 0.1
-    assert scenario.reward.high_speed == 1.0 and scenario.reward.collision == -0.5
+    # The reward the demonstrators are trained on (docs/notes/one_reward.md).
+    assert scenario.reward.lane_preference == 1.0
+    assert scenario.reward.high_speed == 1.0 and scenario.reward.collision == -7.0
+    assert scenario.reward.headway == -3.0 and scenario.reward.min_headway == 1.5
     assert (scenario.reward.speed_min, scenario.reward.speed_max) == (20, 30)
     assert scenario.timing.max_steps == 40 and scenario.timing.substeps == 10
     assert scenario.target_speeds == (20.0, 25.0, 30.0)
     assert scenario.network.straight and scenario.network.lane_width == 4.0
     assert scenario.feature_ranges()["y"] == (-16.0, 16.0)
+
+
+def test_paper_reward_variant_shares_the_road(scenario):
+    paper = sumo_grid.load_scenario("4lane_paper")
+    assert (paper.name, paper.version) == ("4lane_paper", 1)
+    r = paper.reward
+    assert (r.lane_preference, r.high_speed, r.collision, r.headway) == (0.1, 1.0, -0.5, 0.0)
+    assert paper.network.net_file == scenario.network.net_file
+    assert paper.traffic == scenario.traffic and paper.population == scenario.population
+    assert (paper.timing, paper.observation) == (scenario.timing, scenario.observation)
 
 
 def test_load_by_path_equals_by_name(scenario):
@@ -96,9 +108,18 @@ BROKEN: dict[str, tuple[str, dict[str, str], str, bool]] = {
                           {}, "preferred_lane=4 does not exist", True),
     "held_out_lane_out_of_range": (edit('held_out_lane="0"', 'held_out_lane="9"'), {},
                                    "held_out_lane=9", True),
-    "coefficient_not_a_number": (edit('collision="-0.5"', 'collision="big"'), {}, "collision",
+    "coefficient_not_a_number": (edit('collision="-7.0"', 'collision="big"'), {}, "collision",
                                  True),
-    "coefficient_nan": (edit('collision="-0.5"', 'collision="NaN"'), {}, "finite", True),
+    "coefficient_nan": (edit('collision="-7.0"', 'collision="NaN"'), {}, "finite", True),
+    "headway_not_a_number": (edit('headway="-3.0"', 'headway="close"'), {}, "headway", True),
+    "headway_infinite": (edit('headway="-3.0"', 'headway="-INF"'), {}, "finite", True),
+    "min_headway_zero": (edit('min_headway="1.5"', 'min_headway="0"'), {}, "min_headway",
+                         True),
+    "min_headway_huge": (edit('min_headway="1.5"', 'min_headway="1e9"'), {},
+                         "outside [0.01, 100]", True),
+    "headway_without_its_features": (edit('features="presence x y vx vy"',
+                                          'features="presence x y vy"'), {},
+                                     "features lack vx", True),
     "unknown_network_name": (edit('<network name="4lane"/>', '<network name="6lane"/>'), {},
                              "no shipped network named '6lane'", True),
     "missing_network_file": (edit('<network name="4lane"/>', '<network file="gone.net.xml"/>'),
@@ -167,8 +188,9 @@ BROKEN: dict[str, tuple[str, dict[str, str], str, bool]] = {
                                         'density="5" route="nowhere"'), {},
                                    "traffic route edge 'nowhere'", True),
     "normalize_with_all_coefficients_zero": (edit(
-        'high_speed="1.0" collision="-0.5" lane_preference="0.1"',
+        'high_speed="1.0" collision="-7.0" lane_preference="1.0"',
         'high_speed="0" collision="0" lane_preference="0"').replace(
+        'headway="-3.0"', 'headway="0"').replace(
         'normalize="false"', 'normalize="true"'), {}, "an empty range", True),
     # Accepted today but meaningless.
     "empty_target_speeds": (edit('target_speeds="20 25 30"', 'target_speeds=""'), {},

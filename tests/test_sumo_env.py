@@ -135,7 +135,8 @@ def test_forced_rear_end_crashes(empty_road):
     info = infos["agent_0"]
     assert terms["agent_0"] and not truncs["agent_0"] and info["crashed"]
     assert info["reward_components"]["collision"] == 1.0
-    assert rewards["agent_0"] == pytest.approx(-0.5)
+    assert info["reward_components"]["headway"] == 0.0  # a crash step pays only collision
+    assert rewards["agent_0"] == pytest.approx(env.scenario.reward.collision)
     assert env.agents == []
     assert "blocker" not in env.sim.conn.vehicle.getIDList()  # both removed
 
@@ -167,7 +168,8 @@ def test_reward_components_and_split(empty_road):
     assert a0["reward_components"]["lane_preference"] == 1.0
     assert a1["reward_components"]["lane_preference"] == 0.0
     assert a0["reward_components"]["high_speed"] == pytest.approx(0.5)  # 25 m/s in [20, 30]
-    assert rewards["agent_0"] == pytest.approx(0.5 + 0.1)
+    assert a0["reward_components"]["headway"] == 0.0  # agent_1 is beside, not ahead
+    assert rewards["agent_0"] == pytest.approx(0.5 + env.scenario.reward.lane_preference)
     _, rewards, _, _, infos = env.step({"agent_0": int(Action.FASTER),
                                         "agent_1": int(Action.LANE_LEFT)})
     assert infos["agent_1"]["reward_components"]["lane_preference"] == 1.0
@@ -187,11 +189,22 @@ def test_high_speed_is_clipped_linear(scenario, speed, expected):
 def test_normalized_reward_keeps_split(scenario):
     cfg = scenario.with_overrides(reward_normalize=True).reward
     comps = {"high_speed": 1.0, "collision": 0.0, "lane_preference": 1.0,
-             "route_preference": 0.0}
+             "route_preference": 0.0, "headway": 0.0}
     reward, general, specific = common.combine_reward(comps, cfg)
     assert reward == pytest.approx(1.0) and general + specific == pytest.approx(reward)
     crash = dict(comps, high_speed=0.0, collision=1.0, lane_preference=0.0)
     assert common.combine_reward(crash, cfg)[0] == pytest.approx(0.0)
+    # The span is [collision, high_speed + lane]: 4lane's headway penalty (-3) is above
+    # the crash (-7), so bumper to bumper at full speed in its lane maps to (2 - 3 + 7) / 9.
+    close = dict(comps, headway=1.0)
+    assert common.combine_reward(close, cfg)[0] == pytest.approx(6 / 9)
+
+
+def test_reward_span_counts_a_negative_coefficient_at_its_worst(scenario):
+    r = scenario.reward  # lane 1, speed 1, collision -7, headway -3
+    assert common.reward_span(r) == (-7.0, 2.0)
+    assert common.reward_span(r, common.GENERAL_COMPONENTS) == (-7.0, 1.0)
+    assert common.reward_span(r, ("high_speed", "headway")) == (-3.0, 1.0)
 
 
 def test_rewards_add_up_in_traffic():

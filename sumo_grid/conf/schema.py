@@ -65,18 +65,6 @@ class IppoConfig:
     counts above ``updates`` are ignored and the final update is always kept."""
     duration: float | None = None
     """Training episode length override in seconds (None: the scenario's)."""
-    train_reward: dict[str, float] = field(default_factory=dict)
-    """Reward coefficients used while TRAINING only, e.g. ``{lane_preference: 0.5}``
-    (names of the scenario's <reward> attributes). Evaluation and recordings always use
-    the scenario's own coefficients, so the recorded rewards stay the ground truth; only
-    the behaviour that produces the recordings changes. Empty: the scenario's."""
-    headway_penalty: float = 0.0
-    """TRAINING-only shaping (``sumo_grid.rl.shaping``): after every step subtract
-    ``headway_penalty * clip(1 - headway / min_headway, 0, 1)``, the time headway to the
-    leader in the agent's lane read from the next observation. 0: off. Like
-    ``train_reward``, it changes only what the demonstrators learn from."""
-    min_headway: float = 1.5
-    """Seconds of headway below which ``headway_penalty`` applies."""
     obs_scale: list[float] | None = None
     """Per-feature-column factors (presence, x, y, vx, vy) by which the POLICY multiplies
     its observation before its networks (a fixed, untrained scaling inside the policy);

@@ -20,7 +20,7 @@ import pyarrow as pa
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
-from sumo_grid.data.schema import ADDED, METADATA_PREFIX, SCHEMA_VERSION
+from sumo_grid.data.schema import ADDED, METADATA_PREFIX, OLDEST_READABLE, SCHEMA_VERSION
 from sumo_grid.integrity import ArtifactError, sha256_file
 
 SORT_KEYS = ["simulator", "checkpoint", "episode", "t", "p"]
@@ -38,10 +38,16 @@ def _dataset(root: Path) -> ds.Dataset:
         verify_shards(manifest, [Path(f) for f in files])
     schemas = [_schema(Path(f)) for f in files]
     key = f"{METADATA_PREFIX}schema_version".encode()
-    version = max(int((sc.metadata or {}).get(key, b"0")) for sc in schemas)
+    versions = [int((sc.metadata or {}).get(key, b"0")) for sc in schemas]
+    version = max(versions)
     if version > SCHEMA_VERSION:
         raise ValueError(f"{shard_dir} holds recordings of schema version {version}; this "
                          f"code reads up to {SCHEMA_VERSION}: update sumo_grid")
+    if min(versions) < OLDEST_READABLE:
+        raise ValueError(f"{shard_dir} holds recordings of schema version {min(versions)}, "
+                         f"made before the headway reward component (version "
+                         f"{OLDEST_READABLE}): their general reward is not the scenario's. "
+                         "Fix: record them again (python -m sumo_grid.run stages=[record])")
     # Shards of older versions lack the columns added since; those read as null here and
     # get their documented value in ``read_recordings``.
     return ds.dataset(files, schema=pa.unify_schemas(schemas), format="parquet")

@@ -5,6 +5,9 @@ in every shard's Parquet metadata (``sumo_grid.schema_version``) and in the mani
 Version 2 added the route columns (``preferred_route``, ``route``, ``on_preferred_route``);
 shards of version 1 are read with them filled in as ``ADDED`` says (no preferred route, no
 split passed: what every version-1 scenario, on a straight road, recorded).
+Version 3 added the headway reward component (``rc_headway``, a general component): older
+recordings are refused (``OLDEST_READABLE``), since their general reward is not the one
+the scenarios now define; record them again.
 
 Columns (in file order):
 
@@ -44,7 +47,9 @@ import pyarrow as pa
 
 from sumo_grid.envs.common import REWARD_COMPONENTS
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
+OLDEST_READABLE = 3
+"""Recordings of an older schema version are refused: version 3 changed the reward."""
 METADATA_PREFIX = "sumo_grid."
 ADDED: dict[int, dict[str, object]] = {
     2: {"preferred_route": "", "route": "", "on_preferred_route": False},

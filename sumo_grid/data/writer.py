@@ -108,7 +108,8 @@ class RecordingWriter:
         self.shard_dir = self.root / "shards"
         self.manifest_path = self.root / "manifest.json"
         self._signature = hashlib.sha256(
-            repr((sorted(self.meta.items()), [asdict(s) for s in self.plan])).encode()
+            repr((SCHEMA_VERSION, sorted(self.meta.items()),
+                  [asdict(s) for s in self.plan])).encode()
         ).hexdigest()[:16]
         self._entries: dict[str, dict[str, Any]] = {}
         self._adopt_existing()

@@ -94,6 +94,12 @@ class DrivingEnv(ParallelEnv):
         self._obs_spaces = {a: self._obs_space for a in self.possible_agents}
         self._act_spaces = {a: self._act_space for a in self.possible_agents}
         self.observer = common.KinematicsObserver(scenario)
+        # The headway component is read from the observation after the step; a scenario
+        # whose observation lacks presence/x/y/vx pays it 0 (the loader refuses a nonzero
+        # headway coefficient there).
+        self._headway = (common.HeadwayReader(scenario)
+                         if set(common.HeadwayReader.FEATURES) <= set(scenario.observation.features)
+                         else None)
         self.ladder = common.SpeedLadder(scenario.target_speeds)
         self._default_seed = seed
         self._seeded = False
@@ -163,14 +169,15 @@ class DrivingEnv(ParallelEnv):
         self._states.update(self._snapshot(live))
         truncate_all = self._steps >= self.scenario.timing.max_steps
         obs = self._observe_all(live)
+        headway = self._headway_components(obs, live)
         rewards, terms, truncs, infos = {}, {}, {}, {}
-        for agent in live:
+        for agent, hw in zip(live, headway, strict=True):
             state = self._states[agent]
             crashed = state.status == "crashed"
             comps = common.reward_components(
                 state.forward_speed, state.lane,
                 common.on_preferred_route(state.route, self._specs[agent]), crashed,
-                self._specs[agent], self.scenario.reward)
+                self._specs[agent], self.scenario.reward, float(hw))
             reward, general, specific = common.combine_reward(comps, self.scenario.reward)
             rewards[agent] = reward
             terms[agent] = crashed
@@ -178,6 +185,14 @@ class DrivingEnv(ParallelEnv):
             infos[agent] = self._info(agent, comps, reward, general, specific)
         self.agents = [a for a in live if not (terms[a] or truncs[a])]
         return obs, rewards, terms, truncs, infos
+
+    def _headway_components(self, obs: dict[str, np.ndarray], agents: list[str]) -> np.ndarray:
+        """The headway component of ``agents`` from their observations after the step, in
+        one batch (a crash step's is zeroed by ``reward_components``)."""
+        if self._headway is None or not agents:
+            return np.zeros(len(agents))
+        h = self._headway.headway(np.stack([obs[a] for a in agents]))
+        return common.headway_component(h, self.scenario.reward.min_headway)
 
     def _validate(self, actions: dict[str, Any]) -> dict[str, int]:
         """Every live agent's action as an int in [0, n); refuse the step otherwise."""

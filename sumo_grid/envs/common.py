@@ -215,8 +215,10 @@ def reward_components(
     crashed: bool,
     agent: AgentSpec,
     config: RewardConfig,
+    headway: float = 0.0,
 ) -> dict[str, float]:
-    """The four reward components of one agent for one decision.
+    """The five reward components of one agent for one decision; ``headway`` is the
+    agent's headway component (``headway_component``, computed for all agents at once).
 
     A crashed vehicle earns only the collision component on its last step, in both
     simulators: its speed and lane at the moment of the crash are not comparable between
@@ -224,13 +226,14 @@ def reward_components(
     """
     if crashed:
         return {"high_speed": 0.0, "collision": 1.0, "lane_preference": 0.0,
-                "route_preference": 0.0}
+                "route_preference": 0.0, "headway": 0.0}
     scaled = (forward_speed - config.speed_min) / (config.speed_max - config.speed_min)
     return {
         "high_speed": min(max(float(scaled), 0.0), 1.0),
         "collision": 0.0,
         "lane_preference": float(agent.preferred_lane is not None and lane == agent.preferred_lane),
         "route_preference": float(bool(agent.preferred_route) and on_preferred_route),
+        "headway": float(headway),
     }
 
 
@@ -239,8 +242,8 @@ def combine_reward(
 ) -> tuple[float, float, float]:
     """(reward, general, specific): the coefficient-weighted sum and its two parts.
 
-    With ``config.normalize`` the sum is mapped from [collision, high_speed + lane +
-    route] onto [0, 1] as in highway-env; the offset goes to the general part, so
+    With ``config.normalize`` the sum is mapped from its span (``reward_span``) onto
+    [0, 1] as in highway-env; the offset goes to the general part, so
     ``general + specific == reward`` holds either way.
     """
     coef = {k: getattr(config, k) for k in REWARD_COMPONENTS}  # a component: a coefficient
@@ -294,3 +297,11 @@ class HeadwayReader:
         ahead = present & (dx > 0) & (np.abs(dy) < self._half_lane)
         gap = np.where(ahead, dx - self._length, np.inf).min(axis=1)
         return np.maximum(gap, 0.0) / speed
+
+
+def headway_component(headway: np.ndarray, min_headway: float) -> np.ndarray:
+    """The headway reward component, ``clip(1 - headway / min_headway, 0, 1)``: 0 at a
+    headway of ``min_headway`` seconds or more (or no leader seen), 1 bumper to bumper.
+    Trained agents crash mostly by driving into their leader, and the collision component
+    arrives once, at the end; this one pays every step of the approach."""
+    return np.clip(1.0 - np.asarray(headway, dtype=np.float64) / min_headway, 0.0, 1.0)

@@ -452,10 +452,22 @@ def _reward(r: _Reader, el: etree._Element | None) -> RewardConfig:
         raise r.fail(where, "reward speed_min must be below speed_max", "fix the speed range")
     lo, hi = reward_span(reward)
     if reward.normalize and hi <= lo:
-        raise r.fail(where, f"normalize=\"true\" maps [collision, high_speed + lane_preference "
-                     f"+ route_preference] = [{lo:g}, {hi:g}] onto [0, 1], an empty range",
+        raise r.fail(where, f"normalize=\"true\" maps the reward's span (a crash step .. every "
+                     f"component at its best) = [{lo:g}, {hi:g}] onto [0, 1], an empty range",
                      "give the coefficients a positive span or set normalize=\"false\"")
     return reward
+
+
+def _headway_features(r: _Reader, el: etree._Element | None, reward: RewardConfig,
+                      observation: ObservationConfig) -> None:
+    """A nonzero headway coefficient needs the observation features its headway is read
+    from (``envs.common.HeadwayReader``)."""
+    needed = ("presence", "x", "y", "vx")
+    missing = [f for f in needed if f not in observation.features]
+    if reward.headway and missing:
+        raise r.fail(el, f"headway={el.get('headway')!r} is read from the observation's "
+                     f"{', '.join(needed)}, but its features lack {', '.join(missing)}",
+                     "add them to <observation features=...> or set headway=\"0\"")
 
 
 def _observation(r: _Reader, el: etree._Element | None) -> ObservationConfig:
@@ -681,12 +693,14 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         raise r.fail(root.find("population"), problem,
                      f"use spacing of at least {traffic.min_gap:g} m, or a smaller minGap in "
                      "the route file's vehicle types")
+    reward = _reward(r, root.find("reward"))
+    observation = _observation(r, root.find("observation"))
+    _headway_features(r, root.find("reward"), reward, observation)
     desc = root.find("description")
     return Scenario(
         name=root.get("name"), version=int(root.get("version")), path=path, network=network,
         timing=timing, traffic=traffic, population=population,
-        reward=_reward(r, root.find("reward")), observation=_observation(r, root.find(
-            "observation")),
+        reward=reward, observation=observation,
         target_speeds=_target_speeds(r, root.find("actions"), population.vtype),
         held_out_lane=_held_out(r, root.find("finetune"), population, lanes),
         description=(desc.text or "").strip() if desc is not None else "",

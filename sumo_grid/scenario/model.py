@@ -58,6 +58,8 @@ LIMITS: dict[str, tuple[float, float]] = {
     "reward.collision": (-1000.0, 1000.0),
     "reward.lane_preference": (-1000.0, 1000.0),
     "reward.route_preference": (-1000.0, 1000.0),
+    "reward.headway": (-1000.0, 1000.0),
+    "reward.min_headway": (0.01, 100.0),
     "reward.speed_min": (0.0, 100.0),
     "reward.speed_max": (0.0, 100.0),
     "observation.vehicles": (1, 100),
@@ -292,6 +294,10 @@ class RewardConfig:
     collision: float = -0.5
     lane_preference: float = 0.1
     route_preference: float = 0.0
+    headway: float = 0.0
+    """Coefficient of the headway component (negative: a penalty for following closely)."""
+    min_headway: float = 1.5
+    """Time headway (s) below which the headway component is paid."""
     speed_min: float = 20.0
     speed_max: float = 30.0
     normalize: bool = False
@@ -303,23 +309,24 @@ class RewardConfig:
 # component is its XSD attribute, its field here, its name below and its function in
 # envs.common.reward_components.
 REWARD_COMPONENTS: tuple[str, ...] = ("high_speed", "collision", "lane_preference",
-                                      "route_preference")
-GENERAL_COMPONENTS: tuple[str, ...] = ("high_speed", "collision")
-"""Shared by every driver: drive briskly, do not crash."""
+                                      "route_preference", "headway")
+GENERAL_COMPONENTS: tuple[str, ...] = ("high_speed", "collision", "headway")
+"""Shared by every driver: drive briskly, keep a safe headway, do not crash."""
 SPECIFIC_COMPONENTS: tuple[str, ...] = ("lane_preference", "route_preference")
 """The agent's own preference."""
 
 
 def reward_span(config: RewardConfig, components: Sequence[str] = REWARD_COMPONENTS
                 ) -> tuple[float, float]:
-    """[lo, hi] of the weighted sum of ``components``: lo is a crash step (the collision
-    coefficient when collision is among them, else 0), hi every other component at its
-    best (1 each). The one span every normalisation of the reward uses."""
-    lo = float(config.collision) if "collision" in components else 0.0
-    hi = 0.0
-    for name in components:
-        if name != "collision":
-            hi += getattr(config, name)
+    """[lo, hi] of the weighted sum of ``components``, each in [0, 1]: a crash step pays
+    only the collision coefficient; any other step sums the other components, each at 0 or
+    1 (a negative coefficient, such as the headway penalty's, at its worst 1 for lo and 0
+    for hi). The one span every normalisation of the reward uses."""
+    coefs = [float(getattr(config, name)) for name in components if name != "collision"]
+    lo = sum(min(c, 0.0) for c in coefs)
+    hi = sum(max(c, 0.0) for c in coefs)
+    if "collision" in components:
+        lo, hi = min(lo, float(config.collision)), max(hi, float(config.collision))
     return lo, hi
 
 

@@ -1,5 +1,7 @@
-"""Stage ``ippo``: train the heterogeneous population with Independent PPO, then show how
-it drives next to the random policy (lane occupancy table and plot, crashes, speed).
+"""Stage ``ippo``: train the heterogeneous population with Independent PPO on the scenario's
+reward (the one the recordings carry and every table judges), then show how it drives next
+to the random policy and IDLE (lane occupancy table and plot, crashes, speed, general
+return).
 
 Writes ``ippo/policies/<agent>/`` (each final learner, a policy folder for
 ``sumo_grid.load_policy``), ``ippo/checkpoints/update_NNNNNN/<agent>/`` (the kept
@@ -7,6 +9,7 @@ checkpoints, for the recordings), ``resume.pt``, ``updates.csv`` and ``tensorboa
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 from typing import Any
@@ -18,6 +21,7 @@ from sumo_grid.atomic import write_text_atomic
 from sumo_grid.envs.pool import EnvPool
 from sumo_grid.pipeline import StageContext, stage
 from sumo_grid.policies import RandomPolicy
+from sumo_grid.policies.builtin import builtin_team
 from sumo_grid.report.population import (
     agent_table,
     lane_counts_table,
@@ -25,7 +29,6 @@ from sumo_grid.report.population import (
     plot_agent_occupancy,
 )
 from sumo_grid.rl import training as lockstep
-from sumo_grid.rl.shaping import HeadwayShaping
 from sumo_grid.rollout import metrics
 from sumo_grid.rollout.evaluation import env_spec, team_episodes, team_of
 from sumo_grid.seeding import evaluation_seeds
@@ -51,26 +54,23 @@ def run(ctx: StageContext) -> dict[str, Any]:
     """Train every learner for ``ippo.updates`` updates, evaluate against random."""
     cfg, icfg = ctx.cfg, ctx.cfg.ippo
     n_envs = lockstep.n_processes(icfg.n_envs)
-    train_reward = dict(icfg.train_reward)
-    with EnvPool(env_spec(cfg, icfg.duration, train_reward), n_envs) as pool:
-        shaping = HeadwayShaping(pool.scenario, float(icfg.headway_penalty),
-                                 float(icfg.min_headway)) if icfg.headway_penalty else None
-        training = lockstep.train(icfg, pool, ctx.dir, seed=int(cfg.seed),
-                                  key=training_key(cfg), relabel=shaping, trainer="ippo",
-                                  progress=cfg.progress)
-    # Evaluated on the scenario's own reward, whatever the training reward was.
     with EnvPool(env_spec(cfg, icfg.duration), n_envs) as pool:
+        training = lockstep.train(icfg, pool, ctx.dir, seed=int(cfg.seed),
+                                  key=training_key(cfg), trainer="ippo",
+                                  progress=cfg.progress)
+        training["reward"] = dataclasses.asdict(pool.scenario.reward)
         agents, scenario = list(pool.possible_agents), pool.scenario
         policies = lockstep.checkpoint_policies(ctx.dir, int(icfg.updates))
         teams = {"ippo": {a: policies[a] for a in agents},
-                 "random": team_of(RandomPolicy(), agents)}
+                 "random": team_of(RandomPolicy(), agents),
+                 "idle": builtin_team("idle", scenario)}
         seeds = evaluation_seeds(int(cfg.seed), int(icfg.eval_episodes))
         tables = {name: team_episodes(pool, team, seeds,
                                       deterministic=bool(icfg.eval_deterministic)
                                       ).assign(policy=name)
                   for name, team in teams.items()}
     lanes = scenario.lanes
-    episodes = pd.concat([tables["ippo"], tables["random"]], ignore_index=True)
+    episodes = pd.concat(list(tables.values()), ignore_index=True)
     episodes.to_csv(ctx.dir / "evaluation.csv", index=False)
     summaries = {name: metrics.summarise_by(t, scenario, ["agent"]) for name, t in tables.items()}
     preferred = {a.name: a.preferred_lane if a.preferred_lane is not None else -1
@@ -83,7 +83,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
                          f"IPPO lane occupancy, {cfg.scenario} ({cfg.simulator}), "
                          f"{icfg.updates} updates")
     print(table)
-    ours, rnd = summaries["ippo"], summaries["random"]
+    ours, rnd, idle = summaries["ippo"], summaries["random"], summaries["idle"]
     checks = {
         "own_lane_most": all((own_lane_margin(m, preferred[a]) or 0) > 0
                              for a, m in ours.items()),
@@ -102,6 +102,10 @@ def run(ctx: StageContext) -> dict[str, Any]:
         f"crash_rate_at_most_{metrics.EXPERT_BAR['crash_rate']}":
             all(b["crash_rate"] for b in bar.values()),
     }
+    # ... and the issue's third: a general return (normalised, as every table computes it)
+    # above IDLE's on the same reward.
+    checks["general_return_above_idle"] = all(
+        ours[a]["return"]["mean"] > idle[a]["return"]["mean"] for a in ours)
     checks["expert"] = all(b["expert"] for b in bar.values())
     print("population checks: " + ", ".join(f"{k}={v}" for k, v in checks.items()))
     return {"training": training, "evaluation": summaries, "checks": checks,

@@ -21,7 +21,7 @@ Figure = tuple[float, float | None]
 
 KINDS: tuple[str, ...] = ("reference", "expert", "generalist", "finetune")
 
-PAPER_SCENARIO = "4lane"
+PAPER_SCENARIO = "4lane_paper"
 """The scenario the paper's figures describe (highway-env, 3 controlled vehicles, 4
 lanes): its columns appear only in reports of this scenario."""
 PAPER_VEHICLES = 3

@@ -14,15 +14,13 @@ rollout:
 # - obs_scale [1, 5, 4, 10, 10]: the policy multiplies the observation's columns
 #   (presence, x, y, vx, vy) by these before its networks, so that a leader 30 m ahead
 #   closing at 3 m/s reads 0.75 / -0.4 instead of 0.15 / -0.04. The environment's
-#   observation, checkpoints and recordings stay raw. Unscaled, no train_reward tried
+#   observation, checkpoints and recordings stay raw. Unscaled, no training reward tried
 #   (13 runs) gave agents that are both fast and safe in their own lane;
-# - a TRAINING-only reward (train_reward): lane preference 1.0, high speed 1.0, collision
-#   -7 instead of the scenario's 0.1 / 1.0 / -0.5, and a headway penalty (below).
-#   Evaluation and recordings use the scenario's own reward, so the recorded rewards stay
-#   GRID's ground truth; only the demonstrators' behaviour is shaped.
-#   To train on the scenario's reward, set its weights back, e.g.
-#   ippo.train_reward.lane_preference=0.1 ippo.train_reward.high_speed=1.0
-#   ippo.train_reward.collision=-0.5 ippo.headway_penalty=0 (budget=paper has neither).
+# - no reward of its own: the stage trains on the scenario's <reward>, the one the
+#   recordings carry and every table judges (4lane's: lane preference 1.0, high speed 1.0,
+#   collision -7, headway -3 below 1.5 s; docs/notes/one_reward.md). For another reward,
+#   edit or copy the scenario (e.g. scenario=4lane_paper, the paper's coefficients, or
+#   scenario=path/to/mine.xml).
 ippo:
   updates: 80
   n_steps: 512
@@ -30,15 +28,6 @@ ippo:
   learning_rate: 1.0e-3
   checkpoints: [0, 1, 3, 10, 40, 80]
   obs_scale: [1.0, 5.0, 4.0, 10.0, 10.0]
-  train_reward:
-    lane_preference: 1.0
-    high_speed: 1.0
-    collision: -7.0
-  # Training-only headway shaping (sumo_grid.rl.shaping): most crashes of the shaped
-  # population were rear-ends driven on FASTER with the leader 5-16 m ahead; this
-  # subtracts 3 * clip(1 - headway / 1.5 s, 0, 1) after each step. Off: headway_penalty=0.
-  headway_penalty: 3.0
-  min_headway: 1.5
   eval_episodes: 20
 record:
   episodes: 10

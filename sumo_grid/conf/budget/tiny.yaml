@@ -11,8 +11,6 @@ ippo:
   n_epochs: 1
   duration: 5
   checkpoints: [0, 1]
-  train_reward:
-    lane_preference: 1.0
   eval_episodes: 2
 record:
   episodes: 2
