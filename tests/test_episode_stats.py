@@ -12,7 +12,7 @@ from sumo_grid.rl.episode_stats import EpisodeStats
 from sumo_grid.rollout import metrics
 
 COMPONENTS = {"high_speed": 0.5, "collision": 0.0, "lane_preference": 0.0,
-              "route_preference": 0.0}
+              "route_preference": 0.0, "headway": 0.0}
 
 
 def info(lane: int, crashed: bool = False) -> dict:
@@ -32,7 +32,7 @@ def test_crash_step_counts_in_its_lane_like_the_metrics(scenario):
                           "lane": lane, "crashed": crashed, "speed": 25.0, "reward": 0.1,
                           "general_reward": 0.0, "specific_reward": 0.0,
                           "preferred_lane": 1, "rc_high_speed": 0.0 if crashed else 0.5,
-                          "rc_collision": float(crashed)}
+                          "rc_collision": float(crashed), "rc_headway": 0.0}
                          for t, (lane, crashed) in enumerate(steps)])
     episode = metrics.vehicle_episodes(rows, scenario)
     expected = [int(episode[f"steps_lane_{k}"].iloc[0]) / 3 for k in range(scenario.lanes)]

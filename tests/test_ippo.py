@@ -23,9 +23,9 @@ from sumo_grid.rl.trajectory import Trajectories
 from sumo_grid.rollout import run_episodes
 
 # The three agents on an empty road, rewarded only for being in their preferred lanes
-# (SUMO lanes 3, 2, 1).
+# (SUMO lanes 3, 2, 1), a crash costing 0.5.
 LANE_ONLY = {"density": 0, "warmup": 0, "duration": 10, "reward_high_speed": 0.0,
-             "reward_lane_preference": 1.0}
+             "reward_lane_preference": 1.0, "reward_headway": 0.0, "reward_collision": -0.5}
 
 
 def tiny(**kw) -> IppoConfig:
@@ -79,7 +79,7 @@ def test_the_relabelling_hook_decides_what_is_learnt(lane_pool, tmp_path):
         assert set(batch.agent) == {learner}  # IPPO: each learner sees its own agent
         seen.append(batch)
         np.testing.assert_array_equal(batch.rewards, batch.components["lane_preference"]
-                                      - 0.5 * batch.terminated)  # scenario's collision
+                                      - 0.5 * batch.terminated)  # LANE_ONLY's collision
         return (batch.lane == 0).astype(float)
 
     training.train(cfg, lane_pool, tmp_path, seed=0, key="k", relabel=pay_lane_0,

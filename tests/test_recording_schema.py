@@ -1,8 +1,9 @@
-"""Recording schema version 2: the route columns, and version-1 shards still readable.
+"""Recording schema version 3: the route columns and the headway component; shards of
+older versions are refused (their general reward is not the scenarios' any more).
 
-Rows come from real SUMO episodes. The version-1 shard is a real recording rewritten the
-way version 1 stored it (without the route columns, version 1 in the metadata): no code of
-today writes one, so that is the only way to have one.
+Rows come from real SUMO episodes. An old shard is a real recording rewritten the way its
+version stored it (without the columns added since, its version in the metadata): no code
+of today writes one, so that is the only way to have one.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from conftest import exit_near_split
 
 import sumo_grid
 from sumo_grid.data import columns, plan_shards, read_recordings
-from sumo_grid.data.schema import ADDED, METADATA_PREFIX, SCHEMA_VERSION
+from sumo_grid.data.schema import ADDED, METADATA_PREFIX, OLDEST_READABLE, SCHEMA_VERSION
 from sumo_grid.data.writer import RecordingWriter
 from sumo_grid.grid import GridDataset
 from sumo_grid.policies import RandomPolicy
@@ -56,7 +57,8 @@ def exit_recording(tmp_path_factory):
 
 def test_exit_recordings_carry_the_route_columns(exit_recording):
     frame = read_recordings(exit_recording)
-    assert list(frame.columns) == columns() and SCHEMA_VERSION == 2
+    assert list(frame.columns) == columns() and SCHEMA_VERSION == 3
+    assert "rc_headway" in frame.columns
     prefs = frame.groupby("agent")["preferred_route"].first().to_dict()
     assert prefs == {"agent_0": "ramp", "agent_1": "ramp", "agent_2": "mainline",
                      "agent_3": "mainline"}
@@ -67,45 +69,42 @@ def test_exit_recordings_carry_the_route_columns(exit_recording):
     alive = ~frame["crashed"].to_numpy()
     assert np.array_equal(frame["rc_route_preference"].to_numpy()[alive], on[alive])
     meta = json.loads((exit_recording / "manifest.json").read_text())
-    assert meta["schema_version"] == 2
+    assert meta["schema_version"] == 3
 
 
-def test_version_1_shards_are_read_with_the_route_columns_filled(exit_recording, tmp_path):
-    (tmp_path / "shards").mkdir()
-    new = read_recordings(exit_recording)
-    for shard in sorted((exit_recording / "shards").glob("*.parquet")):
-        table = pq.read_table(shard).drop_columns(ROUTE_COLUMNS)
+def rewrite_as(recording, folder, version: int, drop: list[str]) -> None:
+    """The recording's shards rewritten the way schema ``version`` stored them."""
+    (folder / "shards").mkdir()
+    for shard in sorted((recording / "shards").glob("*.parquet")):
+        table = pq.read_table(shard).drop_columns(drop)
         meta = dict(table.schema.metadata)
-        meta[f"{METADATA_PREFIX}schema_version".encode()] = b"1"
-        pq.write_table(table.replace_schema_metadata(meta), tmp_path / "shards" / shard.name)
-    assert "route" not in pq.read_schema(next((tmp_path / "shards").iterdir())).names
-    old = read_recordings(tmp_path)
-    assert list(old.columns) == [c for c in columns() if c not in ROUTE_COLUMNS] + \
-        ROUTE_COLUMNS
-    assert (old["route"] == "").all() and (old["preferred_route"] == "").all()
-    assert not old["on_preferred_route"].any()
-    assert old["on_preferred_route"].dtype == bool
-    shared = [c for c in columns() if c not in ROUTE_COLUMNS and c != "obs"]
-    assert old[shared].equals(new[shared])
-    # Asking for a route column of an old recording gives its filled-in value too.
-    picked = read_recordings(tmp_path, columns=["route", "reward"], agents=["agent_1"])
-    assert set(picked["route"]) == {""} and len(picked) == (new["agent"] == "agent_1").sum()
-    # GRID reads old recordings as before.
-    assert len(GridDataset.from_recordings(tmp_path).p) == len(new)
-    assert ADDED[2].keys() == set(ROUTE_COLUMNS)
+        meta[f"{METADATA_PREFIX}schema_version".encode()] = str(version).encode()
+        pq.write_table(table.replace_schema_metadata(meta), folder / "shards" / shard.name)
 
 
-def test_a_mixed_folder_reads_each_shard_by_its_version(exit_recording, tmp_path):
+@pytest.mark.parametrize(("version", "drop"), [(1, ["rc_headway", *ROUTE_COLUMNS]),
+                                               (2, ["rc_headway"])])
+def test_recordings_before_the_headway_component_are_refused(exit_recording, tmp_path,
+                                                             version, drop):
+    rewrite_as(exit_recording, tmp_path, version, drop)
+    with pytest.raises(ValueError, match=rf"schema version {version}, made before the "
+                       r"headway reward component.*Fix: record them again"):
+        read_recordings(tmp_path)
+    with pytest.raises(ValueError, match="record them again"):
+        GridDataset.from_recordings(tmp_path)
+    assert OLDEST_READABLE == SCHEMA_VERSION == 3 and ADDED[2].keys() == set(ROUTE_COLUMNS)
+
+
+def test_one_old_shard_among_new_ones_is_refused(exit_recording, tmp_path):
     (tmp_path / "shards").mkdir()
     files = sorted((exit_recording / "shards").glob("*.parquet"))
-    first = pq.read_table(files[0]).drop_columns(ROUTE_COLUMNS)
-    pq.write_table(first, tmp_path / "shards" / files[0].name)
+    old = pq.read_table(files[0]).drop_columns(["rc_headway"])
+    meta = dict(old.schema.metadata)
+    meta[f"{METADATA_PREFIX}schema_version".encode()] = b"2"
+    pq.write_table(old.replace_schema_metadata(meta), tmp_path / "shards" / files[0].name)
     pq.write_table(pq.read_table(files[1]), tmp_path / "shards" / files[1].name)
-    frame = read_recordings(tmp_path)
-    new = read_recordings(exit_recording)
-    ep1 = frame["episode"] == 1
-    assert frame.loc[ep1, "route"].tolist() == new.loc[new["episode"] == 1, "route"].tolist()
-    assert (frame.loc[~ep1, "route"] == "").all()
+    with pytest.raises(ValueError, match="schema version 2"):
+        read_recordings(tmp_path)
 
 
 def test_unknown_column_and_newer_version_are_refused(exit_recording, tmp_path):
@@ -115,7 +114,7 @@ def test_unknown_column_and_newer_version_are_refused(exit_recording, tmp_path):
     shard = next((exit_recording / "shards").glob("*.parquet"))
     table = pq.read_table(shard)
     meta = dict(table.schema.metadata)
-    meta[f"{METADATA_PREFIX}schema_version".encode()] = b"3"
+    meta[f"{METADATA_PREFIX}schema_version".encode()] = b"4"
     pq.write_table(table.replace_schema_metadata(meta), tmp_path / "shards" / shard.name)
-    with pytest.raises(ValueError, match="schema version 3"):
+    with pytest.raises(ValueError, match="schema version 4"):
         read_recordings(tmp_path)

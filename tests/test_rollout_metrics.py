@@ -11,7 +11,9 @@ from sumo_grid.policies import RandomPolicy, sample_actions
 from sumo_grid.rollout import metrics
 
 
-def step(agent, p, seed, t, lane, hs, crashed=False, speed=25.0):
+def step(agent, p, seed, t, lane, hs, crashed=False, speed=25.0, headway=0.0):
+    """One row under the paper's coefficients (4lane_paper: speed 1, collision -0.5, lane
+    0.1, headway 0); ``headway`` is the component, recorded but not weighted there."""
     return {"seed": seed, "episode": seed, "t": t, "agent": agent, "p": p,
             "obs": np.zeros(25, np.float32), "action": 1,
             "reward": hs * 1.0 - 0.5 * crashed + 0.1 * (lane == 3 - p),
@@ -19,14 +21,23 @@ def step(agent, p, seed, t, lane, hs, crashed=False, speed=25.0):
             "specific_reward": 0.1 * (lane == 3 - p),
             "rc_high_speed": hs, "rc_collision": float(crashed),
             "rc_lane_preference": float(lane == 3 - p), "rc_route_preference": 0.0,
+            "rc_headway": headway,
             "lane": lane, "preferred_lane": 3 - p, "speed": speed, "crashed": crashed,
             "terminated": crashed, "truncated": False}
 
 
+@pytest.fixture(scope="module")
+def paper():
+    """4lane with the paper's reward."""
+    import sumo_grid
+
+    return sumo_grid.load_scenario("4lane_paper")
+
+
 @pytest.fixture
-def ten_steps(scenario):
-    """4lane with 10 s episodes (max 10 steps); held-out lane: SUMO lane 0."""
-    return scenario.with_overrides(duration=10)
+def ten_steps(paper):
+    """4lane_paper with 10 s episodes (max 10 steps); held-out lane: SUMO lane 0."""
+    return paper.with_overrides(duration=10)
 
 
 def hand_rows():
@@ -71,15 +82,26 @@ def test_summary_pools_occupancy_per_step(ten_steps):
     assert 1.5 <= low <= 1.75 <= high <= 2.0
 
 
-def test_perfect_episode_returns_its_length_and_coefficients_matter(scenario):
-    forty = scenario.with_overrides(duration=40)
+def test_perfect_episode_returns_its_length_and_coefficients_matter(paper):
+    forty = paper.with_overrides(duration=40)
     rows = [step("agent_0", 0, 0, t, 3, 1.0, speed=30.0) for t in range(40)]
     assert metrics.vehicle_episodes(rows, forty)["return"].iloc[0] == pytest.approx(40.0)
     # Other coefficients: mapped from [collision, high_speed] = [-1, 2] onto [0, 1].
-    other = scenario.with_overrides(reward_collision=-1.0, reward_high_speed=2.0)
+    other = paper.with_overrides(reward_collision=-1.0, reward_high_speed=2.0)
     rows = [step("agent_0", 0, 0, 0, 3, 0.5), step("agent_0", 0, 0, 1, 3, 0.0, crashed=True)]
     assert metrics.normalised_general(metrics.as_frame(rows), other) == pytest.approx(
         [2 / 3, 0.0])
+
+
+def test_normalised_general_weighs_the_headway_component(scenario, paper):
+    """4lane's general reward is high_speed - 7 collision - 3 headway, spanning [-7, 1]."""
+    rows = metrics.as_frame([step("agent_0", 0, 0, 0, 3, 1.0, headway=0.5),
+                             step("agent_0", 0, 0, 1, 3, 0.5, headway=1.0),
+                             step("agent_0", 0, 0, 2, 3, 0.0, crashed=True)])
+    assert metrics.normalised_general(rows, scenario) == pytest.approx(
+        [(1 - 1.5 + 7) / 8, (0.5 - 3 + 7) / 8, 0.0])
+    # The paper's reward records the component but does not pay it.
+    assert metrics.normalised_general(rows, paper) == pytest.approx([1.0, 2 / 3, 0.0])
 
 
 def test_entropy_and_standard_error():

@@ -3,6 +3,7 @@ real subprocess, their artefacts, caching, and identical recordings from the sam
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import subprocess
@@ -13,6 +14,7 @@ import pandas as pd
 
 import sumo_grid
 from sumo_grid.data import read_recordings
+from sumo_grid.envs.common import GENERAL_COMPONENTS, REWARD_COMPONENTS
 from sumo_grid.run import compose
 
 
@@ -33,7 +35,8 @@ def test_ippo_and_record_stages(tmp_path):
     assert proc.returncode == 0, proc.stderr
     ippo = json.loads((out / "ippo" / "metrics.json").read_text())
     assert ippo["training"]["updates"] == 2 and ippo["training"]["checkpoints"] == [0, 1, 2]
-    assert set(ippo["evaluation"]) == {"ippo", "random"}
+    assert set(ippo["evaluation"]) == {"ippo", "random", "idle"}
+    assert "general_return_above_idle" in ippo["checks"]
     for name in ("lane_occupancy.md", "lane_occupancy.png", "evaluation.csv"):
         assert (out / "ippo" / name).stat().st_size > 0
     assert list((out / "ippo" / "tensorboard").glob("events.*"))
@@ -44,8 +47,19 @@ def test_ippo_and_record_stages(tmp_path):
     frame = read_recordings(out / "record")
     assert sorted(frame["checkpoint"].unique()) == [0, 1, 2]
     assert np.allclose(frame["general_reward"] + frame["specific_reward"], frame["reward"])
-    # Trained on a shaped reward (tiny: lane_preference 1.0), recorded on the scenario's.
-    assert np.allclose(frame["specific_reward"], 0.1 * frame["rc_lane_preference"])
+    # One reward: the ippo stage trained on the scenario's coefficients, and every recorded
+    # row's reward is those coefficients times its recorded components, general and
+    # specific as the scenario splits them.
+    reward = sumo_grid.load_scenario("4lane").reward
+    assert ippo["training"]["reward"] == dataclasses.asdict(reward)
+    coef = {k: getattr(reward, k) for k in REWARD_COMPONENTS}
+    weighted = {k: coef[k] * frame[f"rc_{k}"].to_numpy() for k in REWARD_COMPONENTS}
+    np.testing.assert_allclose(frame["reward"], sum(weighted.values()), atol=1e-9)
+    np.testing.assert_allclose(frame["general_reward"],
+                               sum(weighted[k] for k in GENERAL_COMPONENTS), atol=1e-9)
+    assert frame["rc_headway"].gt(0).any() and coef["headway"] < 0  # the penalty is paid
+    crash = frame["crashed"].to_numpy()
+    assert (frame.loc[crash, "rc_headway"] == 0).all()
     assert len(pd.read_parquet(out / "record" / "shards")) == len(frame)
     manifest = json.loads((out / "record" / "manifest.json").read_text())
     assert manifest["complete"] and manifest["rows"] == len(frame)
