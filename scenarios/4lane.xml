@@ -26,7 +26,12 @@
      paper's coefficients (lane 0.1, speed 1, collision -0.5) pay speed and barely penalise
      a crash: IPPO trained on them does not keep its lane safely, and the demonstrators it
      did train scored below IDLE on that reward. They are kept in 4lane_paper.xml.
-     MEASURED_PLACEHOLDER -->
+     Measured (python -m sumo_grid.run scenario=4lane seed=S stages=[ippo]
+     ippo.eval_episodes=100, default budget, SUMO, seeds 0, 1, 2): every agent in its own
+     lane 0.86-0.96 of its steps, crash rate 0.10-0.20, general return (normalised over
+     [-7, 1] per step) 29.8-33.2 against IDLE's 21.6-25.7; slower than random (21.6-23.6
+     against 24.9-25.8 m/s). Coefficients unchanged from the starting point: they met the
+     bar on the first measurement. -->
 <scenario name="4lane" version="3">
   <description>Paper setting: 3 agents prefer lanes 3, 2, 1 (SUMO numbering); lane 0 held out.</description>
   <network name="4lane"/>
