@@ -148,10 +148,34 @@ def check(cfg: DictConfig) -> Any:
         raise UsageError(err.args[0]) from None
     if cfg.simulator not in SIMULATORS:
         raise UsageError(f"simulator={cfg.simulator}: use {' or '.join(SIMULATORS)}")
+    try:
+        check_choices(cfg)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
     if cfg.sweep_jobs is not None and cfg.sweep_jobs < 1:
         raise UsageError(f"sweep_jobs={cfg.sweep_jobs}: use 1 or more (or null: one per CPU)")
     from_config(cfg)
     return load_scenario(cfg.scenario)
+
+
+def check_choices(cfg: Any) -> None:
+    """Refuse a value outside its key's choices (``grid.reward_range``,
+    ``generalist.controls``, both described in ``sumo_grid/conf/schema.py``) with a
+    ``ValueError`` naming the key, the value, the choices and the remedy; ``check`` turns
+    it into the command line's one-line error before any work starts."""
+    from sumo_grid.conf.schema import GENERALIST_CONTROLS
+    from sumo_grid.grid.rescaling import REWARD_RANGES
+
+    value = OmegaConf.select(cfg, "grid.reward_range")
+    if value not in REWARD_RANGES:
+        choices = " or ".join(f"{k} ({list(v)})" for k, v in REWARD_RANGES.items())
+        raise ValueError(f"grid.reward_range={value}: not a reward range. Fix: use {choices}")
+    controls = list(OmegaConf.select(cfg, "generalist.controls") or [])
+    unknown = [c for c in controls if c not in GENERALIST_CONTROLS]
+    if unknown:
+        raise ValueError(f"generalist.controls={controls}: {', '.join(map(str, unknown))} "
+                         f"not a control. Fix: choose from {list(GENERALIST_CONTROLS)} "
+                         "([] for none)")
 
 
 def run(cfg: DictConfig) -> dict:

@@ -168,7 +168,13 @@ class GridStageConfig:
     presets use them to size the stage."""
     references: bool = True
     """Also fit the R_g network alone to the true general reward (the ceiling) and to
-    R_p without agent identity (the pooled reference for ``pooled_lane_bias``)."""
+    R_p without agent identity (the pooled reference for ``pooled_lane_bias``), and save
+    both as model folders (``grid/references/``) for the ceiling and pooled controls."""
+    reward_range: str = "paper"
+    """The range every generalist's reward is mapped onto (GRID's R_g, the oracle's, the
+    ceiling's and the pooled one alike; ``sumo_grid.grid.rescaling``): paper ([-1, 1],
+    the GRID paper's) or survival ([0, 1], highway-env's convention: every step alive
+    earns something). The saved models carry it; ``diagnostics.md`` says what it pays."""
     plots: bool = True
     """Write the PNG figures."""
 
@@ -196,6 +202,10 @@ class PpoOverrides:
     """Update counts whose weights are kept (the final one always is)."""
 
 
+GENERALIST_CONTROLS: tuple[str, ...] = ("oracle", "ceiling", "pooled")
+"""The generalist stage's controls (method records of the same names)."""
+
+
 @dataclass
 class GeneralistConfig:
     """The ``generalist`` stage: SB3 PPO on GRID's rescaled R_g only, one policy shared
@@ -205,6 +215,12 @@ class GeneralistConfig:
     """PPO settings (unset fields: ``ippo``'s)."""
     duration: float | None = None
     """Training episode length override in seconds (None: the scenario's)."""
+    controls: list[str] = field(default_factory=lambda: list(GENERALIST_CONTROLS))
+    """Controls trained beside the GRID generalist with its PPO settings, budget, seed
+    and env, each on another reward mapped onto ``grid.reward_range``: oracle (the true
+    general reward), ceiling (the grid stage's (s, a) fit of it) and pooled (its (s, a)
+    fit of R_p without agent identity; ceiling and pooled need ``grid.references``).
+    Empty: none."""
 
 
 @dataclass

@@ -24,14 +24,15 @@ _HIGHER_IS_WORSE = ("lane_bias", "collision_gap")
 
 
 def assess(train: GridDataset, held: GridDataset, configs: list[GridConfig],
-           references: bool = True) -> tuple[dict[str, Any], FittedGrid, GridModel | None]:
+           references: bool = True
+           ) -> tuple[dict[str, Any], FittedGrid, dict[str, GridModel]]:
     """Fit GRID once per config (one per GRID seed) on ``train`` and judge each on
     ``held``; returns (figures: mean over seeds at each name, the worst seed's at
     ``<name>_worst``, ``per_seed``, the targets; the fit with the best held-out
-    reconstruction; the ceiling model or None).
+    reconstruction; the reference models by name, empty without ``references``).
 
     With ``references`` the R_g network of the first config is also fitted alone to the
-    true general reward (the ceiling) and to R_p (the pooled reference)."""
+    true general reward (``ceiling``) and to R_p (``pooled``)."""
     per_seed, fits = [], []
     for gc in configs:
         seed = gc.seed
@@ -45,34 +46,35 @@ def assess(train: GridDataset, held: GridDataset, configs: list[GridConfig],
     best = int(np.argmin([r["held_out_mse"] for r in per_seed]))
     block = summarise(per_seed)
     block["kept_seed"] = configs[best].seed
-    ceiling = None
+    models: dict[str, GridModel] = {}
     if references:
-        figures, ceiling = reference_figures(train, held, replace(configs[0], log_dir=None))
+        figures, models = reference_figures(train, held, replace(configs[0], log_dir=None))
         block.update(figures)
         block["targets"] = targets(block)
     block["per_seed"] = per_seed
-    return block, fits[best], ceiling
+    return block, fits[best], models
 
 
 def reference_figures(train: GridDataset, held: GridDataset, config: GridConfig
-                      ) -> tuple[dict[str, Any], GridModel]:
+                      ) -> tuple[dict[str, Any], dict[str, GridModel]]:
     """The R_g network of ``config`` fitted alone to the true general reward (the
     ceiling: what any function of (s, a) of that size reaches) and to R_p without agent
     identity (pooled: the reward without disentangling), judged on ``held``; returns the
-    figures and the ceiling model."""
+    figures and the two models (``ceiling``, ``pooled``)."""
     truth = held.rows["general_reward"].to_numpy(np.float64)
     crashed = held.rows["crashed"].to_numpy(bool)
     lane = held.rows["lane"].to_numpy()
     ceiling = fit_general_only(train, train.rows["general_reward"].to_numpy(), config)
     c = decompose(ceiling, held)["general"]
-    pooled = decompose(fit_general_only(train, train.r, config), held)["general"]
+    pooled_model = fit_general_only(train, train.r, config)
+    pooled = decompose(pooled_model, held)["general"]
     return {
         "ceiling_pearson_general": pearson(c, truth),
         "collision_gap_ceiling": collision_gap(c, crashed),
         "ceiling_lane_bias": lane_bias(c, truth, lane)["lane_bias"],
         "pooled_lane_bias": lane_bias(pooled, truth, lane)["lane_bias"],
         "pooled_pearson_general": pearson(pooled, truth),
-    }, ceiling
+    }, {"ceiling": ceiling, "pooled": pooled_model}
 
 
 def summarise(per_seed: list[dict[str, Any]]) -> dict[str, Any]:

@@ -1,4 +1,4 @@
-"""What a GRID fit produces: the networks, the [-1, 1] map of R_g and the training record.
+"""What a GRID fit produces: the networks, the range map of R_g and the training record.
 
 ``fit`` returns a ``FittedGrid`` and ``load`` rebuilds one; nothing is attached to the
 model from outside, so model, rescaling and checkpoint never import each other in a circle.
@@ -20,7 +20,7 @@ class FittedGrid:
     model: GridModel
     """R_g, R_s, the embeddings and q (in eval mode)."""
     rescaling: Rescaling
-    """The map of R_g onto [-1, 1], fitted on the training rows."""
+    """The map of R_g onto its reward range, fitted on the training rows."""
     history: list[dict[str, Any]] = field(default_factory=list)
     """One dict of train (and held-out) losses per epoch."""
     best_epoch: int = -1

@@ -1,11 +1,15 @@
 """Saving and loading a fitted GRID model: safetensors weights plus a small JSON.
 
 A saved model is a folder holding ``grid.safetensors`` (every tensor, nothing pickled)
-and ``grid.json`` (format marker, schema version, sizes, configuration, rescaling,
-training summary, ``weights_sha256``: the digest of the weights file). Loading checks the
-marker, the version, the digest and that every weight is finite, and fails with
-GridFileError, an ``ArtifactError`` (a ValueError) that names the file, what is wrong with
-it and the remedy. A model saved before digests existed loads with an ``ArtifactWarning``.
+and ``grid.json`` (format marker, schema version, sizes, configuration, rescaling with its
+reward range, which a loaded model applies, training summary, ``weights_sha256``: the
+digest of the weights file). Loading checks the marker, the version, the digest and that
+every weight is finite, and fails with GridFileError, an ``ArtifactError`` (a ValueError)
+that names the file, what is wrong with it and the remedy. A model saved before digests
+existed loads with an ``ArtifactWarning``; one saved before reward ranges, with paper's.
+The grid stage saves GRID (``grid/model``) and, in the same format, its two (s, a)
+references: R_g's network fitted alone to the true general reward and to R_p
+(``RunLayout.reference_model``).
 """
 
 from __future__ import annotations
@@ -114,9 +118,13 @@ def load(path: str | Path, device: str | torch.device = "cpu") -> FittedGrid:
         raise GridFileError(folder, problem) from None
     if not isinstance(meta.get("rescaling"), dict):
         raise GridFileError(folder, "grid.json has no rescaling; save a fitted model")
+    try:
+        rescaling = Rescaling.from_dict(meta["rescaling"])
+    except (KeyError, IndexError, TypeError, ValueError) as err:
+        raise GridFileError(folder, f"grid.json's rescaling does not read: {err}") from None
     return FittedGrid(
         model=model.to(device).eval(),
-        rescaling=Rescaling.from_dict(meta["rescaling"]),
+        rescaling=rescaling,
         history=list(meta.get("history") or []),
         best_epoch=int(meta.get("best_epoch", -1)),
         extra=dict(meta.get("extra") or {}),

@@ -1,7 +1,9 @@
-"""GeneralReward: the fitted R_g as a reward function, rescaled onto [-1, 1]."""
+"""GeneralReward: the fitted R_g as a reward function, rescaled onto its reward range
+(``sumo_grid.grid.rescaling``: [-1, 1] or [0, 1])."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +17,7 @@ _ONE_THREAD_ROWS = 64
 
 
 class GeneralReward:
-    """The rescaled general reward r(s, a) in [-1, 1], for use in place of an env's reward.
+    """The rescaled general reward r(s, a) on its range, for use in place of an env's reward.
 
     ``reward(s, a)`` takes a batch (s of shape (rows, state_dim) or (rows, *obs_shape), a of
     shape (rows,)) and returns a float32 array (rows,); a single unbatched state (and a
@@ -32,13 +34,19 @@ class GeneralReward:
         self._device = next(model.parameters()).device
 
     @classmethod
-    def from_file(cls, path: str | Path, device: str = "cpu") -> GeneralReward:
-        """Load a saved model (see ``sumo_grid.grid.save``) straight into a reward function.
+    def from_file(cls, path: str | Path, device: str = "cpu",
+                  reward_range: str | None = None) -> GeneralReward:
+        """Load a saved model (see ``sumo_grid.grid.save``) straight into a reward function;
+        it maps R_g onto the range saved with it, or onto ``reward_range`` (a name of
+        ``rescaling.REWARD_RANGES``) with the same percentile map.
 
         Handy in environment worker processes: each loads the files itself, and nothing
         is pickled between processes.
         """
-        return cls(load(path, device=device))
+        fitted = load(path, device=device)
+        if reward_range is not None:
+            fitted = replace(fitted, rescaling=fitted.rescaling.with_range(reward_range))
+        return cls(fitted)
 
     def _tensors(
         self, s: np.ndarray, a: np.ndarray | int | None
@@ -83,7 +91,7 @@ class GeneralReward:
 
     @torch.inference_mode()
     def __call__(self, s: np.ndarray, a: np.ndarray | int | None = None) -> np.ndarray | float:
-        """Rescaled general reward in [-1, 1]: array (rows,), or a float for one state."""
+        """Rescaled general reward on its range: array (rows,), or a float for one state."""
         s_t, a_t, single = self._tensors(s, a)
         out = self.rescaling.apply(self._general(s_t, a_t)).cpu().numpy()
         return float(out[0]) if single else out

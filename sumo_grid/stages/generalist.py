@@ -1,66 +1,145 @@
 """Stage ``generalist``: PPO on GRID's rescaled general reward R_g only, one policy shared
-by every controlled vehicle (parameter sharing), without access to the true rewards.
+by every controlled vehicle (parameter sharing), without access to the true rewards; and,
+with exactly its PPO settings, budget, seed and env, the controls of
+``generalist.controls``, each on another reward mapped onto the same range
+(``grid.reward_range``):
 
-Rewards: the learner-side relabelling hook (``sumo_grid.rl.general_reward_hook``) evaluates
-``GeneralReward.from_file(DIR/grid/model)`` once per update for all the transitions of
-all vehicles. The run's simulator decides where it trains and which recordings GRID was
-fitted on (``simulator=highway``: the twin, from the twin's recordings).
+- ``oracle``: the ground-truth general reward of each transition (the scenario's
+  coefficients times the rollout's reward components; ``sumo_grid.grid.true_general``);
+- ``ceiling``: R_g's network fitted alone to the true general reward (the grid stage's
+  ``grid/references/ceiling``): what any (s, a) function of that size gives;
+- ``pooled``: the same network fitted to R_p without agent identity
+  (``grid/references/pooled``): GRID without disentangling.
 
-Writes ``generalist/policy/`` (``sumo_grid.load_policy``), the training folder (resume,
-TensorBoard with env steps on the x-axis, ``updates.csv``) and ``table.md``: the
-generalist next to the IPPO demonstrators and IDLE on the evaluation seeds, all scored on
-the ground-truth general reward.
+Rewards: the learner-side relabelling hooks (``sumo_grid.rl.general_reward_hook``) evaluate
+the reward once per update for all the transitions of all vehicles. The run's simulator
+decides where they train and which recordings the rewards were fitted on
+(``simulator=highway``: the twin, from the twin's recordings).
+
+Writes ``generalist/policy/`` (``sumo_grid.load_policy``) and ``generalist/training/``
+(resume, TensorBoard with env steps on the x-axis, ``updates.csv``), each control's
+``generalist/<name>/policy/`` and ``generalist/<name>/training/`` (each resumes on its
+own), and ``table.md``: the generalists next to the IPPO demonstrators and IDLE on the
+evaluation seeds, all scored on the ground-truth general reward.
 """
 
 from __future__ import annotations
 
+import shutil
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 from sumo_grid.envs.pool import EnvPool
 from sumo_grid.grid import GeneralReward
+from sumo_grid.grid.true_general import TrueGeneralReward
+from sumo_grid.integrity import ArtifactError
 from sumo_grid.pipeline import StageContext, stage
 from sumo_grid.policies.folder import load_policy
 from sumo_grid.policies.team import LearnerMap, load_team
 from sumo_grid.report.tables import publish_tables
 from sumo_grid.rl import training
-from sumo_grid.rl.general_reward_hook import GeneralRewardRelabel
+from sumo_grid.rl.general_reward_hook import GeneralRewardRelabel, TrueGeneralRelabel
 from sumo_grid.rl.ppo_settings import ppo_settings
 from sumo_grid.rollout import builtin_team
 from sumo_grid.rollout.evaluation import env_spec, evaluate_run, team_of
 from sumo_grid.stages.resume import run_key
+from sumo_grid.study import methods
 from sumo_grid.study.layout import RunLayout
 
 LEARNER = "generalist"
+"""The learner's name inside every training folder (one policy for every vehicle)."""
+
+
+@dataclass(frozen=True)
+class Generalist:
+    """One PPO learner of the stage: its method record and how its reward is built."""
+
+    method: str
+    """Its ``study.methods`` record (policy folder, label)."""
+    reward: Callable[[RunLayout, str], GeneralRewardRelabel]
+    """(the run's layout, the reward range) -> its relabelling hook."""
+    needs: str
+    """What it learns from, for metrics and error messages."""
+
+
+def _model_hook(folder: Callable[[RunLayout], Any]) -> Callable[[RunLayout, str],
+                                                                 GeneralRewardRelabel]:
+    def build(layout: RunLayout, reward_range: str) -> GeneralRewardRelabel:
+        return GeneralRewardRelabel(GeneralReward.from_file(folder(layout),
+                                                            reward_range=reward_range))
+    return build
+
+
+def _oracle_hook(layout: RunLayout, reward_range: str) -> GeneralRewardRelabel:
+    return TrueGeneralRelabel(TrueGeneralReward.load(layout.oracle_reward, reward_range))
+
+
+GENERALISTS: tuple[Generalist, ...] = (
+    Generalist("generalist", _model_hook(lambda lay: lay.grid_model), "grid/model"),
+    Generalist("oracle", _oracle_hook, "grid/references/oracle.json"),
+    Generalist("ceiling", _model_hook(lambda lay: lay.reference_model("ceiling")),
+               "grid/references/ceiling"),
+    Generalist("pooled", _model_hook(lambda lay: lay.reference_model("pooled")),
+               "grid/references/pooled"),
+)
+"""The GRID generalist, then its controls (``generalist.controls`` picks those)."""
+
+
+def label(name: str) -> str:
+    """A generalist's name in the stage's table (GRID's: "GRID generalist")."""
+    return "GRID generalist" if name == "generalist" else methods.label(name)
 
 
 @stage("generalist", inputs=("scenario", "simulator", "backend", "seed", "ippo", "generalist",
                              "evaluate"), after=("ippo", "grid"))
 def run(ctx: StageContext) -> dict[str, Any]:
-    """Train the generalist on R_g, then evaluate it, the demonstrators and IDLE."""
+    """Train the generalist on R_g and its controls, then evaluate them, the
+    demonstrators and IDLE."""
     cfg, gcfg = ctx.cfg, ctx.cfg.generalist
     ppo = ppo_settings(cfg.ippo, gcfg.ppo, learners="shared")
     n_envs = training.n_processes(cfg.ippo.n_envs)
     layout = RunLayout(ctx.run_dir)
-    relabel = GeneralRewardRelabel(GeneralReward.from_file(layout.grid_model))
+    reward_range = str(cfg.grid.reward_range)
+    chosen = [g for g in GENERALISTS
+              if g.method == "generalist" or g.method in list(gcfg.controls)]
+    for g in GENERALISTS:  # a control switched off leaves no policy for evaluate to find
+        if g not in chosen:
+            shutil.rmtree(layout.method_dir(g.method), ignore_errors=True)
+    hooks = {}
+    for g in chosen:
+        try:
+            hooks[g.method] = g.reward(layout, reward_range)
+        except (ArtifactError, FileNotFoundError) as err:
+            raise ArtifactError(layout.root / g.needs, f"{g.method} learns from {g.needs}, "
+                                f"which does not load ({err})",
+                                "run the grid stage with grid.references=true, or leave "
+                                f"{g.method} out of generalist.controls") from None
     grid_print = layout.fingerprint("grid").read_text().strip()
+    summaries_of: dict[str, dict[str, Any]] = {}
     with EnvPool(env_spec(cfg, gcfg.duration), n_envs) as pool:
         agents = list(pool.possible_agents)
-        summary = training.train(ppo, pool, ctx.dir / "training", seed=int(cfg.seed),
-                                 key=run_key(cfg, ppo, grid_print),
-                                 learners=LearnerMap.shared(agents, LEARNER),
-                                 relabel=relabel, trainer="generalist",
-                                 progress=bool(cfg.progress),
-                                 policy_dirs={LEARNER: layout.policy("generalist")})
-    generalist = load_policy(layout.policy("generalist"))
+        for g in chosen:
+            # GRID's key is what it always was, so its runs resume as before.
+            upstream = grid_print if g.method == "generalist" else f"{grid_print}/{g.method}"
+            summaries_of[g.method] = training.train(
+                ppo, pool, layout.training(g.method), seed=int(cfg.seed),
+                key=run_key(cfg, ppo, upstream), learners=LearnerMap.shared(agents, LEARNER),
+                relabel=hooks[g.method], trainer="generalist", progress=bool(cfg.progress),
+                policy_dirs={LEARNER: layout.policy(g.method)})
+    policies = {g.method: load_policy(layout.policy(g.method)) for g in chosen}
     summaries, episodes, scenario, seeds = evaluate_run(cfg, lambda pool: {
-        "GRID generalist": team_of(generalist, agents),
+        **{label(name): team_of(p, agents) for name, p in policies.items()},
         "IPPO demonstrators": load_team(ctx.run_dir),
         "IDLE": builtin_team("idle", pool.scenario)})
-    caption = (f"GRID generalist vs the IPPO demonstrators and IDLE, {cfg.scenario} "
-               f"({cfg.simulator}), {len(seeds)} evaluation seeds, every controlled vehicle "
-               f"driven by the policy; return = ground-truth general reward normalised to "
-               f"[0, 1] per step; mean ± s.e. over vehicle-episodes; {summary['env_steps']} "
-               f"training env steps")
+    summary = summaries_of["generalist"]
+    controls = [g.method for g in chosen if g.method != "generalist"]
+    caption = (f"GRID generalist{' and its controls' if controls else ''} vs the IPPO "
+               f"demonstrators and IDLE, {cfg.scenario} ({cfg.simulator}), {len(seeds)} "
+               f"evaluation seeds, every controlled vehicle driven by the policy; return = "
+               f"ground-truth general reward normalised to [0, 1] per step; mean ± s.e. "
+               f"over vehicle-episodes; {summary['env_steps']} training env steps each; "
+               f"rewards learnt from mapped onto {reward_range}")
     publish_tables(ctx.dir, summaries, episodes, scenario.lanes, caption)
     g, demo = summaries["GRID generalist"], summaries["IPPO demonstrators"]
     targets = {
@@ -69,7 +148,16 @@ def run(ctx: StageContext) -> dict[str, Any]:
         "return_at_least_demonstrators": g["return"]["mean"] >= demo["return"]["mean"],
     }
     print("generalist targets: " + ", ".join(f"{k}={v}" for k, v in targets.items()))
+    grid_hook = hooks["generalist"]
     return {"training": summary, "evaluation": summaries, "targets": targets,
-            "eval_seeds": seeds, "grid_calls": relabel.calls, "grid_rows": relabel.rows,
+            "eval_seeds": seeds, "grid_calls": grid_hook.calls, "grid_rows": grid_hook.rows,
             "policy": layout.relative(layout.policy("generalist")),
+            "reward_range": reward_range,
+            "controls": {name: {"label": label(name), "reward": next(
+                                    g.needs for g in chosen if g.method == name),
+                                "training": summaries_of[name],
+                                "relabel_calls": hooks[name].calls,
+                                "relabel_rows": hooks[name].rows,
+                                "policy": layout.relative(layout.policy(name))}
+                         for name in controls},
             "simulator": str(cfg.simulator)}

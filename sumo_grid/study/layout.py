@@ -5,8 +5,12 @@ write under ``out=DIR``, in one object (the run folder is the bus between stages
     DIR/<stage>/metrics.json, timing.json, fingerprint
     DIR/ippo/policies/<learner>/         the IPPO experts (learners.json maps agents)
     DIR/grid/model/                      the fitted GRID model
+    DIR/grid/references/{ceiling,pooled}/  its (s, a) references, as GRID model folders
+    DIR/grid/references/oracle.json      the true general reward's range map (oracle)
     DIR/record/, DIR/record/expert/      recordings, expert demonstrations
     DIR/<method folder>/                 each method's policy folder (``study.methods``)
+    DIR/generalist/training/             the GRID generalist's training (resume, logs)
+    DIR/generalist/<control>/{policy,training}/  the oracle, ceiling and pooled controls
     DIR/baselines/airl/reward/           AIRL's learnt reward
     DIR/finetune/curves.csv              fine-tuning curves
     DIR/evaluate/results.parquet         every policy in both simulators
@@ -19,6 +23,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from sumo_grid.study.methods import METHODS, Method
+
+REFERENCE_MODELS: tuple[str, ...] = ("ceiling", "pooled")
+"""GRID's (s, a) references the grid stage saves as model folders."""
 
 STAGE_ORDER: tuple[str, ...] = ("rollout", "ippo", "record", "grid", "generalist", "baselines",
                                 "finetune", "evaluate")
@@ -96,6 +103,19 @@ class RunLayout:
         """The fitted GRID model."""
         return self.stage("grid") / "model"
 
+    def reference_model(self, name: str) -> Path:
+        """One of GRID's (s, a) references, saved as a GRID model folder: ``ceiling`` (R_g's
+        network fitted to the true general reward) or ``pooled`` (fitted to R_p without
+        agent identity)."""
+        if name not in REFERENCE_MODELS:
+            raise ValueError(f"no reference model {name!r}; there are {REFERENCE_MODELS}")
+        return self.stage("grid") / "references" / name
+
+    @property
+    def oracle_reward(self) -> Path:
+        """The true general reward's range map (``grid.true_general``), the oracle's reward."""
+        return self.stage("grid") / "references" / "oracle.json"
+
     @property
     def recordings(self) -> Path:
         """The record stage's recordings."""
@@ -117,6 +137,10 @@ class RunLayout:
     def method_dir(self, method: str | Method) -> Path:
         """The folder holding a method's policy folder and its training."""
         return self.policy(method).parent
+
+    def training(self, method: str | Method) -> Path:
+        """A PPO-trained method's training folder (resume, TensorBoard, ``updates.csv``)."""
+        return self.method_dir(method) / "training"
 
     @property
     def airl_reward(self) -> Path:

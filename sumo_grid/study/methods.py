@@ -137,6 +137,15 @@ for _method in (
     Method("airl", "AIRL", "generalist", "baselines/airl/policy", "baselines",
            published={"return": (28.8, 1.8), "length": (30.4, 1.7),
                       "entropy_bits": (1.89, None)}),
+    # Controls of the GRID generalist (same stage, PPO settings, budget, seed and env),
+    # each on another reward mapped onto the same range: the truth, its (s, a) fit, and
+    # one (s, a) fit of R_p without agent identity (GRID without disentangling).
+    Method("oracle", "Oracle (true general reward)", "generalist", "generalist/oracle/policy",
+           "generalist"),
+    Method("ceiling", "Ceiling ((s, a) fit of the true general reward)", "generalist",
+           "generalist/ceiling/policy", "generalist"),
+    Method("pooled", "Pooled (one (s, a) fit of R_p)", "generalist", "generalist/pooled/policy",
+           "generalist"),
     Method("finetune/grid", "GRID", "finetune", "finetune/grid/policy", "finetune",
            prior="generalist", finetune_key="grid",
            published={"return": (34.9, 1.0), "length": (37.9, 1.0),
