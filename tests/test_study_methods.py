@@ -43,8 +43,8 @@ def toy_method():
 def test_records_pair_generalists_with_their_fine_tuned_selves():
     pairs = [(g and g.name, t and t.name) for g, t in table1_rows()]
     assert pairs == [("generalist", "finetune/grid"), ("bc", "finetune/bc"),
-                     ("airl", "finetune/airl"), (None, "finetune/right"),
-                     (None, "finetune/wrong")]
+                     ("airl", "finetune/airl"), ("oracle", None), ("ceiling", None),
+                     ("pooled", None), (None, "finetune/right"), (None, "finetune/wrong")]
     assert methods.label("finetune/grid", qualified=True) == "GRID (fine-tuned)"
     assert methods.label("finetune/right", qualified=True) == "Right Specialist"
     assert methods.label("no-such-method") == "no-such-method"

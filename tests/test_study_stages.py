@@ -39,7 +39,8 @@ def test_generalist_trains_on_grid_only_and_reports_next_to_the_demonstrators(ti
     # One GRID call per update, every transition of every vehicle relabelled.
     assert m["grid_calls"] == m["training"]["updates"] == 2
     assert m["grid_rows"] >= m["training"]["env_steps"]
-    assert set(m["evaluation"]) == {"GRID generalist", "IPPO demonstrators", "IDLE"}
+    assert set(m["evaluation"]) == {"GRID generalist", "IPPO demonstrators", "IDLE",
+                                    *(c["label"] for c in m["controls"].values())}
     for s in m["evaluation"].values():
         assert s["vehicle_episodes"] == 3 * len(m["eval_seeds"])
         assert 0.0 <= s["entropy_bits"]["mean"] <= 2.0
