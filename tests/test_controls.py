@@ -6,11 +6,14 @@ the lane table and the transfer matrix through its method record."""
 
 from __future__ import annotations
 
+import hashlib
 import json
+import shutil
 
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import run_pipeline
 
 import sumo_grid
 from sumo_grid.grid import GeneralReward, GridDataset, load
@@ -135,3 +138,25 @@ def test_controls_reach_results_table1_lanes_and_transfer(tiny_run, tmp_path):
                                    transfer.loc[transfer["method"] == name, "evaluated_in"],
                                    strict=True)}
         assert label in report.read_text()
+
+
+def test_an_interrupted_stage_resumes_each_learner_on_its_own(tiny_run, tmp_path):
+    """As if killed after the ceiling control: the finished learners resume past their
+    last update, the pooled one trains afresh, and every policy is the original's."""
+    source, _ = tiny_run
+    run = tmp_path / "run"
+    shutil.copytree(source, run)
+    layout = RunLayout(run)
+    shutil.rmtree(layout.method_dir("pooled"))
+    (run / "generalist" / "metrics.json").unlink()
+    proc = run_pipeline(run, "scenario=4lane", "budget=tiny", "stages=[generalist]")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    updates = metrics(source, "generalist")["training"]["updates"]
+    resumed = f"resuming after update {updates} of {updates}"
+    assert (proc.stdout + proc.stderr).count(resumed) == 3  # GRID, oracle, ceiling
+
+    def digest(folder):
+        return hashlib.sha256((folder / "policy.safetensors").read_bytes()).hexdigest()
+
+    for name in ("generalist", *CONTROLS):
+        assert digest(layout.policy(name)) == digest(RunLayout(source).policy(name)), name
