@@ -28,6 +28,7 @@ from __future__ import annotations
 import shutil
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from sumo_grid.envs.pool import EnvPool
@@ -53,35 +54,29 @@ LEARNER = "generalist"
 
 @dataclass(frozen=True)
 class Generalist:
-    """One PPO learner of the stage: its method record and how its reward is built."""
+    """One PPO learner of the stage: its method record and where its reward comes from."""
 
     method: str
     """Its ``study.methods`` record (policy folder, label)."""
-    reward: Callable[[RunLayout, str], GeneralRewardRelabel]
-    """(the run's layout, the reward range) -> its relabelling hook."""
-    needs: str
-    """What it learns from, for metrics and error messages."""
+    source: Callable[[RunLayout], Path]
+    """The run's file or folder its reward is read from."""
+    true_general: bool = False
+    """Its reward is the true general reward of each transition (the oracle), else a GRID
+    model folder's R_g(s, a)."""
 
-
-def _model_hook(folder: Callable[[RunLayout], Any]) -> Callable[[RunLayout, str],
-                                                                 GeneralRewardRelabel]:
-    def build(layout: RunLayout, reward_range: str) -> GeneralRewardRelabel:
-        return GeneralRewardRelabel(GeneralReward.from_file(folder(layout),
-                                                            reward_range=reward_range))
-    return build
-
-
-def _oracle_hook(layout: RunLayout, reward_range: str) -> GeneralRewardRelabel:
-    return TrueGeneralRelabel(TrueGeneralReward.load(layout.oracle_reward, reward_range))
+    def hook(self, layout: RunLayout, reward_range: str) -> GeneralRewardRelabel:
+        """Its relabelling hook, mapping onto ``reward_range``."""
+        path = self.source(layout)
+        if self.true_general:
+            return TrueGeneralRelabel(TrueGeneralReward.load(path, reward_range))
+        return GeneralRewardRelabel(GeneralReward.from_file(path, reward_range=reward_range))
 
 
 GENERALISTS: tuple[Generalist, ...] = (
-    Generalist("generalist", _model_hook(lambda lay: lay.grid_model), "grid/model"),
-    Generalist("oracle", _oracle_hook, "grid/references/oracle.json"),
-    Generalist("ceiling", _model_hook(lambda lay: lay.reference_model("ceiling")),
-               "grid/references/ceiling"),
-    Generalist("pooled", _model_hook(lambda lay: lay.reference_model("pooled")),
-               "grid/references/pooled"),
+    Generalist("generalist", lambda layout: layout.grid_model),
+    Generalist("oracle", lambda layout: layout.oracle_reward, true_general=True),
+    Generalist("ceiling", lambda layout: layout.reference_model("ceiling")),
+    Generalist("pooled", lambda layout: layout.reference_model("pooled")),
 )
 """The GRID generalist, then its controls (``generalist.controls`` picks those)."""
 
@@ -100,6 +95,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
     ppo = ppo_settings(cfg.ippo, gcfg.ppo, learners="shared")
     n_envs = training.n_processes(cfg.ippo.n_envs)
     layout = RunLayout(ctx.run_dir)
+    # Not among the inputs: the grid stage's fingerprint, upstream of this one, holds it.
     reward_range = str(cfg.grid.reward_range)
     chosen = [g for g in GENERALISTS
               if g.method == "generalist" or g.method in list(gcfg.controls)]
@@ -109,10 +105,10 @@ def run(ctx: StageContext) -> dict[str, Any]:
     hooks = {}
     for g in chosen:
         try:
-            hooks[g.method] = g.reward(layout, reward_range)
-        except (ArtifactError, FileNotFoundError) as err:
-            raise ArtifactError(layout.root / g.needs, f"{g.method} learns from {g.needs}, "
-                                f"which does not load ({err})",
+            hooks[g.method] = g.hook(layout, reward_range)
+        except ArtifactError as err:
+            raise ArtifactError(g.source(layout), f"{g.method} learns from it, but it does "
+                                f"not load ({err.problem})",
                                 "run the grid stage with grid.references=true, or leave "
                                 f"{g.method} out of generalist.controls") from None
     grid_print = layout.fingerprint("grid").read_text().strip()
@@ -153,8 +149,8 @@ def run(ctx: StageContext) -> dict[str, Any]:
             "eval_seeds": seeds, "grid_calls": grid_hook.calls, "grid_rows": grid_hook.rows,
             "policy": layout.relative(layout.policy("generalist")),
             "reward_range": reward_range,
-            "controls": {name: {"label": label(name), "reward": next(
-                                    g.needs for g in chosen if g.method == name),
+            "controls": {name: {"label": label(name), "reward": layout.relative(
+                                    next(g for g in chosen if g.method == name).source(layout)),
                                 "training": summaries_of[name],
                                 "relabel_calls": hooks[name].calls,
                                 "relabel_rows": hooks[name].rows,
