@@ -140,6 +140,7 @@ def check(cfg: DictConfig) -> Any:
     from sumo_grid.envs import SIMULATORS
     from sumo_grid.executor import from_config
     from sumo_grid.pipeline import select
+    from sumo_grid.rollout.evaluation import eval_modes
     from sumo_grid.scenario import load_scenario
 
     try:
@@ -151,6 +152,10 @@ def check(cfg: DictConfig) -> Any:
     if cfg.sweep_jobs is not None and cfg.sweep_jobs < 1:
         raise UsageError(f"sweep_jobs={cfg.sweep_jobs}: use 1 or more (or null: one per CPU)")
     from_config(cfg)
+    try:
+        eval_modes(cfg)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
     return load_scenario(cfg.scenario)
 
 

@@ -5,14 +5,16 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pandas as pd
+import pytest
 
 from sumo_grid.data.writer import record_seeds
 from sumo_grid.rollout.catalogue import discover
 from sumo_grid.scenario import load_scenario
 from sumo_grid.seeding import EVALUATION_OFFSET, evaluation_seeds, training_seed
 
-COLUMNS = ["policy", "trained_in", "simulator", "seed", "vehicle", "n_vehicles", "scenario",
+COLUMNS = ["policy", "trained_in", "simulator", "mode", "seed", "vehicle", "n_vehicles", "scenario",
            "scenario_version", "return", "raw_return", "length", "crashed", "mean_speed",
            "held_out_abs", "steps_lane_0", "steps_lane_3"]
 
@@ -33,8 +35,8 @@ def test_every_policy_in_both_simulators(tiny_run):
     results = pd.read_parquet(run / "evaluate" / "results.parquet")
     assert all(c in results.columns for c in COLUMNS)
     metrics = json.loads((run / "evaluate" / "metrics.json").read_text())
-    found, skipped = discover(run, ["agent_0", "agent_1", "agent_2"], "sumo",
-                              ["random", "idle"])
+    references = ["random", "idle", "careful", "overtaking"]
+    found, skipped = discover(run, ["agent_0", "agent_1", "agent_2"], "sumo", references)
     # Exactly the policies discovered, nothing skipped that exists, each in both simulators.
     assert set(results["policy"]) == {e.name for e in found}
     assert {"random", "idle", "ippo/agent_0", "ippo/agent_2"} <= set(results["policy"])
@@ -42,7 +44,7 @@ def test_every_policy_in_both_simulators(tiny_run):
         assert set(g["simulator"]) == {"sumo", "highway"}
     learned = results[results["trained_in"] != "none"]
     assert set(learned["trained_in"]) == {"sumo"}
-    assert set(results.loc[results["trained_in"] == "none", "policy"]) == {"random", "idle"}
+    assert set(results.loc[results["trained_in"] == "none", "policy"]) == set(references)
     # Each expert drives only its own vehicle; shared policies drive all three.
     experts = results[results["policy"].str.startswith("ippo/")]
     assert (experts["vehicle"] == experts["policy"].str.removeprefix("ippo/")).all()
@@ -61,10 +63,43 @@ def test_every_policy_in_both_simulators(tiny_run):
     version = load_scenario("4lane").version
     assert (results["scenario"] == "4lane").all()
     assert (results["scenario_version"] == version).all()
-    assert metrics["policies"]["random"]["sumo"]["3"]["vehicle_episodes"] == (
+    assert metrics["policies"]["random"]["greedy"]["sumo"]["3"]["vehicle_episodes"] == (
         3 * len(metrics["seeds"]["sumo"]))
+    # The same number of seeds in both simulators.
+    assert len(metrics["seeds"]["sumo"]) == len(metrics["seeds"]["highway"])
     # What is absent is skipped and said (nothing failed to load).
     assert metrics["skipped"] == skipped
+
+
+def test_both_modes_for_every_policy(tiny_run):
+    """Each policy in both modes on the same seeds; the learned ones differ between them
+    somewhere (a sampled policy is not its argmax), the built-ins' rows are shared."""
+    run, _ = tiny_run
+    results = pd.read_parquet(run / "evaluate" / "results.parquet")
+    metrics = json.loads((run / "evaluate" / "metrics.json").read_text())
+    assert metrics["modes"] == ["greedy", "sampled"]
+    keys = ["policy", "simulator", "n_vehicles", "seed", "vehicle"]
+    for _, g in results.groupby(["policy", "simulator", "n_vehicles"]):
+        assert set(g["mode"]) == {"greedy", "sampled"}
+        greedy, sampled = (g[g["mode"] == m].sort_values(keys) for m in ("greedy", "sampled"))
+        assert greedy[keys].to_numpy().tolist() == sampled[keys].to_numpy().tolist()
+    refs = results[results["trained_in"] == "none"].sort_values(keys)
+    figures = ["return", "length", "mean_speed"]
+    greedy, sampled = (refs[refs["mode"] == m] for m in ("greedy", "sampled"))
+    assert np.allclose(greedy[figures].to_numpy(float), sampled[figures].to_numpy(float),
+                       equal_nan=True)
+    learned = results[results["trained_in"] != "none"].sort_values(keys)
+    greedy, sampled = (learned[learned["mode"] == m] for m in ("greedy", "sampled"))
+    assert not np.allclose(greedy[figures].to_numpy(float), sampled[figures].to_numpy(float),
+                           equal_nan=True)
+
+
+@pytest.mark.parametrize("modes", ["[]", "[greedy,greedy]", "[argmax]"])
+def test_bad_evaluation_modes_are_refused_with_the_remedy(modes):
+    from sumo_grid.run import UsageError, check, compose
+
+    with pytest.raises(UsageError, match=r"evaluate.modes.*Fix: evaluate.modes=\[greedy,sampled\]"):
+        check(compose([f"evaluate.modes={modes}"]))
 
 
 def test_missing_policies_are_skipped_and_named(tmp_path):
@@ -90,5 +125,5 @@ def test_twin_budget_is_the_default_study_smaller():
     default, twin = compose(["budget=default"]), compose(["budget=twin", "simulator=highway"])
     assert twin.ippo.updates < default.ippo.updates
     assert twin.ippo.n_steps == default.ippo.n_steps  # same shape, fewer updates
-    assert twin.evaluate.highway_episodes <= default.evaluate.highway_episodes
+    assert twin.evaluate.episodes <= default.evaluate.episodes
     assert set(twin.ippo.checkpoints) <= set(range(twin.ippo.updates + 1))

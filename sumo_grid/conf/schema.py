@@ -125,20 +125,20 @@ class EvaluateConfig:
     """The ``evaluate`` stage: every policy of the run in both simulators."""
 
     episodes: int = 20
-    """Evaluation seeds per policy in SUMO (and in the twin unless ``highway_episodes``);
-    the paper used 50."""
-    highway_episodes: int | None = None
-    """Evaluation seeds per policy in the highway-env twin (about 10x slower than SUMO);
-    None: ``episodes``."""
+    """Evaluation seeds per policy, the same in every simulator; the paper used 50."""
     simulators: list[str] = field(default_factory=lambda: list(_simulators()))
     """Simulators every policy is evaluated in, whichever trained it."""
-    references: list[str] = field(default_factory=lambda: ["random", "idle"])
-    """Built-in policies evaluated beside the learned ones."""
+    references: list[str] = field(default_factory=lambda: ["random", "idle", "careful",
+                                                           "overtaking"])
+    """Built-in policies evaluated beside the learned ones (``policies.BUILTIN``; careful
+    and overtaking are the rule-based drivers of ``policies.drivers``)."""
     single_vehicle: bool = True
     """Also evaluate each generalist alone (agents=1: one car among the traffic)."""
-    deterministic: bool = False
-    """Take each learned policy's most likely action instead of sampling (sampling uses
-    one draw per vehicle and step from the episode's generators)."""
+    modes: list[str] = field(default_factory=lambda: ["greedy", "sampled"])
+    """Evaluation modes, each a full evaluation on the same seeds: ``greedy`` takes each
+    learned policy's most likely action, ``sampled`` draws it (one draw per vehicle and
+    step from the episode's generators). ``results.parquet`` has a ``mode`` column. The
+    stages' own evaluations (curves, checks) sample unless ``sampled`` is left out."""
     duration: float | None = None
     """Episode length override in seconds (None: the scenario's)."""
     n_envs: int | None = None

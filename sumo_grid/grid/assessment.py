@@ -19,8 +19,8 @@ from sumo_grid.grid.model import GridModel
 from sumo_grid.grid.train import fit, fit_general_only
 
 # Figures reported per seed, and which way is worse (for the "worst" over seeds).
-_LOWER_IS_WORSE = ("pearson_general", "pearson_reconstruction", "pearson_specific")
-_HIGHER_IS_WORSE = ("lane_bias", "collision_gap")
+_LOWER_IS_WORSE = ("pearson_general", "pearson_reconstruction", "pearson_specific", "pearson_speed")
+_HIGHER_IS_WORSE = ("lane_bias", "collision_gap", "collision_gap_matched")
 
 
 def assess(train: GridDataset, held: GridDataset, configs: list[GridConfig],

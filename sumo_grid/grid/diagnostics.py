@@ -18,6 +18,14 @@ Figures (all on the rows given, normally held-out episodes):
   R_g's constant offset cancels; a lane bonus that stayed in R_g does not.
 - ``collision_gap``: mean R_g on crash rows minus mean R_g elsewhere (negative when the
   collision penalty was learnt), and the same for the truth.
+- ``collision_gap_matched``: the same gap at the same speed (``collision_gap_matched``):
+  rows binned into speed bands of ``SPEED_BAND`` m/s, in each band mean R_g at crash rows
+  minus mean R_g at the other rows, averaged over the bands that have both, weighted by
+  their crash rows. Crashes happen at other speeds than ordinary driving, so the raw gap
+  mixes R_g's speed term into its collision term; an (s, a) model that only learnt
+  speed shows a raw gap but no matched one. ``collision_gap_matched_truth``: the truth's.
+- ``pearson_speed``: R_g against the speed at the rows that did not crash (positive
+  when R_g rewards speed).
 - ``embedding_spread``: within- and between-group spread of the embeddings w_p, the
   agents grouped by preference (``preference_groups``).
 - ``state_overlap``: per checkpoint, the share of rows whose (lane, speed, leader gap,
@@ -127,6 +135,31 @@ def collision_gap(values: np.ndarray, crashed: np.ndarray) -> float | None:
     return float(np.mean(values[crashed]) - np.mean(values[~crashed]))
 
 
+SPEED_BAND = 2.0
+"""Width in m/s of the speed bands of ``collision_gap_matched``."""
+
+
+def collision_gap_matched(values: np.ndarray, crashed: np.ndarray, speed: np.ndarray,
+                          band: float = SPEED_BAND) -> float | None:
+    """Speed-matched collision response: per speed band (``band`` m/s wide), mean(values
+    at crash rows) - mean(values at the other rows), averaged over the bands with both
+    kinds of row, weighted by each band's crash rows; None where no band has both."""
+    values = np.asarray(values, np.float64)
+    crashed = np.asarray(crashed, bool)
+    bands = np.floor(np.asarray(speed, np.float64) / band)
+    frame = pd.DataFrame({"v": values, "crash": crashed, "band": bands})
+    means = frame.groupby(["band", "crash"])["v"].mean().unstack()
+    counts = frame[frame["crash"]].groupby("band").size()
+    if True not in means or False not in means:
+        return None
+    both = means.dropna()
+    if both.empty:
+        return None
+    weights = counts.reindex(both.index).to_numpy(float)
+    gaps = (both[True] - both[False]).to_numpy(float)
+    return float(np.sum(weights * gaps) / weights.sum())
+
+
 def leader_gap(data: GridDataset) -> np.ndarray:
     """Metres to the nearest vehicle ahead in the ego's lane, from each row's observation
     (NaN: none perceived). Un-normalises with the recorded scenario's feature ranges."""
@@ -206,16 +239,21 @@ def route_figures(general: np.ndarray, specific: np.ndarray, data: GridDataset
 def score_general(reward_or_model: ModelLike, recordings: RowsLike,
                   checkpoints: list[int] | None = None) -> dict[str, Any]:
     """R_g of a fitted model on any recorded rows (any simulator): pearson_general,
-    collision_gap (with the truth's), lane_bias, rows. The cross-simulator score."""
+    collision_gap and collision_gap_matched (with the truth's), pearson_speed, lane_bias,
+    rows. The cross-simulator score."""
     data = as_rows(recordings, checkpoints)
     rows = data.rows
     general = decompose(reward_or_model, data)["general"]
     truth = rows["general_reward"].to_numpy(np.float64)
     crashed = rows["crashed"].to_numpy(bool)
+    speed = rows["speed"].to_numpy(np.float64)
     return {
         "pearson_general": pearson(general, truth),
         "collision_gap": collision_gap(general, crashed),
         "collision_gap_truth": collision_gap(truth, crashed),
+        "collision_gap_matched": collision_gap_matched(general, crashed, speed),
+        "collision_gap_matched_truth": collision_gap_matched(truth, crashed, speed),
+        "pearson_speed": pearson(general[~crashed], speed[~crashed]),
         "lane_bias": lane_bias(general, truth, rows["lane"].to_numpy())["lane_bias"],
         "rows": len(data),
         "simulators": sorted(set(rows["simulator"])),

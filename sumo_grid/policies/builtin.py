@@ -96,11 +96,16 @@ class SB3Policy:
         return sample_actions(self.probs(obs), deterministic=deterministic, rng=rng)
 
 
-BUILTIN: tuple[str, ...] = ("idle", "faster", "random", "lane_keeping")
+BUILTIN: tuple[str, ...] = ("idle", "faster", "random", "lane_keeping", "careful",
+                             "overtaking")
+"""Built-in policies by name; ``careful`` and ``overtaking`` are the rule-based drivers
+of ``policies.drivers`` (``CarefulLaneKeeping``, ``Overtaking``) at their defaults. None
+of them takes a most likely action: each ignores ``deterministic``."""
 
 
 def builtin(name: str, scenario: Scenario, preferred_lane: int | None = None) -> Policy:
-    """A built-in policy by name; ``lane_keeping`` keeps ``preferred_lane``."""
+    """A built-in policy by name; ``lane_keeping``, ``careful`` and ``overtaking`` keep
+    ``preferred_lane``."""
     if name == "idle":
         return Constant(Action.IDLE)
     if name == "faster":
@@ -109,6 +114,12 @@ def builtin(name: str, scenario: Scenario, preferred_lane: int | None = None) ->
         return RandomPolicy()
     if name == "lane_keeping":
         return LaneKeeping(preferred_lane, scenario)
+    if name in ("careful", "overtaking"):
+        # Imported here: drivers builds on this module's LaneKeeping.
+        from sumo_grid.policies.drivers import CarefulLaneKeeping, Overtaking
+
+        return (CarefulLaneKeeping if name == "careful" else Overtaking)(preferred_lane,
+                                                                          scenario)
     raise KeyError(f"unknown policy {name!r}; built-in policies: {', '.join(BUILTIN)}")
 
 

@@ -3,10 +3,13 @@ evaluated in both (the ``evaluate`` stage), combined into the paper's tables, th
 transfer matrix, figures and ``report.md``.
 
 ``sumo-grid-crosssim RUN_DIR [RUN_DIR ...] --out REPORT_DIR`` (or the
-``sumo-grid-crosssim`` command). Runs trained in the same simulator are pooled: their
-vehicle-episodes (one per policy, simulator, seed and vehicle) are put together before
-any figure is computed, so a sweep ``-m seed=0,1,2`` gives tables over all its seeds.
-Every number in the report is computed here from the runs' files.
+``sumo-grid-crosssim`` command). Runs trained in the same simulator are aggregated PER
+RUN: each figure is computed on each run's vehicle-episodes and reported as the mean over
+runs with a 95% bootstrap interval across runs (``report.statistics``); a single run
+gives the mean ± s.e. over its vehicle-episodes, marked as such. Both evaluation modes
+(greedy and sampled, the ``mode`` column) are shown side by side, and the claims section
+(``report.claims``) states each of the paper's claims with its verdict. Every number in
+the report is computed here from the runs' files.
 """
 
 from __future__ import annotations
@@ -18,11 +21,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from sumo_grid.envs import SIMULATORS
+from sumo_grid.envs.common import to_highway_lane
+from sumo_grid.report import claims, statistics
 from sumo_grid.report.tables import write_table
-from sumo_grid.rollout import metrics
 from sumo_grid.rollout.metrics import format_pm as cell
 from sumo_grid.scenario import load_scenario
 from sumo_grid.study import methods
@@ -84,23 +89,14 @@ def load_run(path: str | Path) -> Run:
             cpu[timing.parent.name] = float(record["cpu_s"])
     evaluation = json.loads(layout.metrics("evaluate").read_text())
     results = pd.read_parquet(results_file).assign(run=path.name)
+    if "mode" not in results:  # a run evaluated in one mode, before the modes
+        results["mode"] = "greedy" if evaluation.get("deterministic") else "sampled"
     return Run(path, info, results, evaluation, timings, cpu)
 
 
 def pooled(runs: list[Run]) -> pd.DataFrame:
     """Every run's vehicle-episodes in one frame (column ``run`` names the run)."""
     return pd.concat([r.results for r in runs], ignore_index=True)
-
-
-def _summary(frame: pd.DataFrame, scenario) -> dict[str, Any] | None:
-    return metrics.summarise(frame, scenario) if len(frame) else None
-
-
-def _figure(s: dict[str, Any] | None, name: str) -> tuple[float | None, float | None]:
-    if s is None:
-        return None, None
-    f = s[name]
-    return f.get("mean"), f.get("se")
 
 
 def simulators_in(frame: pd.DataFrame) -> list[str]:
@@ -141,48 +137,161 @@ def table1_rows() -> list[tuple[Method | None, Method | None]]:
     return rows
 
 
-def table1(frame: pd.DataFrame, sim: str, scenario, vehicles: int
-           ) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """The paper's Table 1 in ``sim``: generalists (return, length, entropy) and the
-    fine-tuned policies (return, length, held-out-lane absolute), ours beside the paper's
+def _metrics(run: Run, stage: str) -> dict[str, Any]:
+    path = RunLayout(run.dir).metrics(stage)
+    return json.loads(path.read_text()) if path.is_file() else {}
+
+
+def _dig(d: Any, *keys: str) -> Any:
+    for k in keys:
+        if not isinstance(d, dict) or k not in d:
+            return None
+        d = d[k]
+    return d
+
+
+DEMONSTRATIONS: dict[str, str] = {"generalist": "recorded", "ceiling": "recorded",
+                                  "pooled": "recorded", "bc": "expert", "airl": "expert"}
+"""What each method learns from: ``recorded`` (the record stage's episodes of every
+checkpoint, GRID's data and the ceiling's and pooled regressions'), ``expert`` (the
+record stage's expert demonstrations, BC's and AIRL's); the others none."""
+
+
+def training_budget(run: Run) -> dict[str, dict[str, int | None]]:
+    """Per method: training env steps (PPO steps in the environment; fine-tuned methods:
+    the fine-tuning steps on top of their prior) and demonstrations (episodes it learns
+    from), read from the stages' ``metrics.json``. A method whose stage did not record
+    a figure gets None."""
+    ippo, gen = _metrics(run, "ippo"), _metrics(run, "generalist")
+    base, tune, rec = _metrics(run, "baselines"), _metrics(run, "finetune"), _metrics(run, "record")
+    recorded = (len(rec.get("rows_per_checkpoint", {})) * int(rec["episodes_per_checkpoint"])
+                if "episodes_per_checkpoint" in rec else None)
+    expert = _dig(rec, "expert", "episodes")
+    steps: dict[str, int | None] = {
+        "ippo": _dig(ippo, "training", "env_steps"),
+        "generalist": _dig(gen, "training", "env_steps"),
+        "bc": 0 if base.get("bc") is not None else None,
+        "airl": _dig(base, "airl", "training", "env_steps")}
+    for name in ("oracle", "ceiling", "pooled"):  # the controls, trained by the generalist stage
+        steps[name] = _dig(gen, name, "training", "env_steps")
+    for m in methods.of_kind("finetune"):
+        steps[m.name] = (_dig(tune, "policies", m.finetune_key, "env_steps")
+                         if m.finetune_key else _dig(tune, "wrong_prior", "training",
+                                                     "env_steps"))
+    out = {}
+    for name, n in steps.items():
+        source = DEMONSTRATIONS.get(name)
+        demos = recorded if source == "recorded" else expert if source == "expert" else 0
+        out[name] = {"env_steps": None if n is None else int(n),
+                     "demonstrations": None if demos is None else int(demos)}
+    return out
+
+
+def budget_cell(runs: list[Run], method: str, key: str) -> tuple[str, int | None]:
+    """A method's training figure over ``runs``: the value (the same in every run of one
+    study) or ``low-high`` where runs differ; '-' where none recorded it."""
+    values = sorted({v for r in runs if (v := training_budget(r).get(method, {}).get(key))
+                     is not None})
+    if not values:
+        return "-", None
+    return (str(values[0]) if len(values) == 1 else f"{values[0]}-{values[-1]}"), values[-1]
+
+
+def modes_in(frame: pd.DataFrame) -> list[str]:
+    """The evaluation modes of a frame, greedy first."""
+    from sumo_grid.rollout.evaluation import MODES
+
+    seen = set(frame["mode"]) if "mode" in frame else set()
+    return [m for m in MODES if m in seen] + sorted(seen - set(MODES))
+
+
+def _est(data: pd.DataFrame, figure: str, scenario) -> statistics.Estimate:
+    return statistics.estimate(data, figure, scenario)
+
+
+TABLE1_FIGURES: tuple[tuple[str, str, int], ...] = (
+    ("return", "return", 1), ("length", "length", 1), ("crash_rate", "crash rate", 2),
+    ("mean_speed", "speed (m/s)", 1))
+
+
+def table1(frame: pd.DataFrame, sim: str, scenario, vehicles: int,
+           runs: list[Run] | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The paper's Table 1 in ``sim``, one row per method and evaluation mode (the modes
+    side by side): generalists (return, length, crash rate, speed, entropy, training env
+    steps and demonstrations) with their fine-tuned counterparts (return, length,
+    held-out-lane absolute, fine-tuning env steps), then the reference drivers (return,
+    length, crash rate, speed; they ignore the mode: one row). Ours beside the paper's
     where the paper describes this scenario. Returns (display, numbers)."""
     data = home(frame, sim, vehicles)
+    runs = [r for r in (runs or []) if r.simulator == sim]
     with_paper = paper_columns(scenario, vehicles)
     rows, numbers = [], []
     for gen, tuned in table1_rows():
-        g = _summary(data[data["policy"] == gen.name], scenario) if gen else None
-        t = _summary(data[data["policy"] == tuned.name], scenario) if tuned else None
-        if g is None and t is None:
-            continue
-        pg = gen.published if gen else {}
-        pt = tuned.published if tuned else {}
-        label = (tuned or gen).label
-        num = {"method": label, "simulator": sim, "vehicles": vehicles}
-        disp = {"method": label}
-        for prefix, s, pub, figs in (("generalist", g, pg, ("return", "length")),
-                                     ("fine-tuned", t, pt, ("return", "length",
-                                                            "held_out_abs"))):
-            for fig in figs:
-                mean, se = _figure(s, fig)
-                digits = 3 if fig == "held_out_abs" else 1
-                pm, ps = pub.get(fig, (None, None))
-                label_fig = "held-out lane abs" if fig == "held_out_abs" else fig
-                disp[f"{prefix} {label_fig}"] = cell(mean, se, digits)
-                num |= {f"{prefix}_{fig}": mean, f"{prefix}_{fig}_se": se}
+        for mode in modes_in(data):
+            here = data[data["mode"] == mode]
+            g = here[here["policy"] == gen.name] if gen else here.iloc[:0]
+            t = here[here["policy"] == tuned.name] if tuned else here.iloc[:0]
+            if not len(g) and not len(t):
+                continue
+            pg = gen.published if gen else {}
+            pt = tuned.published if tuned else {}
+            label = (tuned or gen).label
+            num = {"method": label, "mode": mode, "simulator": sim, "vehicles": vehicles}
+            disp = {"method": label, "mode": mode}
+            for fig, name, digits in TABLE1_FIGURES:
+                e = _est(g, fig, scenario)
+                disp[name] = e.cell(digits)
+                num |= e.as_dict(f"generalist_{fig}")
+                if with_paper and fig in ("return", "length"):
+                    disp[f"{name} (paper)"] = cell(*pg.get(fig, (None, None)), digits)
+                    num |= {f"paper_generalist_{fig}": pg.get(fig, (None, None))[0]}
+            e = _est(g, "entropy_bits", scenario)
+            disp["entropy (bits)"] = e.cell(2)
+            num |= e.as_dict("generalist_entropy_bits")
+            if with_paper:
+                pe = pg.get("entropy_bits", (None, None))[0]
+                disp["entropy (paper)"] = cell(pe, None, 2)
+                num |= {"paper_generalist_entropy_bits": pe}
+            for key, title in (("env_steps", "env steps"), ("demonstrations", "demos")):
+                shown, value = budget_cell(runs, gen.name, key) if gen else ("-", None)
+                disp[title] = shown
+                num[f"generalist_{key}"] = value
+            for fig, name, digits in (("return", "fine-tuned return", 1),
+                                      ("length", "fine-tuned length", 1),
+                                      ("held_out_abs", "fine-tuned held-out lane abs", 3)):
+                e = _est(t, fig, scenario)
+                disp[name] = e.cell(digits)
+                num |= e.as_dict(f"fine-tuned_{fig}")
                 if with_paper:
-                    disp[f"{prefix} {label_fig} (paper)"] = cell(pm, ps, digits)
-                    num |= {f"paper_{prefix}_{fig}": pm, f"paper_{prefix}_{fig}_se": ps}
-            if prefix == "generalist":
-                ent = None if g is None else g["entropy_bits"]["mean"]
-                disp["entropy (bits)"] = cell(ent, None, 2)
-                num |= {"generalist_entropy_bits": ent}
-                if with_paper:
-                    pe = pg.get("entropy_bits", (None, None))[0]
-                    disp["entropy (paper)"] = cell(pe, None, 2)
-                    num |= {"paper_generalist_entropy_bits": pe}
+                    disp[f"{name} (paper)"] = cell(*pt.get(fig, (None, None)), digits)
+                    num |= {f"paper_fine-tuned_{fig}": pt.get(fig, (None, None))[0]}
+            shown, value = budget_cell(runs, tuned.name, "env_steps") if tuned else ("-", None)
+            disp["fine-tuning env steps"] = shown
+            num["fine-tuned_env_steps"] = value
+            rows.append(disp)
+            numbers.append(num)
+    for ref in reference_methods(data):
+        g = data[data["method"] == ref]
+        first = modes_in(g)[:1]
+        g = g[g["mode"].isin(first)]  # the references' rows are shared by every mode
+        disp = {"method": methods.label(ref), "mode": "any (built-in)"}
+        num = {"method": methods.label(ref), "mode": "any", "simulator": sim,
+               "vehicles": vehicles}
+        for fig, name, digits in TABLE1_FIGURES:
+            e = _est(g, fig, scenario)
+            disp[name] = e.cell(digits)
+            num |= e.as_dict(f"generalist_{fig}")
+        disp |= {"env steps": "0", "demos": "0"}
         rows.append(disp)
         numbers.append(num)
-    return pd.DataFrame(rows), pd.DataFrame(numbers)
+    display = pd.DataFrame(rows)
+    return display.fillna("-") if len(display) else display, pd.DataFrame(numbers)
+
+
+def reference_methods(frame: pd.DataFrame) -> list[str]:
+    """The built-in references of a frame, in study order then by name."""
+    refs = set(frame.loc[frame["trained_in"] == "none", "method"]) if len(frame) else set()
+    return sorted(refs, key=lambda m: (methods.rank(m), m))
 
 
 def lane_methods(frame: pd.DataFrame) -> list[str]:
@@ -195,39 +304,46 @@ def lane_methods(frame: pd.DataFrame) -> list[str]:
 
 
 def lane_table(frame: pd.DataFrame, sim: str, scenario) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Pooled lane occupancy of the generalists, the experts and the references in ``sim``
-    (home-trained), with the run's team and alone: paper numbering in the display (lane
-    0 = leftmost), both numberings, labelled, in the numbers."""
+    """Lane occupancy of the generalists, the experts and the references in ``sim``
+    (home-trained), per mode, with the run's team and alone: pooled per step within a
+    run (averaged over runs where there are several), paper numbering in the display
+    (lane 0 = leftmost), both numberings, labelled, in the numbers."""
     lanes = scenario.lanes
     full = team_size(frame)
     rows, numbers = [], []
     for method in lane_methods(frame):
         for vehicles in dict.fromkeys((full, 1)):
             data = home(frame, sim, vehicles)
-            s = _summary(data[data["method"] == method], scenario)
-            if s is None:
-                continue
-            occ_paper, occ_sumo = s["lane_occupancy_paper"], s["lane_occupancy_sumo"]
-            row = {"method": methods.label(method), "vehicles": vehicles,
-                   **{f"paper lane {k}": cell(occ_paper[k], None, 2) for k in range(lanes)},
-                   "entropy (bits)": cell(s["entropy_bits"]["mean"], None, 2)}
-            if paper_columns(scenario, full):
-                published = METHODS[method].published if method in METHODS else {}
-                row["paper entropy"] = cell(published.get("entropy_bits", (None,))[0],
-                                            None, 2)
-            rows.append(row)
-            numbers.append({"method": method, "simulator": sim, "vehicles": vehicles,
-                            **{f"paper_lane_{k}": occ_paper[k] for k in range(lanes)},
-                            **{f"sumo_lane_{k}": occ_sumo[k] for k in range(lanes)},
-                            "entropy_bits": s["entropy_bits"]["mean"],
-                            "vehicle_episodes": s["vehicle_episodes"]})
+            data = data[data["method"] == method]
+            for mode in modes_in(data):
+                here = data[data["mode"] == mode]
+                if not len(here):
+                    continue
+                occ = [_est(here, f"occupancy_paper_{k}", scenario).mean for k in range(lanes)]
+                ent = _est(here, "entropy_bits", scenario)
+                row = {"method": methods.label(method), "vehicles": vehicles, "mode": mode,
+                       **{f"paper lane {k}": cell(occ[k], None, 2) for k in range(lanes)},
+                       "entropy (bits)": ent.cell(2)}
+                if paper_columns(scenario, full):
+                    published = METHODS[method].published if method in METHODS else {}
+                    row["paper entropy"] = cell(published.get("entropy_bits", (None,))[0],
+                                                None, 2)
+                rows.append(row)
+                numbers.append({"method": method, "simulator": sim, "vehicles": vehicles,
+                                "mode": mode,
+                                **{f"paper_lane_{k}": occ[k] for k in range(lanes)},
+                                **{f"sumo_lane_{k}": occ[to_highway_lane(k, lanes)]
+                                   for k in range(lanes)},
+                                **ent.as_dict("entropy_bits"),
+                                "vehicle_episodes": len(here)})
     return pd.DataFrame(rows), pd.DataFrame(numbers)
 
 
 def finetune_table(frame: pd.DataFrame, sim: str, scenario
                    ) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """The fine-tuned policies in ``sim`` with the run's team: return, length, crash
-    rate, held-out-lane absolute occupancy, with the paper's where it describes them."""
+    """The fine-tuned policies in ``sim`` with the run's team, per mode: return, length,
+    crash rate, held-out-lane absolute occupancy, with the paper's where it describes
+    them."""
     vehicles = team_size(frame)
     data = home(frame, sim, vehicles)
     with_paper = paper_columns(scenario, vehicles)
@@ -235,70 +351,99 @@ def finetune_table(frame: pd.DataFrame, sim: str, scenario
     for method in methods.of_kind("finetune"):
         if not method.finetune_key:
             continue
-        s = _summary(data[data["policy"] == method.name], scenario)
-        if s is None:
-            continue
-        pub = method.published if with_paper else {}
-        disp = {"method": method.label}
-        num = {"method": method.name, "simulator": sim}
-        for fig, digits in (("return", 1), ("length", 1), ("crash_rate", 2),
-                            ("held_out_abs", 3)):
-            mean, se = _figure(s, fig)
-            disp[fig.replace("_", " ")] = cell(mean, se, digits)
-            num |= {fig: mean, f"{fig}_se": se}
-            if fig in pub:
-                disp[f"{fig.replace('_', ' ')} (paper)"] = cell(*pub[fig], digits)
-                num |= {f"paper_{fig}": pub[fig][0], f"paper_{fig}_se": pub[fig][1]}
-        rows.append(disp)
-        numbers.append(num)
+        mine = data[data["policy"] == method.name]
+        for mode in modes_in(mine):
+            here = mine[mine["mode"] == mode]
+            pub = method.published if with_paper else {}
+            disp = {"method": method.label, "mode": mode}
+            num = {"method": method.name, "simulator": sim, "mode": mode}
+            for fig, digits in (("return", 1), ("length", 1), ("crash_rate", 2),
+                                ("held_out_abs", 3)):
+                e = _est(here, fig, scenario)
+                disp[fig.replace("_", " ")] = e.cell(digits)
+                num |= e.as_dict(fig)
+                if fig in pub:
+                    disp[f"{fig.replace('_', ' ')} (paper)"] = cell(*pub[fig], digits)
+                    num |= {f"paper_{fig}": pub[fig][0], f"paper_{fig}_se": pub[fig][1]}
+            rows.append(disp)
+            numbers.append(num)
     return pd.DataFrame(rows), pd.DataFrame(numbers)
+
+
+def _retained(cellframe: pd.DataFrame, at_home: pd.DataFrame, scenario) -> statistics.Estimate:
+    """Return there / return at home: per run where several runs have both, else the
+    ratio of the two means (one run)."""
+    shared = sorted(set(cellframe["run"]) & set(at_home["run"]))
+    if len(shared) > 1:
+        there = statistics.per_run(cellframe, "return", scenario, shared)
+        home_ = statistics.per_run(at_home, "return", scenario, shared)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return statistics.across_runs(np.where(home_ != 0, there / home_, np.nan))
+    there, home_ = (_est(f, "return", scenario).mean for f in (cellframe, at_home))
+    ratio = there / home_ if home_ not in (None, 0) and there is not None else None
+    return statistics.Estimate(ratio, None, None, 1, statistics.EPISODES)
 
 
 def transfer_matrix(frame: pd.DataFrame, scenario, vehicles: int | None = None
                     ) -> pd.DataFrame:
-    """Per learned method: trained-in x evaluated-in mean return (± s.e.) and the
-    retained fraction of its home performance (return there / return at home), with
-    ``vehicles`` controlled vehicles (default: the run's team)."""
+    """Per learned method and mode: trained-in x evaluated-in mean return (with its
+    interval or s.e.) and the retained fraction of its home performance (return there /
+    return at home, per run where there are several), with ``vehicles`` controlled
+    vehicles (default: the run's team)."""
     out = []
     vehicles = team_size(frame) if vehicles is None else vehicles
     sims = simulators_in(frame)
     learned = frame[(frame["trained_in"] != "none") & (frame["n_vehicles"] == vehicles)]
-    for method, g in learned.groupby("method", sort=True):
+    for (method, mode), g in learned.groupby(["method", "mode"], sort=True):
         for trained in sims:
             at_home = g[(g["trained_in"] == trained) & (g["simulator"] == trained)]
-            home_mean = _figure(_summary(at_home, scenario), "return")[0]
+            home_mean = _est(at_home, "return", scenario).mean
             for evaluated in sims:
                 cellframe = g[(g["trained_in"] == trained) & (g["simulator"] == evaluated)]
                 if not len(cellframe):
                     continue
-                mean, se = _figure(_summary(cellframe, scenario), "return")
-                retained = (mean / home_mean if home_mean not in (None, 0) and mean is not None
-                            else None)
-                out.append({"method": method, "trained_in": trained, "evaluated_in": evaluated,
-                            "return": mean, "return_se": se, "home_return": home_mean,
-                            "retained": retained, "vehicle_episodes": len(cellframe),
+                e = _est(cellframe, "return", scenario)
+                kept = _retained(cellframe, at_home, scenario) if len(at_home) else None
+                out.append({"method": method, "mode": mode, "trained_in": trained,
+                            "evaluated_in": evaluated, "return": e.mean,
+                            "return_se": e.se, "return_low": e.low, "return_high": e.high,
+                            "home_return": home_mean,
+                            "retained": None if kept is None else kept.mean,
+                            "retained_low": None if kept is None else kept.low,
+                            "retained_high": None if kept is None else kept.high,
+                            "vehicle_episodes": len(cellframe),
                             "runs": cellframe["run"].nunique()})
-    out.sort(key=lambda r: (methods.rank(r["method"]), r["method"], r["trained_in"],
-                            r["evaluated_in"] != r["trained_in"]))
-    return pd.DataFrame(out, columns=["method", "trained_in", "evaluated_in", "return",
-                                      "return_se", "home_return", "retained",
-                                      "vehicle_episodes", "runs"])
+    out.sort(key=lambda r: (methods.rank(r["method"]), r["method"], r["mode"],
+                            r["trained_in"], r["evaluated_in"] != r["trained_in"]))
+    return pd.DataFrame(out, columns=["method", "mode", "trained_in", "evaluated_in",
+                                      "return", "return_se", "return_low", "return_high",
+                                      "home_return", "retained", "retained_low",
+                                      "retained_high", "vehicle_episodes", "runs"])
+
+
+def _none(x: Any) -> float | None:
+    return None if x is None or x != x else float(x)
 
 
 def transfer_display(matrix: pd.DataFrame) -> pd.DataFrame:
     """One row per (method, trained in); a column per evaluated-in simulator."""
     rows = []
-    groups = sorted(matrix.groupby(["method", "trained_in"], sort=True),
-                    key=lambda item: (methods.rank(item[0][0]), item[0][1]))
-    for (method, trained), g in groups:
-        row = {"method": methods.label(method, qualified=True), "trained in": trained}
+    groups = sorted(matrix.groupby(["method", "mode", "trained_in"], sort=True),
+                    key=lambda item: (methods.rank(item[0][0]), item[0][2], item[0][1]))
+    for (method, mode, trained), g in groups:
+        row = {"method": methods.label(method, qualified=True), "mode": mode,
+               "trained in": trained}
         for _, r in g.iterrows():
             retained = "" if r["retained"] is None or r["retained"] != r["retained"] else (
                 f" ({100 * r['retained']:.0f}%)")
-            row[f"in {r['evaluated_in']}"] = cell(r["return"], r["return_se"], 1) + retained
+            e = statistics.Estimate(r["return"], _none(r["return_low"]),
+                                    _none(r["return_high"]), int(r["runs"]),
+                                    statistics.RUNS if r["runs"] > 1 else statistics.EPISODES,
+                                    se=_none(r["return_se"]))
+            row[f"in {r['evaluated_in']}"] = e.cell(1) + retained
         rows.append(row)
     evaluated = simulators_in(matrix.rename(columns={"evaluated_in": "simulator"}))
-    columns = ["method", "trained in", *[f"in {s}" for s in evaluated]]
+    columns = ["method", "mode", "trained in", *[f"in {s}" for s in evaluated]]
     return pd.DataFrame(rows, columns=columns).fillna("-")
 
 
@@ -375,10 +520,14 @@ def build_report(run_dirs: list[str | Path], out: str | Path) -> Path:
              "## Runs", "", _runs_table(runs).to_markdown(index=False), ""]
     written: dict[str, Any] = {}
     for sim in trained:
+        n_runs = sum(r.simulator == sim for r in runs)
+        lines += [f"## {sim}: {n_runs} run(s)", "", statistics.describe(n_runs), ""]
         for name, (display, numbers), title in (
-                (f"table1_{sim}", table1(frame, sim, scenario, vehicles),
+                (f"table1_{sim}", table1(frame, sim, scenario, vehicles, runs),
                  f"Table 1 ({sim}, trained and evaluated there, {_vehicles(vehicles)}"
-                 f"{_paper_note(scenario, vehicles)}): mean ± s.e. over vehicle-episodes"),
+                 f"{_paper_note(scenario, vehicles)}; greedy and sampled evaluation; env "
+                 "steps: training steps in the environment, demos: demonstration episodes "
+                 "learnt from)"),
                 (f"lanes_{sim}", lane_table(frame, sim, scenario),
                  f"Lane occupancy ({sim}; pooled per step; paper numbering, lane 0 = "
                  "leftmost; the CSV also has SUMO numbering)"),
@@ -402,6 +551,7 @@ def build_report(run_dirs: list[str | Path], out: str | Path) -> Path:
               "and where it was evaluated; in brackets the share of its home return.", "",
               transfer_display(matrix).to_markdown(index=False) if len(matrix) else "(no data)",
               "", *_sentences(matrix), ""]
+    lines += claims_section(runs, frame, scenario, vehicles)
     pearson, why = cross_pearson_general(runs)
     lines += ["## cross_pearson_general", ""]
     if why:
@@ -417,11 +567,41 @@ def build_report(run_dirs: list[str | Path], out: str | Path) -> Path:
                                          "scenario": r.info.get("scenario")}, indent=1,
                                         sort_keys=True), "```", "", "</details>", ""]
     lines += ["## Figures", ""]
-    for title, made in figures.all_figures(runs, frame, matrix, scenario, out):
+    shown = matrix[matrix["mode"] == modes_in(matrix)[0]] if len(matrix) else matrix
+    for title, made in figures.all_figures(runs, frame, shown, scenario, out):
         lines += [f"### {title}", "", made, ""]
     report = out / "report.md"
     write_text_atomic(report, "\n".join(lines) + "\n")
     return report
+
+
+def claims_section(runs: list[Run], frame: pd.DataFrame, scenario, vehicles: int
+                   ) -> list[str]:
+    """The claims section of report.md: per simulator that trained runs, each claim of
+    the paper with its verdict (``report.claims``) and the gap decomposition."""
+    budgets = sorted({str(r.info["config"].get("budget", "?")) for r in runs})
+    lines = ["## Claims", "",
+             "Each claim of the paper with its verdict on these runs: reproduced / refuted "
+             "where the intervals separate, inconclusive where they overlap (or where one "
+             f"run gives no interval across runs). Budget: {', '.join(budgets)}.", ""]
+    for sim in sorted({r.simulator for r in runs}):
+        mine = [r for r in runs if r.simulator == sim]
+        data = home(frame, sim, vehicles)
+        modes = modes_in(data)
+        lines += [f"### Trained and evaluated in {sim} ({len(mine)} run(s))", "",
+                  statistics.describe(len(mine)), ""]
+
+        def get(policy: str, figure: str, mode: str, data=data) -> statistics.Estimate:
+            here = data[(data["policy"] == policy) & (data["mode"] == mode)]
+            return statistics.estimate(here, figure, scenario)
+
+        grid = [_metrics(r, "grid") for r in mine]
+        found = claims.reward_claims(grid) + claims.policy_claims(get, modes)
+        lines += [c.markdown() for c in found] + [""]
+        for mode in modes:
+            lines += [f"Gap decomposition ({mode}; return per vehicle-episode):", "",
+                      *claims.gap_decomposition(data, scenario, mode), ""]
+    return lines
 
 
 def _vehicles(n: int) -> str:
@@ -467,7 +647,7 @@ def headline(run: Run) -> str:
     matrix (markdown)."""
     scenario = load_scenario(run.scenario)
     vehicles = team_size(run.results)
-    display, _ = table1(run.results, run.simulator, scenario, vehicles)
+    display, _ = table1(run.results, run.simulator, scenario, vehicles, [run])
     matrix = transfer_matrix(run.results, scenario)
     parts = [f"Table 1 ({run.simulator}, {_vehicles(vehicles)}"
              f"{_paper_note(scenario, vehicles)}):",

@@ -49,9 +49,12 @@ def _sim_rank(sim: str) -> tuple[int, str]:
 
 
 def lane_occupancy_bars(frame: pd.DataFrame, scenario, path: Path) -> str:
-    """Pooled lane occupancy (paper numbering) per method; a panel per (trained in,
-    evaluated in)."""
+    """Pooled lane occupancy (paper numbering) per method, greedy evaluation (sampled
+    where a run has no greedy rows); a panel per (trained in, evaluated in)."""
     data = frame[frame["n_vehicles"] == (frame["n_vehicles"].max() if len(frame) else 0)]
+    if "mode" in data and len(data):
+        data = data[data["mode"] == ("greedy" if (data["mode"] == "greedy").any()
+                                     else data["mode"].iloc[0])]
     pairs = sorted({(t, e) for t, e in zip(data["trained_in"], data["simulator"], strict=True)
                     if t != "none"}, key=lambda p: (_sim_rank(p[0]), p[0] != p[1], p[1]))
     if not pairs:
@@ -188,9 +191,9 @@ def transfer_heatmap(matrix: pd.DataFrame, path: Path) -> str:
 
 def frame_strip(runs: list[Any], scenario, path: Path, frames_per_sim: int = 3) -> str:
     """The GRID generalist of the first run that has one, driving alone in each simulator:
-    the evaluate stage's first single-vehicle episode (its seed, episode length and
-    deterministic setting), replayed through the one runner, ``frames_per_sim`` frames
-    spread over it. Simulators without an RGB renderer are named."""
+    the evaluate stage's first single-vehicle episode (its seed and episode length;
+    greedy where the run evaluated greedily), replayed through the one runner,
+    ``frames_per_sim`` frames spread over it. Simulators without an RGB renderer are named."""
     from omegaconf import OmegaConf
 
     from sumo_grid.envs import make_env
@@ -205,7 +208,8 @@ def frame_strip(runs: list[Any], scenario, path: Path, frames_per_sim: int = 3) 
     policy = load_policy(RunLayout(run.dir).policy("generalist"))
     cfg = OmegaConf.create(run.info["config"])
     duration = OmegaConf.select(cfg, "evaluate.duration", default=None)
-    deterministic = bool(OmegaConf.select(cfg, "evaluate.deterministic", default=False))
+    # Greedy where the run evaluated greedily (a picture of the policy's own choices).
+    deterministic = "greedy" in run.evaluation.get("modes", ["greedy"])
     strips, missing = {}, []
     for sim in SIMULATORS:
         seeds = run.evaluation.get("seeds", {}).get(sim)

@@ -12,23 +12,32 @@ import pandas as pd
 from sumo_grid.rollout.metrics import format_figure, format_pm
 
 
-def headline_table(policies: dict[str, dict[str, dict[str, Any]]],
-                   simulators: list[str]) -> str:
-    """Markdown: one row per (policy, simulator, vehicles): normalised return, length,
-    crash rate, mean speed, entropy (bits) and held-out-lane absolute occupancy."""
+def headline_table(policies: dict[str, dict[str, dict[str, dict[str, Any]]]],
+                   simulators: list[str], modes: list[str]) -> str:
+    """Markdown: one row per (policy, simulator, vehicles, mode), the modes side by side:
+    normalised return, length, crash rate, mean speed, entropy (bits) and held-out-lane
+    absolute occupancy. ``policies``: ``{name: {mode: {simulator: {vehicles: summary}}}}``
+    (``both_simulators.aggregate``)."""
     rows = []
-    for name, by_sim in policies.items():
+    for name, by_mode in policies.items():
         for sim in simulators:
-            for n, m in sorted(by_sim.get(sim, {}).items(), reverse=True):
-                rows.append({
-                    "policy": name, "evaluated in": sim, "vehicles": n,
-                    "episodes": m["vehicle_episodes"], "return": format_figure(m["return"], 1),
-                    "length": format_figure(m["length"], 1),
-                    "crash rate": format_figure(m["crash_rate"]),
-                    "mean speed": format_figure(m["mean_speed"], 1),
-                    "entropy (bits)": "-" if m["entropy_bits"]["mean"] is None
-                    else f"{m['entropy_bits']['mean']:.2f}",
-                    "held-out lane abs": format_figure(m["held_out_abs"], 3)})
+            counts = sorted({n for mode in modes for n in by_mode.get(mode, {}).get(sim, {})},
+                            reverse=True)
+            for n in counts:
+                for mode in modes:
+                    m = by_mode.get(mode, {}).get(sim, {}).get(n)
+                    if m is None:
+                        continue
+                    rows.append({
+                        "policy": name, "evaluated in": sim, "vehicles": n, "mode": mode,
+                        "episodes": m["vehicle_episodes"],
+                        "return": format_figure(m["return"], 1),
+                        "length": format_figure(m["length"], 1),
+                        "crash rate": format_figure(m["crash_rate"]),
+                        "mean speed": format_figure(m["mean_speed"], 1),
+                        "entropy (bits)": "-" if m["entropy_bits"]["mean"] is None
+                        else f"{m['entropy_bits']['mean']:.2f}",
+                        "held-out lane abs": format_figure(m["held_out_abs"], 3)})
     if not rows:
         return "(no policy was evaluated)"
     return pd.DataFrame(rows).to_markdown(index=False)

@@ -6,6 +6,11 @@ Experts drive their own vehicles together (one episode gives each expert's rows)
 generalists and fine-tuned policies drive every controlled vehicle, and generalists are
 also evaluated alone (``agents=1``: one car among the traffic, the paper's picture);
 built-in references drive every vehicle.
+
+Every learned policy is evaluated in each mode of ``Plan.modes`` on the same seeds
+(``greedy``: its most likely action; ``sampled``: a draw), the ``mode`` column of the
+rows. The built-in references ignore the mode (``policies.builtin``), so they are driven
+once and their rows carry every mode: the same seeds would give the same rows.
 """
 
 from __future__ import annotations
@@ -23,9 +28,10 @@ from sumo_grid.executor import Executor
 from sumo_grid.policies import Policy, builtin_team
 from sumo_grid.rollout import metrics
 from sumo_grid.rollout.catalogue import PolicyEntry
-from sumo_grid.rollout.evaluation import team_episodes, team_of
+from sumo_grid.rollout.evaluation import MODES, is_greedy, team_episodes, team_of
 
-ID_COLUMNS: tuple[str, ...] = ("policy", "method", "kind", "trained_in", "simulator", "seed",
+ID_COLUMNS: tuple[str, ...] = ("policy", "method", "kind", "trained_in", "simulator", "mode",
+                               "seed",
                                "episode", "vehicle", "n_vehicles", "scenario",
                                "scenario_version")
 
@@ -52,7 +58,8 @@ class Plan:
     n_envs: int = 1
     executor: Executor = field(default_factory=Executor)
     """Where the environment workers that run the seeds live (it changes no result)."""
-    deterministic: bool = False
+    modes: list[str] = field(default_factory=lambda: list(MODES))
+    """Evaluation modes (``evaluation.MODES``): each learned policy in each."""
     single_vehicle: bool = True
     progress: bool = True
 
@@ -89,6 +96,11 @@ def jobs_for(entries: list[PolicyEntry], loaded: dict[str, Policy], scenario,
     return jobs
 
 
+def _builtin(job: Job) -> bool:
+    """A job of built-in references only (they ignore the mode)."""
+    return all(e.kind == "reference" for e in job.names.values())
+
+
 def evaluate(entries: list[PolicyEntry], plan: Plan,
              log: Callable[[str], None] = print) -> tuple[pd.DataFrame, dict[str, Any]]:
     """Vehicle-episodes of every entry in every simulator of ``plan``, and a summary of
@@ -120,21 +132,24 @@ def evaluate(entries: list[PolicyEntry], plan: Plan,
             scenario = scenarios[sim] = pools[0].scenario
             jobs = jobs_for(entries, loaded, scenario, plan.single_vehicle)
             seeds = plan.seeds[sim]
-            bar = tqdm(total=len(jobs) * len(seeds), desc=f"evaluate {sim}", unit="ep",
+            runs = [(job, mode) for job in jobs
+                    for mode in (plan.modes[:1] if _builtin(job) else plan.modes)]
+            bar = tqdm(total=len(runs) * len(seeds), desc=f"evaluate {sim}", unit="ep",
                        disable=not plan.progress)
-            for job in jobs:
+            for job, mode in runs:
                 pool = pools[0] if job.n_vehicles == len(scenario.agent_names) else pools[1]
                 ep_frame = team_episodes(pool, job.team, seeds,
-                                         deterministic=plan.deterministic,
+                                         deterministic=is_greedy(mode),
                                          on_episode=bar.update)
-                for vehicle, entry in job.names.items():
-                    mine = ep_frame[ep_frame["agent"] == vehicle].rename(
-                        columns={"agent": "vehicle"})
-                    frames.append(mine.assign(
-                        policy=entry.name, method=entry.method, kind=entry.kind,
-                        trained_in=entry.trained_in, simulator=sim,
-                        n_vehicles=job.n_vehicles, scenario=scenario.name,
-                        scenario_version=scenario.version))
+                for row_mode in plan.modes if _builtin(job) else [mode]:
+                    for vehicle, entry in job.names.items():
+                        mine = ep_frame[ep_frame["agent"] == vehicle].rename(
+                            columns={"agent": "vehicle"})
+                        frames.append(mine.assign(
+                            policy=entry.name, method=entry.method, kind=entry.kind,
+                            trained_in=entry.trained_in, simulator=sim, mode=row_mode,
+                            n_vehicles=job.n_vehicles, scenario=scenario.name,
+                            scenario_version=scenario.version))
             bar.close()
         finally:
             for pool in pools.values():
@@ -150,13 +165,14 @@ def evaluate(entries: list[PolicyEntry], plan: Plan,
 
 
 def aggregate(results: pd.DataFrame, scenarios: dict[str, Any]) -> dict[str, Any]:
-    """``summarise`` per (policy, simulator, n_vehicles) and per (method, simulator,
-    n_vehicles): nested ``{name: {simulator: {str(n_vehicles): summary}}}``.
-    ``scenarios``: simulator -> the scenario its episodes ran in (lanes, coefficients)."""
+    """``summarise`` per (policy, mode, simulator, n_vehicles) and per (method, mode,
+    simulator, n_vehicles): nested ``{name: {mode: {simulator: {str(n_vehicles):
+    summary}}}}``. ``scenarios``: simulator -> the scenario its episodes ran in (lanes,
+    coefficients)."""
     out: dict[str, Any] = {"policies": {}, "methods": {}}
     for column, key in (("policy", "policies"), ("method", "methods")):
-        for (name, sim, n), group in results.groupby([column, "simulator", "n_vehicles"],
-                                                     sort=True):
-            out[key].setdefault(name, {}).setdefault(sim, {})[str(n)] = metrics.summarise(
-                group, scenarios[sim])
+        for (name, mode, sim, n), group in results.groupby(
+                [column, "mode", "simulator", "n_vehicles"], sort=True):
+            out[key].setdefault(name, {}).setdefault(mode, {}).setdefault(sim, {})[
+                str(n)] = metrics.summarise(group, scenarios[sim])
     return out

@@ -1,7 +1,9 @@
-"""Stage ``evaluate`` (last): every policy the run produced, and random/idle as
-references, in BOTH simulators whichever trained it, on evaluation seeds disjoint from
-every training and recording seed. Writes ``results.parquet`` (one row per policy,
-simulator, seed and vehicle), ``results.md`` and ``metrics.json`` (the aggregates)."""
+"""Stage ``evaluate`` (last): every policy the run produced, and the built-in references
+(``evaluate.references``), in BOTH simulators whichever trained it, on the same number of
+evaluation seeds in each, disjoint from every training and recording seed, in each mode
+of ``evaluate.modes`` (greedy and sampled). Writes ``results.parquet`` (one row per
+policy, simulator, mode, seed and vehicle), ``results.md`` and ``metrics.json`` (the
+aggregates)."""
 
 from __future__ import annotations
 
@@ -14,7 +16,7 @@ from sumo_grid.report.tables import headline_table
 from sumo_grid.rl import training
 from sumo_grid.rollout import both_simulators
 from sumo_grid.rollout.catalogue import discover
-from sumo_grid.rollout.evaluation import env_overrides
+from sumo_grid.rollout.evaluation import env_overrides, eval_modes
 from sumo_grid.scenario import load_scenario
 from sumo_grid.seeding import evaluation_seeds
 
@@ -29,31 +31,28 @@ def run(ctx: StageContext) -> dict[str, Any]:
                                 list(ecfg.references))
     for line in skipped:
         print(f"evaluate: skipped {line}")
-    episodes = {"sumo": int(ecfg.episodes),
-                "highway": int(ecfg.highway_episodes if ecfg.highway_episodes is not None
-                               else ecfg.episodes)}
     simulators = list(ecfg.simulators)
     duration = float(ecfg.duration) if ecfg.duration is not None else None
     overrides = {sim: env_overrides(cfg, sim, duration) for sim in simulators}
     plan = both_simulators.Plan(
         scenario=str(cfg.scenario), simulators=simulators,
-        seeds={s: evaluation_seeds(int(cfg.seed), episodes[s]) for s in simulators},
+        seeds={s: evaluation_seeds(int(cfg.seed), int(ecfg.episodes)) for s in simulators},
         overrides=overrides, n_envs=training.n_processes(ecfg.n_envs),
         executor=executor.from_config(cfg),
-        deterministic=bool(ecfg.deterministic), single_vehicle=bool(ecfg.single_vehicle),
+        modes=eval_modes(cfg), single_vehicle=bool(ecfg.single_vehicle),
         progress=bool(cfg.progress))
     results, work = both_simulators.evaluate(entries, plan)
     write_with_atomic(ctx.dir / "results.parquet",
                       lambda tmp: results.to_parquet(tmp, index=False))
     aggregates = both_simulators.aggregate(results, work["scenarios"]) if len(results) else {
         "policies": {}, "methods": {}}
-    table = headline_table(aggregates["policies"], simulators)
+    table = headline_table(aggregates["policies"], simulators, plan.modes)
     # A method this run did not train is named, never left out in silence.
     table += "".join(f"\n\nNot evaluated: {line}" for line in skipped + work["not_loaded"])
     write_text_atomic(ctx.dir / "results.md", table + "\n")
     print(table)
     return {**aggregates, "seeds": plan.seeds, "skipped": skipped + work["not_loaded"],
             "evaluated": sorted(results["policy"].unique()) if len(results) else [],
-            "wall_s": work["wall_s"], "deterministic": plan.deterministic,
+            "wall_s": work["wall_s"], "modes": plan.modes,
             "rows": len(results), "scenario": {"name": scenario.name,
                                                "version": scenario.version}}

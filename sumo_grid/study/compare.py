@@ -67,7 +67,8 @@ def _results(path: Path, renames: dict[str, str]) -> pd.DataFrame:
     for col in ("policy", "method"):
         if col in frame:
             frame[col] = frame[col].map(lambda s: _rename(str(s), renames))
-    keys = [c for c in ("policy", "simulator", "n_vehicles", "seed", "vehicle") if c in frame]
+    keys = [c for c in ("policy", "simulator", "mode", "n_vehicles", "seed", "vehicle")
+            if c in frame]
     # Row order follows the catalogue's listing; the rows themselves are the result.
     return frame.sort_values(keys, kind="stable").reset_index(drop=True)
 

@@ -163,5 +163,7 @@ for _method in (
            "finetune", "finetune/wrong_prior/policy", "finetune"),
     Method("random", "random", "reference"),
     Method("idle", "idle", "reference"),
+    Method("careful", "careful lane keeper", "reference"),
+    Method("overtaking", "overtaker", "reference"),
 ):
     register(_method)

@@ -59,12 +59,11 @@ finetune:
   wrong_updates: 10
   curve_every: 2
   curve_episodes: 3
-# evaluate: every policy in both simulators within about 3 minutes on 2 cores. 20 seeds in
-# SUMO; the highway-env twin is about 10x slower (highway-env's IDMVehicle.act), so it
-# gets 5 seeds per policy at this budget (budget=paper: 50 in both).
+# evaluate: every policy in both simulators on 20 seeds each (the same seeds in both, so
+# the transfer matrix compares like with like), in both modes (greedy and sampled);
+# budget=paper: 50.
 evaluate:
   episodes: 20
-  highway_episodes: 5
 # GRID on the recordings: 3 GRID seeds of the chosen preset with R_g 256x4 instead of the
 # paper's 1024x4 (a quarter of the width, 1/16 of the matmul work per step), so that the
 # stage stays near 1.5 min on 2 idle cores; the split figures at 256 are in

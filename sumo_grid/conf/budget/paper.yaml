@@ -28,7 +28,6 @@ finetune:
 # evaluate: the paper's 50 seeds per policy, in both simulators.
 evaluate:
   episodes: 50
-  highway_episodes: 50
 # GRID at the paper's sizes (R_g 1024x4, the presets' own), 3 seeds, with the paper's
 # `driving` preset fitted beside the chosen one for comparison.
 grid:

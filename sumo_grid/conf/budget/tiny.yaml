@@ -21,7 +21,6 @@ record:
   expert_episodes: 2
 evaluate:
   episodes: 1
-  highway_episodes: 1
   duration: 3
   n_envs: 1
 # GRID: seconds. Two seeds of a small network for a few epochs, half the episodes held out.

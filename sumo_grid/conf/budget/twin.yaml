@@ -22,4 +22,3 @@ finetune:
   wrong_updates: 8
 evaluate:
   episodes: 10
-  highway_episodes: 3

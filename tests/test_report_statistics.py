@@ -1,0 +1,146 @@
+"""The report's statistics across runs, the claim verdicts and the speed-matched
+collision response, on hand-made frames (no simulator: the rules are arithmetic)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats
+
+from sumo_grid.grid.diagnostics import collision_gap, collision_gap_matched
+from sumo_grid.report import claims, statistics
+from sumo_grid.report.statistics import Estimate
+from sumo_grid.scenario import load_scenario
+
+
+def toy_runs() -> pd.DataFrame:
+    """Three runs of one policy, vehicle-episodes with returns whose run means are 10,
+    12 and 17 (the runs have 2, 3 and 1 vehicle-episodes: a pooled mean would be 12.0)."""
+    rows = [("r0", 9.0), ("r0", 11.0), ("r1", 10.0), ("r1", 12.0), ("r1", 14.0),
+            ("r2", 17.0)]
+    frame = pd.DataFrame(rows, columns=["run", "return"])
+    frame["length"] = 40.0
+    for k in range(4):
+        frame[f"steps_lane_{k}"] = 10
+    return frame
+
+
+def test_across_runs_is_the_mean_of_run_means_with_scipys_interval_and_the_iqm():
+    scenario = load_scenario("4lane")
+    frame = toy_runs()
+    e = statistics.estimate(frame, "return", scenario)
+    assert e.over == statistics.RUNS and e.n == 3
+    assert e.mean == pytest.approx((10 + 12 + 17) / 3)  # not the pooled 12.17
+    res = stats.bootstrap((np.array([10.0, 12.0, 17.0]),), np.mean, confidence_level=0.95,
+                          method="percentile", n_resamples=statistics.RESAMPLES,
+                          rng=np.random.default_rng(statistics.SEED))
+    assert (e.low, e.high) == (pytest.approx(res.confidence_interval.low),
+                               pytest.approx(res.confidence_interval.high))
+    # By hand: the resample means of 3 values lie between the smallest and the largest.
+    assert 10.0 <= e.low < e.mean < e.high <= 17.0
+    assert e.iqm == pytest.approx(e.mean)  # 3 values: the 25%-trimmed mean trims none
+    four = statistics.across_runs([1.0, 2.0, 3.0, 100.0])
+    assert four.iqm == pytest.approx(2.5)  # the middle two, by hand
+    assert statistics.estimate(frame, "return", scenario) == e  # seeded: the same table
+    assert e.cell(1) == f"13.0 [{e.low:.1f}, {e.high:.1f}]"
+
+
+def test_one_run_is_the_mean_and_se_over_vehicle_episodes():
+    scenario = load_scenario("4lane")
+    frame = toy_runs()
+    one = frame[frame["run"] == "r1"].assign(
+        crash_rate=0.0, raw_return=0.0, mean_speed=20.0, held_out_abs=0.25)
+    e = statistics.estimate(one, "return", scenario)
+    assert e.over == statistics.EPISODES and e.n == 3
+    assert e.mean == pytest.approx(12.0)
+    assert e.se == pytest.approx(np.std([10, 12, 14], ddof=1) / np.sqrt(3))
+    assert e.cell(1) == "12.0 ± 1.2"
+
+
+def test_entropy_is_computed_per_run_then_averaged():
+    scenario = load_scenario("4lane")
+    frame = toy_runs()
+    # r2 all in one lane (0 bits); r0 and r1 uniform (2 bits).
+    frame.loc[frame["run"] == "r2", ["steps_lane_1", "steps_lane_2", "steps_lane_3"]] = 0
+    e = statistics.estimate(frame, "entropy_bits", scenario)
+    assert e.mean == pytest.approx((2 + 2 + 0) / 3)
+
+
+def est(low: float, high: float) -> Estimate:
+    return Estimate((low + high) / 2, low, high, 3, statistics.RUNS)
+
+
+def test_an_ordering_only_where_the_intervals_separate():
+    assert claims.compare(est(5, 6), est(3, 4)) == claims.REPRODUCED
+    assert claims.compare(est(3, 4), est(5, 6)) == claims.REFUTED
+    assert claims.compare(est(3, 5), est(4, 6)) == claims.INCONCLUSIVE
+    one_run = Estimate(5.0, None, None, 1, statistics.RUNS)
+    assert claims.compare(one_run, est(1, 2)) == claims.INCONCLUSIVE
+    assert claims.against(est(1.92, 1.98), 1.9) == claims.REPRODUCED
+    assert claims.against(est(-0.2, -0.1), 0.0, above=False) == claims.REPRODUCED
+    assert claims.combine([claims.REPRODUCED, claims.INCONCLUSIVE]) == claims.INCONCLUSIVE
+    assert claims.combine([claims.REPRODUCED, claims.REFUTED]) == claims.REFUTED
+    assert claims.combine([claims.REPRODUCED] * 2) == claims.REPRODUCED
+
+
+def test_policy_claims_on_toy_estimates():
+    table = {("generalist", "entropy_bits"): est(1.95, 1.99),
+             ("generalist", "length"): est(38, 40), ("bc", "length"): est(30, 33),
+             ("airl", "length"): est(37, 39),  # overlaps GRID: inconclusive
+             ("finetune/grid", "held_out_abs"): est(0.3, 0.4),
+             ("finetune/bc", "held_out_abs"): est(0.1, 0.2),
+             ("finetune/grid", "return"): est(20, 22),
+             ("finetune/right", "return"): est(25, 30)}
+    missing = Estimate(None, None, None, 0, statistics.RUNS)
+
+    def get(policy, figure, mode):
+        return table.get((policy, figure), missing)
+
+    found = {c.claim: c for c in claims.policy_claims(get, ["greedy"])}
+    assert len(found) == 3
+    entropy = next(c for k, c in found.items() if k.startswith("The GRID generalist"))
+    assert entropy.verdict == claims.INCONCLUSIVE and entropy.mode == "greedy"
+    assert found["GRID fine-tunes to the held-out lane best"].verdict == claims.REPRODUCED
+    beats = found["Generalist pretraining beats the Right Specialist"]
+    assert beats.verdict == claims.REFUTED
+    assert "GRID 21.0 (95% interval [20.0, 22.0], 3 runs)" in beats.markdown()
+
+
+def test_reward_claims_from_three_runs_grid_metrics():
+    grid = [{"pearson_speed": s, "collision_gap_matched": g, "collision_gap": -0.5,
+             "collision_gap_matched_truth": -0.9, "pearson_specific": 0.9,
+             "lane_bias": 0.1, "pooled_lane_bias": b}
+            for s, g, b in ((0.8, -0.3, 0.9), (0.7, -0.2, 0.8), (0.9, -0.25, 0.85))]
+    speed, lanes = claims.reward_claims(grid)
+    assert speed.verdict == claims.REPRODUCED and lanes.verdict == claims.REPRODUCED
+    grid[0]["collision_gap_matched"] = 0.4  # one run's response has the wrong sign
+    speed, _ = claims.reward_claims(grid)
+    assert speed.verdict == claims.INCONCLUSIVE
+
+
+def test_gap_decomposition_says_when_the_controls_are_missing():
+    scenario = load_scenario("4lane")
+    frame = toy_runs().assign(policy="generalist", mode="greedy")
+    (line,) = claims.gap_decomposition(frame, scenario, "greedy")
+    assert "were not trained" in line
+    oracle = frame.assign(policy="oracle", **{"return": frame["return"] + 5})
+    lines = claims.gap_decomposition(pd.concat([frame, oracle]), scenario, "greedy")
+    assert any(x.startswith("- whole gap (oracle - GRID): 5.0 (95% interval [5.0, 5.0]")
+               for x in lines)
+
+
+def test_speed_matched_collision_response_by_hand():
+    # Band 0-2 m/s: crash rows 1.0, 1.0 vs other 3.0 -> -2 (2 crash rows).
+    # Band 20-22 m/s: crash row 5.0 vs others 4.0, 6.0 -> 0 (1 crash row).
+    # Band 30-32 m/s: no crash rows (left out).
+    values = np.array([1.0, 1.0, 3.0, 5.0, 4.0, 6.0, 9.0])
+    crashed = np.array([1, 1, 0, 1, 0, 0, 0], bool)
+    speed = np.array([0.5, 1.5, 1.0, 21.0, 20.5, 21.9, 31.0])
+    assert collision_gap_matched(values, crashed, speed) == pytest.approx((2 * -2 + 0) / 3)
+    # The raw gap mixes in speed: crash rows are slower here.
+    assert collision_gap(values, crashed) == pytest.approx(7 / 3 - 22 / 4)
+    assert collision_gap_matched(values, np.zeros(7, bool), speed) is None
+    no_band_with_both = np.array([1, 1, 0, 0, 0, 0, 0], bool)
+    assert collision_gap_matched(values, no_band_with_both, speed + np.array(
+        [0, 0, 10, 0, 0, 0, 0])) is None
