@@ -11,7 +11,7 @@ RAY_VENV := .venv-ray
 RAY_PY := $(RAY_VENV)/bin/python
 RAY_STAMP := $(RAY_VENV)/.installed
 
-.PHONY: setup run test lint bench setup-ray test-ray
+.PHONY: setup run study test lint bench setup-ray test-ray
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -24,6 +24,19 @@ setup: $(STAMP)
 
 run: $(STAMP)
 	$(PY) -m sumo_grid.run scenario=4lane $(ARGS)
+
+# The default study on 3 seeds in SUMO, then the report over the three runs (per-run
+# statistics, both evaluation modes, the claims) published in place of the old one.
+# Finished stages are kept: rerunning resumes. STUDY_SEEDS=0,1,2,3 for more seeds.
+STUDY_SEEDS ?= 0,1,2
+STUDY_OUT ?= docs/results/study-4lane-sumo-default
+comma := ,
+STUDY_RUNS = $(foreach s,$(subst $(comma), ,$(STUDY_SEEDS)),runs/4lane-sumo-seed$(s))
+
+study: $(STAMP)
+	$(PY) -m sumo_grid.run -m seed=$(STUDY_SEEDS) scenario=4lane simulator=sumo $(ARGS)
+	rm -rf $(STUDY_OUT)
+	$(PY) -m sumo_grid.report.crosssim $(STUDY_RUNS) --out $(STUDY_OUT)
 
 test: $(STAMP)
 	$(PY) -m ruff check .

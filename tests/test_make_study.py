@@ -1,0 +1,31 @@
+"""``make study``'s commands by dry run (``make -n``; nothing is trained): the sweep over
+the three seeds, then the report over exactly the run folders the sweep writes."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.skipif(shutil.which("make") is None, reason="make is not installed")
+def test_make_study_sweeps_three_seeds_and_reports_over_their_runs():
+    from sumo_grid.run import compose, expand_sweeps
+
+    out = subprocess.run(["make", "-n", "study", "STAMP=", "PY=python"], cwd=ROOT,
+                         capture_output=True, text=True, check=True).stdout.splitlines()
+    sweep, remove, report = out[-3:]
+    assert sweep.startswith("python -m sumo_grid.run -m seed=0,1,2 scenario=4lane "
+                            "simulator=sumo")
+    assert remove == "rm -rf docs/results/study-4lane-sumo-default"
+    assert report.startswith("python -m sumo_grid.report.crosssim ")
+    runs = report.split()[3:-2]
+    assert report.split()[-2:] == ["--out", "docs/results/study-4lane-sumo-default"]
+    # The folders the report reads are the ones the sweep's runs write.
+    jobs = expand_sweeps(sweep.split()[4:])
+    assert [compose(job).out for job in jobs] == runs
+    assert len(runs) == 3
