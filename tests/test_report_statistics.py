@@ -144,3 +144,16 @@ def test_speed_matched_collision_response_by_hand():
     no_band_with_both = np.array([1, 1, 0, 0, 0, 0, 0], bool)
     assert collision_gap_matched(values, no_band_with_both, speed + np.array(
         [0, 0, 10, 0, 0, 0, 0])) is None
+
+
+def test_speed_before_is_the_previous_rows_speed_in_the_same_vehicle_episode():
+    from sumo_grid.grid.diagnostics import speed_before
+
+    # Two vehicle-episodes, rows out of order; the crash row (SUMO: speed 0 after the
+    # crash) is matched at the speed it crashed at, 28 m/s.
+    rows = pd.DataFrame({"checkpoint": 0, "seed": [1, 1, 1, 2, 2],
+                         "episode": [0, 0, 0, 0, 0], "agent": "agent_0",
+                         "t": [1, 0, 2, 0, 1], "speed": [28.0, 25.0, 0.0, 20.0, 21.0]})
+    before = speed_before(rows)
+    assert before[[0, 2, 4]].tolist() == [25.0, 28.0, 20.0]
+    assert np.isnan(before[[1, 3]]).all()

@@ -19,13 +19,14 @@ Figures (all on the rows given, normally held-out episodes):
 - ``collision_gap``: mean R_g on crash rows minus mean R_g elsewhere (negative when the
   collision penalty was learnt), and the same for the truth.
 - ``collision_gap_matched``: the same gap at the same speed (``collision_gap_matched``):
-  rows binned into speed bands of ``SPEED_BAND`` m/s, in each band mean R_g at crash rows
+  rows binned by the speed before their step (``speed_before``; a crash row's recorded
+  speed is the one after the crash) into bands of ``SPEED_BAND`` m/s, in each band mean R_g at crash rows
   minus mean R_g at the other rows, averaged over the bands that have both, weighted by
   their crash rows. Crashes happen at other speeds than ordinary driving, so the raw gap
   mixes R_g's speed term into its collision term; an (s, a) model that only learnt
   speed shows a raw gap but no matched one. ``collision_gap_matched_truth``: the truth's.
-- ``pearson_speed``: R_g against the speed at the rows that did not crash (positive
-  when R_g rewards speed).
+- ``pearson_speed``: R_g against the speed before the step at the rows that did not
+  crash (positive when R_g rewards speed).
 - ``embedding_spread``: within- and between-group spread of the embeddings w_p, the
   agents grouped by preference (``preference_groups``).
 - ``state_overlap``: per checkpoint, the share of rows whose (lane, speed, leader gap,
@@ -143,11 +144,12 @@ def collision_gap_matched(values: np.ndarray, crashed: np.ndarray, speed: np.nda
                           band: float = SPEED_BAND) -> float | None:
     """Speed-matched collision response: per speed band (``band`` m/s wide), mean(values
     at crash rows) - mean(values at the other rows), averaged over the bands with both
-    kinds of row, weighted by each band's crash rows; None where no band has both."""
+    kinds of row, weighted by each band's crash rows (rows without a speed left out);
+    None where no band has both."""
     values = np.asarray(values, np.float64)
     crashed = np.asarray(crashed, bool)
     bands = np.floor(np.asarray(speed, np.float64) / band)
-    frame = pd.DataFrame({"v": values, "crash": crashed, "band": bands})
+    frame = pd.DataFrame({"v": values, "crash": crashed, "band": bands}).dropna()
     means = frame.groupby(["band", "crash"])["v"].mean().unstack()
     counts = frame[frame["crash"]].groupby("band").size()
     if True not in means or False not in means:
@@ -158,6 +160,20 @@ def collision_gap_matched(values: np.ndarray, crashed: np.ndarray, speed: np.nda
     weights = counts.reindex(both.index).to_numpy(float)
     gaps = (both[True] - both[False]).to_numpy(float)
     return float(np.sum(weights * gaps) / weights.sum())
+
+
+EPISODE_KEYS: tuple[str, ...] = ("run_id", "checkpoint", "seed", "episode", "agent")
+
+
+def speed_before(rows: pd.DataFrame) -> np.ndarray:
+    """Each row's speed BEFORE its step: the previous row's ``speed`` (recorded after the
+    step) in the same vehicle-episode; NaN on a first step. A crash row's own speed is
+    what the simulator reports after the crash (SUMO: 0, the car removed), not the speed
+    it crashed at."""
+    keys = [k for k in EPISODE_KEYS if k in rows]
+    order = rows.sort_values([*keys, "t"], kind="stable")
+    before = order.groupby(keys, sort=False)["speed"].shift(1)
+    return before.reindex(rows.index).to_numpy(np.float64)
 
 
 def leader_gap(data: GridDataset) -> np.ndarray:
@@ -246,14 +262,15 @@ def score_general(reward_or_model: ModelLike, recordings: RowsLike,
     general = decompose(reward_or_model, data)["general"]
     truth = rows["general_reward"].to_numpy(np.float64)
     crashed = rows["crashed"].to_numpy(bool)
-    speed = rows["speed"].to_numpy(np.float64)
+    speed = speed_before(rows)
+    seen = ~crashed & np.isfinite(speed)
     return {
         "pearson_general": pearson(general, truth),
         "collision_gap": collision_gap(general, crashed),
         "collision_gap_truth": collision_gap(truth, crashed),
         "collision_gap_matched": collision_gap_matched(general, crashed, speed),
         "collision_gap_matched_truth": collision_gap_matched(truth, crashed, speed),
-        "pearson_speed": pearson(general[~crashed], speed[~crashed]),
+        "pearson_speed": pearson(general[seen], speed[seen]),
         "lane_bias": lane_bias(general, truth, rows["lane"].to_numpy())["lane_bias"],
         "rows": len(data),
         "simulators": sorted(set(rows["simulator"])),

@@ -79,7 +79,8 @@ def interval(e: Estimate, digits: int = 2) -> str:
         return "not measured"
     span = ("no interval" if e.low is None or e.high is None
             else f"95% interval [{e.low:.{digits}f}, {e.high:.{digits}f}]")
-    return f"{e.mean:.{digits}f} ({span}, {e.n} {e.over})"
+    over = e.over if e.n != 1 else e.over.removesuffix("s")
+    return f"{e.mean:.{digits}f} ({span}, {e.n} {over})"
 
 
 def reward_claims(grid: list[dict]) -> list[Claim]:
