@@ -53,10 +53,17 @@ def test_report_from_one_run(tiny_run, tmp_path):
         if tex:
             numbers = pd.read_csv(out / f"{name}.csv")
             if name == "transfer":  # long in the CSV: one row per (trained, evaluated) cell
-                numbers = numbers.drop_duplicates(["method", "trained_in"])
+                numbers = numbers.drop_duplicates(["method", "mode", "trained_in"])
             assert check_tabular(tex) == len(numbers), name
         assert (out / f"{name}.md").is_file()
     assert "## Transfer matrix" in report and "lane_occupancy.png" in report
+    # Both modes side by side, the claims with their verdicts, the one-run statistics.
+    assert {"greedy", "sampled"} <= set(pd.read_csv(out / "transfer.csv")["mode"])
+    assert "## Claims" in report and "One run: figures are the mean ± s.e." in report
+    claims = report.split("## Claims")[1].split("\n## ")[0]
+    assert claims.count("**: ") >= 8  # 2 reward claims + 3 policy claims per mode
+    assert "(mode: greedy)" in claims and "(mode: sampled)" in claims
+    assert "were not trained in these runs" in claims or "whole gap" in claims
     assert (out / "lane_occupancy.png").stat().st_size > 5000
     assert (out / "transfer.png").stat().st_size > 5000
     # Every policy trained in SUMO has its home cell (retained 1) and its SUMO->highway cell.
@@ -115,7 +122,7 @@ def test_transfer_matrix_on_a_sumo_and_a_highway_run(tiny_run, tiny_run_highway,
     assert set(pearson["recordings_from"]) == {"sumo", "highway"}
 
 
-def test_runs_of_one_simulator_are_pooled(tiny_run, tmp_path):
+def test_runs_of_one_simulator_are_aggregated_per_run(tiny_run, tmp_path):
     import shutil
 
     from sumo_grid.report.crosssim import lane_table
@@ -129,6 +136,8 @@ def test_runs_of_one_simulator_are_pooled(tiny_run, tmp_path):
     _, single = lane_table(one.results, "sumo", scenario)
     _, double = lane_table(both, "sumo", scenario)
     assert (double["vehicle_episodes"] == 2 * single["vehicle_episodes"]).all()
-    # The same episodes twice: pooled occupancy unchanged.
+    # The same episodes twice: each run's occupancy is the one run's, and so their mean.
     cols = [c for c in single.columns if c.startswith("paper_lane_")]
     pd.testing.assert_frame_equal(single[cols], double[cols])
+    assert (single["entropy_bits_over"] == "vehicle-episodes").all()
+    assert (double["entropy_bits_over"] == "runs").all() and (double["entropy_bits_n"] == 2).all()

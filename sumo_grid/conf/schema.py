@@ -21,7 +21,7 @@ class RolloutConfig:
     """Episodes per policy."""
     policies: list[str] = field(default_factory=lambda: ["idle", "random"])
     """Built-in policies (``sumo_grid.policies.BUILTIN``): idle, faster, random,
-    lane_keeping."""
+    lane_keeping, careful, overtaking."""
     duration: float | None = None
     """Episode length override in seconds (None: the scenario's)."""
 

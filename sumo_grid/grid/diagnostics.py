@@ -18,10 +18,10 @@ Figures (all on the rows given, normally held-out episodes):
   R_g's constant offset cancels; a lane bonus that stayed in R_g does not.
 - ``collision_gap``: mean R_g on crash rows minus mean R_g elsewhere (negative when the
   collision penalty was learnt), and the same for the truth.
-- ``collision_gap_matched``: the same gap at the same speed (``collision_gap_matched``):
-  rows binned by the speed before their step (``speed_before``; a crash row's recorded
-  speed is the one after the crash) into bands of ``SPEED_BAND`` m/s, in each band mean R_g at crash rows
-  minus mean R_g at the other rows, averaged over the bands that have both, weighted by
+- ``collision_gap_matched``: the same gap at the same speed: rows binned by the speed
+  before their step (``speed_before``; a crash row's recorded speed is the one after the
+  crash) into bands of ``SPEED_BAND`` m/s, in each band mean R_g at crash rows minus
+  mean R_g at the other rows, averaged over the bands that have both, weighted by
   their crash rows. Crashes happen at other speeds than ordinary driving, so the raw gap
   mixes R_g's speed term into its collision term; an (s, a) model that only learnt
   speed shows a raw gap but no matched one. ``collision_gap_matched_truth``: the truth's.
