@@ -42,6 +42,7 @@ def test_across_runs_is_the_mean_of_run_means_with_scipys_interval_and_the_iqm()
     assert e.iqm == pytest.approx(e.mean)  # 3 values: the 25%-trimmed mean trims none
     four = statistics.across_runs([1.0, 2.0, 3.0, 100.0])
     assert four.iqm == pytest.approx(2.5)  # the middle two, by hand
+    assert four.cell(1).endswith("(IQM 2.5)") and "IQM" not in e.cell(1)
     assert statistics.estimate(frame, "return", scenario) == e  # seeded: the same table
     assert e.cell(1) == f"13.0 [{e.low:.1f}, {e.high:.1f}]"
 

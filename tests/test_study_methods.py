@@ -70,7 +70,8 @@ def test_a_toy_method_reaches_results_and_report(tiny_run, tmp_path, toy_method)
     out = build_report([run], tmp_path / "report")
     table1 = pd.read_csv(out.parent / f"table1_{cfg.simulator}.csv")
     row = table1[table1["method"] == "Toy baseline"]
-    assert len(row) == 1 and row["generalist_return"].notna().all()
+    assert list(row["mode"]) == ["greedy", "sampled"]  # one row per evaluation mode
+    assert row["generalist_return"].notna().all()
     assert row["paper_generalist_return"].isna().all()  # no published figures: blank
     lanes = pd.read_csv(out.parent / f"lanes_{cfg.simulator}.csv")
     assert "toy" in set(lanes["method"])

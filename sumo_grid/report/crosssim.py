@@ -305,8 +305,9 @@ def lane_methods(frame: pd.DataFrame) -> list[str]:
 
 def lane_table(frame: pd.DataFrame, sim: str, scenario) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Lane occupancy of the generalists, the experts and the references in ``sim``
-    (home-trained), per mode, with the run's team and alone: pooled per step within a
-    run (averaged over runs where there are several), paper numbering in the display
+    (home-trained), per mode (the references, which ignore it, once), with the run's
+    team and alone: pooled per step within a run (averaged over runs where there are
+    several), paper numbering in the display
     (lane 0 = leftmost), both numberings, labelled, in the numbers."""
     lanes = scenario.lanes
     full = team_size(frame)
@@ -315,10 +316,13 @@ def lane_table(frame: pd.DataFrame, sim: str, scenario) -> tuple[pd.DataFrame, p
         for vehicles in dict.fromkeys((full, 1)):
             data = home(frame, sim, vehicles)
             data = data[data["method"] == method]
-            for mode in modes_in(data):
+            builtin = bool(len(data)) and (data["trained_in"] == "none").all()
+            for mode in modes_in(data)[:1] if builtin else modes_in(data):
                 here = data[data["mode"] == mode]
                 if not len(here):
                     continue
+                if builtin:  # the references' rows are shared by every mode
+                    mode = "any (built-in)"
                 occ = [_est(here, f"occupancy_paper_{k}", scenario).mean for k in range(lanes)]
                 ent = _est(here, "entropy_bits", scenario)
                 row = {"method": methods.label(method), "vehicles": vehicles, "mode": mode,

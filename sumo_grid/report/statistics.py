@@ -54,12 +54,16 @@ class Estimate:
     se: float | None = None
 
     def cell(self, digits: int = 1) -> str:
-        """Across runs ``mean [low, high]``; within a run ``mean ± se`` (``format_pm``)."""
+        """Across runs ``mean [low, high]`` (with ``(IQM x)`` from ``IQM_FROM_RUNS`` runs);
+        within a run ``mean ± se`` (``format_pm``)."""
         if self.over == EPISODES or self.mean is None:
             return format_pm(self.mean, self.se, digits)
         if self.low is None or self.high is None:
             return format_pm(self.mean, None, digits)
-        return f"{self.mean:.{digits}f} [{self.low:.{digits}f}, {self.high:.{digits}f}]"
+        text = f"{self.mean:.{digits}f} [{self.low:.{digits}f}, {self.high:.{digits}f}]"
+        if self.n >= IQM_FROM_RUNS and self.iqm is not None:
+            text += f" (IQM {self.iqm:.{digits}f})"
+        return text
 
     def as_dict(self, prefix: str) -> dict[str, Any]:
         """Flat columns for a table's CSV: ``prefix``, ``prefix_low`` and so on."""
@@ -164,9 +168,9 @@ def separated(a: Estimate, b: Estimate) -> int:
 def describe(n_runs: int) -> str:
     """What the report's ± and [low, high] mean for ``n_runs`` runs (one sentence)."""
     if n_runs > 1:
-        coarse = (" With 3 runs a bootstrap interval is the spread of 3 numbers: an "
-                  "ordering it supports is coarse, and one it does not is not evidence of "
-                  "no difference." if n_runs <= 3 else "")
+        coarse = (f" With {n_runs} runs a bootstrap interval is the spread of {n_runs} "
+                  "numbers: an ordering it supports is coarse, and one it does not is not "
+                  "evidence of no difference." if n_runs <= 3 else "")
         iqm_note = ("" if n_runs >= IQM_FROM_RUNS else
                     f" The IQM (25%-trimmed mean) equals the mean below {IQM_FROM_RUNS} runs "
                     "and is not shown.")
