@@ -107,6 +107,7 @@ def test_grid_stage_recovers_a_known_split(tmp_path):
     for key in ("pearson_general", "ceiling_pearson_general", "pearson_reconstruction",
                 "pearson_specific", "per_agent", "lane_bias", "pooled_lane_bias",
                 "collision_gap", "collision_gap_truth", "collision_gap_ceiling",
+                "headway_gap", "headway_gap_truth",
                 "state_overlap", "presets"):
         assert key in m, key
     assert set(m["state_overlap"]) == {"0", "5"}

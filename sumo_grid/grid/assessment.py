@@ -20,7 +20,7 @@ from sumo_grid.grid.train import fit, fit_general_only
 
 # Figures reported per seed, and which way is worse (for the "worst" over seeds).
 _LOWER_IS_WORSE = ("pearson_general", "pearson_reconstruction", "pearson_specific")
-_HIGHER_IS_WORSE = ("lane_bias", "collision_gap")
+_HIGHER_IS_WORSE = ("lane_bias", "collision_gap", "headway_gap")
 
 
 def assess(train: GridDataset, held: GridDataset, configs: list[GridConfig],
@@ -78,7 +78,8 @@ def reference_figures(train: GridDataset, held: GridDataset, config: GridConfig
 def summarise(per_seed: list[dict[str, Any]]) -> dict[str, Any]:
     """Mean over seeds at each figure's name, the worst seed's value at ``<name>_worst``."""
     out: dict[str, Any] = {"seeds": [r["seed"] for r in per_seed]}
-    for key in (*_LOWER_IS_WORSE, *_HIGHER_IS_WORSE, "collision_gap_truth", "general_offset"):
+    for key in (*_LOWER_IS_WORSE, *_HIGHER_IS_WORSE, "collision_gap_truth", "headway_gap_truth",
+                "general_offset"):
         values = [r[key] for r in per_seed]
         if any(v is None for v in values):
             out[key], out[f"{key}_worst"] = None, None

@@ -13,12 +13,12 @@ import numpy as np
 import pandas as pd
 
 from sumo_grid.data import read_recordings
-from sumo_grid.envs.common import Action
+from sumo_grid.envs.common import REWARD_COMPONENTS, Action
 
 #: Recording columns kept beside the arrays, for the split and the diagnostics.
 ROW_COLUMNS = ("simulator", "scenario", "checkpoint", "episode", "t", "agent", "p",
-               "general_reward", "specific_reward", "rc_high_speed", "rc_collision",
-               "rc_lane_preference", "rc_route_preference", "lane", "preferred_lane",
+               "general_reward", "specific_reward",
+               *(f"rc_{k}" for k in REWARD_COMPONENTS), "lane", "preferred_lane",
                "preferred_route", "route", "speed", "crashed", "terminated", "truncated")
 
 

@@ -1,7 +1,7 @@
 """How well a fitted GRID model recovers the known split of the recorded driving reward.
 
-The recordings carry the ground truth next to R_p: ``general_reward`` (speed and
-collision terms) and ``specific_reward`` (the agent's lane preference). Every function
+The recordings carry the ground truth next to R_p: ``general_reward`` (speed, collision
+and headway terms) and ``specific_reward`` (the agent's lane preference). Every function
 here takes a fitted model (a ``FittedGrid``, a ``GeneralReward``, a bare ``GridModel`` or
 a saved model folder) and recorded rows (a ``GridDataset`` from ``from_recordings`` or a
 recordings folder), so a model fitted on one simulator's recordings can be scored on the
@@ -18,6 +18,9 @@ Figures (all on the rows given, normally held-out episodes):
   R_g's constant offset cancels; a lane bonus that stayed in R_g does not.
 - ``collision_gap``: mean R_g on crash rows minus mean R_g elsewhere (negative when the
   collision penalty was learnt), and the same for the truth.
+- ``headway_gap``: on rows that did not crash, mean R_g where the headway component is
+  paid (``rc_headway`` > 0: following closer than ``min_headway``) minus mean R_g
+  elsewhere (negative when the headway penalty was learnt), and the same for the truth.
 - ``embedding_spread``: within- and between-group spread of the embeddings w_p, the
   agents grouped by preference (``preference_groups``).
 - ``state_overlap``: per checkpoint, the share of rows whose (lane, speed, leader gap,
@@ -206,16 +209,20 @@ def route_figures(general: np.ndarray, specific: np.ndarray, data: GridDataset
 def score_general(reward_or_model: ModelLike, recordings: RowsLike,
                   checkpoints: list[int] | None = None) -> dict[str, Any]:
     """R_g of a fitted model on any recorded rows (any simulator): pearson_general,
-    collision_gap (with the truth's), lane_bias, rows. The cross-simulator score."""
+    collision_gap and headway_gap (with the truth's), lane_bias, rows. The cross-simulator
+    score."""
     data = as_rows(recordings, checkpoints)
     rows = data.rows
     general = decompose(reward_or_model, data)["general"]
     truth = rows["general_reward"].to_numpy(np.float64)
     crashed = rows["crashed"].to_numpy(bool)
+    close = rows["rc_headway"].to_numpy(np.float64) > 0
     return {
         "pearson_general": pearson(general, truth),
         "collision_gap": collision_gap(general, crashed),
         "collision_gap_truth": collision_gap(truth, crashed),
+        "headway_gap": collision_gap(general[~crashed], close[~crashed]),
+        "headway_gap_truth": collision_gap(truth[~crashed], close[~crashed]),
         "lane_bias": lane_bias(general, truth, rows["lane"].to_numpy())["lane_bias"],
         "rows": len(data),
         "simulators": sorted(set(rows["simulator"])),

@@ -6,10 +6,11 @@ Per vehicle-episode (``vehicle_episodes``): a vehicle's episode ends when it cra
 leaves the road or time runs out, and its figures are
 
 - ``return``: the ground-truth GENERAL reward, normalised per step with highway-env's
-  ``normalize_reward`` formula applied to the general part only: the weighted sum
-  ``high_speed * rc_high_speed + collision * rc_collision`` mapped linearly from
-  [collision coefficient, high-speed coefficient] onto [0, 1] (a crash step scores 0, a
-  step at full speed 1), summed over the vehicle's steps. A perfect 40 s episode at 1 Hz
+  ``normalize_reward`` formula applied to the general part only: the weighted sum of the
+  general components (``high_speed * rc_high_speed + collision * rc_collision + headway
+  * rc_headway``) mapped linearly from its span (``reward_span``: a crash step, the
+  collision coefficient, to a step at full speed with no leader close) onto [0, 1],
+  summed over the vehicle's steps. A perfect 40 s episode at 1 Hz
   returns 40, the paper's scale;
 - ``raw_return``: the sum of the environment's reward R_p (general + specific, unscaled);
   ``general_raw_return``, ``specific_return``: its two parts;
@@ -63,12 +64,12 @@ def as_frame(rows: pd.DataFrame | Iterable[dict[str, Any]]) -> pd.DataFrame:
 
 def normalised_general(rows: pd.DataFrame, scenario: Scenario) -> np.ndarray:
     """Per-step general reward (the weighted sum of the general components) mapped from
-    its span (``reward_span``: [collision, high_speed]) onto [0, 1]."""
+    its span (``reward_span`` of ``GENERAL_COMPONENTS``) onto [0, 1]."""
     coef = scenario.reward
     lo, hi = reward_span(coef, GENERAL_COMPONENTS)
     if hi <= lo:
-        raise ValueError(f"the reward's high_speed ({hi}) must exceed its collision "
-                         f"coefficient ({lo}) to normalise the general reward")
+        raise ValueError(f"the general reward's span [{lo}, {hi}] is empty: give high_speed "
+                         "a coefficient above the collision's to normalise it")
     general = sum(getattr(coef, k) * rows[f"rc_{k}"].to_numpy(float)
                   for k in GENERAL_COMPONENTS)
     return (general - lo) / (hi - lo)
