@@ -30,6 +30,32 @@ def test_expert_demonstrations_are_a_separate_set_of_the_final_population(tiny_r
     assert not set(experts["seed"]) & set(grid_rows["seed"])
 
 
+def test_the_recorded_reward_is_the_trained_reward(tiny_run):
+    """Issue 18: one reward. The ippo stage trained on the scenario's coefficients, and
+    every recorded row (GRID's and the expert set) is paid those coefficients times its
+    components; GRID's dataset reads the same general reward."""
+    import dataclasses
+
+    from sumo_grid.envs.common import GENERAL_COMPONENTS, REWARD_COMPONENTS
+    from sumo_grid.grid import GridDataset
+
+    out, _ = tiny_run
+    reward = sumo_grid.load_scenario("4lane").reward
+    assert metrics(out, "ippo")["training"]["reward"] == dataclasses.asdict(reward)
+    coef = {k: getattr(reward, k) for k in REWARD_COMPONENTS}
+    for folder in (out / "record", out / "record" / "expert"):
+        rows = read_recordings(folder)
+        weighted = {k: coef[k] * rows[f"rc_{k}"].to_numpy() for k in REWARD_COMPONENTS}
+        np.testing.assert_allclose(rows["reward"], sum(weighted.values()), atol=1e-9)
+        np.testing.assert_allclose(rows["general_reward"],
+                                   sum(weighted[k] for k in GENERAL_COMPONENTS), atol=1e-9)
+    data = GridDataset.from_recordings(out / "record")
+    np.testing.assert_allclose(data.rows["general_reward"].to_numpy(),
+                               sum(coef[k] * data.rows[f"rc_{k}"].to_numpy()
+                                   for k in GENERAL_COMPONENTS), atol=1e-9)
+    assert data.rows["rc_headway"].gt(0).any()
+
+
 def test_generalist_trains_on_grid_only_and_reports_next_to_the_demonstrators(tiny_run):
     out, _ = tiny_run
     m = metrics(out, "generalist")
