@@ -67,13 +67,26 @@ def test_report_from_one_run(tiny_run, tmp_path):
     assert (home["retained"] == 1.0).all()
     away = matrix[matrix["evaluated_in"] == "highway"]
     assert (away["retained"] - away["return"] / away["home_return"]).abs().max() < 1e-12
-    # The paper's published numbers stand beside ours.
     lanes = (out / "lanes_sumo.md").read_text()
     assert "paper lane 0" in lanes
-    if (out / "table1_sumo.csv").stat().st_size > 1:
-        table = pd.read_csv(out / "table1_sumo.csv")
-        grid = table[table["method"] == "GRID"]
-        assert grid["paper_generalist_return"].iloc[0] == pytest.approx(34.7)
+    # 4lane's reward is not the paper's (4lane_paper keeps it): no published figures here.
+    table = pd.read_csv(out / "table1_sumo.csv")
+    assert not any(c.startswith("paper_") for c in table.columns)
+    assert "no paper columns: the paper describes 4lane_paper" in report
+
+
+def test_paper_figures_stand_beside_ours_in_the_papers_scenario(tiny_run, tmp_path,
+                                                                 monkeypatch):
+    """The paper's published numbers beside ours, for the run of the paper's scenario (the
+    tiny run's 4lane stands in for 4lane_paper: same road, team and lanes)."""
+    from sumo_grid.report.crosssim import build_report
+    from sumo_grid.study import methods
+
+    monkeypatch.setattr(methods, "PAPER_SCENARIO", "4lane")
+    out = build_report([tiny_run[0]], tmp_path / "report")
+    table = pd.read_csv(out.parent / "table1_sumo.csv")
+    grid = table[table["method"] == "GRID"]
+    assert grid["paper_generalist_return"].iloc[0] == pytest.approx(34.7)
 
 
 def test_bad_run_directory_is_one_error_line(tmp_path):

@@ -50,7 +50,8 @@ def test_records_pair_generalists_with_their_fine_tuned_selves():
     assert methods.label("no-such-method") == "no-such-method"
 
 
-def test_a_toy_method_reaches_results_and_report(tiny_run, tmp_path, toy_method):
+def test_a_toy_method_reaches_results_and_report(tiny_run, tmp_path, toy_method,
+                                                 monkeypatch):
     source, _ = tiny_run
     run = tmp_path / "run"
     shutil.copytree(source, run)
@@ -67,6 +68,8 @@ def test_a_toy_method_reaches_results_and_report(tiny_run, tmp_path, toy_method)
     assert (toy["kind"] == "generalist").all()
     # Pairs and order of the others are untouched by the new record.
     assert [t for g, t in table1_rows() if g is not None and g.name == "toy"] == [None]
+    # The paper's columns (shown for the paper's scenario: 4lane stands in for 4lane_paper).
+    monkeypatch.setattr(methods, "PAPER_SCENARIO", str(cfg.scenario))
     out = build_report([run], tmp_path / "report")
     table1 = pd.read_csv(out.parent / f"table1_{cfg.simulator}.csv")
     row = table1[table1["method"] == "Toy baseline"]
