@@ -31,6 +31,7 @@ from sumo_grid.report.population import (
 from sumo_grid.rl import training as lockstep
 from sumo_grid.rollout import metrics
 from sumo_grid.rollout.evaluation import env_spec, team_episodes, team_of
+from sumo_grid.scenario import load_scenario
 from sumo_grid.seeding import evaluation_seeds
 
 # Settings that change what training does; ``updates`` and ``checkpoints`` are left out so
@@ -43,7 +44,9 @@ def training_key(cfg) -> str:
     section = {k: v for k, v in OmegaConf.to_container(cfg.ippo, resolve=True).items()
                if k not in _NOT_TRAINING}
     section["n_envs"] = lockstep.n_processes(cfg.ippo.n_envs)
-    blob = json.dumps({"scenario": cfg.scenario, "simulator": cfg.simulator,
+    # The reward trained on is the scenario's: a resumed run must share it.
+    reward = dataclasses.asdict(load_scenario(str(cfg.scenario)).reward)
+    blob = json.dumps({"scenario": cfg.scenario, "reward": reward, "simulator": cfg.simulator,
                        "backend": cfg.backend, "seed": cfg.seed, "ippo": section},
                       sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
