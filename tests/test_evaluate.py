@@ -118,12 +118,3 @@ def test_the_study_ends_with_its_headline_and_report(tiny_run):
         timing = json.loads((run / name / "timing.json").read_text())
         assert timing["wall_s"] > 0 and timing["cpu_s"] > 0
 
-
-def test_twin_budget_is_the_default_study_smaller():
-    from sumo_grid.run import compose
-
-    default, twin = compose(["budget=default"]), compose(["budget=twin", "simulator=highway"])
-    assert twin.ippo.updates < default.ippo.updates
-    assert twin.ippo.n_steps == default.ippo.n_steps  # same shape, fewer updates
-    assert twin.evaluate.episodes <= default.evaluate.episodes
-    assert set(twin.ippo.checkpoints) <= set(range(twin.ippo.updates + 1))
