@@ -29,9 +29,15 @@ def typo(tmp_path: Path, old: str, new: str) -> Path:
     return path
 
 
+def line_of(path: Path, needle: str) -> int:
+    """The 1-based line of ``path`` holding ``needle`` (where the error must point)."""
+    return next(i for i, ln in enumerate(path.read_text().splitlines(), 1) if needle in ln)
+
+
 def test_a_typod_attribute_suggests_the_closest_allowed_name(tmp_path):
     path = typo(tmp_path, 'decision_period="1.0"', 'decision_periodd="1.0"')
-    with pytest.raises(ScenarioError, match=r"typo\.xml:24: .*did you mean 'decision_period'"):
+    line = line_of(path, "decision_periodd")
+    with pytest.raises(ScenarioError, match=rf"typo\.xml:{line}: .*did you mean 'decision_period'"):
         load_scenario(path)
 
 
@@ -65,7 +71,8 @@ def test_validate_good_and_bad_files(tmp_path):
     mixed = cli("validate", str(good), str(bad))
     assert mixed.returncode == 2
     errors = [ln for ln in mixed.stderr.splitlines() if ln.strip()]
-    assert len(errors) == 1 and errors[0].startswith(f"error: {bad}:24:"), mixed.stderr
+    assert len(errors) == 1 and errors[0].startswith(
+        f"error: {bad}:{line_of(bad, 'decision_periodd')}:"), mixed.stderr
     assert "Fix:" in errors[0] and "Traceback" not in mixed.stderr
     assert mixed.stdout.count(": ok (") == 1  # the good file is still reported
     none = cli("validate")

@@ -130,7 +130,9 @@ def test_controls_reach_results_table1_lanes_and_transfer(tiny_run, tmp_path):
     for name in CONTROLS:
         label = methods.label(name)
         row = table1[table1["method"] == label]
-        assert len(row) == 1 and row["generalist_return"].notna().all()
+        assert sorted(row["mode"]) == ["greedy", "sampled"]  # one row per evaluation mode
+        assert row["generalist_return"].notna().all()
+        assert (row["generalist_env_steps"] > 0).all()  # its training budget, read back
         assert row["paper_generalist_return"].isna().all()  # no published figures
         assert name in set(lanes["method"])
         assert {("sumo", "sumo"), ("sumo", "highway")} <= {

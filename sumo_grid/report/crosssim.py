@@ -173,7 +173,7 @@ def training_budget(run: Run) -> dict[str, dict[str, int | None]]:
         "bc": 0 if base.get("bc") is not None else None,
         "airl": _dig(base, "airl", "training", "env_steps")}
     for name in ("oracle", "ceiling", "pooled"):  # the controls, trained by the generalist stage
-        steps[name] = _dig(gen, name, "training", "env_steps")
+        steps[name] = _dig(gen, "controls", name, "training", "env_steps")
     for m in methods.of_kind("finetune"):
         steps[m.name] = (_dig(tune, "policies", m.finetune_key, "env_steps")
                          if m.finetune_key else _dig(tune, "wrong_prior", "training",
