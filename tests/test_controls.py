@@ -133,7 +133,8 @@ def test_controls_reach_results_table1_lanes_and_transfer(tiny_run, tmp_path):
         assert sorted(row["mode"]) == ["greedy", "sampled"]  # one row per evaluation mode
         assert row["generalist_return"].notna().all()
         assert (row["generalist_env_steps"] > 0).all()  # its training budget, read back
-        assert row["paper_generalist_return"].isna().all()  # no published figures
+        # No published figures: blank in the paper's scenario, no paper columns elsewhere.
+        assert row.get("paper_generalist_return", pd.Series(dtype=float)).isna().all()
         assert name in set(lanes["method"])
         assert {("sumo", "sumo"), ("sumo", "highway")} <= {
             (t, e) for t, e in zip(transfer.loc[transfer["method"] == name, "trained_in"],
