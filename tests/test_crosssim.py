@@ -63,6 +63,8 @@ def test_report_from_one_run(tiny_run, tmp_path):
     claims = report.split("## Claims")[1].split("\n## ")[0]
     assert claims.count("**: ") >= 8  # 2 reward claims + 3 policy claims per mode
     assert "(mode: greedy)" in claims and "(mode: sampled)" in claims
+    # R_g's speed response is read beside the truth's, computed from the run's recordings.
+    assert re.search(r"the true general reward's own: -?\d", claims), claims
     assert "were not trained in these runs" in claims or "whole gap" in claims
     assert (out / "lane_occupancy.png").stat().st_size > 5000
     assert (out / "transfer.png").stat().st_size > 5000

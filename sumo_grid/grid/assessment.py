@@ -81,6 +81,7 @@ def summarise(per_seed: list[dict[str, Any]]) -> dict[str, Any]:
     """Mean over seeds at each figure's name, the worst seed's value at ``<name>_worst``."""
     out: dict[str, Any] = {"seeds": [r["seed"] for r in per_seed]}
     for key in (*_LOWER_IS_WORSE, *_HIGHER_IS_WORSE, "collision_gap_truth", "headway_gap_truth",
+                "collision_gap_matched_truth", "pearson_speed_truth",
                 "general_offset"):
         values = [r[key] for r in per_seed]
         if any(v is None for v in values):

@@ -275,12 +275,26 @@ def score_general(reward_or_model: ModelLike, recordings: RowsLike,
         "collision_gap_matched": collision_gap_matched(general, crashed, speed),
         "collision_gap_matched_truth": collision_gap_matched(truth, crashed, speed),
         "pearson_speed": pearson(general[seen], speed[seen]),
+        "pearson_speed_truth": pearson(truth[seen], speed[seen]),
         "headway_gap": collision_gap(general[~crashed], close[~crashed]),
         "headway_gap_truth": collision_gap(truth[~crashed], close[~crashed]),
         "lane_bias": lane_bias(general, truth, rows["lane"].to_numpy())["lane_bias"],
         "rows": len(data),
         "simulators": sorted(set(rows["simulator"])),
     }
+
+
+def truth_response(recordings: RowsLike) -> dict[str, float | None]:
+    """The true general reward's own speed and collision response on recorded rows
+    (``pearson_speed_truth``, ``collision_gap_matched_truth``): what R_g's figures are read
+    against. A reward with a headway term can fall with speed even where it pays speed."""
+    rows = as_rows(recordings).rows
+    truth = rows["general_reward"].to_numpy(np.float64)
+    crashed = rows["crashed"].to_numpy(bool)
+    speed = speed_before(rows)
+    seen = ~crashed & np.isfinite(speed)
+    return {"pearson_speed_truth": pearson(truth[seen], speed[seen]),
+            "collision_gap_matched_truth": collision_gap_matched(truth, crashed, speed)}
 
 
 def diagnose(fitted: ModelLike, data: GridDataset) -> dict[str, Any]:

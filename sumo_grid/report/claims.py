@@ -89,10 +89,11 @@ def reward_claims(grid: list[dict]) -> list[Claim]:
         return statistics.across_runs([np.nan if m.get(key) is None else m[key] for m in grid])
 
     speed, matched, raw = est("pearson_speed"), est("collision_gap_matched"), est("collision_gap")
-    truth = est("collision_gap_matched_truth")
+    truth, truth_speed = est("collision_gap_matched_truth"), est("pearson_speed_truth")
     out = [Claim("R_g rewards speed and penalises collisions",
                  combine([against(speed, 0.0), against(matched, 0.0, above=False)]),
-                 [f"Pearson r of R_g with speed (rows without a crash): {interval(speed)}",
+                 [f"Pearson r of R_g with speed (rows without a crash): {interval(speed)}; "
+                  f"the true general reward's own: {interval(truth_speed)}",
                   f"speed-matched collision response of R_g (crash minus other rows, same "
                   f"speed band): {interval(matched, 3)}; raw gap {interval(raw, 3)}; the "
                   f"truth's matched response {interval(truth, 3)}"], "recordings")]

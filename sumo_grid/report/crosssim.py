@@ -599,13 +599,23 @@ def claims_section(runs: list[Run], frame: pd.DataFrame, scenario, vehicles: int
             here = data[(data["policy"] == policy) & (data["mode"] == mode)]
             return statistics.estimate(here, figure, scenario)
 
-        grid = [_metrics(r, "grid") for r in mine]
+        grid = [_metrics(r, "grid") | _truth_response(r) for r in mine]
         found = claims.reward_claims(grid) + claims.policy_claims(get, modes)
         lines += [c.markdown() for c in found] + [""]
         for mode in modes:
             lines += [f"Gap decomposition ({mode}; return per vehicle-episode):", "",
                       *claims.gap_decomposition(data, scenario, mode), ""]
     return lines
+
+
+def _truth_response(run: Run) -> dict[str, float | None]:
+    """The true general reward's speed and collision response on the run's recordings
+    (none where the run has no recordings)."""
+    recordings = RunLayout(run.dir).recordings
+    if not recordings.is_dir():
+        return {}
+    from sumo_grid.grid.diagnostics import truth_response  # torch only when it is needed
+    return truth_response(recordings)
 
 
 def _vehicles(n: int) -> str:
