@@ -36,7 +36,7 @@ STUDY_RUNS = $(foreach s,$(subst $(comma), ,$(STUDY_SEEDS)),runs/4lane-sumo-seed
 study: $(STAMP)
 	$(PY) -m sumo_grid.run -m seed=$(STUDY_SEEDS) scenario=4lane simulator=sumo $(ARGS)
 	rm -rf $(STUDY_OUT)
-	$(PY) -m sumo_grid.report.crosssim $(STUDY_RUNS) --out $(STUDY_OUT)
+	$(PY) -m sumo_grid.report.crosssim $(STUDY_RUNS) --out $(STUDY_OUT) --command "make study STUDY_SEEDS=$(STUDY_SEEDS)"
 
 test: $(STAMP)
 	$(PY) -m ruff check .

@@ -23,8 +23,12 @@ def test_make_study_sweeps_three_seeds_and_reports_over_their_runs():
                             "simulator=sumo")
     assert remove == "rm -rf docs/results/study-4lane-sumo-default"
     assert report.startswith("python -m sumo_grid.report.crosssim ")
-    runs = report.split()[3:-2]
-    assert report.split()[-2:] == ["--out", "docs/results/study-4lane-sumo-default"]
+    words = report.split()
+    out_at = words.index("--out")
+    runs = words[3:out_at]
+    assert words[out_at + 1] == "docs/results/study-4lane-sumo-default"
+    # The report names the one command that regenerates it.
+    assert report.endswith('--command "make study STUDY_SEEDS=0,1,2"')
     # The folders the report reads are the ones the sweep's runs write.
     jobs = expand_sweeps(sweep.split()[4:])
     assert [compose(job).out for job in jobs] == runs
