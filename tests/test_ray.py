@@ -61,7 +61,8 @@ def test_evaluation_numbers_are_the_same_as_the_process_pool():
                               {"sumo": SHORT}, n_envs=2, executor=executor,
                               progress=False)
         results[executor.kind], _ = both_simulators.evaluate(entries, plan, log=lambda _: None)
-    assert len(results["ray"]) == 2 * 3 * 3  # policies x seeds x vehicles
+    # policies x seeds x vehicles, a built-in's rows labelled with each mode
+    assert len(results["ray"]) == 2 * 3 * 3 * len(plan.modes)
     assert results["ray"]["return"].std() > 0  # random: the seeds differ
     pd.testing.assert_frame_equal(results["local"], results["ray"])
 
