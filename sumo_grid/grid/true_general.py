@@ -29,7 +29,7 @@ import numpy as np
 from sumo_grid.atomic import write_json_atomic
 from sumo_grid.grid.rescaling import Rescaling
 from sumo_grid.integrity import ArtifactError
-from sumo_grid.scenario.model import GENERAL_COMPONENTS
+from sumo_grid.scenario.model import GENERAL_COMPONENTS, weighted_sum
 
 FORMAT = "sumo_grid.grid.true_general"
 
@@ -53,12 +53,12 @@ class TrueGeneralReward:
             ) -> TrueGeneralReward:
         """The map fitted on the true general reward of ``components`` (the training rows)."""
         coefficients = {k: float(coefficients[k]) for k in GENERAL_COMPONENTS}
-        raw = weighted(coefficients, components)
+        raw = weighted_sum(coefficients, components)
         return cls(coefficients, Rescaling.fit(raw, percentiles, reward_range))
 
     def raw(self, components: Mapping[str, np.ndarray]) -> np.ndarray:
         """The true general reward before the range map (float64, one per row)."""
-        return weighted(self.coefficients, components)
+        return weighted_sum(self.coefficients, components)
 
     def __call__(self, components: Mapping[str, np.ndarray]) -> np.ndarray:
         """The true general reward on the range (float64, one per row)."""
@@ -93,13 +93,3 @@ class TrueGeneralReward:
             raise ArtifactError(path, f"not a true general reward ({err})") from None
         return out if reward_range is None else out.with_range(reward_range)
 
-
-def weighted(coefficients: Mapping[str, float], components: Mapping[str, np.ndarray]
-             ) -> np.ndarray:
-    """sum_k coefficients[k] * components[k] over the general components (float64)."""
-    total = None
-    for k in GENERAL_COMPONENTS:
-        term = float(coefficients[k]) * np.asarray(components[k], dtype=np.float64)
-        total = term if total is None else total + term
-    assert total is not None
-    return total

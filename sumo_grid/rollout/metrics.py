@@ -48,7 +48,7 @@ import pandas as pd
 from scipy import stats
 
 from sumo_grid.envs.common import GENERAL_COMPONENTS, reward_span, to_highway_lane
-from sumo_grid.scenario.model import Scenario
+from sumo_grid.scenario.model import Scenario, weighted_sum
 
 FIGURES: tuple[str, ...] = ("return", "raw_return", "length", "crash_rate", "mean_speed",
                             "held_out_abs")
@@ -70,8 +70,8 @@ def normalised_general(rows: pd.DataFrame, scenario: Scenario) -> np.ndarray:
     if hi <= lo:
         raise ValueError(f"the general reward's span [{lo}, {hi}] is empty: give high_speed "
                          "a coefficient above the collision's to normalise it")
-    general = sum(getattr(coef, k) * rows[f"rc_{k}"].to_numpy(float)
-                  for k in GENERAL_COMPONENTS)
+    general = weighted_sum(coef, {k: rows[f"rc_{k}"].to_numpy(float)
+                                  for k in GENERAL_COMPONENTS})
     return (general - lo) / (hi - lo)
 
 

@@ -7,10 +7,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 # highway-env's Kinematics defaults (highway_env/envs/common/observation.py: x within
 # 5 MAX_SPEED, v within 2 MAX_SPEED; Vehicle.MAX_SPEED 40 m/s, lane width 4 m).
@@ -328,6 +330,17 @@ def reward_span(config: RewardConfig, components: Sequence[str] = REWARD_COMPONE
     if "collision" in components:
         lo, hi = min(lo, float(config.collision)), max(hi, float(config.collision))
     return lo, hi
+
+
+def weighted_sum(coefficients: Mapping[str, float] | RewardConfig, components: Mapping[str, Any],
+                 names: Sequence[str] = GENERAL_COMPONENTS) -> np.ndarray:
+    """``sum_k coefficients[k] * components[k]`` over ``names`` (float64, per row): the
+    true general reward of recorded rows or rollout transitions; ``coefficients`` a
+    mapping or the scenario's ``RewardConfig``."""
+    coef = (coefficients if isinstance(coefficients, Mapping)
+            else {k: getattr(coefficients, k) for k in names})
+    return sum((float(coef[k]) * np.asarray(components[k], dtype=np.float64) for k in names),
+               start=np.float64(0.0))
 
 
 @dataclass(frozen=True)
