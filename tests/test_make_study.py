@@ -3,6 +3,7 @@ the three seeds, then the report over exactly the run folders the sweep writes."
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -16,8 +17,13 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_make_study_sweeps_three_seeds_and_reports_over_their_runs():
     from sumo_grid.run import compose, expand_sweeps
 
-    out = subprocess.run(["make", "-n", "study", "STAMP=", "PY=python"], cwd=ROOT,
-                         capture_output=True, text=True, check=True).stdout.splitlines()
+    # Under ``make test`` the parent make's variables (its ARGS) and its "Entering
+    # directory" lines would reach this make: run it as a user would.
+    drop = ("MAKEFLAGS", "MAKELEVEL", "MFLAGS", "ARGS", "STUDY_SEEDS", "STUDY_OUT")
+    env = {k: v for k, v in os.environ.items() if k not in drop}
+    out = subprocess.run(["make", "--no-print-directory", "-n", "study", "STAMP=", "PY=python"],
+                         cwd=ROOT, env=env, capture_output=True, text=True,
+                         check=True).stdout.splitlines()
     sweep, remove, report = out[-3:]
     assert sweep.startswith("python -m sumo_grid.run -m seed=0,1,2 scenario=4lane "
                             "simulator=sumo")
