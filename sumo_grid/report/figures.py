@@ -70,7 +70,8 @@ def lane_occupancy_bars(frame: pd.DataFrame, scenario, path: Path) -> str:
         shown += ["random"] if (here["method"] == "random").any() else []
         width = 0.8 / max(1, len(shown))
         for i, m in enumerate(shown):
-            occ = metrics.summarise(here[here["method"] == m], scenario)["lane_occupancy_paper"]
+            occ = metrics.summarise_lanes(here[here["method"] == m],
+                                          scenario)["lane_occupancy_paper"]
             ax.bar(np.arange(lanes) + (i - (len(shown) - 1) / 2) * width,
                    [np.nan if v is None else v for v in occ], width,
                    label=methods.label(m))

@@ -135,11 +135,17 @@ def within_run(episodes: pd.DataFrame, figure: str, scenario,
     (``metrics.summarise``; pass ``summary`` when it is already computed)."""
     if not len(episodes):
         return Estimate(None, None, None, 0, EPISODES)
-    s = metrics.summarise(episodes, scenario) if summary is None else summary
     if figure.startswith("occupancy_paper_"):
-        k = int(figure.rsplit("_", 1)[1])
-        return Estimate(s["lane_occupancy_paper"][k], None, None, len(episodes), EPISODES)
-    f = s[figure]
+        if summary is None:
+            share = run_value(episodes, figure, scenario)
+            share = float(share) if np.isfinite(share) else None
+        else:
+            share = summary["lane_occupancy_paper"][int(figure.rsplit("_", 1)[1])]
+        return Estimate(share, None, None, len(episodes), EPISODES)
+    if summary is None:  # only the entry asked for: each bootstrap costs milliseconds
+        summary = (metrics.summarise_lanes(episodes, scenario) if figure == "entropy_bits"
+                   else {figure: metrics.summarise_figure(episodes, figure)})
+    f = summary[figure]
     low, high = f.get("ci95", [None, None])
     return Estimate(f.get("mean"), low, high, len(episodes), EPISODES, se=f.get("se"))
 

@@ -173,31 +173,38 @@ def _clean(x: float) -> float | None:
     return None if x is None or not np.isfinite(x) else float(x)
 
 
+def summarise_figure(episodes: pd.DataFrame, name: str) -> dict[str, Any]:
+    """Mean, s.e. and bootstrap 95% interval of one per vehicle-episode column (JSON-ready;
+    undefined values are None): one entry of ``summarise``."""
+    values = episodes[name].to_numpy(float) if len(episodes) else np.array([])
+    finite = values[~np.isnan(values)]
+    low, high = bootstrap_interval(finite)
+    return {"mean": _clean(finite.mean()) if len(finite) else None,
+            "se": _clean(standard_error(finite)), "ci95": [_clean(low), _clean(high)]}
+
+
+def summarise_lanes(episodes: pd.DataFrame, scenario: Scenario) -> dict[str, Any]:
+    """The lane entries of ``summarise``: pooled occupancy in both numberings and its
+    entropy with a bootstrap interval."""
+    lanes = scenario.lanes
+    occ = pooled_occupancy(episodes, lanes) if len(episodes) else np.full(lanes, np.nan)
+    low, high = _entropy_interval(episodes, lanes)
+    return {"lane_occupancy_sumo": [_clean(v) for v in occ],
+            "lane_occupancy_paper": [_clean(occ[to_highway_lane(k, lanes)])
+                                     for k in range(lanes)],
+            "entropy_bits": {"mean": _clean(float(entropy_bits(occ))),
+                             "ci95": [_clean(low), _clean(high)]}}
+
+
 def summarise(episodes: pd.DataFrame, scenario: Scenario) -> dict[str, Any]:
     """Aggregates over vehicle-episodes (JSON-ready; undefined values are None)."""
-    lanes = scenario.lanes
     out: dict[str, Any] = {"vehicle_episodes": len(episodes)}
     for name in FIGURES:
-        values = episodes[name].to_numpy(float) if len(episodes) else np.array([])
-        finite = values[~np.isnan(values)]
-        low, high = bootstrap_interval(finite)
-        out[name] = {"mean": _clean(finite.mean()) if len(finite) else None,
-                     "se": _clean(standard_error(finite)), "ci95": [_clean(low), _clean(high)]}
-    occ = pooled_occupancy(episodes, lanes) if len(episodes) else np.full(lanes, np.nan)
-    out["lane_occupancy_sumo"] = [_clean(v) for v in occ]
-    out["lane_occupancy_paper"] = [_clean(occ[to_highway_lane(k, lanes)])
-                                   for k in range(lanes)]
-    low, high = _entropy_interval(episodes, lanes)
-    out["entropy_bits"] = {"mean": _clean(float(entropy_bits(occ))),
-                           "ci95": [_clean(low), _clean(high)]}
+        out[name] = summarise_figure(episodes, name)
+    out |= summarise_lanes(episodes, scenario)
     out["held_out_lane_sumo"] = scenario.held_out_lane
     if "took_preferred" in episodes and scenario.network.split is not None:
-        values = episodes["took_preferred"].to_numpy(float)
-        finite = values[~np.isnan(values)]
-        low, high = bootstrap_interval(finite)
-        out["preferred_route_taken"] = {
-            "mean": _clean(finite.mean()) if len(finite) else None,
-            "se": _clean(standard_error(finite)), "ci95": [_clean(low), _clean(high)]}
+        out["preferred_route_taken"] = summarise_figure(episodes, "took_preferred")
         past = episodes["route_taken"][episodes["route_taken"] != ""]
         out["route_share"] = {b: _clean(float((past == b).mean())) if len(past) else None
                               for b in scenario.network.split.branches}
