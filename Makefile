@@ -25,18 +25,20 @@ setup: $(STAMP)
 run: $(STAMP)
 	$(PY) -m sumo_grid.run scenario=4lane $(ARGS)
 
-# The default study on 3 seeds in SUMO, then the report over the three runs (per-run
-# statistics, both evaluation modes, the claims) published in place of the old one.
-# Finished stages are kept: rerunning resumes. STUDY_SEEDS=0,1,2,3 for more seeds.
+# The default study on 3 seeds in each simulator (SUMO and the highway-env twin, 6 runs),
+# then the report over the six runs (per-run statistics, both evaluation modes, the full
+# transfer matrix, the claims) published in place of the old one. Finished stages are
+# kept: rerunning resumes. STUDY_SEEDS=0,1,2,3 for more seeds, STUDY_SIMS=sumo for one.
 STUDY_SEEDS ?= 0,1,2
-STUDY_OUT ?= docs/results/study-4lane-sumo-default
+STUDY_SIMS ?= sumo,highway
+STUDY_OUT ?= docs/results/study-4lane-default
 comma := ,
-STUDY_RUNS = $(foreach s,$(subst $(comma), ,$(STUDY_SEEDS)),runs/4lane-sumo-seed$(s))
+STUDY_RUNS = $(foreach m,$(subst $(comma), ,$(STUDY_SIMS)),$(foreach s,$(subst $(comma), ,$(STUDY_SEEDS)),runs/4lane-$(m)-seed$(s)))
 
 study: $(STAMP)
-	$(PY) -m sumo_grid.run -m seed=$(STUDY_SEEDS) scenario=4lane simulator=sumo $(ARGS)
+	$(PY) -m sumo_grid.run -m seed=$(STUDY_SEEDS) scenario=4lane simulator=$(STUDY_SIMS) $(ARGS)
 	rm -rf $(STUDY_OUT)
-	$(PY) -m sumo_grid.report.crosssim $(STUDY_RUNS) --out $(STUDY_OUT) --command "make study STUDY_SEEDS=$(STUDY_SEEDS)"
+	$(PY) -m sumo_grid.report.crosssim $(STUDY_RUNS) --out $(STUDY_OUT) --command "make study STUDY_SEEDS=$(STUDY_SEEDS) STUDY_SIMS=$(STUDY_SIMS)"
 
 test: $(STAMP)
 	$(PY) -m ruff check .

@@ -74,8 +74,9 @@ def tiny_run(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def tiny_run_highway(tmp_path_factory):
-    """The same tiny study trained in the highway-env twin (slower: only tests that need
-    a twin-trained run, such as the transfer matrix, ask for it)."""
+    """The same tiny study trained in the highway-env twin (about 150 CPU-seconds, half as
+    much again as SUMO's: only tests that need a twin-trained run, such as the transfer
+    matrix, ask for it)."""
     return _tiny_run(tmp_path_factory, "highway")
 
 

@@ -107,7 +107,6 @@ def test_bad_run_directory_is_one_error_line(tmp_path):
     assert len(lines) == 1 and lines[0].startswith("error:") and "run.json" in lines[0]
 
 
-@pytest.mark.expensive
 def test_transfer_matrix_on_a_sumo_and_a_highway_run(tiny_run, tiny_run_highway, tmp_path):
     runs = [load_run(tiny_run[0]), load_run(tiny_run_highway[0])]
     frame = pooled(runs)

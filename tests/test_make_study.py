@@ -1,5 +1,6 @@
 """``make study``'s commands by dry run (``make -n``; nothing is trained): the sweep over
-the three seeds, then the report over exactly the run folders the sweep writes."""
+the three seeds in both simulators, then the report over exactly the run folders the
+sweep writes."""
 
 from __future__ import annotations
 
@@ -14,28 +15,28 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.skipif(shutil.which("make") is None, reason="make is not installed")
-def test_make_study_sweeps_three_seeds_and_reports_over_their_runs():
+def test_make_study_sweeps_three_seeds_in_both_simulators_and_reports_over_their_runs():
     from sumo_grid.run import compose, expand_sweeps
 
     # Under ``make test`` the parent make's variables (its ARGS) and its "Entering
     # directory" lines would reach this make: run it as a user would.
-    drop = ("MAKEFLAGS", "MAKELEVEL", "MFLAGS", "ARGS", "STUDY_SEEDS", "STUDY_OUT")
+    drop = ("MAKEFLAGS", "MAKELEVEL", "MFLAGS", "ARGS", "STUDY_SEEDS", "STUDY_SIMS", "STUDY_OUT")
     env = {k: v for k, v in os.environ.items() if k not in drop}
     out = subprocess.run(["make", "--no-print-directory", "-n", "study", "STAMP=", "PY=python"],
                          cwd=ROOT, env=env, capture_output=True, text=True,
                          check=True).stdout.splitlines()
     sweep, remove, report = out[-3:]
     assert sweep.startswith("python -m sumo_grid.run -m seed=0,1,2 scenario=4lane "
-                            "simulator=sumo")
-    assert remove == "rm -rf docs/results/study-4lane-sumo-default"
+                            "simulator=sumo,highway")
+    assert remove == "rm -rf docs/results/study-4lane-default"
     assert report.startswith("python -m sumo_grid.report.crosssim ")
     words = report.split()
     out_at = words.index("--out")
     runs = words[3:out_at]
-    assert words[out_at + 1] == "docs/results/study-4lane-sumo-default"
+    assert words[out_at + 1] == "docs/results/study-4lane-default"
     # The report names the one command that regenerates it.
-    assert report.endswith('--command "make study STUDY_SEEDS=0,1,2"')
+    assert report.endswith('--command "make study STUDY_SEEDS=0,1,2 STUDY_SIMS=sumo,highway"')
     # The folders the report reads are the ones the sweep's runs write.
     jobs = expand_sweeps(sweep.split()[4:])
-    assert [compose(job).out for job in jobs] == runs
-    assert len(runs) == 3
+    assert sorted(compose(job).out for job in jobs) == sorted(runs)
+    assert len(runs) == 6 and {compose(job).simulator for job in jobs} == {"sumo", "highway"}
