@@ -118,3 +118,20 @@ def test_the_study_ends_with_its_headline_and_report(tiny_run):
         timing = json.loads((run / name / "timing.json").read_text())
         assert timing["wall_s"] > 0 and timing["cpu_s"] > 0
 
+
+
+def test_the_run_report_is_rebuilt_only_when_a_stage_ran_again(tiny_run, tmp_path):
+    import shutil
+
+    from sumo_grid.report.crosssim import REPORT_INPUTS, finish_run
+
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run[0], run)
+    report = run / "report" / "report.md"
+    assert (run / "report" / REPORT_INPUTS).is_file()
+    before = report.stat().st_mtime_ns
+    assert "(up to date" in finish_run(run) and report.stat().st_mtime_ns == before
+    timing = run / "evaluate" / "timing.json"  # as if evaluate had run again
+    timing.write_text(json.dumps(json.loads(timing.read_text()) | {"finished": "later"}))
+    assert "(up to date" not in finish_run(run) and report.stat().st_mtime_ns != before
+    assert "(up to date" in finish_run(run)

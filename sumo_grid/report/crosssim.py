@@ -676,11 +676,55 @@ def headline(run: Run) -> str:
     return "\n".join(parts)
 
 
-def finish_run(run_dir: str | Path) -> str:
-    """Build ``run_dir/report`` for one finished run; the headline and where it is."""
+REPORT_INPUTS = "inputs.json"
+"""In a run's report folder: the digests it was built from (``report_inputs``)."""
+
+
+def report_inputs(run_dir: str | Path) -> dict[str, str]:
+    """What a run's own report is built from, as sha256 digests: the run's config and
+    scenario (``run.json`` less its start time), every stage's fingerprint and timing (a
+    stage that ran again has a new timing) and sumo_grid's own code (a new version of the
+    report rebuilds it)."""
+    import hashlib
+
     run_dir = Path(run_dir)
-    report = build_report([run_dir], RunLayout(run_dir).report)
-    return f"{headline(load_run(run_dir))}\n\nreport: {report}"
+    layout = RunLayout(run_dir)
+    files = [*sorted(run_dir.glob("*/fingerprint")), *layout.timings()]
+    out = {str(f.relative_to(run_dir)): hashlib.sha256(f.read_bytes()).hexdigest()
+           for f in files if f.is_file()}
+    info = json.loads(layout.run_json.read_text())
+    out["run.json"] = hashlib.sha256(json.dumps(
+        [info.get("config"), info.get("scenario")], sort_keys=True).encode()).hexdigest()
+    code = hashlib.sha256()
+    package = Path(__file__).resolve().parents[1]
+    for f in sorted(package.rglob("*.py")):
+        code.update(str(f.relative_to(package)).encode() + b"\0" + f.read_bytes())
+    out["sumo_grid code"] = code.hexdigest()
+    return out
+
+
+def finish_run(run_dir: str | Path) -> str:
+    """Build ``run_dir/report`` for one finished run, unless it is already built from the
+    same inputs (``report_inputs``: a rerun whose stages were all up to date, with the same
+    code, keeps it); the headline and where the report is."""
+    from sumo_grid.atomic import write_json_atomic
+
+    run_dir = Path(run_dir)
+    folder = RunLayout(run_dir).report
+    inputs, stamp = report_inputs(run_dir), folder / REPORT_INPUTS
+    report = folder / "report.md"
+    try:
+        current = report.is_file() and json.loads(stamp.read_text()) == inputs
+    except (OSError, ValueError):
+        current = False
+    note = ""
+    if current:
+        note = "\n(up to date: built from these stages' output and this code)"
+    else:
+        stamp.unlink(missing_ok=True)  # written last: an interrupted build is rebuilt
+        build_report([run_dir], folder)
+        write_json_atomic(stamp, inputs)
+    return f"{headline(load_run(run_dir))}\n\nreport: {report}{note}"
 
 
 def main(argv: list[str] | None = None) -> int:
