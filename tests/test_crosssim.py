@@ -132,6 +132,9 @@ def test_transfer_matrix_on_a_sumo_and_a_highway_run(tiny_run, tiny_run_highway,
         check_tabular((out / f"lanes_{sim}.tex").read_text())
     report = (out / "report.md").read_text()
     assert "cross_pearson_general" in report and "retained" in report
+    across = report.split("### Across simulators", 1)[1].split("## ", 1)[0]
+    assert "| highway" in across and "| sumo" in across
+    assert across.count("Generalist pretraining beats the Right Specialist") >= 2  # per mode
     pearson = pd.read_csv(out / "cross_pearson_general.csv")
     assert set(pearson["recordings_from"]) == {"sumo", "highway"}
 

@@ -158,3 +158,20 @@ def test_speed_before_is_the_previous_rows_speed_in_the_same_vehicle_episode():
     before = speed_before(rows)
     assert before[[0, 2, 4]].tolist() == [25.0, 28.0, 20.0]
     assert np.isnan(before[[1, 3]]).all()
+
+
+def test_claims_across_simulators_say_where_each_holds_and_show_the_differing_figures():
+    def claim(name, verdict, figure):
+        return claims.Claim(name, verdict, [f"figure {figure}"], "greedy")
+
+    found = {"sumo": [claim("A", claims.REPRODUCED, 1), claim("B", claims.REFUTED, 2)],
+             "highway": [claim("A", claims.REPRODUCED, 3), claim("B", claims.REPRODUCED, 4)]}
+    text = "\n".join(claims.across_simulators(found))
+    rows = {line.split("|")[1].strip(): line for line in text.splitlines()
+            if line.startswith("| A") or line.startswith("| B")}
+    assert "reproduced in both" in rows["A"]
+    assert "reproduced in highway only" in rows["B"]
+    # Only the differing claim's figures are repeated, from both simulators.
+    assert "figure 2" in text and "figure 4" in text and "figure 1" not in text
+    found["highway"] = found["highway"][:1]  # B not assessed in the twin
+    assert "not assessed" in "\n".join(claims.across_simulators(found))

@@ -144,6 +144,37 @@ def policy_claims(get: Lookup, modes: list[str]) -> list[Claim]:
     return out
 
 
+def across_simulators(found: dict[str, list[Claim]]) -> list[str]:
+    """Markdown: each claim's verdict in every simulator that trained runs, side by side,
+    with where it holds; below it the figures of every claim whose verdicts differ."""
+    sims = sorted(found)
+    rows, differing = [], []
+    keys = list(dict.fromkeys((c.claim, c.mode) for sim in sims for c in found[sim]))
+    for claim, mode in keys:
+        by_sim = {sim: next((c for c in found[sim] if (c.claim, c.mode) == (claim, mode)),
+                            None) for sim in sims}
+        verdicts = {sim: c.verdict if c else "not assessed" for sim, c in by_sim.items()}
+        if len(set(verdicts.values())) == 1:
+            where = f"{verdicts[sims[0]]} in both" if len(sims) == 2 else \
+                f"{verdicts[sims[0]]} in all"
+        else:
+            reproduced = [s for s in sims if verdicts[s] == REPRODUCED]
+            where = (f"reproduced in {' and '.join(reproduced)} only" if reproduced
+                     else "differs")
+            differing.append((claim, mode, by_sim))
+        rows.append({"claim": claim, "mode": mode, **verdicts, "across simulators": where})
+    lines = ["### Across simulators", "",
+             "Each claim's verdict where the policies were trained and evaluated in the same "
+             "simulator (the figures are in the sections above).", "",
+             pd.DataFrame(rows).to_markdown(index=False), ""]
+    for claim, mode, by_sim in differing:
+        lines.append(f"- **{claim}** ({mode}) differs between the simulators:")
+        for sim, c in by_sim.items():
+            evidence = "; ".join(c.evidence) if c else "not assessed"
+            lines.append(f"  - {sim}: {c.verdict if c else '-'}: {evidence}")
+    return [*lines, ""] if differing else lines
+
+
 CONTROLS: tuple[str, ...] = ("oracle", "ceiling", "pooled")
 """The controls of the gap decomposition (method names; trained by the generalist
 stage)."""

@@ -586,12 +586,14 @@ def build_report(run_dirs: list[str | Path], out: str | Path, command: str | Non
 def claims_section(runs: list[Run], frame: pd.DataFrame, scenario, vehicles: int
                    ) -> list[str]:
     """The claims section of report.md: per simulator that trained runs, each claim of
-    the paper with its verdict (``report.claims``) and the gap decomposition."""
+    the paper with its verdict (``report.claims``) and the gap decomposition; with runs
+    of several simulators, the verdicts side by side and where each claim holds."""
     budgets = sorted({str(r.info["config"].get("budget", "?")) for r in runs})
     lines = ["## Claims", "",
              "Each claim of the paper with its verdict on these runs: reproduced / refuted "
              "where the intervals separate, inconclusive where they overlap (or where one "
              f"run gives no interval across runs). Budget: {', '.join(budgets)}.", ""]
+    found_in: dict[str, list[claims.Claim]] = {}
     for sim in sorted({r.simulator for r in runs}):
         mine = [r for r in runs if r.simulator == sim]
         data = home(frame, sim, vehicles)
@@ -604,11 +606,13 @@ def claims_section(runs: list[Run], frame: pd.DataFrame, scenario, vehicles: int
             return statistics.estimate(here, figure, scenario)
 
         grid = [_metrics(r, "grid") | _truth_response(r) for r in mine]
-        found = claims.reward_claims(grid) + claims.policy_claims(get, modes)
+        found = found_in[sim] = claims.reward_claims(grid) + claims.policy_claims(get, modes)
         lines += [c.markdown() for c in found] + [""]
         for mode in modes:
             lines += [f"Gap decomposition ({mode}; return per vehicle-episode):", "",
                       *claims.gap_decomposition(data, scenario, mode), ""]
+    if len(found_in) > 1:
+        lines += claims.across_simulators(found_in)
     return lines
 
 
