@@ -28,7 +28,7 @@ from sumo_grid.executor import Executor
 from sumo_grid.policies import Policy, builtin_team
 from sumo_grid.rollout import metrics
 from sumo_grid.rollout.catalogue import PolicyEntry
-from sumo_grid.rollout.evaluation import MODES, is_greedy, team_episodes, team_of
+from sumo_grid.rollout.evaluation import MODES, is_greedy, team_of, team_rows
 
 ID_COLUMNS: tuple[str, ...] = ("policy", "method", "kind", "trained_in", "simulator", "mode",
                                "seed",
@@ -136,11 +136,19 @@ def evaluate(entries: list[PolicyEntry], plan: Plan,
                     for mode in (plan.modes[:1] if _builtin(job) else plan.modes)]
             bar = tqdm(total=len(runs) * len(seeds), desc=f"evaluate {sim}", unit="ep",
                        disable=not plan.progress)
-            for job, mode in runs:
+            rows: list[dict[str, Any]] = []
+            for i, (job, mode) in enumerate(runs):
                 pool = pools[0] if job.n_vehicles == len(scenario.agent_names) else pools[1]
-                ep_frame = team_episodes(pool, job.team, seeds,
-                                         deterministic=is_greedy(mode),
-                                         on_episode=bar.update)
+                rows += [r | {"_run": i} for r in team_rows(
+                    pool, job.team, seeds, deterministic=is_greedy(mode),
+                    on_episode=bar.update)]
+            bar.close()
+            # One grouping of every run's steps into vehicle-episodes (not one per run).
+            episodes = metrics.vehicle_episodes(rows, scenario, by=["_run"])
+            by_run = dict(iter(episodes.groupby("_run", sort=True)))
+            for i, (job, mode) in enumerate(runs):
+                ep_frame = by_run.get(i, episodes.iloc[:0]).drop(columns="_run").reset_index(
+                    drop=True)
                 for row_mode in plan.modes if _builtin(job) else [mode]:
                     for vehicle, entry in job.names.items():
                         mine = ep_frame[ep_frame["agent"] == vehicle].rename(
@@ -150,7 +158,6 @@ def evaluate(entries: list[PolicyEntry], plan: Plan,
                             trained_in=entry.trained_in, simulator=sim, mode=row_mode,
                             n_vehicles=job.n_vehicles, scenario=scenario.name,
                             scenario_version=scenario.version))
-            bar.close()
         finally:
             for pool in pools.values():
                 pool.close()

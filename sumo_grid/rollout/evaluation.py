@@ -96,12 +96,21 @@ def team_episodes(pool: Any, team: dict[str, Policy], seeds: Sequence[int], *,
                   ) -> pd.DataFrame:
     """The vehicle-episodes (``metrics.vehicle_episodes``) of one team (agent -> policy)
     on ``seeds``; ``on_episode`` is called after each episode (a progress bar)."""
+    return metrics.vehicle_episodes(team_rows(pool, team, seeds, deterministic=deterministic,
+                                              on_episode=on_episode), pool.scenario)
+
+
+def team_rows(pool: Any, team: dict[str, Policy], seeds: Sequence[int], *,
+              deterministic: bool, on_episode: Callable[[], None] | None = None
+              ) -> list[dict[str, Any]]:
+    """The per-step rows of one team on ``seeds`` (``team_episodes`` before it groups
+    them into vehicle-episodes)."""
     rows: list[dict[str, Any]] = []
     for episode in run_episodes(pool, team, seeds, deterministic=deterministic):
         rows += episode
         if on_episode is not None:
             on_episode()
-    return metrics.vehicle_episodes(rows, pool.scenario)
+    return rows
 
 
 def evaluate_teams(pool: Any, teams: dict[str, dict[str, Policy]], seeds: Sequence[int], *,
