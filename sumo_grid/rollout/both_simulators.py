@@ -136,19 +136,22 @@ def evaluate(entries: list[PolicyEntry], plan: Plan,
                     for mode in (plan.modes[:1] if _builtin(job) else plan.modes)]
             bar = tqdm(total=len(runs) * len(seeds), desc=f"evaluate {sim}", unit="ep",
                        disable=not plan.progress)
-            rows: list[dict[str, Any]] = []
+            rows: dict[int, list[dict[str, Any]]] = {n: [] for n in pools}
             for i, (job, mode) in enumerate(runs):
-                pool = pools[0] if job.n_vehicles == len(scenario.agent_names) else pools[1]
-                rows += [r | {"_run": i} for r in team_rows(
-                    pool, job.team, seeds, deterministic=is_greedy(mode),
+                n = 0 if job.n_vehicles == len(scenario.agent_names) else 1
+                rows[n] += [r | {"_run": i} for r in team_rows(
+                    pools[n], job.team, seeds, deterministic=is_greedy(mode),
                     on_episode=bar.update)]
             bar.close()
-            # One grouping of every run's steps into vehicle-episodes (not one per run).
-            episodes = metrics.vehicle_episodes(rows, scenario, by=["_run"])
-            by_run = dict(iter(episodes.groupby("_run", sort=True)))
+            # One grouping of the steps into vehicle-episodes per pool, not one per run.
+            by_run = {}
+            for n, pool in pools.items():
+                episodes = metrics.vehicle_episodes(rows[n], pool.scenario, by=["_run"])
+                empty = episodes.iloc[:0].drop(columns="_run")
+                by_run |= {int(i): g.drop(columns="_run").reset_index(drop=True)
+                           for i, g in episodes.groupby("_run", sort=True)}
             for i, (job, mode) in enumerate(runs):
-                ep_frame = by_run.get(i, episodes.iloc[:0]).drop(columns="_run").reset_index(
-                    drop=True)
+                ep_frame = by_run.get(i, empty)
                 for row_mode in plan.modes if _builtin(job) else [mode]:
                     for vehicle, entry in job.names.items():
                         mine = ep_frame[ep_frame["agent"] == vehicle].rename(
