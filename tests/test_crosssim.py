@@ -118,11 +118,13 @@ def test_transfer_matrix_on_a_sumo_and_a_highway_run(tiny_run, tiny_run_highway,
             ("sumo", "sumo"), ("sumo", "highway"), ("highway", "sumo"),
             ("highway", "highway")}
         for trained in ("sumo", "highway"):
-            mine = cells[cells["trained_in"] == trained].set_index("evaluated_in")
-            assert mine.loc[trained, "retained"] == pytest.approx(1.0)
-            other = "highway" if trained == "sumo" else "sumo"
-            assert mine.loc[other, "retained"] == pytest.approx(
-                mine.loc[other, "return"] / mine.loc[trained, "return"])
+            for mode in ("greedy", "sampled"):
+                mine = cells[(cells["trained_in"] == trained)
+                             & (cells["mode"] == mode)].set_index("evaluated_in")
+                assert mine.loc[trained, "retained"] == pytest.approx(1.0)
+                other = "highway" if trained == "sumo" else "sumo"
+                assert mine.loc[other, "retained"] == pytest.approx(
+                    mine.loc[other, "return"] / mine.loc[trained, "return"])
     out = tmp_path / "both"
     proc = subprocess.run([sys.executable, "-m", "sumo_grid.report.crosssim", str(tiny_run[0]),
                            str(tiny_run_highway[0]), "--out", str(out)],

@@ -85,6 +85,17 @@ def kept_checkpoints(cfg: Any) -> list[int]:
                   | {int(cfg.updates)})
 
 
+def recorded_checkpoints(cfg: Any) -> list[int]:
+    """The checkpoints to record: ``record.checkpoints``, or every one ``ippo`` kept."""
+    chosen = [int(c) for c in cfg.record.checkpoints] or kept_checkpoints(cfg.ippo)
+    kept = kept_checkpoints(cfg.ippo)
+    missing = [c for c in chosen if c not in kept]
+    if missing:
+        raise ValueError(f"record.checkpoints {missing} are not kept by the ippo stage "
+                         f"(kept: {kept}); add them to ippo.checkpoints")
+    return sorted(set(chosen))
+
+
 def rss_mb(pid: int) -> float:
     """Resident memory of process ``pid`` in MiB (Linux ``/proc``; NaN elsewhere)."""
     try:

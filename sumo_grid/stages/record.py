@@ -14,21 +14,11 @@ from sumo_grid.data import RecordingWriter, plan_shards, read_recordings
 from sumo_grid.envs.pool import EnvPool
 from sumo_grid.pipeline import StageContext, stage
 from sumo_grid.rl import training as lockstep
+from sumo_grid.rl.training import recorded_checkpoints
 from sumo_grid.rollout import run_episodes
 from sumo_grid.rollout.evaluation import env_spec
 from sumo_grid.scenario import load_scenario
 from sumo_grid.study.layout import RunLayout
-
-
-def recorded_checkpoints(cfg) -> list[int]:
-    """The checkpoints to record: ``record.checkpoints``, or every one ``ippo`` kept."""
-    chosen = [int(c) for c in cfg.record.checkpoints] or lockstep.kept_checkpoints(cfg.ippo)
-    kept = lockstep.kept_checkpoints(cfg.ippo)
-    missing = [c for c in chosen if c not in kept]
-    if missing:
-        raise ValueError(f"record.checkpoints {missing} are not kept by the ippo stage "
-                         f"(kept: {kept}); add them to ippo.checkpoints")
-    return sorted(set(chosen))
 
 
 @stage("record", inputs=("scenario", "simulator", "backend", "seed", "ippo", "record"),
