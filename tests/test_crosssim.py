@@ -139,6 +139,12 @@ def test_transfer_matrix_on_a_sumo_and_a_highway_run(tiny_run, tiny_run_highway,
     assert across.count("Generalist pretraining beats the Right Specialist") >= 2  # per mode
     pearson = pd.read_csv(out / "cross_pearson_general.csv")
     assert set(pearson["recordings_from"]) == {"sumo", "highway"}
+    summary = pd.read_csv(out / "cross_pearson_summary.csv")
+    # Each R_g on its own run's recordings and on the other simulator's run's.
+    assert sorted(zip(summary["R_g learnt in"], summary["recordings from"],
+                      summary["recordings"], strict=True)) == [
+        ("highway", "highway", "own run"), ("highway", "sumo", "other runs"),
+        ("sumo", "highway", "other runs"), ("sumo", "sumo", "own run")]
 
 
 def test_runs_of_one_simulator_are_aggregated_per_run(tiny_run, tmp_path):

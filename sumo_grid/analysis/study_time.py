@@ -169,13 +169,17 @@ def table(frame: pd.DataFrame, budget: str | None) -> pd.DataFrame:
 
 
 def totals(tab: pd.DataFrame) -> pd.DataFrame:
-    """The per-simulator sums of the time columns."""
+    """The per-simulator sums of the time columns (NaN where a stage has no figure: a
+    total without it would pass for the whole)."""
     cols = [c for c in tab.columns if c.endswith("(min)")]
-    return tab.groupby("simulator", sort=False)[cols].sum().reset_index()
+    return tab.groupby("simulator", sort=False)[cols].sum(min_count=1).where(
+        ~tab.groupby("simulator", sort=False)[cols].apply(lambda g: g.isna().any()))\
+        .reset_index()
 
 
-def markdown(frame: pd.DataFrame, budget: str | None, command: str) -> str:
-    """The results page."""
+def markdown(frame: pd.DataFrame, budget: str | None, command: str, note: str = "") -> str:
+    """The results page; ``note``: how the runs were run (the machine's load), under the
+    heading."""
     tab = table(frame, budget)
     budgets = ", ".join(sorted(set(frame["budget"])))
     lines = ["# The study's time per stage", "",
@@ -184,7 +188,7 @@ def markdown(frame: pd.DataFrame, budget: str | None, command: str) -> str:
              "Wall and CPU minutes per stage from each run's `timing.json`, the mean over "
              "the runs of a simulator. CPU time counts the stage's process and its finished "
              "env workers; on a shared machine wall time also holds the waits for the "
-             "cores.", ""]
+             "cores.", "", *([note, ""] if note else [])]
     if budget:
         lines += [f"Projected to `budget={budget}`: each stage's CPU time scaled by its work "
                   f"there over its work in the run (work in the stage's unit; method: "
@@ -208,6 +212,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("runs", nargs="+", type=Path, help="finished run directories")
     parser.add_argument("--budget", default=None, help="project to this budget preset")
     parser.add_argument("--out", type=Path, default=None, help="write the page here")
+    parser.add_argument("--note", default="", help="how the runs were run, for the page")
     args = parser.parse_args(argv)
     missing = [str(r) for r in args.runs if not RunLayout(r).run_json.is_file()]
     if missing:
@@ -220,9 +225,10 @@ def main(argv: list[str] | None = None) -> int:
               "first", file=sys.stderr)
         return 2
     command = "python -m sumo_grid.analysis.study_time " + " ".join(
-        [*(r.name for r in args.runs), *(["--budget", args.budget] if args.budget else [])])
+        [*(f"runs/{r.name}" for r in args.runs),
+         *(["--budget", args.budget] if args.budget else [])])
     try:
-        text = markdown(frame, args.budget, command)
+        text = markdown(frame, args.budget, command, args.note)
     except Exception as err:  # a budget the config cannot compose
         from sumo_grid.run import UsageError
 

@@ -472,6 +472,21 @@ def cross_pearson_general(runs: list[Run]) -> tuple[pd.DataFrame, str | None]:
     return pd.DataFrame(out), None
 
 
+def cross_pearson_summary(pearson: pd.DataFrame) -> pd.DataFrame:
+    """``cross_pearson_general`` by (where R_g was learnt, where the recordings come from,
+    own run or another): mean [min, max] over the pairs and their number."""
+    own = pearson["model_run"] == pearson["recordings_run"]
+    frame = pearson.assign(recordings=np.where(own, "own run", "other runs"))
+    rows = []
+    for (trained, source, which), g in frame.groupby(
+            ["model_trained_in", "recordings_from", "recordings"], sort=True):
+        r = g["pearson_general"].astype(float)
+        rows.append({"R_g learnt in": trained, "recordings from": source, "recordings": which,
+                     "pearson_general": f"{r.mean():.2f} [{r.min():.2f}, {r.max():.2f}]",
+                     "pairs": len(g)})
+    return pd.DataFrame(rows)
+
+
 def _sentences(matrix: pd.DataFrame) -> list[str]:
     """Plain statements of the transfer matrix, every number taken from it."""
     lines = []
@@ -566,8 +581,15 @@ def build_report(run_dirs: list[str | Path], out: str | Path, command: str | Non
         lines += [f"Skipped: {why}.", ""]
     else:
         write_table(pearson, pearson, out, "cross_pearson_general", "### cross_pearson_general")
-        lines += ["Pearson r of each run's learned R_g with the true general reward, on "
-                  "each run's recordings:", "", pearson.to_markdown(index=False), ""]
+        summary = cross_pearson_summary(pearson)
+        write_table(summary, summary, out, "cross_pearson_summary",
+                    "### cross_pearson_general by simulator")
+        lines += ["Pearson r of each run's learned R_g with the true general reward, by where "
+                  "R_g was learnt and where the recordings come from: on another run's "
+                  "recordings (what generalises) and on its own run's (which hold the rows "
+                  "it was fitted on: optimistic); mean [min, max] over the pairs:", "",
+                  summary.to_markdown(index=False), "", "Every pair:", "",
+                  pearson.to_markdown(index=False), ""]
     lines += ["## Run configurations", ""]
     for r in runs:
         lines += [f"<details><summary>{r.dir.name}: config and scenario</summary>", "",
