@@ -468,6 +468,8 @@ def cross_pearson_general(runs: list[Run]) -> tuple[pd.DataFrame, str | None]:
             score = score_general(RunLayout(m.dir).grid_model, RunLayout(rec.dir).recordings)
             out.append({"model_run": m.dir.name, "model_trained_in": m.simulator,
                         "recordings_run": rec.dir.name, "recordings_from": rec.simulator,
+                        # by path: two runs may share a folder name under different parents
+                        "own_run": m.dir.resolve() == rec.dir.resolve(),
                         "pearson_general": score["pearson_general"], "rows": score["rows"]})
     return pd.DataFrame(out), None
 
@@ -475,8 +477,8 @@ def cross_pearson_general(runs: list[Run]) -> tuple[pd.DataFrame, str | None]:
 def cross_pearson_summary(pearson: pd.DataFrame) -> pd.DataFrame:
     """``cross_pearson_general`` by (where R_g was learnt, where the recordings come from,
     own run or another): mean [min, max] over the pairs and their number."""
-    own = pearson["model_run"] == pearson["recordings_run"]
-    frame = pearson.assign(recordings=np.where(own, "own run", "other runs"))
+    frame = pearson.assign(recordings=np.where(pearson["own_run"].astype(bool), "own run",
+                                               "other runs"))
     rows = []
     for (trained, source, which), g in frame.groupby(
             ["model_trained_in", "recordings_from", "recordings"], sort=True):
