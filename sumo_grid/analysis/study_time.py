@@ -60,8 +60,8 @@ def stage_work(cfg: Any, n_envs: int | None = None) -> dict[str, Work]:
     recorded = len(training.recorded_checkpoints(cfg)) * int(cfg.record.episodes)
     gcfg = cfg.grid
     overrides = dict(gcfg.overrides) if gcfg.overrides else {}
-    width = int(load_preset(str(gcfg.preset), overrides).general.hidden)
-    epochs = int(load_preset(str(gcfg.preset), overrides).epochs)
+    preset = load_preset(str(gcfg.preset), overrides)
+    width, epochs = int(preset.general.hidden), int(preset.epochs)
     fits = len(gcfg.seeds) * len(dict.fromkeys([str(gcfg.preset), *map(str, gcfg.compare)]))
     tuned = len(list(cfg.finetune.policies))
     modes = len(eval_modes(cfg))
@@ -227,15 +227,13 @@ def main(argv: list[str] | None = None) -> int:
     command = "python -m sumo_grid.analysis.study_time " + " ".join(
         [*(f"runs/{r.name}" for r in args.runs),
          *(["--budget", args.budget] if args.budget else [])])
+    from sumo_grid.run import UsageError
+
     try:
         text = markdown(frame, args.budget, command, args.note)
-    except Exception as err:  # a budget the config cannot compose
-        from sumo_grid.run import UsageError
-
-        if isinstance(err, UsageError):
-            print(f"error: {err}", file=sys.stderr)
-            return 2
-        raise
+    except UsageError as err:  # a budget the config cannot compose
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     if args.out:
         from sumo_grid.atomic import write_text_atomic
 
