@@ -11,7 +11,7 @@ RAY_VENV := .venv-ray
 RAY_PY := $(RAY_VENV)/bin/python
 RAY_STAMP := $(RAY_VENV)/.installed
 
-.PHONY: setup run study test lint bench setup-ray test-ray
+.PHONY: setup run study study-drivers test lint bench setup-ray test-ray
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -33,12 +33,20 @@ STUDY_SEEDS ?= 0,1,2
 STUDY_SIMS ?= sumo,highway
 STUDY_OUT ?= docs/results/study-4lane-default
 comma := ,
-STUDY_RUNS = $(foreach m,$(subst $(comma), ,$(STUDY_SIMS)),$(foreach s,$(subst $(comma), ,$(STUDY_SEEDS)),runs/4lane-$(m)-seed$(s)))
+STUDY_RUNS = $(foreach m,$(subst $(comma), ,$(STUDY_SIMS)),$(foreach s,$(subst $(comma), ,$(STUDY_SEEDS)),runs/4lane-$(m)$(STUDY_TAG)-seed$(s)))
 
 study: $(STAMP)
-	$(PY) -m sumo_grid.run -m seed=$(STUDY_SEEDS) scenario=4lane simulator=$(STUDY_SIMS) $(ARGS)
+	$(PY) -m sumo_grid.run -m seed=$(STUDY_SEEDS) scenario=4lane simulator=$(STUDY_SIMS) $(STUDY_POPULATION) $(ARGS)
 	rm -rf $(STUDY_OUT)
-	$(PY) -m sumo_grid.report.crosssim $(STUDY_RUNS) --out $(STUDY_OUT) --command "make study STUDY_SEEDS=$(STUDY_SEEDS) STUDY_SIMS=$(STUDY_SIMS)"
+	$(PY) -m sumo_grid.report.crosssim $(STUDY_RUNS) --out $(STUDY_OUT) --command "make $(STUDY_TARGET) STUDY_SEEDS=$(STUDY_SEEDS) STUDY_SIMS=$(STUDY_SIMS)"
+
+# The same study recorded from the rule-based drivers instead of IPPO (no IPPO trained).
+study-drivers: STUDY_POPULATION = record.demonstrators=drivers
+study-drivers: STUDY_TAG = -drivers
+study-drivers: STUDY_OUT = docs/results/study-4lane-drivers
+study-drivers: STUDY_TARGET = study-drivers
+study-drivers: study
+STUDY_TARGET ?= study
 
 test: $(STAMP)
 	$(PY) -m ruff check .

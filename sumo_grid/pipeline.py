@@ -11,6 +11,10 @@ output of the current configuration: an upstream folder that is missing, unfinis
 another configuration's (a later run with other settings rewrote it) refuses the stage,
 naming the stages to run first; a skipped stage whose recorded upstream prints differ
 from what the upstream folders hold now runs again.
+
+A stage can be turned off by the configuration (``off_when``: e.g. ``ippo`` when the
+recordings come from rule-based drivers): it is not run, its fingerprint is ``off``, and
+the stages after it do not ask for its folder.
 """
 
 from __future__ import annotations
@@ -53,18 +57,29 @@ class Stage:
     after: tuple[str, ...] = ()
     """Stages whose outputs this one reads (names of stages not registered are passed
     over, so a stage can list the whole study while its stages land one by one)."""
+    off_when: Callable[[DictConfig], str | None] | None = None
+    """Why this configuration turns the stage off (None: it runs)."""
+
+    def off(self, cfg: DictConfig) -> str | None:
+        """The reason the stage does not run under ``cfg``, or None."""
+        return self.off_when(cfg) if self.off_when is not None else None
 
 
 STAGES: dict[str, Stage] = {}
 """Every stage, in pipeline order (see ``order_stages``)."""
 
 
-def stage(name: str, inputs: tuple[str, ...], after: tuple[str, ...] = ()
+OFF = "off"
+"""The fingerprint of a stage the configuration turns off."""
+
+
+def stage(name: str, inputs: tuple[str, ...], after: tuple[str, ...] = (),
+          off_when: Callable[[DictConfig], str | None] | None = None
           ) -> Callable[[Callable[[StageContext], dict[str, Any]]], Callable]:
     """Register a function as the stage ``name``."""
 
     def register(fn: Callable[[StageContext], dict[str, Any]]) -> Callable:
-        STAGES[name] = Stage(name, fn, inputs, after)
+        STAGES[name] = Stage(name, fn, inputs, after, off_when)
         return fn
 
     return register
@@ -124,6 +139,12 @@ def finished_print(layout: RunLayout, stage: str) -> str | None:
     return print_file.read_text().strip()
 
 
+def held_print(cfg: DictConfig, layout: RunLayout, stage: str) -> str | None:
+    """What stage ``stage`` holds for ``cfg``: ``OFF`` when the configuration turns it
+    off, else its finished folder's fingerprint (None: missing or unfinished)."""
+    return OFF if STAGES[stage].off(cfg) else finished_print(layout, stage)
+
+
 def _read_upstream(layout: RunLayout, stage: str) -> dict[str, str] | None:
     """The recorded upstream prints (None: a folder from before they were recorded)."""
     try:
@@ -165,13 +186,17 @@ def run_stages(cfg: DictConfig, run_dir: Path, names: list[str], force: bool = F
     chosen = select(names)
     prints: dict[str, str] = {}
     for st in STAGES.values():  # fingerprints of all stages, so upstream ones are known
-        prints[st.name] = fingerprint(cfg, st, prints)
+        prints[st.name] = OFF if st.off(cfg) else fingerprint(cfg, st, prints)
     results = {}
     layout = RunLayout(run_dir)
     for st in chosen:
+        reason = st.off(cfg)
+        if reason:
+            log(f"[{st.name}] not run: {reason}")
+            continue
         folder = layout.stage(st.name)
         metrics_file, print_file = layout.metrics(st.name), layout.fingerprint(st.name)
-        upstream = {u: finished_print(layout, u) for u in st.after if u in STAGES}
+        upstream = {u: held_print(cfg, layout, u) for u in st.after if u in STAGES}
         stale = [u for u, p in upstream.items() if p != prints[u]]
         if stale:
             raise StaleUpstreamError(_stale_text(st.name, stale, layout))

@@ -165,9 +165,10 @@ def check(cfg: DictConfig) -> Any:
 
 def check_choices(cfg: Any) -> None:
     """Refuse a value outside its key's choices (``grid.reward_range``,
-    ``generalist.controls``, both described in ``sumo_grid/conf/schema.py``) with a
-    ``ValueError`` naming the key, the value, the choices and the remedy; ``check`` turns
-    it into the command line's one-line error before any work starts."""
+    ``record.demonstrators`` and ``record.epsilons``, ``generalist.controls``, described
+    in ``sumo_grid/conf/schema.py``) with a ``ValueError`` naming the key, the value,
+    the choices and the remedy; ``check`` turns it into the command line's one-line
+    error before any work starts."""
     from sumo_grid.conf.schema import GENERALIST_CONTROLS
     from sumo_grid.grid.rescaling import REWARD_RANGES
 
@@ -175,6 +176,10 @@ def check_choices(cfg: Any) -> None:
     if value not in REWARD_RANGES:
         choices = " or ".join(f"{k} ({list(v)})" for k, v in REWARD_RANGES.items())
         raise ValueError(f"grid.reward_range={value}: not a reward range. Fix: use {choices}")
+    from sumo_grid.policies.drivers import check_demonstrators
+
+    check_demonstrators(OmegaConf.select(cfg, "record.demonstrators"),
+                        list(OmegaConf.select(cfg, "record.epsilons") or []))
     controls = list(OmegaConf.select(cfg, "generalist.controls") or [])
     unknown = [c for c in controls if c not in GENERALIST_CONTROLS]
     if unknown:

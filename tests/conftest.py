@@ -58,9 +58,10 @@ def run_pipeline(out, *overrides: str, timeout: int = 1800):
                           timeout=timeout, check=False)
 
 
-def _tiny_run(tmp_path_factory, simulator: str):
+def _tiny_run(tmp_path_factory, simulator: str, *overrides: str):
     out = tmp_path_factory.mktemp(f"tiny-{simulator}") / "run"
-    proc = run_pipeline(out, "scenario=4lane", f"simulator={simulator}", "budget=tiny")
+    proc = run_pipeline(out, "scenario=4lane", f"simulator={simulator}", "budget=tiny",
+                        *overrides)
     assert proc.returncode == 0, f"tiny {simulator} pipeline failed:\n{proc.stderr[-3000:]}"
     return out, proc
 
@@ -78,6 +79,14 @@ def tiny_run_highway(tmp_path_factory):
     much again as SUMO's: only tests that need a twin-trained run, such as the transfer
     matrix, ask for it)."""
     return _tiny_run(tmp_path_factory, "highway")
+
+
+@pytest.fixture(scope="session")
+def tiny_drivers_run(tmp_path_factory):
+    """The tiny study in SUMO recorded from the rule-based drivers at two epsilon levels
+    (no IPPO: about two thirds of ``tiny_run``'s time)."""
+    return _tiny_run(tmp_path_factory, "sumo", "record.demonstrators=drivers",
+                     "record.epsilons=[1.0,0.0]")
 
 
 @pytest.fixture

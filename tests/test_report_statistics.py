@@ -166,7 +166,7 @@ def test_claims_across_simulators_say_where_each_holds_and_show_the_differing_fi
 
     found = {"sumo": [claim("A", claims.REPRODUCED, 1), claim("B", claims.REFUTED, 2)],
              "highway": [claim("A", claims.REPRODUCED, 3), claim("B", claims.REPRODUCED, 4)]}
-    text = "\n".join(claims.across_simulators(found))
+    text = "\n".join(claims.side_by_side(found))
     rows = {line.split("|")[1].strip(): line for line in text.splitlines()
             if line.startswith("| A") or line.startswith("| B")}
     assert "reproduced in both" in rows["A"]
@@ -174,4 +174,10 @@ def test_claims_across_simulators_say_where_each_holds_and_show_the_differing_fi
     # Only the differing claim's figures are repeated, from both simulators.
     assert "figure 2" in text and "figure 4" in text and "figure 1" not in text
     found["highway"] = found["highway"][:1]  # B not assessed in the twin
-    assert "not assessed" in "\n".join(claims.across_simulators(found))
+    assert "not assessed" in "\n".join(claims.side_by_side(found))
+    # Any grouping: here the demonstrator populations of one simulator.
+    text = "\n".join(claims.side_by_side({"ippo, sumo": found["sumo"],
+                                           "drivers, sumo": found["sumo"]},
+                                          across="populations", where="Populations."))
+    assert "### Across populations" in text and "| across populations" in text
+    assert "reproduced in both" in text

@@ -41,6 +41,9 @@ def teams(scenario: Scenario, run: Path | None) -> dict[str, dict[str, Policy]]:
     for trigger in (1.0, 1.5):
         out[f"overtaking (below {trigger:g} s of headway)"] = {
             a.name: Overtaking(a.preferred_lane, scenario, trigger=trigger) for a in agents}
+    # The former return rule (back only with 30 m clear ahead, as when leaving).
+    out["overtaking (below 1 s; back with 30 m clear, the former rule)"] = {
+        a.name: Overtaking(a.preferred_lane, scenario, return_ahead=None) for a in agents}
     if run is not None:
         # learners.json maps agents to learners (ippo.learners=group shares one per group)
         out[f"IPPO ({run})"] = load_team(run)

@@ -99,6 +99,16 @@ class RecordConfig:
     """Episodes of the FINAL population recorded as a separate, tagged set of expert
     demonstrations (``DIR/record/expert/``) for BC and AIRL; GRID's checkpoint mix is
     not changed by it. The paper used 1000; 0 records none."""
+    demonstrators: str = "ippo"
+    """Who is recorded: ``ippo`` (the ippo stage's checkpoints) or ``drivers`` (rule-based
+    preference drivers, ``policies.drivers.Overtaking`` per agent with its preferred lane,
+    mixed with random actions at the ``epsilons`` levels; the ippo stage is then not run
+    and BC and AIRL imitate the drivers)."""
+    epsilons: list[float] = field(default_factory=lambda: [1.0, 0.5, 0.25, 0.1, 0.05, 0.0])
+    """With ``demonstrators=drivers``: the share of uniformly random actions at each
+    recorded level, standing in for IPPO's checkpoints from untrained to final (the
+    recordings' ``checkpoint`` column holds the level's index); the expert
+    demonstrations use the last level."""
 
 
 def _simulators() -> tuple[str, ...]:
@@ -320,9 +330,11 @@ class RunConfig:
     """SUMO backend: libsumo (fast, one per process) or traci."""
     seed: int = 0
     """One seed for everything: random, numpy, torch and SUMO's --seed."""
-    out: str = "runs/${run_name:${scenario}}-${simulator}-seed${seed}"
+    out: str = ("runs/${run_name:${scenario}}-${simulator}"
+                "${population_tag:${record.demonstrators}}-seed${seed}")
     """Run directory; each stage writes into out/<stage>/ (a scenario given as a path
-    names it by its file stem: runs/my_road-sumo-seed0)."""
+    names it by its file stem: runs/my_road-sumo-seed0; a run recording the rule-based
+    drivers is runs/4lane-sumo-drivers-seed0)."""
     stages: list[str] = field(default_factory=list)
     """Stages to run, in pipeline order; empty runs all of them."""
     force: bool = False
@@ -359,7 +371,13 @@ def run_name(scenario: str) -> str:
     return path.stem if scenario.endswith(".xml") or len(path.parts) > 1 else scenario
 
 
+def population_tag(demonstrators: str) -> str:
+    """The run directory's mark of its demonstrators: none for IPPO, ``-drivers`` else."""
+    return "" if demonstrators == "ippo" else f"-{demonstrators}"
+
+
 def register() -> None:
     """Register the schema with Hydra's ConfigStore (idempotent)."""
     OmegaConf.register_new_resolver("run_name", run_name, replace=True)
+    OmegaConf.register_new_resolver("population_tag", population_tag, replace=True)
     ConfigStore.instance().store(name="run_schema", node=RunConfig)

@@ -144,34 +144,36 @@ def policy_claims(get: Lookup, modes: list[str]) -> list[Claim]:
     return out
 
 
-def across_simulators(found: dict[str, list[Claim]]) -> list[str]:
-    """Markdown: each claim's verdict in every simulator that trained runs, side by side,
-    with where it holds; below it the figures of every claim whose verdicts differ."""
-    sims = sorted(found)
+def side_by_side(found: dict[str, list[Claim]], across: str = "simulators",
+                 where: str = "Each claim's verdict where the policies were trained and "
+                              "evaluated in the same simulator (the figures are in the "
+                              "sections above).") -> list[str]:
+    """Markdown: each claim's verdict in every group (a simulator that trained runs, or
+    a population of demonstrators in a simulator) side by side, with where it holds;
+    below it the figures of every claim whose verdicts differ."""
+    groups = list(found)
     rows, differing = [], []
-    keys = list(dict.fromkeys((c.claim, c.mode) for sim in sims for c in found[sim]))
+    keys = list(dict.fromkeys((c.claim, c.mode) for g in groups for c in found[g]))
     for claim, mode in keys:
-        by_sim = {sim: next((c for c in found[sim] if (c.claim, c.mode) == (claim, mode)),
-                            None) for sim in sims}
-        verdicts = {sim: c.verdict if c else "not assessed" for sim, c in by_sim.items()}
+        by_group = {g: next((c for c in found[g] if (c.claim, c.mode) == (claim, mode)),
+                            None) for g in groups}
+        verdicts = {g: c.verdict if c else "not assessed" for g, c in by_group.items()}
         if len(set(verdicts.values())) == 1:
-            where = f"{verdicts[sims[0]]} in both" if len(sims) == 2 else \
-                f"{verdicts[sims[0]]} in all"
+            holds = f"{verdicts[groups[0]]} in both" if len(groups) == 2 else \
+                f"{verdicts[groups[0]]} in all"
         else:
-            reproduced = [s for s in sims if verdicts[s] == REPRODUCED]
-            where = (f"reproduced in {' and '.join(reproduced)} only" if reproduced
+            reproduced = [g for g in groups if verdicts[g] == REPRODUCED]
+            holds = (f"reproduced in {' and '.join(reproduced)} only" if reproduced
                      else "differs")
-            differing.append((claim, mode, by_sim))
-        rows.append({"claim": claim, "mode": mode, **verdicts, "across simulators": where})
-    lines = ["### Across simulators", "",
-             "Each claim's verdict where the policies were trained and evaluated in the same "
-             "simulator (the figures are in the sections above).", "",
+            differing.append((claim, mode, by_group))
+        rows.append({"claim": claim, "mode": mode, **verdicts, f"across {across}": holds})
+    lines = [f"### Across {across}", "", where, "",
              pd.DataFrame(rows).to_markdown(index=False), ""]
-    for claim, mode, by_sim in differing:
-        lines.append(f"- **{claim}** ({mode}) differs between the simulators:")
-        for sim, c in by_sim.items():
+    for claim, mode, by_group in differing:
+        lines.append(f"- **{claim}** ({mode}) differs between the {across}:")
+        for g, c in by_group.items():
             evidence = "; ".join(c.evidence) if c else "not assessed"
-            lines.append(f"  - {sim}: {c.verdict if c else '-'}: {evidence}")
+            lines.append(f"  - {g}: {c.verdict if c else '-'}: {evidence}")
     return [*lines, ""] if differing else lines
 
 

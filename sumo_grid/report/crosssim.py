@@ -617,7 +617,19 @@ def claims_section(runs: list[Run], frame: pd.DataFrame, scenario, vehicles: int
              "Each claim of the paper with its verdict on these runs: reproduced / refuted "
              "where the intervals separate, inconclusive where they overlap (or where one "
              f"run gives no interval across runs). Budget: {', '.join(budgets)}.", ""]
+    found_in, text = claims_by_simulator(runs, frame, scenario, vehicles)
+    lines += text
+    if len(found_in) > 1:
+        lines += claims.side_by_side(found_in)
+    return lines
+
+
+def claims_by_simulator(runs: list[Run], frame: pd.DataFrame, scenario, vehicles: int
+                        ) -> tuple[dict[str, list[claims.Claim]], list[str]]:
+    """Per simulator that trained runs: its claims, and the markdown of them and of the
+    gap decomposition."""
     found_in: dict[str, list[claims.Claim]] = {}
+    lines: list[str] = []
     for sim in sorted({r.simulator for r in runs}):
         mine = [r for r in runs if r.simulator == sim]
         data = home(frame, sim, vehicles)
@@ -635,9 +647,7 @@ def claims_section(runs: list[Run], frame: pd.DataFrame, scenario, vehicles: int
         for mode in modes:
             lines += [f"Gap decomposition ({mode}; return per vehicle-episode):", "",
                       *claims.gap_decomposition(data, scenario, mode), ""]
-    if len(found_in) > 1:
-        lines += claims.across_simulators(found_in)
-    return lines
+    return found_in, lines
 
 
 def _truth_response(run: Run) -> dict[str, float | None]:

@@ -68,20 +68,23 @@ def trained_in(path: Path, default: str) -> str:
     return str(meta.get("trained_in") or default)
 
 
-def discover(run_dir: Path, agents: list[str], simulator: str,
-             references: list[str]) -> tuple[list[PolicyEntry], list[str]]:
+def discover(run_dir: Path, agents: list[str], simulator: str, references: list[str],
+             experts_absent: str | None = None) -> tuple[list[PolicyEntry], list[str]]:
     """The policies of ``run_dir`` in study order, and one line per policy not found.
 
     ``simulator`` is the run's training simulator, used where a folder's metadata does
-    not name one; ``references`` are built-in policy names (random, idle, ...).
+    not name one; ``references`` are built-in policy names (random, idle, ...);
+    ``experts_absent``: why the run has no IPPO experts to look for (None: look).
     """
     layout = RunLayout(run_dir)
     entries = [PolicyEntry(name, "reference", "none") for name in references]
     skipped = []
     owner = expert_folders(layout, agents)
     experts = [owner[a] for a in agents]
-    found = [p for p in experts if is_policy_folder(p)]
-    if len(found) == len(experts):
+    found = [p for p in experts if is_policy_folder(p)] if experts_absent is None else []
+    if experts_absent is not None:
+        skipped.append(f"ippo experts: {experts_absent}")
+    elif len(found) == len(experts):
         entries += [PolicyEntry(f"ippo/{a}", "expert", trained_in(p, simulator), p, a)
                     for a, p in zip(agents, experts, strict=True)]
     else:

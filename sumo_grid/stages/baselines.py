@@ -26,7 +26,7 @@ from sumo_grid.envs import common
 from sumo_grid.envs.pool import EnvPool
 from sumo_grid.pipeline import StageContext, stage
 from sumo_grid.policies.folder import load_policy, policy_kwargs, save_policy
-from sumo_grid.policies.team import LearnerMap, load_team
+from sumo_grid.policies.team import LearnerMap
 from sumo_grid.report.tables import publish_tables
 from sumo_grid.rl import training
 from sumo_grid.rl.airl import (
@@ -41,6 +41,7 @@ from sumo_grid.rl.ppo_settings import ppo_settings
 from sumo_grid.rl.trajectory import RolloutBatch
 from sumo_grid.rollout.evaluation import env_spec, evaluate_run, team_of
 from sumo_grid.scenario import load_scenario
+from sumo_grid.stages.demonstrators import expert_label, expert_team
 from sumo_grid.stages.resume import run_key
 from sumo_grid.study.layout import RunLayout
 from sumo_grid.study.methods import METHODS
@@ -159,8 +160,8 @@ def run(ctx: StageContext) -> dict[str, Any]:
         policies[METHODS["airl"].label] = load_policy(layout.policy("airl"))
     summaries, episodes, _, seeds = evaluate_run(cfg, lambda pool: {
         **{name: team_of(p, pool.possible_agents) for name, p in policies.items()},
-        "IPPO demonstrators": load_team(ctx.run_dir)})
-    caption = (f"BC and AIRL generalists vs the IPPO demonstrators, {cfg.scenario} "
+        expert_label(cfg): expert_team(cfg, ctx.run_dir, pool.scenario)})
+    caption = (f"BC and AIRL generalists vs the {expert_label(cfg)}, {cfg.scenario} "
                f"({cfg.simulator}), {len(seeds)} evaluation seeds, every controlled vehicle "
                f"driven by the policy; {out['expert_episodes']} expert episodes "
                f"({len(frame)} agent-steps); return = ground-truth general reward "

@@ -19,6 +19,7 @@ from sumo_grid.rollout.catalogue import discover
 from sumo_grid.rollout.evaluation import env_overrides, eval_modes
 from sumo_grid.scenario import load_scenario
 from sumo_grid.seeding import evaluation_seeds
+from sumo_grid.stages import demonstrators
 
 
 @stage("evaluate", inputs=("scenario", "simulator", "backend", "seed", "evaluate"),
@@ -28,7 +29,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
     cfg, ecfg = ctx.cfg, ctx.cfg.evaluate
     scenario = load_scenario(cfg.scenario)
     entries, skipped = discover(ctx.run_dir, list(scenario.agent_names), str(cfg.simulator),
-                                list(ecfg.references))
+                                list(ecfg.references), demonstrators.ippo_off(cfg))
     for line in skipped:
         print(f"evaluate: skipped {line}")
     simulators = list(ecfg.simulators)

@@ -28,7 +28,7 @@ import pandas as pd
 
 from sumo_grid.atomic import write_text_atomic, write_with_atomic
 from sumo_grid.envs.pool import EnvPool
-from sumo_grid.pipeline import StageContext, stage
+from sumo_grid.pipeline import StageContext, held_print, stage
 from sumo_grid.policies.folder import load_policy
 from sumo_grid.policies.team import LearnerMap, load_team
 from sumo_grid.report.figures import LINE_STYLES
@@ -116,6 +116,10 @@ def ippo_wrong_expert(ctx: StageContext, pool: Any, scenario: Any, lane: int,
                       deterministic: bool) -> tuple[Any | None, dict[str, Any]]:
     """The IPPO agent preferring ``lane`` if it passes the expert bar
     (``metrics.EXPERT_BAR``), and the figures."""
+    if str(ctx.cfg.record.demonstrators) == "drivers":
+        # A rule-based driver has no action distribution to be a KL prior.
+        return None, {"ippo_agent": None,
+                      "reason": "record.demonstrators=drivers: no IPPO population"}
     prefers = [a.name for a in scenario.population.agents if a.preferred_lane == lane]
     if not prefers:
         return None, {"ippo_agent": None, "reason": f"no IPPO agent prefers lane {lane}"}
@@ -153,8 +157,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
     # trained below, the Right Specialist has none.
     priors_at = {n: layout.policy(m.prior) for n, m in records.items()
                  if m.prior is not None and METHODS[m.prior].kind == "generalist"}
-    upstream = "".join(layout.fingerprint(s).read_text().strip()
-                       for s in ("ippo", "generalist", "baselines"))
+    upstream = "".join(held_print(cfg, layout, s) for s in ("ippo", "generalist", "baselines"))
     out: dict[str, Any] = {"policies": {}, "skipped": {}}
     curves: list[pd.DataFrame] = []
     with EnvPool(env_spec(cfg, eval_duration(cfg)), n_envs) as pool:

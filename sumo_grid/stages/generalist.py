@@ -37,13 +37,14 @@ from sumo_grid.grid.true_general import TrueGeneralReward
 from sumo_grid.integrity import ArtifactError
 from sumo_grid.pipeline import StageContext, stage
 from sumo_grid.policies.folder import load_policy
-from sumo_grid.policies.team import LearnerMap, load_team
+from sumo_grid.policies.team import LearnerMap
 from sumo_grid.report.tables import publish_tables
 from sumo_grid.rl import training
 from sumo_grid.rl.general_reward_hook import GeneralRewardRelabel, TrueGeneralRelabel
 from sumo_grid.rl.ppo_settings import ppo_settings
 from sumo_grid.rollout import builtin_team
 from sumo_grid.rollout.evaluation import env_spec, evaluate_run, team_of
+from sumo_grid.stages.demonstrators import expert_label, expert_team
 from sumo_grid.stages.resume import run_key
 from sumo_grid.study import methods
 from sumo_grid.study.layout import RunLayout
@@ -124,20 +125,21 @@ def run(ctx: StageContext) -> dict[str, Any]:
                 relabel=hooks[g.method], trainer="generalist", progress=bool(cfg.progress),
                 policy_dirs={LEARNER: layout.policy(g.method)})
     policies = {g.method: load_policy(layout.policy(g.method)) for g in chosen}
+    demos = expert_label(cfg)
     summaries, episodes, scenario, seeds = evaluate_run(cfg, lambda pool: {
         **{label(name): team_of(p, agents) for name, p in policies.items()},
-        "IPPO demonstrators": load_team(ctx.run_dir),
+        demos: expert_team(cfg, ctx.run_dir, pool.scenario),
         "IDLE": builtin_team("idle", pool.scenario)})
     summary = summaries_of["generalist"]
     controls = [g.method for g in chosen if g.method != "generalist"]
-    caption = (f"GRID generalist{' and its controls' if controls else ''} vs the IPPO "
-               f"demonstrators and IDLE, {cfg.scenario} ({cfg.simulator}), {len(seeds)} "
+    caption = (f"GRID generalist{' and its controls' if controls else ''} vs the "
+               f"{demos} and IDLE, {cfg.scenario} ({cfg.simulator}), {len(seeds)} "
                f"evaluation seeds, every controlled vehicle driven by the policy; return = "
                f"ground-truth general reward normalised to [0, 1] per step; mean ± s.e. "
                f"over vehicle-episodes; {summary['env_steps']} training env steps each; "
                f"rewards learnt from mapped onto {reward_range}")
     publish_tables(ctx.dir, summaries, episodes, scenario.lanes, caption)
-    g, demo = summaries["GRID generalist"], summaries["IPPO demonstrators"]
+    g, demo = summaries["GRID generalist"], summaries[demos]
     targets = {
         "entropy_at_least_1.9_bits": (g["entropy_bits"]["mean"] or 0.0) >= 1.9,
         "length_at_least_demonstrators": g["length"]["mean"] >= demo["length"]["mean"],
