@@ -239,22 +239,24 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from sumo_grid.run import UsageError
 
-    try:
-        rows = [run_scale(args.run, s, args.work, list(args.overrides))
-                for s in sorted(set(args.scales))]
-    except (UsageError, FileNotFoundError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    scales = sorted(set(args.scales))
     command = (f"python -m sumo_grid.analysis.grid_data_scale runs/{args.run.name} --scales "
-               f"{' '.join(map(str, sorted(set(args.scales))))} --work runs/{args.work.name}"
+               f"{' '.join(map(str, scales))} --work runs/{args.work.name}"
                + (f" --out {args.out}" if args.out else ""))
+    rows: list[dict[str, Any]] = []
+    for scale in scales:  # the page is rewritten after each scale: a partial one shows
+        try:
+            rows.append(run_scale(args.run, scale, args.work, list(args.overrides)))
+        except (UsageError, FileNotFoundError) as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        if args.out is not None:
+            png = args.out.with_suffix(".png")
+            plot(rows, png, f"GRID against recorded data ({args.run.name})")
+            write_text_atomic(args.out, markdown(rows, args.run, command, png.name) + "\n")
+            print(f"wrote {args.out} and {png} ({len(rows)} of {len(scales)} scales)")
     if args.out is None:
         print(table(rows).to_markdown(index=False))
-        return 0
-    png = args.out.with_suffix(".png")
-    plot(rows, png, f"GRID against recorded data ({args.run.name})")
-    write_text_atomic(args.out, markdown(rows, args.run, command, png.name) + "\n")
-    print(f"wrote {args.out} and {png}")
     return 0
 
 
