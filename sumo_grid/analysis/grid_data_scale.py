@@ -229,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=None, help="write the page here (.md)")
     parser.add_argument("overrides", nargs="*", default=[],
                         help="extra sumo_grid.run overrides for every scale")
-    args = parser.parse_args(argv)
+    args = parser.parse_intermixed_args(argv)  # overrides may follow the options
     if not RunLayout(args.run).run_json.is_file():
         print(f"error: {args.run}: no run.json. Fix: give a run directory (out=...) whose "
               "ippo stage finished", file=sys.stderr)
