@@ -14,7 +14,7 @@ def test_two_scales_of_the_tiny_run(tiny_run, tmp_path):
     base, _ = tiny_run
     work, page = tmp_path / "scales", tmp_path / "grid_data_scale.md"
     assert main([str(base), "--scales", "1", "2", "--work", str(work), "--out", str(page),
-                 "progress=false"]) == 0
+                 "--override", "progress=false"]) == 0
     config = json.loads((base / "run.json").read_text())["config"]
     per_checkpoint = config["record"]["episodes"]
     checkpoints = json.loads((base / "record" / "metrics.json").read_text())["checkpoints"]
@@ -45,7 +45,7 @@ def test_two_scales_of_the_tiny_run(tiny_run, tmp_path):
     assert page.with_suffix(".png").stat().st_size > 10_000
     # Cached: a second call trains nothing and gives the same page.
     assert main([str(base), "--scales", "1", "2", "--work", str(work), "--out", str(page),
-                 "progress=false"]) == 0
+                 "--override", "progress=false"]) == 0
     assert page.read_text() == text
 
 

@@ -227,9 +227,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--work", type=Path, default=Path("runs/data-scale"),
                         help="where the scales' run folders go")
     parser.add_argument("--out", type=Path, default=None, help="write the page here (.md)")
-    parser.add_argument("overrides", nargs="*", default=[],
-                        help="extra sumo_grid.run overrides for every scale")
-    args = parser.parse_intermixed_args(argv)  # overrides may follow the options
+    parser.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
+                        help="an extra sumo_grid.run override for every scale (repeatable)")
+    args = parser.parse_args(argv)
     if not RunLayout(args.run).run_json.is_file():
         print(f"error: {args.run}: no run.json. Fix: give a run directory (out=...) whose "
               "ippo stage finished", file=sys.stderr)
@@ -246,7 +246,7 @@ def main(argv: list[str] | None = None) -> int:
     rows: list[dict[str, Any]] = []
     for scale in scales:  # the page is rewritten after each scale: a partial one shows
         try:
-            rows.append(run_scale(args.run, scale, args.work, list(args.overrides)))
+            rows.append(run_scale(args.run, scale, args.work, list(args.override)))
         except (UsageError, FileNotFoundError) as err:
             print(f"error: {err}", file=sys.stderr)
             return 2
