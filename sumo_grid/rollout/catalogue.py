@@ -81,10 +81,9 @@ def discover(run_dir: Path, agents: list[str], simulator: str, references: list[
     skipped = []
     owner = expert_folders(layout, agents)
     experts = [owner[a] for a in agents]
-    found = [p for p in experts if is_policy_folder(p)] if experts_absent is None else []
     if experts_absent is not None:
         skipped.append(f"ippo experts: {experts_absent}")
-    elif len(found) == len(experts):
+    elif all(is_policy_folder(p) for p in experts):
         entries += [PolicyEntry(f"ippo/{a}", "expert", trained_in(p, simulator), p, a)
                     for a, p in zip(agents, experts, strict=True)]
     else:

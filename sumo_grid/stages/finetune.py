@@ -49,6 +49,7 @@ from sumo_grid.rollout.evaluation import (
     team_of,
 )
 from sumo_grid.seeding import evaluation_seeds
+from sumo_grid.stages.demonstrators import ippo_off
 from sumo_grid.stages.resume import run_key
 from sumo_grid.study.layout import RunLayout
 from sumo_grid.study.methods import METHODS, Method, by_finetune_key, finetune_label, of_kind
@@ -116,10 +117,9 @@ def ippo_wrong_expert(ctx: StageContext, pool: Any, scenario: Any, lane: int,
                       deterministic: bool) -> tuple[Any | None, dict[str, Any]]:
     """The IPPO agent preferring ``lane`` if it passes the expert bar
     (``metrics.EXPERT_BAR``), and the figures."""
-    if str(ctx.cfg.record.demonstrators) == "drivers":
-        # A rule-based driver has no action distribution to be a KL prior.
-        return None, {"ippo_agent": None,
-                      "reason": "record.demonstrators=drivers: no IPPO population"}
+    off = ippo_off(ctx.cfg)  # the drivers: a rule has no action distribution to be a prior
+    if off:
+        return None, {"ippo_agent": None, "reason": off}
     prefers = [a.name for a in scenario.population.agents if a.preferred_lane == lane]
     if not prefers:
         return None, {"ippo_agent": None, "reason": f"no IPPO agent prefers lane {lane}"}
