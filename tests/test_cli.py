@@ -49,6 +49,8 @@ def test_rollout_stage_smoke(tmp_path):
     (["simulator=carla"], "simulator=carla"),
     (["grid.overrides.epochs=1"], "+grid.overrides.epochs=1"),
     (["ippo.headway_penalty=3"], "unknown key 'ippo.headway_penalty'"),
+    (["record.demonstrators=humans"], "record.demonstrators=humans: not a population. Fix:"),
+    (["record.demonstrators=drivers", "record.epsilons=[2]"], "each in [0, 1]"),
 ])
 def test_bad_command_line_is_one_line(tmp_path, args, fragment):
     proc = run_cli(*args, f"out={tmp_path}")

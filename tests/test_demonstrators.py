@@ -136,3 +136,27 @@ def test_the_tiny_study_recorded_from_the_drivers(tiny_drivers_run):
     assert any("record.demonstrators=drivers" in line for line in evaluate["skipped"])
     assert "overtaking" in evaluate["evaluated"]
     assert (out / "report" / "report.md").stat().st_size > 0
+
+
+def test_the_populations_page_sets_both_studies_side_by_side(tiny_run, tiny_drivers_run,
+                                                              tmp_path):
+    from sumo_grid.analysis.demonstrator_populations import main
+
+    page = tmp_path / "populations.md"
+    assert main([str(tiny_run[0]), str(tiny_drivers_run[0]), "--out", str(page)]) == 0
+    text = page.read_text()
+    assert "python -m sumo_grid.analysis.demonstrator_populations" in text
+    assert "### Across populations" in text
+    header = next(ln for ln in text.splitlines() if ln.startswith("| claim"))
+    assert "ippo, sumo" in header and "drivers, sumo" in header
+    bar = [ln for ln in text.splitlines() if ln.startswith("| ippo ") or
+           ln.startswith("| drivers ")]
+    assert len(bar) == 6  # three agents of each population against the bar
+    assert "## Demonstrators: drivers" in text and "## Demonstrators: ippo" in text
+
+
+def test_the_populations_page_refuses_an_unfinished_run(tmp_path, capsys):
+    from sumo_grid.analysis.demonstrator_populations import main
+
+    assert main([str(tmp_path)]) == 2
+    assert "no evaluate/results.parquet" in capsys.readouterr().err
