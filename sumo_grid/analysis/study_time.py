@@ -51,14 +51,13 @@ def stage_work(cfg: Any, n_envs: int | None = None) -> dict[str, Work]:
     from sumo_grid.rl import training
     from sumo_grid.rl.ppo_settings import env_steps, ppo_settings
     from sumo_grid.rollout.evaluation import eval_modes
-    from sumo_grid.stages.demonstrators import recorded_levels
 
     envs = int(n_envs) if n_envs else training.n_processes(cfg.ippo.n_envs)
 
     def ppo_steps(overrides: Any) -> int:
         return env_steps(ppo_settings(cfg.ippo, overrides), envs)
 
-    recorded = len(recorded_levels(cfg)) * int(cfg.record.episodes)
+    recorded = len(training.recorded_levels(cfg)) * int(cfg.record.episodes)
     gcfg = cfg.grid
     overrides = dict(gcfg.overrides) if gcfg.overrides else {}
     preset = load_preset(str(gcfg.preset), overrides)

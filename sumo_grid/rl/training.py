@@ -96,6 +96,14 @@ def recorded_checkpoints(cfg: Any) -> list[int]:
     return sorted(set(chosen))
 
 
+def recorded_levels(cfg: Any) -> list[int]:
+    """The levels the record stage records: with ``record.demonstrators=drivers`` the
+    indices of ``record.epsilons``, else the IPPO checkpoints (``recorded_checkpoints``)."""
+    if str(cfg.record.demonstrators) == "drivers":
+        return list(range(len(cfg.record.epsilons)))
+    return recorded_checkpoints(cfg)
+
+
 def rss_mb(pid: int) -> float:
     """Resident memory of process ``pid`` in MiB (Linux ``/proc``; NaN elsewhere)."""
     try:

@@ -87,11 +87,11 @@ def of_run(cfg: Any, run_dir: Path) -> Demonstrators:
         epsilons = [float(e) for e in cfg.record.epsilons]
         ident = hashlib.sha256(json.dumps({"drivers": "overtaking", "epsilons": epsilons}
                                           ).encode()).hexdigest()[:8]
-        return Demonstrators("drivers", recorded_levels(cfg), len(epsilons) - 1,
+        return Demonstrators("drivers", lockstep.recorded_levels(cfg), len(epsilons) - 1,
                              f"drivers-{ident}", epsilons)
     layout = RunLayout(run_dir)
     fingerprint = layout.fingerprint("ippo").read_text().strip()
-    return Demonstrators("ippo", recorded_levels(cfg),
+    return Demonstrators("ippo", lockstep.recorded_levels(cfg),
                          int(lockstep.kept_checkpoints(cfg.ippo)[-1]), fingerprint[:8],
                          train_dir=layout.stage("ippo"))
 
@@ -157,10 +157,3 @@ def expert_team(cfg: Any, run_dir: Path, scenario: Any) -> dict[str, Policy]:
     if str(cfg.record.demonstrators) == "drivers":
         return driver_team(scenario, float(cfg.record.epsilons[-1]))
     return load_team(run_dir)
-
-
-def recorded_levels(cfg: Any) -> list[int]:
-    """The levels the record stage records (``Demonstrators.levels``) without a run folder."""
-    if str(cfg.record.demonstrators) == "drivers":
-        return list(range(len(cfg.record.epsilons)))
-    return lockstep.recorded_checkpoints(cfg)
