@@ -20,6 +20,8 @@ records.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from sumo_grid.envs.common import Action, HeadwayReader
@@ -120,6 +122,11 @@ class Overtaking(CarefulLaneKeeping):
 
 DEMONSTRATORS: tuple[str, ...] = ("ippo", "drivers")
 """Who the record stage records (``record.demonstrators``)."""
+
+
+def records_drivers(cfg: Any) -> bool:
+    """Whether the run records the rule-based drivers (``record.demonstrators=drivers``)."""
+    return str(cfg.record.demonstrators) == "drivers"
 
 
 def check_demonstrators(demonstrators: str, epsilons: list[float]) -> None:

@@ -66,6 +66,7 @@ from tqdm import tqdm
 from sumo_grid.atomic import write_text_atomic
 from sumo_grid.envs import common
 from sumo_grid.envs.pool import EnvPool
+from sumo_grid.policies.drivers import records_drivers
 from sumo_grid.policies.folder import NeuralPolicy, load_policy, save_policy
 from sumo_grid.policies.team import LearnerMap
 from sumo_grid.rl import checkpoint as ckpt
@@ -99,7 +100,7 @@ def recorded_checkpoints(cfg: Any) -> list[int]:
 def recorded_levels(cfg: Any) -> list[int]:
     """The levels the record stage records: with ``record.demonstrators=drivers`` the
     indices of ``record.epsilons``, else the IPPO checkpoints (``recorded_checkpoints``)."""
-    if str(cfg.record.demonstrators) == "drivers":
+    if records_drivers(cfg):
         return list(range(len(cfg.record.epsilons)))
     return recorded_checkpoints(cfg)
 

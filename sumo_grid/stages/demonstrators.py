@@ -30,7 +30,7 @@ import pandas as pd
 from sumo_grid.atomic import write_text_atomic
 from sumo_grid.policies import Policy, RandomPolicy
 from sumo_grid.policies.builtin import builtin_team
-from sumo_grid.policies.drivers import driver_team
+from sumo_grid.policies.drivers import driver_team, records_drivers
 from sumo_grid.policies.team import load_team
 from sumo_grid.report.population import (
     agent_table,
@@ -46,7 +46,7 @@ from sumo_grid.study.layout import RunLayout
 
 def ippo_off(cfg: Any) -> str | None:
     """Why the ippo stage does not run (the ``off_when`` of ``stages.ippo``)."""
-    if str(cfg.record.demonstrators) == "drivers":
+    if records_drivers(cfg):
         return "record.demonstrators=drivers (the rule-based drivers are recorded instead)"
     return None
 
@@ -83,7 +83,7 @@ class Demonstrators:
 
 def of_run(cfg: Any, run_dir: Path) -> Demonstrators:
     """The demonstrators ``cfg`` records in ``run_dir``."""
-    if str(cfg.record.demonstrators) == "drivers":
+    if records_drivers(cfg):
         epsilons = [float(e) for e in cfg.record.epsilons]
         ident = hashlib.sha256(json.dumps({"drivers": "overtaking", "epsilons": epsilons}
                                           ).encode()).hexdigest()[:8]
@@ -146,7 +146,7 @@ def judge(pool: Any, name: str, team: dict[str, Policy], seeds: list[int], *,
 
 def expert_label(cfg: Any) -> str:
     """How the tables name the demonstrators the generalists are compared with."""
-    if str(cfg.record.demonstrators) == "drivers":
+    if records_drivers(cfg):
         return "rule-based drivers"
     return "IPPO demonstrators"
 
@@ -154,6 +154,6 @@ def expert_label(cfg: Any) -> str:
 def expert_team(cfg: Any, run_dir: Path, scenario: Any) -> dict[str, Policy]:
     """Those demonstrators, agent -> policy: the final IPPO population, or the drivers at
     the expert demonstrations' level."""
-    if str(cfg.record.demonstrators) == "drivers":
+    if records_drivers(cfg):
         return driver_team(scenario, float(cfg.record.epsilons[-1]))
     return load_team(run_dir)
