@@ -115,3 +115,18 @@ def test_variants_in_two_processes_give_the_same_metrics(tmp_path: Path):
         assert runs[2]["variants"][name]["metrics"] == variant["metrics"], name
     assert {k: v for k, v in runs[2].items() if k not in ("settings", "variants")} == \
         {k: v for k, v in runs[1].items() if k not in ("settings", "variants")}
+
+
+@pytest.mark.skipif(not Path("/proc/stat").is_file(), reason="reads /proc/stat")
+def test_busy_cores_sees_a_process_that_just_started():
+    """``busy_cores`` samples the CPU now, so a spinning process counts at once (the
+    1-minute load average would still read the idle minute before it)."""
+    from sumo_grid.grid.train import busy_cores
+
+    spinner = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        subprocess.run([sys.executable, "-c", "pass"], check=True)  # let it start
+        assert busy_cores(0.5) >= 0.6
+    finally:
+        spinner.kill()
+        spinner.wait()

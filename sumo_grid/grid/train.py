@@ -7,6 +7,7 @@ a given target (the diagnostics' ceiling and pooled references), with the same l
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
@@ -112,20 +113,43 @@ def _device(config: GridConfig) -> torch.device:
     return device
 
 
+def busy_cores(window_s: float = 0.25) -> float:
+    """Cores busy with other processes now: the non-idle share of ``/proc/stat``'s CPU
+    time over ``window_s`` seconds, times the CPU count; the 1-minute load average where
+    ``/proc/stat`` is missing. Why not the load average alone: it lags by about a minute,
+    so a fit that started just after another job ended saw both cores busy and ran on
+    one thread."""
+    def sample() -> tuple[int, int] | None:
+        try:
+            with open("/proc/stat") as f:
+                fields = [int(v) for v in f.readline().split()[1:9]]
+        except (OSError, ValueError):
+            return None
+        idle = fields[3] + fields[4]  # idle + iowait
+        return sum(fields) - idle, sum(fields)
+
+    first = sample()
+    if first is None:
+        try:
+            return os.getloadavg()[0]
+        except OSError:  # no load average on this platform either
+            return 0.0
+    time.sleep(window_s)
+    second = sample() or first
+    busy, total = second[0] - first[0], second[1] - first[1]
+    return (os.cpu_count() or 1) * busy / total if total > 0 else 0.0
+
+
 def idle_cores() -> int:
-    """Cores not busy with other work (CPU count minus the 1-minute load average,
-    rounded), at least 1: the fair share of a fit that starts now.
+    """Cores not busy with other work (``busy_cores``, rounded), at least 1: the fair
+    share of a fit that starts now.
 
     Why not simply every core: torch's threads spin while waiting for each other, so a
     thread that shares its core with another process stalls the others. With one of two
     cores busy, a 2-thread driving fit ran 1.7x slower than a 1-thread one (README)."""
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (
         os.cpu_count() or 1)
-    try:
-        busy = os.getloadavg()[0]
-    except OSError:  # no load average on this platform
-        return cores
-    return max(1, min(cores, round(cores - busy)))
+    return max(1, min(cores, round(cores - busy_cores())))
 
 
 @contextmanager
