@@ -141,7 +141,7 @@ def test_cfg_job_prints_the_resolved_config(capsys):
 
     assert main(["--cfg", "job", "seed=4", "budget=tiny"]) == 0
     cfg = yaml.safe_load(capsys.readouterr().out)
-    assert cfg["seed"] == 4 and cfg["out"] == "runs/4lane-sumo-seed4"
+    assert cfg["seed"] == 4 and cfg["out"] == "runs/4lane-sumo-tiny-seed4"
     assert cfg["rollout"]["episodes"] == 1
     assert main(["--cfg", "hydra"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -153,3 +153,5 @@ def test_a_scenario_path_names_the_run_directory(tmp_path):
     assert compose([f"scenario={path}"]).out == "runs/my_road-sumo-seed0"
     assert compose(["scenario=scenarios/4lane.xml", "seed=2"]).out == "runs/4lane-sumo-seed2"
     assert compose(["scenario=4lane", "simulator=highway"]).out == "runs/4lane-highway-seed0"
+    assert compose(["budget=paper", "record.demonstrators=drivers"]).out == \
+        "runs/4lane-sumo-drivers-paper-seed0"

@@ -331,10 +331,11 @@ class RunConfig:
     seed: int = 0
     """One seed for everything: random, numpy, torch and SUMO's --seed."""
     out: str = ("runs/${run_name:${scenario}}-${simulator}"
-                "${population_tag:${record.demonstrators}}-seed${seed}")
+                "${population_tag:${record.demonstrators}}${budget_tag:${budget}}-seed${seed}")
     """Run directory; each stage writes into out/<stage>/ (a scenario given as a path
     names it by its file stem: runs/my_road-sumo-seed0; a run recording the rule-based
-    drivers is runs/4lane-sumo-drivers-seed0)."""
+    drivers is runs/4lane-sumo-drivers-seed0; a budget other than the default is named
+    too, runs/4lane-sumo-paper-seed0, so that it never replaces the default run)."""
     stages: list[str] = field(default_factory=list)
     """Stages to run, in pipeline order; empty runs all of them."""
     force: bool = False
@@ -376,8 +377,15 @@ def population_tag(demonstrators: str) -> str:
     return "" if demonstrators == "ippo" else f"-{demonstrators}"
 
 
+def budget_tag(budget: str) -> str:
+    """The run directory's mark of its budget preset: none for the default, ``-NAME``
+    else."""
+    return "" if budget == "default" else f"-{budget}"
+
+
 def register() -> None:
     """Register the schema with Hydra's ConfigStore (idempotent)."""
     OmegaConf.register_new_resolver("run_name", run_name, replace=True)
     OmegaConf.register_new_resolver("population_tag", population_tag, replace=True)
+    OmegaConf.register_new_resolver("budget_tag", budget_tag, replace=True)
     ConfigStore.instance().store(name="run_schema", node=RunConfig)
