@@ -56,3 +56,54 @@ def test_the_page_has_every_timed_stage_and_projects_its_own_budget_to_itself(ti
     bad = subprocess.run([sys.executable, "-m", "sumo_grid.analysis.study_time",
                           str(tmp_path)], capture_output=True, text=True, timeout=300)
     assert bad.returncode == 2 and bad.stderr.startswith("error: no run.json")
+
+
+def test_a_stage_under_way_is_published_with_its_measured_rate(tiny_run, tmp_path):
+    """A run stopped inside its generalist stage, with the grid stage's logs but not its
+    timing: the page shows each stage's share of the work done (the rows its logs still
+    hold), the rate, the time left, the stages not started and the finished ones' tables."""
+    import shutil
+
+    import pandas as pd
+
+    from sumo_grid.analysis.study_time import grid_shape, in_progress
+
+    run, _ = tiny_run
+    copy = tmp_path / run.name
+    (copy / "ippo").mkdir(parents=True)
+    shutil.copy(run / "run.json", copy / "run.json")
+    shutil.copy(run / "ippo" / "metrics.json", copy / "ippo" / "metrics.json")
+    shutil.copytree(run / "rollout", copy / "rollout")  # a finished stage, with its table
+    shutil.copytree(run / "grid" / "tb", copy / "grid" / "tb")  # every epoch, no timing
+    logs = sorted((run / "generalist").rglob("updates.csv"))
+    assert len(logs) >= 2  # the generalist and its controls
+    done = seconds = 0.0
+    for log in logs:
+        rows = pd.read_csv(log).iloc[:1]  # stopped after one update each
+        target = copy / log.relative_to(run)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        rows.to_csv(target, index=False)
+        done, seconds = done + rows["env_steps"].max(), seconds + rows["seconds"].sum()
+    cfg = OmegaConf.create(json.loads((run / "run.json").read_text())["config"])
+    work = stage_work(cfg, metrics(run, "ippo")["n_envs"])
+    rows = {r["stage"]: r for r in in_progress(copy).to_dict("records")}
+    assert set(rows) == {"generalist", "grid"}
+    gen = rows["generalist"]
+    assert gen["steps"] == len(logs) and gen["of"] == work["generalist"].amount
+    assert gen["done"] == pytest.approx(done / work["generalist"].amount) and gen["done"] < 1
+    assert gen["per s"] == pytest.approx(done / seconds)
+    assert gen["left (min)"] == pytest.approx((work["generalist"].amount - done)
+                                              / (done / seconds) / 60)
+    epochs, fits, _ = grid_shape(cfg)
+    # A fit's first epoch has no start stamp; early stopping can end a fit sooner.
+    assert 0 < rows["grid"]["done"] <= (epochs * fits - fits) / (epochs * fits) + 1e-9
+    out = tmp_path / "time.md"
+    proc = subprocess.run([sys.executable, "-m", "sumo_grid.analysis.study_time", str(copy),
+                           "--out", str(out)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    text = out.read_text()
+    assert "## Runs that have not finished" in text
+    waiting = text.split("Not started in")[1].splitlines()[0]
+    assert "record" in waiting and "generalist" not in waiting and "grid" not in waiting
+    assert "finished stage rollout: `rollout/table.md`" in text
+    assert (run / "rollout" / "table.md").read_text().strip() in text

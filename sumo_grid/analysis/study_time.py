@@ -33,7 +33,7 @@ from typing import Any
 
 import pandas as pd
 
-from sumo_grid.study.layout import RunLayout, stage_rank
+from sumo_grid.study.layout import STAGE_ORDER, RunLayout, stage_rank
 
 
 @dataclass(frozen=True)
@@ -47,7 +47,6 @@ class Work:
 def stage_work(cfg: Any, n_envs: int | None = None) -> dict[str, Work]:
     """Each stage's work under the composed run configuration ``cfg``; ``n_envs``: the
     env processes (default: as the stages resolve ``ippo.n_envs`` on this machine)."""
-    from sumo_grid.grid.config import load_preset
     from sumo_grid.rl import training
     from sumo_grid.rl.ppo_settings import env_steps, ppo_settings
     from sumo_grid.rollout.evaluation import eval_modes
@@ -58,11 +57,7 @@ def stage_work(cfg: Any, n_envs: int | None = None) -> dict[str, Work]:
         return env_steps(ppo_settings(cfg.ippo, overrides), envs)
 
     recorded = len(training.recorded_levels(cfg)) * int(cfg.record.episodes)
-    gcfg = cfg.grid
-    overrides = dict(gcfg.overrides) if gcfg.overrides else {}
-    preset = load_preset(str(gcfg.preset), overrides)
-    width, epochs = int(preset.general.hidden), int(preset.epochs)
-    fits = len(gcfg.seeds) * len(dict.fromkeys([str(gcfg.preset), *map(str, gcfg.compare)]))
+    epochs, fits, width = grid_shape(cfg)
     tuned = len(list(cfg.finetune.policies))
     modes = len(eval_modes(cfg))
     return {
@@ -81,6 +76,17 @@ def stage_work(cfg: Any, n_envs: int | None = None) -> dict[str, Work]:
         "evaluate": Work(float(int(cfg.evaluate.episodes) * modes),
                          "episodes per policy x modes"),
     }
+
+
+def grid_shape(cfg: Any) -> tuple[int, int, int]:
+    """The grid stage's epochs per fit, fits (GRID seeds x fitted presets) and R_g width
+    under the composed run configuration ``cfg``."""
+    from sumo_grid.grid.config import load_preset
+
+    gcfg = cfg.grid
+    preset = load_preset(str(gcfg.preset), dict(gcfg.overrides) if gcfg.overrides else {})
+    fits = len(gcfg.seeds) * len(dict.fromkeys([str(gcfg.preset), *map(str, gcfg.compare)]))
+    return int(preset.epochs), fits, int(preset.general.hidden)
 
 
 def measured(run_dir: Path) -> pd.DataFrame:
@@ -111,6 +117,94 @@ def measured(run_dir: Path) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+TRAINING_STAGES = ("ippo", "generalist", "baselines", "finetune")
+"""The stages whose work is PPO env steps, logged per update in ``updates.csv``."""
+
+
+def _step_seconds(layout: RunLayout, stage: str) -> tuple[list[pd.Series], str]:
+    """The wall seconds of each logged step of a stage, one series per log, and what a
+    step is: a PPO update (``updates.csv``) or a GRID epoch (the grid stage's TensorBoard
+    scalars, timed by their wall clock: a fit's first epoch has no start stamp, so each
+    fit's log counts from its second epoch on)."""
+    folder = layout.stage(stage)
+    if not folder.is_dir():
+        return [], ""
+    if stage in TRAINING_STAGES:
+        return [pd.read_csv(f)["seconds"] for f in sorted(folder.rglob("updates.csv"))], \
+            "PPO update"
+    if stage != "grid":
+        return [], ""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    logs = []
+    for fit in sorted(p for p in (folder / "tb").glob("*") if p.is_dir()):
+        events = EventAccumulator(str(fit), size_guidance={"scalars": 0})
+        events.Reload()
+        if "losses/total" in events.Tags().get("scalars", []):
+            stamps = [e.wall_time for e in events.Scalars("losses/total")]
+            logs.append(pd.Series(stamps).diff().dropna())
+    return logs, "GRID epoch"
+
+
+def in_progress(run_dir: Path) -> pd.DataFrame:
+    """One row per stage of ``run_dir`` that started and has not finished (no
+    ``timing.json``) and logs its steps (the PPO stages, the grid stage): the steps and
+    wall seconds logged so far, the share of the stage's work they are, the measured rate
+    and the time left at that rate. A stage that cannot finish in one sitting is published
+    this way: what finished and its rate."""
+    from omegaconf import OmegaConf
+
+    layout = RunLayout(run_dir)
+    cfg = OmegaConf.create(json.loads(layout.run_json.read_text())["config"])
+    work = stage_work(cfg, _n_envs(layout))
+    rows = []
+    for stage in (*TRAINING_STAGES, "grid"):
+        logs, step = _step_seconds(layout, stage)
+        if layout.timing(stage).is_file() or not any(len(s) for s in logs):
+            continue
+        seconds = pd.concat(logs)
+        if stage == "grid":  # each epoch of each fit is an equal share of the work
+            epochs, fits, _ = grid_shape(cfg)
+            done = sum(len(s) for s in logs) / (epochs * fits)
+        else:
+            done = float(sum(pd.read_csv(f)["env_steps"].max() for f in
+                             sorted(layout.stage(stage).rglob("updates.csv")))) \
+                / work[stage].amount
+        wall = float(seconds.sum())
+        rows.append({"run": run_dir.name, "simulator": str(cfg.simulator),
+                     "budget": str(cfg.get("budget", "?")), "stage": stage,
+                     "step": step, "steps": len(seconds), "done": done,
+                     "wall (min)": wall / 60, "median s/step": float(seconds.median()),
+                     "unit": work[stage].unit, "of": work[stage].amount,
+                     "per s": done * work[stage].amount / wall,
+                     "left (min)": wall * (1 - done) / done / 60})
+    return pd.DataFrame(rows)
+
+
+def not_started(run_dir: Path) -> list[str]:
+    """The timed stages of ``run_dir`` that have neither finished (``timing.json``) nor
+    logged a step (``_step_seconds``), in pipeline order; the ippo stage of a run
+    recording the rule-based drivers is off, not waiting."""
+    from omegaconf import OmegaConf
+
+    from sumo_grid.policies.drivers import records_drivers
+
+    layout = RunLayout(run_dir)
+    cfg = OmegaConf.create(json.loads(layout.run_json.read_text())["config"])
+    off = {"ippo"} if records_drivers(cfg) else set()
+    return [n for n in STAGE_ORDER if n not in off and not layout.timing(n).is_file()
+            and not any(len(s) for s in _step_seconds(layout, n)[0])]
+
+
+def stage_tables(run_dir: Path) -> list[tuple[str, str, str]]:
+    """(stage, file name, markdown) of every table a finished stage of ``run_dir`` wrote
+    at its top level (e.g. ippo's ``lane_occupancy.md``): what an unfinished run has to
+    show so far."""
+    layout = RunLayout(run_dir)
+    return [(n, f.name, f.read_text().strip()) for n in STAGE_ORDER
+            if layout.timing(n).is_file() for f in sorted(layout.stage(n).glob("*.md"))]
+
+
 def _resumed_training(layout: RunLayout) -> bool:
     """Whether the ippo stage's last invocation trained less than the whole run (it
     resumed, or found the training finished and only evaluated)."""
@@ -136,13 +230,15 @@ def _n_envs(layout: RunLayout) -> int | None:
 
 
 def table(frame: pd.DataFrame, budget: str | None) -> pd.DataFrame:
-    """Per simulator and stage: mean wall and CPU minutes over the runs and, with
-    ``budget``, the projected CPU and wall minutes there."""
+    """Per simulator, budget and stage: mean wall and CPU minutes over the runs and,
+    with ``budget``, the projected CPU and wall minutes there. Runs of different budgets
+    are never averaged together."""
     from sumo_grid.run import compose
 
     rows = []
-    for (sim, stage), g in frame.groupby(["simulator", "stage"], sort=False):
-        row = {"simulator": sim, "stage": stage, "runs": len(g),
+    for (sim, run_budget, stage), g in frame.groupby(["simulator", "budget", "stage"],
+                                                     sort=False):
+        row = {"simulator": sim, "budget": run_budget, "stage": stage, "runs": len(g),
                "wall (min)": g["wall_s"].mean() / 60, "CPU (min)": g["cpu_s"].mean() / 60,
                "unit": g["unit"].iloc[0] + (" (resumed: wall from updates.csv, CPU "
                                             "not recorded)" if g["resumed"].any() else ""),
@@ -165,30 +261,64 @@ def table(frame: pd.DataFrame, budget: str | None) -> pd.DataFrame:
     if out.empty:
         return out
     out["_rank"] = out["stage"].map(stage_rank)
-    return out.sort_values(["simulator", "_rank"]).drop(columns="_rank").reset_index(drop=True)
+    return out.sort_values(["simulator", "budget", "_rank"]).drop(columns="_rank")\
+        .reset_index(drop=True)
 
 
 def totals(tab: pd.DataFrame) -> pd.DataFrame:
-    """The per-simulator sums of the time columns (NaN where a stage has no figure: a
-    total without it would pass for the whole)."""
+    """The per-simulator and per-budget sums of the time columns (NaN where a stage has
+    no figure: a total without it would pass for the whole)."""
     cols = [c for c in tab.columns if c.endswith("(min)")]
-    return tab.groupby("simulator", sort=False)[cols].sum(min_count=1).where(
-        ~tab.groupby("simulator", sort=False)[cols].apply(lambda g: g.isna().any()))\
+    groups = tab.groupby(["simulator", "budget"], sort=False)[cols]
+    return groups.sum(min_count=1).where(~groups.apply(lambda g: g.isna().any()))\
         .reset_index()
 
 
-def markdown(frame: pd.DataFrame, budget: str | None, command: str, note: str = "") -> str:
+def markdown(frame: pd.DataFrame, budget: str | None, command: str, note: str = "",
+             progress: pd.DataFrame | None = None,
+             waiting: dict[str, list[str]] | None = None,
+             tables: dict[str, list[tuple[str, str, str]]] | None = None) -> str:
     """The results page; ``note``: how the runs were run (the machine's load), under the
-    heading."""
-    tab = table(frame, budget)
-    budgets = ", ".join(sorted(set(frame["budget"])))
+    heading. For the runs that have not finished: ``progress``, the ``in_progress`` rows;
+    ``waiting``, per run, the stages not started (``not_started``); ``tables``, per run,
+    its finished stages' tables (``stage_tables``)."""
+    progress = pd.DataFrame() if progress is None else progress
+    runs = sorted({*frame.get("run", []), *progress.get("run", [])})
     lines = ["# The study's time per stage", "",
-             f"Generated by `{command}` from {frame['run'].nunique()} finished run(s) "
-             f"(budget {budgets}; {', '.join(sorted(frame['run'].unique()))}).", "",
-             "Wall and CPU minutes per stage from each run's `timing.json`, the mean over "
-             "the runs of a simulator. CPU time counts the stage's process and its finished "
-             "env workers; on a shared machine wall time also holds the waits for the "
-             "cores.", "", *([note, ""] if note else [])]
+             f"Generated by `{command}` from {len(runs)} run(s) ({', '.join(runs)}).", "",
+             *([note, ""] if note else [])]
+    if not frame.empty:
+        lines += ["## Finished stages", "", *_finished_section(frame, budget)]
+    unfinished = sorted({*progress.get("run", []), *(r for r, n in (waiting or {}).items()
+                                                       if n)})
+    if not unfinished:
+        return "\n".join(lines)
+    lines += ["## Runs that have not finished", ""]
+    if not progress.empty:
+        fmt = progress.copy()
+        fmt["of"] = fmt["of"].map(lambda v: f"{v:.3g}")
+        lines += ["Stages under way, from each stage's own log: its `updates.csv` files (wall "
+                  "seconds per PPO update, each learner's) or, for the grid stage, its "
+                  "TensorBoard scalars (one per epoch of each fit). `done` is the share of "
+                  "the stage's work (`of`, in `unit`) logged so far, `per s` the work per "
+                  "wall second, and the time left is the rest of the work at that rate (for "
+                  "the grid stage an upper bound: early stopping can end a fit sooner).", "",
+                  fmt.to_markdown(index=False, floatfmt=".3g"), ""]
+    for run in unfinished:
+        if (waiting or {}).get(run):
+            lines += [f"Not started in {run}: {', '.join(waiting[run])}.", ""]
+        for stage, name, text in (tables or {}).get(run, []):
+            lines += [f"### {run}, finished stage {stage}: `{stage}/{name}`", "", text, ""]
+    return "\n".join(lines)
+
+
+def _finished_section(frame: pd.DataFrame, budget: str | None) -> list[str]:
+    """The page's lines for the finished stages: the table, its projection, the totals."""
+    tab = table(frame, budget)
+    lines = [f"Budget {', '.join(sorted(set(frame['budget'])))}: wall and CPU minutes per "
+             "stage from each run's `timing.json`, the mean over the runs of a simulator. "
+             "CPU time counts the stage's process and its finished env workers; on a shared "
+             "machine wall time also holds the waits for the cores.", ""]
     if budget:
         lines += [f"Projected to `budget={budget}`: each stage's CPU time scaled by its work "
                   f"there over its work in the run (work in the stage's unit; method: "
@@ -200,16 +330,18 @@ def markdown(frame: pd.DataFrame, budget: str | None, command: str, note: str = 
             fmt[c] = fmt[c].map(lambda v: f"{v:.1f}")
         elif c.endswith("work"):
             fmt[c] = fmt[c].map(lambda v: f"{v:.3g}")
-    lines += [fmt.to_markdown(index=False), "", "Totals per simulator (minutes):", "",
+    lines += [fmt.to_markdown(index=False), "",
+              "Totals over the finished stages, per simulator and budget (minutes):", "",
               totals(tab).to_markdown(index=False, floatfmt=".1f"), ""]
-    return "\n".join(lines)
+    return lines
 
 
 def main(argv: list[str] | None = None) -> int:
     """The command line: one ``error:`` line and exit 2 on bad input."""
     parser = argparse.ArgumentParser(prog="python -m sumo_grid.analysis.study_time",
                                      description=__doc__.splitlines()[0])
-    parser.add_argument("runs", nargs="+", type=Path, help="finished run directories")
+    parser.add_argument("runs", nargs="+", type=Path,
+                        help="run directories (finished, or with a training stage under way)")
     parser.add_argument("--budget", default=None, help="project to this budget preset")
     parser.add_argument("--out", type=Path, default=None, help="write the page here")
     parser.add_argument("--note", default="", help="how the runs were run, for the page")
@@ -220,9 +352,10 @@ def main(argv: list[str] | None = None) -> int:
               "(out=...) of finished runs", file=sys.stderr)
         return 2
     frame = pd.concat([measured(r) for r in args.runs], ignore_index=True)
-    if frame.empty:
-        print("error: the runs have no finished stage (no timing.json). Fix: run the study "
-              "first", file=sys.stderr)
+    progress = pd.concat([in_progress(r) for r in args.runs], ignore_index=True)
+    if frame.empty and progress.empty:
+        print("error: the runs have no finished stage (no timing.json) and no training "
+              "stage under way (no updates.csv). Fix: run the study first", file=sys.stderr)
         return 2
     command = "python -m sumo_grid.analysis.study_time " + " ".join(
         [*(f"runs/{r.name}" for r in args.runs),
@@ -230,7 +363,11 @@ def main(argv: list[str] | None = None) -> int:
     from sumo_grid.run import UsageError
 
     try:
-        text = markdown(frame, args.budget, command, args.note)
+        waiting = {r.name: not_started(r) for r in args.runs}
+        unfinished = {r.name for r in args.runs if waiting[r.name]} | set(
+            progress.get("run", []))
+        text = markdown(frame, args.budget, command, args.note, progress, waiting,
+                        {r.name: stage_tables(r) for r in args.runs if r.name in unfinished})
     except UsageError as err:  # a budget the config cannot compose
         print(f"error: {err}", file=sys.stderr)
         return 2
