@@ -2,8 +2,15 @@
 # The paper's study size (Chang et al. 2026, arXiv:2606.18537): 50 evaluation seeds.
 rollout:
   episodes: 50
-# IPPO at the paper's settings (n_steps 2048, batch 256, 10 epochs, ...), long enough for
-# expert drivers; recordings from early exploratory to final checkpoints.
+# IPPO at the paper's settings (the schema's defaults: n_steps 2048, batch 256, 10 epochs,
+# learning rate 3e-4, ent_coef 0.05, gamma 0.95, MLP 64x64), long enough for expert
+# drivers; recordings from early exploratory to final checkpoints.
+# Observation and reward, as the paper has them and as every budget has them: the
+# scenario's <observation> (4lane: the 5 nearest vehicles' presence, x, y, vx, vy,
+# normalised to the scenario's ranges) reaches the networks unscaled (no obs_scale, unlike
+# the default budget), and every stage trains on, records and judges the scenario's one
+# <reward> (4lane: lane preference 1.0, high speed 1.0 between 20 and 30 m/s, collision -7,
+# headway -3 below 1.5 s).
 ippo:
   updates: 300
   checkpoints: [0, 1, 3, 10, 30, 100, 200, 300]
