@@ -20,6 +20,11 @@ it is linear in the stage's dominant unit and says nothing about what the unit l
 The projected wall time divides the projected CPU time by the run's own CPU/wall ratio
 for that stage (how much of the machine the stage used). A shared machine inflates wall
 time; CPU time is the steadier figure.
+
+A run that has not finished (a long budget stopped, or still going) gets a section of its
+own: each stage under way with the share of its work logged so far and the measured rate
+(``in_progress``: PPO updates from ``updates.csv``, GRID epochs from the grid stage's
+TensorBoard log), the stages not started, and the tables its finished stages wrote.
 """
 
 from __future__ import annotations
@@ -354,8 +359,8 @@ def main(argv: list[str] | None = None) -> int:
     frame = pd.concat([measured(r) for r in args.runs], ignore_index=True)
     progress = pd.concat([in_progress(r) for r in args.runs], ignore_index=True)
     if frame.empty and progress.empty:
-        print("error: the runs have no finished stage (no timing.json) and no training "
-              "stage under way (no updates.csv). Fix: run the study first", file=sys.stderr)
+        print("error: the runs have no finished stage (no timing.json) and no stage under "
+              "way (no updates.csv or GRID log). Fix: run the study first", file=sys.stderr)
         return 2
     command = "python -m sumo_grid.analysis.study_time " + " ".join(
         [*(f"runs/{r.name}" for r in args.runs),
