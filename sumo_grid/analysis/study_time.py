@@ -126,17 +126,16 @@ TRAINING_STAGES = ("ippo", "generalist", "baselines", "finetune")
 """The stages whose work is PPO env steps, logged per update in ``updates.csv``."""
 
 
-def _step_seconds(layout: RunLayout, stage: str) -> tuple[list[pd.Series], str]:
-    """The wall seconds of each logged step of a stage, one series per log, and what a
-    step is: a PPO update (``updates.csv``) or a GRID epoch (the grid stage's TensorBoard
-    scalars, timed by their wall clock: a fit's first epoch has no start stamp, so each
-    fit's log counts from its second epoch on)."""
+def _step_logs(layout: RunLayout, stage: str) -> tuple[list[pd.DataFrame], str]:
+    """A stage's logs of its steps, one frame per log with each step's wall ``seconds``,
+    and what a step is: a PPO update (``updates.csv``, which also holds ``env_steps``) or
+    a GRID epoch (the grid stage's TensorBoard scalars, timed by their wall clock: a fit's
+    first epoch has no start stamp, so each fit's log counts from its second epoch on)."""
     folder = layout.stage(stage)
     if not folder.is_dir():
         return [], ""
     if stage in TRAINING_STAGES:
-        return [pd.read_csv(f)["seconds"] for f in sorted(folder.rglob("updates.csv"))], \
-            "PPO update"
+        return [pd.read_csv(f) for f in sorted(folder.rglob("updates.csv"))], "PPO update"
     if stage != "grid":
         return [], ""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
@@ -146,8 +145,8 @@ def _step_seconds(layout: RunLayout, stage: str) -> tuple[list[pd.Series], str]:
         events = EventAccumulator(str(fit), size_guidance={"scalars": 0})
         events.Reload()
         if "losses/total" in events.Tags().get("scalars", []):
-            stamps = [e.wall_time for e in events.Scalars("losses/total")]
-            logs.append(pd.Series(stamps).diff().dropna())
+            stamps = pd.Series([e.wall_time for e in events.Scalars("losses/total")])
+            logs.append(pd.DataFrame({"seconds": stamps.diff().dropna()}))
     return logs, "GRID epoch"
 
 
@@ -164,17 +163,16 @@ def in_progress(run_dir: Path) -> pd.DataFrame:
     work = stage_work(cfg, _n_envs(layout))
     rows = []
     for stage in (*TRAINING_STAGES, "grid"):
-        logs, step = _step_seconds(layout, stage)
-        if layout.timing(stage).is_file() or not any(len(s) for s in logs):
+        logs, step = _step_logs(layout, stage)
+        logs = [f for f in logs if len(f)]
+        if layout.timing(stage).is_file() or not logs:
             continue
-        seconds = pd.concat(logs)
+        seconds = pd.concat([f["seconds"] for f in logs])
         if stage == "grid":  # each epoch of each fit is an equal share of the work
             epochs, fits, _ = grid_shape(cfg)
-            done = sum(len(s) for s in logs) / (epochs * fits)
+            done = len(seconds) / (epochs * fits)
         else:
-            done = float(sum(pd.read_csv(f)["env_steps"].max() for f in
-                             sorted(layout.stage(stage).rglob("updates.csv")))) \
-                / work[stage].amount
+            done = float(sum(f["env_steps"].max() for f in logs)) / work[stage].amount
         wall = float(seconds.sum())
         rows.append({"run": run_dir.name, "simulator": str(cfg.simulator),
                      "budget": str(cfg.get("budget", "?")), "stage": stage,
@@ -188,7 +186,7 @@ def in_progress(run_dir: Path) -> pd.DataFrame:
 
 def not_started(run_dir: Path) -> list[str]:
     """The timed stages of ``run_dir`` that have neither finished (``timing.json``) nor
-    logged a step (``_step_seconds``), in pipeline order; the ippo stage of a run
+    logged a step (``_step_logs``), in pipeline order; the ippo stage of a run
     recording the rule-based drivers is off, not waiting."""
     from omegaconf import OmegaConf
 
@@ -198,7 +196,7 @@ def not_started(run_dir: Path) -> list[str]:
     cfg = OmegaConf.create(json.loads(layout.run_json.read_text())["config"])
     off = {"ippo"} if records_drivers(cfg) else set()
     return [n for n in STAGE_ORDER if n not in off and not layout.timing(n).is_file()
-            and not any(len(s) for s in _step_seconds(layout, n)[0])]
+            and not any(len(f) for f in _step_logs(layout, n)[0])]
 
 
 def stage_tables(run_dir: Path) -> list[tuple[str, str, str]]:
