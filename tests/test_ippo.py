@@ -111,8 +111,9 @@ def traffic_pool():
         yield pool
 
 
-def test_deterministic_and_resumes_to_the_same_result(traffic_pool, tmp_path, monkeypatch):
-    cfg = tiny(n_envs=2, updates=3)
+@pytest.mark.parametrize("overlap", [False, True], ids=["lockstep", "overlap"])
+def test_deterministic_and_resumes_to_the_same_result(traffic_pool, tmp_path, overlap):
+    cfg = tiny(n_envs=2, updates=3, overlap=overlap)
     hook = CountingHook()
     training.train(cfg, traffic_pool, tmp_path / "a", seed=3, key="k", progress=False)
     # The identity hook (returns the environment's rewards) gives exactly the same run.
@@ -122,19 +123,9 @@ def test_deterministic_and_resumes_to_the_same_result(traffic_pool, tmp_path, mo
     assert hook.updates == [1, 2, 3] and out["learners"] == {a: a for a in hook.learners}
     assert ckpt.saved_updates(tmp_path / "a" / "checkpoints") == [0, 1, 3]
     # Kill after the second update, rerun: resumes there and ends identical.
-    real_learn, calls = Cohort.learn, {"n": 0}
-
-    def dies_on_third(self, traj, relabel=None):
-        calls["n"] += 1
-        if calls["n"] == 3:
-            raise KeyboardInterrupt("simulated kill")
-        return real_learn(self, traj, relabel)
-
-    monkeypatch.setattr(Cohort, "learn", dies_on_third)
     with pytest.raises(KeyboardInterrupt):
         training.train(cfg, traffic_pool, tmp_path / "c", seed=3, key="k",
-                       relabel=CountingHook(), progress=False)
-    monkeypatch.setattr(Cohort, "learn", real_learn)
+                       relabel=CountingHook(dies_after=2), progress=False)
     assert ckpt.load_weights(tmp_path / "c" / "resume.pt")["updates_done"] == 2
     logs, resumed = [], CountingHook()
     out = training.train(cfg, traffic_pool, tmp_path / "c", seed=3, key="k",
@@ -144,18 +135,50 @@ def test_deterministic_and_resumes_to_the_same_result(traffic_pool, tmp_path, mo
     assert_same_weights(weights(tmp_path / "a", 3), weights(tmp_path / "c", 3))
     rows = (tmp_path / "c" / "updates.csv").read_text().splitlines()
     assert len(rows) == 4 and rows[-1].startswith("3,")
+    steps = [r.split(",")[:2] for r in (tmp_path / "a" / "updates.csv").read_text()
+             .splitlines()]
+    assert steps == [r.split(",")[:2] for r in rows]  # update, env_steps
     # A different key (other training inputs) does not resume.
     other = training.train(cfg, traffic_pool, tmp_path / "c", seed=4, key="other",
                            progress=False, log=logs.append)
     assert other["updates"] == 3 and other["env_steps"] == 3 * 2 * cfg.n_steps
 
 
+def test_overlap_learns_from_rollouts_of_the_previous_weights(traffic_pool, tmp_path):
+    """Overlapped, the update from j to j + 1 updates learns from a rollout collected by
+    the weights after j - 1 updates (the initial ones for the first), and the hook sees
+    that rollout: its log-probabilities are those weights', not the learner's."""
+    cfg = tiny(n_envs=2, updates=3, overlap=True, checkpoints=[0, 1, 2])
+    seen: list = []
+
+    def keep(learner, batch):
+        seen.append((learner, batch))
+        return batch.rewards
+
+    training.train(cfg, traffic_pool, tmp_path, seed=5, key="k", relabel=keep,
+                   progress=False)
+    assert len(seen) == 3 * cfg.updates
+    for j in range(cfg.updates):
+        collected_by = training.checkpoint_policies(tmp_path, max(0, j - 1))
+        current = training.checkpoint_policies(tmp_path, j)
+        for learner, batch in seen[3 * j:3 * j + 3]:
+            obs = torch.as_tensor(batch.obs)
+            actions = torch.as_tensor(batch.actions)
+            with torch.no_grad():
+                _, logp, _ = collected_by[learner].module.evaluate_actions(obs, actions)
+                _, now, _ = current[learner].module.evaluate_actions(obs, actions)
+            np.testing.assert_allclose(batch.log_probs, logp.numpy(), atol=1e-5)
+            if j >= 1:  # the learner has moved on since
+                assert not np.allclose(batch.log_probs, now.numpy(), atol=1e-5)
+
+
 class CountingHook:
     """The identity relabelling, with an ``after_update`` step and resumable state."""
 
-    def __init__(self) -> None:
+    def __init__(self, dies_after: int | None = None) -> None:
         self.updates: list[int] = []
         self.learners: set[str] = set()
+        self.dies_after = dies_after
 
     def __call__(self, learner, batch):
         self.learners.add(learner)
@@ -163,6 +186,8 @@ class CountingHook:
 
     def after_update(self, update, batches, policies):
         assert set(batches) <= set(policies)
+        if self.dies_after is not None and update > self.dies_after:
+            raise KeyboardInterrupt("simulated kill")
         self.updates.append(update)
         return {"calls": float(len(self.updates))}
 

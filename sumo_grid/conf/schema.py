@@ -60,6 +60,11 @@ class IppoConfig:
     None: the machine's CPU count."""
     torch_threads: int = 1
     """Torch threads of the learning process (small MLPs gain nothing from more)."""
+    overlap: bool = False
+    """Collect the next rollout while the learner runs the PPO epochs on the last one (one
+    update of policy lag, as in APPO; ``sumo_grid.rl.training``); false: lockstep, the
+    environments wait while the learner learns. Every learner of the study (IPPO,
+    generalists, AIRL, fine-tuning) follows this setting."""
     checkpoints: list[int] = field(default_factory=lambda: [0, 1, 3, 10, 30, 100, 300, 1000])
     """Update counts after which every learner's weights are kept (0: the initial policy);
     counts above ``updates`` are ignored and the final update is always kept."""

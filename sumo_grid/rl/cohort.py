@@ -82,13 +82,17 @@ class Cohort:
         ckpt.set_rng_state(state["rng"])
         self.stack.refresh()
 
-    def collect(self, pool: EnvPool, update: int
+    def collect(self, pool: EnvPool, update: int, generator: torch.Generator | None = None
                 ) -> tuple[dict[str, Trajectories], dict[str, EpisodeStats], int]:
-        """``n_steps`` lockstep decisions in every environment: each learner's transitions,
-        each agent's episode statistics, and the env steps taken.
+        """``n_steps`` lockstep decisions in every environment with the stacked policies
+        (``self.stack``): each learner's transitions, each agent's episode statistics, and
+        the env steps taken; actions are sampled with ``generator`` (None: torch's global
+        generator, which the learners also draw from).
 
         The pool answers in arrays (``EnvPool.step_arrays``); live (environment, agent)
-        rows are taken in environment order, then in the order of ``self.agents``."""
+        rows are taken in environment order, then in the order of ``self.agents``. The
+        seconds spent in each part go to ``self.timing``. Nothing here touches a learner,
+        so a learner may train meanwhile in another thread (``rl.training``'s overlap)."""
         cfg, n = self.cfg, pool.n
         clock = {"policy": 0.0, "env": 0.0, "env_compute": 0.0, "reset": 0.0,
                  "bookkeeping": 0.0}
@@ -108,7 +112,7 @@ class Cohort:
             t = time.perf_counter()
             ws, ks = np.nonzero(alive)
             batch = obs[ws, ks]
-            acts, values, logps = self.stack.step(batch, learner_of[ks])
+            acts, values, logps = self.stack.step(batch, learner_of[ks], generator=generator)
             actions[ws, col[ks]] = acts
             t1 = time.perf_counter()
             out = pool.step_arrays(actions)
@@ -162,33 +166,57 @@ class Cohort:
         self.timing = {f"time/{k}": v for k, v in clock.items()}
         return traj, stats, steps
 
-    def learn(self, traj: dict[str, Trajectories], relabel: Relabel | None = None
-              ) -> tuple[dict[str, dict[str, float]], dict[str, RolloutBatch]]:
-        """One PPO update of every learner on its own transitions, with the rewards that
-        ``relabel(learner, batch)`` returns (None: the environment's). Returns each
-        learner's training losses and the batches it learnt from."""
-        t0 = time.perf_counter()
-        losses: dict[str, dict[str, float]] = {}
-        batches: dict[str, RolloutBatch] = {}
-        progress = 1.0 - self.updates_done / max(1, int(self.cfg.updates))
-        for name, learner in self.learners.items():
+    def relabelled(self, traj: dict[str, Trajectories], relabel: Relabel | None = None
+                   ) -> dict[str, tuple[RolloutBatch, np.ndarray | None]]:
+        """Each learner's ``RolloutBatch`` of ``traj`` and the rewards that
+        ``relabel(learner, batch)`` returns for it (None without a hook: the
+        environment's); learners that collected nothing are left out."""
+        out: dict[str, tuple[RolloutBatch, np.ndarray | None]] = {}
+        for name in self.names:
             tr = traj[name]
             if not len(tr):
-                losses[name] = {}
                 continue
-            rewards = None
-            batches[name] = batch = tr.batch()
+            batch, rewards = tr.batch(), None
             if relabel is not None:
                 rewards = np.asarray(relabel(name, batch), dtype=np.float64)
                 if rewards.shape != (len(batch),) or not np.isfinite(rewards).all():
                     raise ValueError(f"the relabelling hook returned rewards of shape "
                                      f"{rewards.shape} (finite: {np.isfinite(rewards).all()})"
                                      f" for learner {name!r}; expected ({len(batch)},) finite")
-            buffer = tr.to_buffer(self.obs_space, self.act_space, rewards)
+            out[name] = batch, rewards
+        return out
+
+    def train_on(self, traj: dict[str, Trajectories],
+                 relabelled: dict[str, tuple[RolloutBatch, np.ndarray | None]]
+                 ) -> dict[str, dict[str, float]]:
+        """One PPO update of every learner on its own transitions with the rewards of
+        ``relabelled`` (``self.relabelled``); each learner's training losses. It changes
+        the learners only (not ``self.stack``, nor ``updates_done``: ``finish_update``)."""
+        losses: dict[str, dict[str, float]] = {}
+        progress = 1.0 - self.updates_done / max(1, int(self.cfg.updates))
+        for name, learner in self.learners.items():
+            if name not in relabelled:
+                losses[name] = {}
+                continue
+            batch, rewards = relabelled[name]
+            buffer = traj[name].to_buffer(self.obs_space, self.act_space, rewards)
             losses[name] = learner.train_on(buffer, progress)
             losses[name]["rewards/learnt_mean"] = float(
                 np.mean(rewards if rewards is not None else batch.rewards))
+        return losses
+
+    def finish_update(self) -> None:
+        """Count the update and let the stacked policies act with the new weights."""
         self.updates_done += 1
         self.stack.refresh()
-        self.timing["time/learn"] = time.perf_counter() - t0
-        return losses, batches
+
+    def learn(self, traj: dict[str, Trajectories], relabel: Relabel | None = None
+              ) -> tuple[dict[str, dict[str, float]], dict[str, RolloutBatch]]:
+        """One PPO update of every learner on its own transitions, with the rewards that
+        ``relabel(learner, batch)`` returns (None: the environment's), then
+        ``finish_update``. Returns each learner's training losses and the batches it
+        learnt from."""
+        relabelled = self.relabelled(traj, relabel)
+        losses = self.train_on(traj, relabelled)
+        self.finish_update()
+        return losses, {name: batch for name, (batch, _) in relabelled.items()}

@@ -16,6 +16,7 @@ one SB3 samples from, saved in ``resume.pt``).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import torch
@@ -72,6 +73,18 @@ class StackedPolicies:
                 if isinstance(p.features_extractor, ScaledFlatten) else torch.ones(d)
                 for p in self.policies])
 
+    def weights(self) -> dict[str, Any]:
+        """The stacked weights (tensors only, for ``resume.pt``): what ``load_weights``
+        takes back, e.g. the behaviour policy of a rollout still to be learnt from."""
+        return {"pi": [list(p) for p in self._pi], "vf": [list(p) for p in self._vf],
+                "scale": self._scale}
+
+    def load_weights(self, weights: dict[str, Any]) -> None:
+        """Act with ``weights`` (from ``weights``) until the next ``refresh``."""
+        self._pi = [tuple(p) for p in weights["pi"]]
+        self._vf = [tuple(p) for p in weights["vf"]]
+        self._scale = weights["scale"]
+
     def _groups(self, obs: torch.Tensor, learner: np.ndarray
                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Rows grouped by learner into (L, B, in), and where each row went."""
@@ -114,16 +127,18 @@ class StackedPolicies:
                                    np.asarray(learner, dtype=np.int64))
             return self._run(x, self._vf, self._vf_acts)[g, s, 0].numpy()
 
-    def step(self, obs: np.ndarray, learner: np.ndarray, deterministic: bool = False
+    def step(self, obs: np.ndarray, learner: np.ndarray, deterministic: bool = False,
+             generator: torch.Generator | None = None
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(actions, values, log_probs) for every row, each from its own learner."""
+        """(actions, values, log_probs) for every row, each from its own learner; actions
+        are sampled with ``generator`` (None: torch's global one)."""
         logits, values = self.logits_values(obs, learner)
         logp = torch.log_softmax(logits, dim=-1)
         if deterministic:
             actions = logits.argmax(dim=-1)
         else:
             cdf = torch.cumsum(logp.exp(), dim=-1)
-            u = torch.rand(len(logits)) * cdf[:, -1]
+            u = torch.rand(len(logits), generator=generator) * cdf[:, -1]
             actions = torch.clamp((cdf < u.unsqueeze(1)).sum(dim=1), max=logits.shape[1] - 1)
         chosen = logp.gather(1, actions.unsqueeze(1)).squeeze(1)
         return actions.numpy(), values.numpy(), chosen.numpy()

@@ -1,9 +1,26 @@
-"""The one lockstep PPO training loop of sumo_grid.
+"""The one PPO training loop of sumo_grid: lockstep collection, learning beside it.
 
 IPPO (one learner per agent), the GRID generalist, the BC-initialised AIRL generator,
 KL-control fine-tuning and the specialists all train through ``train``: they differ only
 in the ``LearnerMap`` (who learns for whom), the initial policies and the rewards learnt
 from.
+
+Two schedules (``cfg.overlap``):
+
+- lockstep (``overlap=false``): collect rollout k with the weights of update k, learn on
+  it, repeat; the environments wait while the learner learns and the learner waits while
+  they step.
+- overlap (``overlap=true``): while a learner thread runs the PPO epochs on rollout k,
+  the environments collect rollout k + 1 with the weights before that update (one update
+  of policy lag, as in IMPALA/APPO and Sample Factory). PPO's ratio is taken against the
+  log-probabilities recorded at collection, so the lag enters as a slightly off-policy
+  batch, which the clipping bounds. The collector samples from a generator of its own
+  (``collection_generator``: seed and update only) and the learner thread alone draws from
+  the global generators, so a run is as deterministic as in lockstep; ``resume.pt`` also
+  holds the weights that collected the rollout not yet learnt from, which a resumed run
+  collects again. The relabelling hook and ``after_update`` run in the collecting thread
+  while no collection runs (before the learner starts, after it ends), so a hook may use
+  the pool (e.g. a learning-curve evaluation) and sees the batch of the update it labels.
 
 Entry point::
 
@@ -56,10 +73,12 @@ import os
 import shutil
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 from gymnasium import spaces
 from tqdm import tqdm
 
@@ -158,7 +177,7 @@ def train(cfg: Any, pool: EnvPool, folder: str | Path, *, seed: int, key: str,
                     spaces.Discrete(len(common.Action)), seed, init)
     ck_root, resume = folder / "checkpoints", folder / "resume.pt"
     kept = kept_checkpoints(cfg)
-    env_steps, rows = 0, []
+    env_steps, rows, behaviour = 0, [], None
     if resume.is_file():
         state = ckpt.load_weights(resume)
         if state.get("key") == key and state["updates_done"] <= cfg.updates:
@@ -167,6 +186,7 @@ def train(cfg: Any, pool: EnvPool, folder: str | Path, *, seed: int, key: str,
             if relabel is not None and hasattr(relabel, "load_state_dict") and "hook" in state:
                 relabel.load_state_dict(state["hook"])
             rows = _read_rows(folder / "updates.csv", cohort.updates_done)
+            behaviour = state.get("behaviour")
             log(f"resuming after update {cohort.updates_done} of {cfg.updates} ({resume})")
     if cohort.updates_done == 0:  # a fresh start: drop what another configuration left
         for stale in (ck_root, folder / "tensorboard", folder / "policies"):
@@ -186,11 +206,43 @@ def train(cfg: Any, pool: EnvPool, folder: str | Path, *, seed: int, key: str,
     run_steps = 0
     last: dict[str, dict[str, float]] = {}
     after = getattr(relabel, "after_update", None)
+    overlap = bool(getattr(cfg, "overlap", False))
+    if overlap and behaviour is not None:
+        # The rollout still to learn from is collected again by the weights that did.
+        cohort.stack.load_weights(behaviour)
+    learner_thread = ThreadPoolExecutor(1, thread_name_prefix="learner") if overlap else None
+    pending = None
     try:
         while cohort.updates_done < cfg.updates:
             t0 = time.perf_counter()
-            traj, stats, steps = cohort.collect(pool, cohort.updates_done)
-            losses, batches = cohort.learn(traj, relabel)
+            k = cohort.updates_done
+            if not overlap:
+                traj, stats, steps = cohort.collect(pool, k)
+                timing = dict(cohort.timing)
+                t_learn = time.perf_counter()
+                losses, batches = cohort.learn(traj, relabel)
+                timing["time/learn"] = time.perf_counter() - t_learn
+                behaviour = None
+            else:
+                timing = {}
+                if pending is None:  # the first update (of this run): nothing collected yet
+                    pending = cohort.collect(pool, k, collection_generator(seed, k))
+                    timing = dict(cohort.timing)
+                    cohort.stack.refresh()  # a resumed run: back to the learners' weights
+                traj, stats, steps = pending
+                relabelled = cohort.relabelled(traj, relabel)
+                batches = {name: b for name, (b, _) in relabelled.items()}
+                learning = learner_thread.submit(_timed, cohort.train_on, traj, relabelled)
+                pending = None
+                if k + 1 < cfg.updates:  # the next rollout, with the weights of update k
+                    pending = cohort.collect(pool, k + 1, collection_generator(seed, k + 1))
+                    timing = _add(timing, cohort.timing)
+                t_wait = time.perf_counter()
+                losses, learn_seconds = learning.result()
+                timing |= {"time/learn": learn_seconds,
+                           "time/learn_wait": time.perf_counter() - t_wait}
+                behaviour = cohort.stack.weights()  # what collected ``pending``
+                cohort.finish_update()
             hook_scalars = after(cohort.updates_done, batches, cohort.policies()) \
                 if after is not None else None
             env_steps += steps
@@ -207,7 +259,7 @@ def train(cfg: Any, pool: EnvPool, folder: str | Path, *, seed: int, key: str,
                 writer.add_scalar(f"hook/{tag}", float(value), env_steps)
             seconds = time.perf_counter() - t0
             row = {"update": k, "env_steps": env_steps, "seconds": seconds,
-                   **cohort.timing, "rss_learner_mb": rss_mb(os.getpid()),
+                   **_timing_columns(timing, overlap), "rss_learner_mb": rss_mb(os.getpid()),
                    "rss_workers_mb": float(sum(rss_mb(p) for p in pool.pids))}
             rows.append(row)
             for tag, value in row.items():
@@ -218,6 +270,8 @@ def train(cfg: Any, pool: EnvPool, folder: str | Path, *, seed: int, key: str,
             if k in kept:
                 save_checkpoint(k)
             state = cohort.state(key) | {"env_steps": env_steps}
+            if behaviour is not None:
+                state["behaviour"] = behaviour
             if relabel is not None and hasattr(relabel, "state_dict"):
                 state["hook"] = relabel.state_dict()
             ckpt.save_torch_atomic(resume, state)
@@ -225,6 +279,8 @@ def train(cfg: Any, pool: EnvPool, folder: str | Path, *, seed: int, key: str,
             bar.set_postfix({a: f"{last[a]['episode/return']:.1f}" for a in mapping.agents})
             bar.update()
     finally:
+        if learner_thread is not None:
+            learner_thread.shutdown(wait=True)
         bar.close()
         writer.close()
     seconds = time.perf_counter() - started
@@ -245,6 +301,35 @@ def train(cfg: Any, pool: EnvPool, folder: str | Path, *, seed: int, key: str,
             "checkpoints": ckpt.saved_updates(ck_root), "policies": finals,
             "learners": dict(mapping.pairs), "time_per_update": breakdown,
             "last_update": last}
+
+
+TIMING = ("time/policy", "time/env", "time/env_compute", "time/reset", "time/bookkeeping",
+          "time/collect", "time/learn")
+"""The per-update timing columns of ``updates.csv`` (seconds); an overlapped run adds
+``time/learn_wait``, the collector's wait for the learner after its rollout."""
+
+
+def collection_generator(seed: int, update: int) -> torch.Generator:
+    """The generator an overlapped run samples the actions of update ``update``'s rollout
+    from: it depends on (seed, update) only, so the rollout does not depend on what the
+    learner thread draws meanwhile, and a resumed run collects it again identically."""
+    state = np.random.SeedSequence([int(seed), int(update)]).generate_state(2, np.uint32)
+    return torch.Generator().manual_seed(int(state[0]) << 32 | int(state[1]))
+
+
+def _timed(fn: Callable[..., Any], *args: Any) -> tuple[Any, float]:
+    started = time.perf_counter()
+    return fn(*args), time.perf_counter() - started
+
+
+def _add(a: dict[str, float], b: dict[str, float]) -> dict[str, float]:
+    return {k: a.get(k, 0.0) + b.get(k, 0.0) for k in a.keys() | b.keys()}
+
+
+def _timing_columns(timing: dict[str, float], overlap: bool) -> dict[str, float]:
+    """``timing`` in the fixed column order (a part that did not run: 0 s)."""
+    keys = TIMING + (("time/learn_wait",) if overlap else ())
+    return {k: float(timing.get(k, 0.0)) for k in keys}
 
 
 def _csv(rows: list[dict[str, Any]]) -> str:
