@@ -17,6 +17,10 @@ rate, obs_scale, training reward) with ``n_steps`` decisions per environment per
 - ``inline + 1 worker``: two environments, the learner stepping one itself while a worker
   steps the other (``EnvPool(inline=True)``);
 - ``inline``: one environment stepped by the learner itself (no IPC at all);
+- ``... overlap``: the same placement with ``ippo.overlap=true`` (the next rollout is
+  collected while a learner thread learns from the last one);
+- ``4 workers``: four environments on however many cores there are (on 2 cores each
+  policy pass then serves twice the env steps; an update holds twice the samples);
 - ``highway 2 workers``: IPPO in the twin with two workers (``--highway-n-steps``: it is
   slower), and the twin env alone (``highway env``).
 
@@ -41,18 +45,23 @@ import tempfile
 import time
 from pathlib import Path
 
-SUMO_CONFIGS = {"2 workers": (2, False), "1 worker": (1, False),
-                "inline + 1 worker": (2, True), "inline": (1, True)}
-"""Name -> (environments, the learner steps environment 0 itself)."""
+SUMO_CONFIGS = {"2 workers": (2, False, False), "1 worker": (1, False, False),
+                "inline + 1 worker": (2, True, False), "inline": (1, True, False),
+                "2 workers overlap": (2, False, True), "1 worker overlap": (1, False, True),
+                "inline + 1 worker overlap": (2, True, True), "4 workers": (4, False, False),
+                "4 workers overlap": (4, False, True)}
+"""Name -> (environments, the learner steps environment 0 itself, ``ippo.overlap``)."""
 
 
-def default_run(simulator: str, updates: int, n_steps: int, n_envs: int):
+def default_run(simulator: str, updates: int, n_steps: int, n_envs: int,
+                overlap: bool = False):
     """The run config of ``budget=default`` on 4lane, IPPO resized for a benchmark."""
     from sumo_grid.run import compose
 
     return compose(["scenario=4lane", "budget=default", f"simulator={simulator}",
                     f"ippo.updates={updates}", f"ippo.n_steps={n_steps}",
-                    f"ippo.n_envs={n_envs}", "ippo.checkpoints=[]"])
+                    f"ippo.n_envs={n_envs}", "ippo.checkpoints=[]",
+                    f"ippo.overlap={str(overlap).lower()}"])
 
 
 def cpu_seconds(pid: int) -> float:
@@ -97,22 +106,28 @@ class _Clock:
 
 
 def ippo_rate(simulator: str, updates: int, n_steps: int, n_envs: int,
-              inline: bool = False) -> dict:
+              inline: bool = False, overlap: bool = False) -> dict:
     """Train a fresh IPPO population: env steps/s and CPU-seconds per env step over the
-    updates after the first, and the mean time breakdown per update."""
+    updates after the first, and the mean time breakdown per update. Overlapped, update k
+    collects rollout k + 1 and the last update collects nothing, so the rate counts the
+    updates after the first and before the last (each one rollout and one PPO update)."""
     from sumo_grid.envs.pool import EnvPool
     from sumo_grid.rl.training import train
     from sumo_grid.rollout.evaluation import env_spec
 
-    run = default_run(simulator, updates, n_steps, n_envs)
+    run = default_run(simulator, updates, n_steps, n_envs, overlap)
     spec = env_spec(run, run.ippo.duration)
     extra = {"inline": True} if inline else {}  # so that the two worker rows run on main too
     with tempfile.TemporaryDirectory() as tmp, EnvPool(spec, n_envs, **extra) as pool:
         clock = _Clock(pool.pids)
         out = train(run.ippo, pool, Path(tmp), seed=0, key=simulator, relabel=clock,
                     progress=False, log=lambda _: None)
-    (w0, c0), (w1, c1) = clock.marks[0], clock.marks[-1]
-    steps = (len(clock.marks) - 1) * n_steps * n_envs
+    marks = clock.marks[:-1] if overlap else clock.marks
+    if len(marks) < 2:
+        raise SystemExit(f"error: --updates {updates} leaves no update to time; "
+                         f"use --updates {4 if overlap else 3} or more")
+    (w0, c0), (w1, c1) = marks[0], marks[-1]
+    steps = (len(marks) - 1) * n_steps * n_envs
     return {"rate": steps / (w1 - w0), "cpu_per_step": (c1 - c0) / steps, "summary": out}
 
 
@@ -138,7 +153,8 @@ def main() -> None:
                         help="updates per configuration; the first is not counted")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--env-decisions", type=int, default=2000)
-    parser.add_argument("--configs", default=",".join(SUMO_CONFIGS),
+    parser.add_argument("--configs", default="2 workers,2 workers overlap,"
+                                             "inline + 1 worker,inline + 1 worker overlap",
                         help="the SUMO IPPO configurations to run, comma-separated "
                              "(``2 workers,1 worker`` runs on a pool without ``inline``)")
     args = parser.parse_args()
@@ -153,9 +169,9 @@ def main() -> None:
         plan = []
         if args.simulator in ("both", "sumo"):
             plan.append(("env", lambda: env_rate("sumo", args.env_decisions)))
-            plan += [(name, lambda n=n, i=i: ippo_rate("sumo", args.updates, args.n_steps,
-                                                        n, i))
-                     for name, (n, i) in configs.items()]
+            plan += [(name, lambda n=n, i=i, o=o: ippo_rate("sumo", args.updates,
+                                                             args.n_steps, n, i, o))
+                     for name, (n, i, o) in configs.items()]
         if args.simulator in ("both", "highway"):
             plan.append(("highway env", lambda: env_rate("highway",
                                                          max(50, args.env_decisions // 20))))
@@ -178,16 +194,22 @@ def main() -> None:
             continue
         keys = ("time/policy", "time/env_compute", "time/ipc", "time/reset",
                 "time/bookkeeping", "time/learn")
+        overlapped = "time/learn_wait" in runs[0]["summary"]["time_per_update"]
+        if overlapped:  # the learning runs beside the collection: only its wait adds
+            keys = (*keys[:-1], "time/learn_wait")
         per = []
         for r in runs:
             t = r["summary"]["time_per_update"]
+            total = t["time/collect"] + t["time/learn_wait" if overlapped else "time/learn"]
             per.append(t | {"time/ipc": t["time/env"] - t["time/env_compute"],
-                            "total": t["time/collect"] + t["time/learn"]})
+                            "total": total})
         total = statistics.median(p["total"] for p in per)
         parts = ", ".join(f"{k.split('/')[1]} {statistics.median(p[k] for p in per):.2f} s "
                           f"({100 * statistics.median(p[k] / p['total'] for p in per):.0f}%)"
                           for k in keys)
-        print(f"per update, {name}: {total:.2f} s = {parts}")
+        beside = (f"; learn {statistics.median(p['time/learn'] for p in per):.2f} s in the "
+                  "learner thread beside the collection") if overlapped else ""
+        print(f"per update, {name}: {total:.2f} s = {parts}{beside}")
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ configuration's r2_general beat ablation A's by at least 0.27 on every seed.
 import json
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -96,6 +97,30 @@ def test_stacked_seeds_equal_one_seed_fits():
         assert abs(alone.history[-1]["train/total"] - t.history[-1]["train/total"]) < 1e-5
     with pytest.raises(ValueError, match="only in their seed"):
         fit_seeds(data, [configs[0], load_preset("synthetic", [*over, "seed=3"])])
+
+
+def test_fits_in_two_processes_equal_fits_here():
+    """fit_in_processes (the grid stage's seeds and references, one process each) gives
+    bit for bit the fits that one process makes one after another; ``device=auto`` on a
+    machine without a GPU is the CPU fit, handed back on the CPU."""
+    from sumo_grid.grid.train import fit_general_only, fit_in_processes
+
+    over = [*REDUCED, "epochs=2", "general.hidden=16", "val_fraction=0.2", "threads=1"]
+    data = make_dataset(120, 0)[0]
+    configs = [load_preset("synthetic_recommended", [*over, f"seed={s}"]) for s in (0, 1)]
+    jobs = [(fit, (c,)) for c in configs] + [(fit_general_only, (data.r, configs[0]))]
+    apart = fit_in_processes(data, jobs, workers=2)
+    here = fit_in_processes(data, jobs, workers=1)
+    models = [(a.model if hasattr(a, "model") else a, h.model if hasattr(h, "model") else h)
+              for a, h in zip(apart, here, strict=True)]
+    for a, h in models:
+        for (k, v1), v2 in zip(a.state_dict().items(), h.state_dict().values(), strict=True):
+            assert torch.equal(v1, v2), k
+    assert apart[0].history == here[0].history and apart[0].history != apart[1].history
+    if not torch.cuda.is_available():
+        auto = fit(data, replace(configs[0], device="auto"))
+        assert next(auto.model.parameters()).device.type == "cpu"
+        assert auto.history == here[0].history
 
 
 def test_variants_in_two_processes_give_the_same_metrics(tmp_path: Path):

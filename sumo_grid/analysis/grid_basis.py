@@ -177,8 +177,8 @@ class BasisConfig:
     1024: ``general_hidden=1024`` runs the full paper-width set (README: its time)."""
     stacked: bool = True
     """Fit the seeds of a variant together (stacked weights, batched matmuls)."""
-    device: str = "cpu"
-    """torch device."""
+    device: str = "auto"
+    """torch device (``auto``: CUDA where present, else the CPU; grid.train.resolve_device)."""
     progress: bool = True
     """Show progress bars."""
     plots: bool = True

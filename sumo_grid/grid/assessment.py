@@ -16,7 +16,7 @@ from sumo_grid.grid.dataset import GridDataset
 from sumo_grid.grid.diagnostics import collision_gap, decompose, diagnose, lane_bias, pearson
 from sumo_grid.grid.fitted import FittedGrid
 from sumo_grid.grid.model import GridModel
-from sumo_grid.grid.train import fit, fit_general_only
+from sumo_grid.grid.train import fit, fit_general_only, fit_in_processes
 
 # Figures reported per seed, and which way is worse (for the "worst" over seeds).
 _LOWER_IS_WORSE = ("pearson_general", "pearson_reconstruction", "pearson_specific", "pearson_speed")
@@ -33,40 +33,48 @@ def assess(train: GridDataset, held: GridDataset, configs: list[GridConfig],
 
     With ``references`` the R_g network of the first config is also fitted alone to the
     true general reward (``ceiling``) and to R_p (``pooled``)."""
-    per_seed, fits = [], []
-    for gc in configs:
-        seed = gc.seed
-        fitted = fit(train, gc)
+    reference = replace(configs[0], log_dir=None)
+    jobs = [(fit, (gc,)) for gc in configs]
+    if references:  # fitted beside the seeds, in the same processes
+        jobs += [(fit_general_only, (train.rows["general_reward"].to_numpy(), reference)),
+                 (fit_general_only, (train.r, reference))]
+    done = fit_in_processes(train, jobs)
+    fits = done[:len(configs)]
+    per_seed = []
+    for gc, fitted in zip(configs, fits, strict=True):
         parts = decompose(fitted, held)
         mse = float(np.mean((parts["general"] + parts["specific"] - held.r) ** 2))
         figures = diagnose(fitted, held)
-        per_seed.append({"seed": seed, "epochs_run": len(fitted.history),
+        per_seed.append({"seed": gc.seed, "epochs_run": len(fitted.history),
                          "best_epoch": fitted.best_epoch, "held_out_mse": mse, **figures})
-        fits.append(fitted)
     best = int(np.argmin([r["held_out_mse"] for r in per_seed]))
     block = summarise(per_seed)
     block["kept_seed"] = configs[best].seed
     models: dict[str, GridModel] = {}
     if references:
-        figures, models = reference_figures(train, held, replace(configs[0], log_dir=None))
+        figures, models = reference_figures(train, held, reference, fitted=done[len(configs):])
         block.update(figures)
         block["targets"] = targets(block)
     block["per_seed"] = per_seed
     return block, fits[best], models
 
 
-def reference_figures(train: GridDataset, held: GridDataset, config: GridConfig
+def reference_figures(train: GridDataset, held: GridDataset, config: GridConfig,
+                      fitted: list[GridModel] | None = None
                       ) -> tuple[dict[str, Any], dict[str, GridModel]]:
     """The R_g network of ``config`` fitted alone to the true general reward (the
     ceiling: what any function of (s, a) of that size reaches) and to R_p without agent
     identity (pooled: the reward without disentangling), judged on ``held``; returns the
-    figures and the two models (``ceiling``, ``pooled``)."""
+    figures and the two models (``ceiling``, ``pooled``). ``fitted``: those two fits,
+    already made (``assess`` makes them beside the seeds)."""
     truth = held.rows["general_reward"].to_numpy(np.float64)
     crashed = held.rows["crashed"].to_numpy(bool)
     lane = held.rows["lane"].to_numpy()
-    ceiling = fit_general_only(train, train.rows["general_reward"].to_numpy(), config)
+    if fitted is None:
+        fitted = [fit_general_only(train, train.rows["general_reward"].to_numpy(), config),
+                  fit_general_only(train, train.r, config)]
+    ceiling, pooled_model = fitted
     c = decompose(ceiling, held)["general"]
-    pooled_model = fit_general_only(train, train.r, config)
     pooled = decompose(pooled_model, held)["general"]
     return {
         "ceiling_pearson_general": pearson(c, truth),

@@ -99,8 +99,10 @@ class GridConfig:
     against another process; 1 thread beat 2 in every row of benchmarks/grid_train.py
     under load). 0: the cores not busy when the fit starts (faster on an idle machine,
     but the result then depends on the machine's load)."""
-    device: str = "cpu"
-    """torch device to train on, e.g. cpu or cuda."""
+    device: str = "auto"
+    """torch device to train on: ``auto`` (CUDA where torch sees a GPU, else the CPU;
+    the fitted model is handed back on the CPU either way), or a torch device such as
+    ``cpu`` or ``cuda``. On a machine without a GPU ``auto`` is ``cpu``: the same fit."""
     progress: bool = True
     """Show a tqdm progress bar."""
     log_dir: str | None = None

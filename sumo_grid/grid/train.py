@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 import torch
@@ -101,16 +102,33 @@ def fit(data: GridDataset, config: GridConfig) -> FittedGrid:
     """
     device = _device(config)
     with torch_threads(config.threads):
-        return _fit(data, config, device)
+        fitted = _fit(data, config, device)
+    _hand_back(fitted.model, config)
+    return fitted
+
+
+def _hand_back(model: torch.nn.Module, config: GridConfig) -> None:
+    """A fit on ``device=auto`` returns its model on the CPU, where every user of a fitted
+    GRID (rewards, diagnostics, the model file) reads it, whichever device trained it."""
+    if config.device == "auto":
+        model.cpu()
 
 
 def _device(config: GridConfig) -> torch.device:
-    device = torch.device(config.device)
+    """The device of a fit: ``config.device``, with ``auto`` resolved (``resolve_device``)."""
+    device = resolve_device(config.device)
     if device.type == "cuda" and not torch.cuda.is_available():
         raise ValueError("config.device is cuda but torch sees no CUDA device")
     if config.stop_on not in ("reconstruction", "total"):
         raise ValueError(f"stop_on must be reconstruction or total; got {config.stop_on!r}")
     return device
+
+
+def resolve_device(name: str) -> torch.device:
+    """``auto``: CUDA where torch sees a GPU, else the CPU; any other name as torch reads it."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
 
 
 def busy_cores(window_s: float = 0.25) -> float:
@@ -314,6 +332,7 @@ def fit_general_only(data: GridDataset, target: np.ndarray, config: GridConfig) 
                     break
         if best_state is not None:
             model.load_state_dict(best_state)
+        _hand_back(model, config)
         return model.eval()
 
 
@@ -329,6 +348,44 @@ class _Objective(torch.nn.Module):
                 r: torch.Tensor) -> torch.Tensor:
         terms = loss_terms(self.model, _Batch(p=p, s=s, a=a, r=r), self.config)
         return torch.stack([terms[k] for k in (*LOSS_NAMES, "total")])
+
+
+_HELD: GridDataset | None = None
+"""The dataset of a ``fit_in_processes`` worker (sent once per process, not per fit)."""
+
+
+def _hold(data: GridDataset) -> None:
+    global _HELD
+    _HELD = data
+
+
+def _fit_held(fn: Callable[..., Any], args: tuple) -> Any:
+    return fn(_HELD, *args)
+
+
+def fit_in_processes(data: GridDataset, jobs: list[tuple[Callable[..., Any], tuple]],
+                     workers: int = 0) -> list[Any]:
+    """``fn(data, *args)`` for every ``(fn, args)`` of ``jobs`` (``fit``,
+    ``fit_general_only``; ``args`` ends with the ``GridConfig``), in up to ``workers``
+    processes (0: ``idle_cores()``); the results in the order of ``jobs``.
+
+    Each fit is the computation it is in this process: one torch thread, the same seeded
+    generators, so the results are bit-identical to running the jobs one after another
+    at ``threads=1`` (``tests/test_grid_stage.py``), and two fits on two idle cores take
+    the time of one. A job whose config asks for other than one thread, or a single
+    idle core, runs the jobs here, one after another. Processes are spawned (a fork of a
+    parent holding torch threads is unsafe) and get ``data`` once each."""
+    workers = max(1, min(len(jobs), workers or idle_cores()))
+    if workers == 1 or any(args[-1].threads != 1 for _, args in jobs):
+        return [fn(data, *args) for fn, args in jobs]
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    quiet = [(fn, (*args[:-1], replace(args[-1], progress=False))) for fn, args in jobs]
+    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"),
+                             initializer=_hold, initargs=(data,)) as pool:
+        futures = [pool.submit(_fit_held, fn, args) for fn, args in quiet]
+        return [f.result() for f in futures]
 
 
 def fit_seeds(datasets: list[GridDataset], configs: list[GridConfig]) -> list[FittedGrid]:
@@ -421,6 +478,7 @@ def fit_seeds(datasets: list[GridDataset], configs: list[GridConfig]) -> list[Fi
             model.eval()
             rescaling = Rescaling.fit(_general_on(model, b),
                                       tuple(first.rescale_percentiles))  # type: ignore[arg-type]
+            _hand_back(model, first)
             fitted.append(FittedGrid(model=model, rescaling=rescaling, history=histories[i],
                                      best_epoch=first.epochs - 1))
         return fitted
