@@ -3,6 +3,7 @@ and what a seeded reset costs, in decision steps.
 
     python benchmarks/env_throughput.py [--episodes 20] [--highway-steps 40] [--repeats 3]
                                         [--resets 20]
+    python benchmarks/env_throughput.py --profile 10   # where a decision's time goes
 
 One run on one machine measures:
 - ``sumo_env``: the SUMO ParallelEnv on 4lane, every agent IDLE, episodes from
@@ -39,6 +40,7 @@ import argparse
 import os
 import statistics
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -106,6 +108,40 @@ def same_episodes(episodes: int) -> dict[str, dict[str, float]]:
     env.close()
     return {"env": {"rate": steps / wall, "cpu": cpu / steps},
             "raw": {"rate": steps / raw_wall, "cpu": raw_cpu / steps}}
+
+
+def profile_env(episodes: int, top: int = 12) -> None:
+    """cProfile of the SUMO env's decision steps (IDLE, seeded episodes, resets not
+    profiled): per decision, the whole ``step``, libsumo's ``simulationStep`` inside it and
+    the rest (Python), then the ``top`` functions by own time. The profiler's own cost
+    falls on Python calls, so the Python share here is an upper bound."""
+    import cProfile
+    import pstats
+
+    env = sumo_grid.make_env(SCENARIO, seed=0)
+    profiler, steps = cProfile.Profile(), 0
+    for seed in range(episodes):
+        env.reset(seed=seed)
+        actions = dict.fromkeys(env.possible_agents, int(Action.IDLE))
+        profiler.enable()
+        while env.agents:
+            env.step({a: actions[a] for a in env.agents})
+            steps += 1
+        profiler.disable()
+    env.close()
+    stats = pstats.Stats(profiler)
+    entries = stats.stats  # (file, line, name) -> (calls, primitive, own, cumulative, callers)
+    step = sum(v[3] for k, v in entries.items() if k[2] == "step" and k[0].endswith("base.py"))
+    sim = sum(v[2] for k, v in entries.items() if "simulation_step" in k[2])
+    print(f"profile of {steps} decisions ({episodes} seeded episodes, IDLE): env.step "
+          f"{1000 * step / steps:.3f} ms per decision = libsumo simulationStep "
+          f"{1000 * sim / steps:.3f} ms ({100 * sim / step:.0f}%) + the rest "
+          f"{1000 * (step - sim) / steps:.3f} ms ({100 * (step - sim) / step:.0f}%)")
+    print(f"top {top} by own time (ms per decision, calls per decision, function):")
+    ranked = sorted(entries.items(), key=lambda kv: -kv[1][2])[:top]
+    for (file, line, name), (calls, _, own, _, _) in ranked:
+        where = f"{Path(file).parent.name}/{Path(file).name}:{line}" if line else "built-in"
+        print(f"  {1000 * own / steps:7.3f}  {calls / steps:6.1f}  {name} ({where})")
 
 
 def seeded_reset_seconds(resets: int) -> float:
@@ -256,7 +292,12 @@ def main() -> None:
     parser.add_argument("--highway-steps", type=int, default=40)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--resets", type=int, default=20)
+    parser.add_argument("--profile", type=int, default=0, metavar="EPISODES",
+                        help="only profile the env over this many seeded episodes")
     args = parser.parse_args()
+    if args.profile:
+        profile_env(args.profile)
+        return
     load0 = os.getloadavg()
     same_runs, env_runs, raw_runs, reset_costs = [], [], [], []
     subs: dict[str, list[float]] = {"none": [], "agents": [], "edge": []}

@@ -2,14 +2,16 @@
 for several training settings side by side (threads, batch size, learning rate).
 
     python benchmarks/grid_epoch.py [--rows 20000] [--epochs 8] [--repeats 2]
-        [--settings "threads=1;threads=2;batch_size=1024,lr=2e-4"]
+        [--settings "threads=1;threads=2;processes=2;batch_size=1024,lr=2e-4"]
 
 The ``driving`` preset (R_g 1024x4, R_s 64x4, q 128x2, batch 256, lr 1e-4) fitted with
 ``grid.train.fit`` on driving-shaped rows (25 state features, 5 actions, 3 agents) whose
 reward has structure to learn: a general part (a fixed random tanh network of the state
 and action), each agent's own part (a fixed random function of two state features) and
 noise (sd 0.05). Every setting (``;``-separated, each a comma-separated list of
-``GridConfig`` overrides on top of the preset) is fitted ``--repeats`` times, interleaved
+``GridConfig`` overrides on top of the preset; ``processes=K``: seeds 0..K-1 fitted at
+once in K processes, one thread each, as the grid stage fits its seeds and references,
+timed per fit) is fitted ``--repeats`` times, interleaved
 with the others; printed per setting: seconds per epoch (median [min-max] over repeats),
 its ratio to the first setting's (same repeat), the held-out reconstruction loss after the
 last epoch and the best held-out one (each the median over repeats; every repeat of a
@@ -26,6 +28,7 @@ import time
 import numpy as np
 
 from sumo_grid.grid import GridDataset, fit, load_preset
+from sumo_grid.grid.train import fit_in_processes
 
 
 def driving_rows(rows: int, seed: int = 0) -> GridDataset:
@@ -43,14 +46,21 @@ def driving_rows(rows: int, seed: int = 0) -> GridDataset:
 
 
 def one_fit(data: GridDataset, overrides: list[str], epochs: int) -> dict[str, float]:
-    """Fit once: seconds per epoch and the held-out reconstruction losses."""
-    cfg = load_preset("driving", [f"epochs={epochs}", "patience=null", "progress=false",
-                                  "device=cpu", *overrides])
+    """Fit once (``processes=K``: seeds 0..K-1 at once, ``fit_in_processes``): seconds
+    per epoch of one fit (the wall time over fits x epochs) and seed 0's held-out
+    reconstruction losses."""
+    processes = [int(o.split("=")[1]) for o in overrides if o.startswith("processes=")]
+    rest = [o for o in overrides if not o.startswith("processes=")]
+    k = processes[0] if processes else 1
+    cfgs = [load_preset("driving", [f"epochs={epochs}", "patience=null", "progress=false",
+                                    "device=cpu", *rest, f"seed={s}"]) for s in range(k)]
     start = time.perf_counter()
-    out = fit(data, cfg)
+    outs = fit_in_processes(data, [(fit, (c,)) for c in cfgs], workers=k) if processes \
+        else [fit(data, cfgs[0])]
     seconds = time.perf_counter() - start
-    val = [h["val/reconstruction"] for h in out.history]
-    return {"per_epoch": seconds / len(out.history), "last": val[-1], "best": min(val)}
+    val = [h["val/reconstruction"] for h in outs[0].history]
+    return {"per_epoch": seconds / (k * len(outs[0].history)), "last": val[-1],
+            "best": min(val)}
 
 
 def main() -> None:
@@ -59,8 +69,8 @@ def main() -> None:
     ap.add_argument("--rows", type=int, default=20000)
     ap.add_argument("--epochs", type=int, default=8)
     ap.add_argument("--repeats", type=int, default=2)
-    ap.add_argument("--settings", default="threads=1;threads=2;batch_size=1024,lr=2e-4;"
-                                          "threads=2,batch_size=1024,lr=2e-4")
+    ap.add_argument("--settings", default="threads=1;threads=2;processes=2;"
+                                          "batch_size=1024,lr=2e-4")
     args = ap.parse_args()
     settings = [[o for o in s.split(",") if o] for s in args.settings.split(";")]
     data = driving_rows(args.rows)
