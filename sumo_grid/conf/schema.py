@@ -64,7 +64,10 @@ class IppoConfig:
     """Collect the next rollout while the learner runs the PPO epochs on the last one (one
     update of policy lag, as in APPO; ``sumo_grid.rl.training``); false: lockstep, the
     environments wait while the learner learns. Every learner of the study (IPPO,
-    generalists, AIRL, fine-tuning) follows this setting."""
+    generalists, AIRL, fine-tuning) follows this setting. Off by default: with as many
+    environments as cores (the stages' placement) the learner thread takes its time from
+    the environments, and on 2 cores overlap measured no faster than lockstep
+    (``docs/results/ippo_throughput.md``); it pays with cores to spare."""
     checkpoints: list[int] = field(default_factory=lambda: [0, 1, 3, 10, 30, 100, 300, 1000])
     """Update counts after which every learner's weights are kept (0: the initial policy);
     counts above ``updates`` are ignored and the final update is always kept."""
