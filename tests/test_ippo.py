@@ -172,6 +172,37 @@ def test_overlap_learns_from_rollouts_of_the_previous_weights(traffic_pool, tmp_
                 assert not np.allclose(batch.log_probs, now.numpy(), atol=1e-5)
 
 
+def test_overlap_with_a_shared_learner_and_a_hook_that_uses_the_pool(traffic_pool, tmp_path):
+    """A shared learner (the generalists', AIRL's, fine-tuning's map), overlapped, with a
+    hook that steps the pool after every update as the fine-tuning curve does: the run
+    is deterministic and the hook's use of the pool does not disturb the collection."""
+    cfg = tiny(n_envs=2, updates=3, overlap=True, checkpoints=[])
+    agents = list(traffic_pool.possible_agents)
+
+    class PoolHook:
+        def __init__(self):
+            self.steps = []
+
+        def __call__(self, learner, batch):
+            assert learner == "all" and set(batch.agent) <= set(agents)
+            return batch.rewards
+
+        def after_update(self, update, batches, policies):
+            traffic_pool.reset({0: 999})
+            out = traffic_pool.step({0: dict.fromkeys(agents, 0)})
+            self.steps.append(len(out[0].rewards))
+
+    runs = []
+    for name in ("a", "b"):
+        hook = PoolHook()
+        out = training.train(cfg, traffic_pool, tmp_path / name, seed=1, key="k",
+                             learners=LearnerMap.shared(agents, "all"), relabel=hook,
+                             progress=False)
+        runs.append(load_policy(out["policies"]["all"]).module.state_dict())
+        assert hook.steps == [len(agents)] * cfg.updates
+    assert_same_weights({"all": runs[0]}, {"all": runs[1]})
+
+
 class CountingHook:
     """The identity relabelling, with an ``after_update`` step and resumable state."""
 
