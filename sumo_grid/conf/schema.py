@@ -66,8 +66,9 @@ class IppoConfig:
     environments wait while the learner learns. Every learner of the study (IPPO,
     generalists, AIRL, fine-tuning) follows this setting. Off by default: with as many
     environments as cores (the stages' placement) the learner thread takes its time from
-    the environments, and on 2 cores overlap measured no faster than lockstep
-    (``docs/results/ippo_throughput.md``); it pays with cores to spare."""
+    the environments: on 2 cores overlap measured no faster than lockstep, and its stale
+    rollouts learnt less per update over the first 8 (``docs/results/ippo_throughput.md``).
+    It can pay with cores to spare."""
     checkpoints: list[int] = field(default_factory=lambda: [0, 1, 3, 10, 30, 100, 300, 1000])
     """Update counts after which every learner's weights are kept (0: the initial policy);
     counts above ``updates`` are ignored and the final update is always kept."""
