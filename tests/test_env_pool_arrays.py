@@ -45,7 +45,7 @@ def test_array_answers_equal_the_dict_answers():
                 assert np.array_equal(out.obs[0, i], res.obs[a])
                 assert out.rewards[0, i] == res.rewards[a]
                 assert out.general[0, i] == info["general_reward"]
-                assert out.components[0, i].tolist() == [info["reward_components"][k]
+                assert out.components[0, i].tolist() == [info[f"rc_{k}"]
                                                          for k in REWARD_COMPONENTS]
                 assert out.lane[0, i] == info["lane"]
                 assert out.crashed[0, i] == info["crashed"]

@@ -17,7 +17,7 @@ COMPONENTS = {"high_speed": 0.5, "collision": 0.0, "lane_preference": 0.0,
 
 def info(lane: int, crashed: bool = False) -> dict:
     comps = dict(COMPONENTS, collision=float(crashed), high_speed=0.0 if crashed else 0.5)
-    return {"reward_components": comps, "crashed": crashed, "lane": lane}
+    return {**{f"rc_{k}": v for k, v in comps.items()}, "crashed": crashed, "lane": lane}
 
 
 def test_crash_step_counts_in_its_lane_like_the_metrics(scenario):

@@ -42,6 +42,11 @@ def pinned(scenario, lanes: list[int], x: float, prefs: list[str] | None = None)
     return dataclasses.replace(scenario, population=pop)
 
 
+def named(env, info: dict) -> dict:
+    """``info`` with its route codes read back as branch names (``env.route_names``)."""
+    return info | {k: env.route_names[info[k]] for k in ("route", "preferred_route")}
+
+
 def drive(scenario, sim: str, actions: list[int], **overrides) -> list[dict]:
     """agent_0's info after each action (IDLE once the sequence is used up, to the end)."""
     env = sumo_grid.make_env(scenario, sim, seed=0, **{"density": 0, **overrides})
@@ -52,7 +57,7 @@ def drive(scenario, sim: str, actions: list[int], **overrides) -> list[dict]:
             if "agent_0" not in env.agents:
                 break
             action = actions[t] if t < len(actions) else K
-            out.append(env.step({"agent_0": int(action)})[4]["agent_0"])
+            out.append(named(env, env.step({"agent_0": int(action)})[4]["agent_0"]))
         return out
     finally:
         env.close()
@@ -63,7 +68,7 @@ def both(scenario, actions, **overrides) -> dict[str, list[dict]]:
 
 
 def trace(infos: list[dict]) -> list[tuple]:
-    return [(i["lane"], i["route"], i["reward_components"]["route_preference"])
+    return [(i["lane"], i["route"], i["rc_route_preference"])
             for i in infos]
 
 
@@ -161,7 +166,8 @@ def test_route_component_paid_on_the_preferred_branch_only(exit_scenario, sim):
         for _ in range(15):
             infos = env.step({})[4]
             for a, info in infos.items():
-                rc = info["reward_components"]["route_preference"]
+                info = named(env, info)
+                rc = info["rc_route_preference"]
                 paid[a].append(rc)
                 seen[a].add(info["route"])
                 assert rc == float(info["on_preferred_route"])
@@ -208,7 +214,7 @@ def test_scripted_exit_reaches_the_ramp_in_traffic_and_idle_misses_it(exit_scena
             routes = []
             while env.agents:
                 infos = env.step({"agent_0": careful(env, change)})[4]
-                routes.append(infos["agent_0"]["route"])
+                routes.append(named(env, infos["agent_0"])["route"])
                 assert not infos["agent_0"]["crashed"]
             return routes
         finally:

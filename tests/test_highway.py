@@ -61,14 +61,14 @@ def test_infos_and_per_agent_rewards(scenario):
     assert set(obs) == set(env.possible_agents) == set(scenario.agent_names)
     obs, rewards, _, _, infos = env.step(dict.fromkeys(env.agents, int(common.Action.IDLE)))
     for agent, info in infos.items():
-        for key in ("reward_components", "general_reward", "specific_reward", "lane",
+        for key in ("rc_high_speed", "general_reward", "specific_reward", "lane",
                     "speed", "crashed"):
             assert key in info
         assert rewards[agent] == pytest.approx(info["general_reward"] + info["specific_reward"])
         state = env._states[agent]
         comps = common.reward_components(state.forward_speed, state.lane, False, False,
                                          env._specs[agent], env.scenario.reward)
-        assert info["reward_components"] == comps  # each agent's own, not agent_0's
+        assert common.components_of(info) == comps  # each agent's own, not agent_0's
         assert 0 <= info["lane"] < scenario.lanes
 
 
@@ -113,7 +113,7 @@ def test_crash_removes_both_vehicles_and_only_that_agent_leaves(scenario):
         if terms.get("agent_0"):
             break
     assert terms["agent_0"] and infos["agent_0"]["crashed"]
-    assert infos["agent_0"]["reward_components"] == {
+    assert common.components_of(infos["agent_0"]) == {
         "high_speed": 0.0, "collision": 1.0, "lane_preference": 0.0, "route_preference": 0.0,
         "headway": 0.0}
     assert rewards["agent_0"] == scenario.reward.collision

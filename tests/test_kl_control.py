@@ -39,8 +39,8 @@ class TablePrior:
 
 def info(lane: int, crashed: bool = False, general: float = 0.5) -> dict:
     return {"lane": lane, "general_reward": general,
-            "reward_components": {"high_speed": 0.5, "collision": float(crashed),
-                                  "lane_preference": 0.0, "route_preference": 0.0}}
+            "rc_high_speed": 0.5, "rc_collision": float(crashed),
+            "rc_lane_preference": 0.0, "rc_route_preference": 0.0}
 
 
 def test_kl_term_and_returns_match_a_hand_computation_on_two_steps():

@@ -121,7 +121,7 @@ def situation(pair, extra, step_reward: float, lane: int = 1, specific: float = 
     # The reward of the next decision, everything at constant speed and in lane centres.
     infos = {sim: env.step({"agent_0": int(Action.IDLE)})[4]["agent_0"]
              for sim, env in envs.items()}
-    assert infos["sumo"]["reward_components"] == infos["highway"]["reward_components"]
+    assert common.components_of(infos["sumo"]) == common.components_of(infos["highway"])
     assert infos["sumo"]["general_reward"] == infos["highway"]["general_reward"]
     assert infos["sumo"]["specific_reward"] == infos["highway"]["specific_reward"]
     assert infos["sumo"]["general_reward"] == pytest.approx(step_reward, abs=1e-6)
@@ -351,7 +351,7 @@ def test_headway_component_up_to_a_crash_in_both(pair):
         for _ in range(8):
             obs, rewards, terms, _, infos = env.step(dict.fromkeys(env.agents, 1))
             info = infos["agent_0"]
-            comps = info["reward_components"]
+            comps = common.components_of(info)
             if terms.get("agent_0"):
                 assert info["crashed"] and comps["headway"] == 0.0
                 assert rewards["agent_0"] == sc.reward.collision
@@ -376,8 +376,7 @@ def test_headway_component_in_traffic_matches_the_observation(sim):
             obs, _, terms, _, infos = env.step(dict.fromkeys(env.agents, int(Action.FASTER)))
             for agent, info in infos.items():
                 expected = 0.0 if terms[agent] else headway_by_hand(obs[agent], env.scenario)
-                assert info["reward_components"]["headway"] == pytest.approx(expected,
-                                                                            abs=1e-6)
+                assert info["rc_headway"] == pytest.approx(expected, abs=1e-6)
                 seen.append(expected)
         assert max(seen) > 0  # someone followed closely
     finally:

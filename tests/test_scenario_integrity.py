@@ -166,7 +166,7 @@ def test_route_is_the_branch_once_the_front_passes_the_split(sim):
                 if state.status != "alive":
                     continue
                 front = float(state.ego[0]) + half
-                assert (info["route"] != "") == (front >= split.x - 1e-6), (
+                assert (env.route_names[info["route"]] != "") == (front >= split.x - 1e-6), (
                     agent, info["step"], front, info["route"])
                 checked += 1
     finally:
@@ -214,7 +214,7 @@ def lanes_driven(path: Path, sim: str, steps: int) -> list[tuple[int, str]]:
             if "agent_0" not in env.agents:
                 break
             info = env.step({})[4]["agent_0"]
-            out.append((info["lane"], info["route"]))
+            out.append((info["lane"], env.route_names[info["route"]]))
     finally:
         env.close()
     return out
@@ -270,7 +270,7 @@ def test_two_edge_ramp_is_a_choice_of_route(corpus):
         routes, moved = [], []
         while "agent_0" in env.agents:
             _, _, _, truncs, infos = env.step({})
-            routes.append(infos["agent_0"]["route"])
+            routes.append(env.route_names[infos["agent_0"]["route"]])
             moved.append(infos["agent_0"]["speed"])
         assert infos["agent_0"]["left"] and truncs["agent_0"]
         assert routes[-1] == "ramp" and len(routes) < 50  # 1.05 km at 25 m/s

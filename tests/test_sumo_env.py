@@ -11,7 +11,7 @@ from traces import assert_same, random_trace
 import sumo_grid
 from sumo_grid.envs import common
 from sumo_grid.envs.common import Action
-from sumo_grid.envs.sumo_connection import SimulatorInUseError
+from sumo_grid.envs.sumo_connection import SimulatorFallbackWarning, SimulatorInUseError
 from sumo_grid.scenario.loader import SCENARIOS_DIR
 
 SHIPPED = sorted(p.stem for p in SCENARIOS_DIR.glob("*.xml") if "." not in p.stem)
@@ -134,8 +134,8 @@ def test_forced_rear_end_crashes(empty_road):
     rewards, terms, truncs, infos = run_until_done(env, Action.FASTER)
     info = infos["agent_0"]
     assert terms["agent_0"] and not truncs["agent_0"] and info["crashed"]
-    assert info["reward_components"]["collision"] == 1.0
-    assert info["reward_components"]["headway"] == 0.0  # a crash step pays only collision
+    assert info["rc_collision"] == 1.0
+    assert info["rc_headway"] == 0.0  # a crash step pays only collision
     assert rewards["agent_0"] == pytest.approx(env.scenario.reward.collision)
     assert env.agents == []
     assert "blocker" not in env.sim.conn.vehicle.getIDList()  # both removed
@@ -147,7 +147,7 @@ def test_forced_cut_in_crashes(empty_road):
     add_blocker(env, lane=2, ahead=1.0, speed=25.0)
     env.step({"agent_0": int(Action.IDLE)})  # the blocker is inserted alongside
     _, terms, _, infos = run_until_done(env, Action.LANE_LEFT, limit=1)
-    assert terms["agent_0"] and infos["agent_0"]["reward_components"]["collision"] == 1.0
+    assert terms["agent_0"] and infos["agent_0"]["rc_collision"] == 1.0
 
 
 def test_safe_driving_does_not_crash(empty_road):
@@ -165,15 +165,15 @@ def test_reward_components_and_split(empty_road):
     _, rewards, _, _, infos = env.step({"agent_0": int(Action.IDLE),
                                         "agent_1": int(Action.IDLE)})
     a0, a1 = infos["agent_0"], infos["agent_1"]
-    assert a0["reward_components"]["lane_preference"] == 1.0
-    assert a1["reward_components"]["lane_preference"] == 0.0
-    assert a0["reward_components"]["high_speed"] == pytest.approx(0.5)  # 25 m/s in [20, 30]
-    assert a0["reward_components"]["headway"] == 0.0  # agent_1 is beside, not ahead
+    assert a0["rc_lane_preference"] == 1.0
+    assert a1["rc_lane_preference"] == 0.0
+    assert a0["rc_high_speed"] == pytest.approx(0.5)  # 25 m/s in [20, 30]
+    assert a0["rc_headway"] == 0.0  # agent_1 is beside, not ahead
     assert rewards["agent_0"] == pytest.approx(0.5 + env.scenario.reward.lane_preference)
     _, rewards, _, _, infos = env.step({"agent_0": int(Action.FASTER),
                                         "agent_1": int(Action.LANE_LEFT)})
-    assert infos["agent_1"]["reward_components"]["lane_preference"] == 1.0
-    assert infos["agent_0"]["reward_components"]["high_speed"] == pytest.approx(1.0)
+    assert infos["agent_1"]["rc_lane_preference"] == 1.0
+    assert infos["agent_0"]["rc_high_speed"] == pytest.approx(1.0)
     for info, reward in ((infos[a], rewards[a]) for a in rewards):
         assert info["general_reward"] + info["specific_reward"] == pytest.approx(reward)
 
@@ -217,18 +217,35 @@ def test_rewards_add_up_in_traffic():
         for agent, reward in rewards.items():
             i = infos[agent]
             assert i["general_reward"] + i["specific_reward"] == pytest.approx(reward)
-            assert set(i["reward_components"]) == set(common.REWARD_COMPONENTS)
+            assert {k for k in i if k.startswith("rc_")} == {
+                f"rc_{k}" for k in common.REWARD_COMPONENTS}
 
 
 def test_second_libsumo_simulation_is_refused():
-    first = sumo_grid.make_env("4lane", seed=0, duration=2, warmup=0)
-    second = sumo_grid.make_env("4lane", seed=0, duration=2, warmup=0)
+    first = sumo_grid.make_env("4lane", seed=0, duration=2, warmup=0, backend="libsumo")
+    second = sumo_grid.make_env("4lane", seed=0, duration=2, warmup=0, backend="libsumo")
     try:
         first.reset(seed=0)
         with pytest.raises(SimulatorInUseError, match="one simulation per process"):
             second.reset(seed=0)
         first.close()
         second.reset(seed=0)  # fine once the first is closed
+    finally:
+        first.close()
+        second.close()
+
+
+def test_default_backend_runs_a_second_simulation_over_traci_with_one_warning():
+    first = sumo_grid.make_env("4lane", seed=0, duration=2, warmup=0)
+    second = sumo_grid.make_env("4lane", seed=0, duration=2, warmup=0)
+    try:
+        first.reset(seed=0)
+        with pytest.warns(SimulatorFallbackWarning, match="over TraCI") as caught:
+            obs, _ = second.reset(seed=0)
+            second.reset(seed=0)  # a reload of the same simulation: no second warning
+        assert len(caught) == 1
+        assert (first.sim.backend, second.sim.backend) == ("libsumo", "traci")
+        np.testing.assert_array_equal(obs["agent_0"], first.reset(seed=0)[0]["agent_0"])
     finally:
         first.close()
         second.close()

@@ -41,3 +41,24 @@ def test_ppo_trains_the_grouped_agents_deterministically(one_torch_thread):
         assert 40 <= row["agent_steps"] <= 120
         assert row["episodes"] >= 1 and row["agent_return_mean"] is not None
     assert torchrl_ppo.train(torchrl_ppo.parse_args(SMOKE)) == rows  # same seed, same run
+
+
+@pytest.mark.skipif(not HAVE_TORCHRL, reason='needs the torchrl extra: '
+                    'pip install "sumo_grid[torchrl]"')
+@pytest.mark.parametrize("simulator", ["sumo", "highway"])
+@pytest.mark.parametrize("name", ["4lane", "exit"])
+def test_torchrl_check_env_specs_passes_on_the_env_as_it_is(name, simulator):
+    """TorchRL's own check, no adapter: the infos are flat and numeric (route codes)."""
+    from torchrl.envs.libs.pettingzoo import PettingZooWrapper
+    from torchrl.envs.utils import check_env_specs
+
+    import sumo_grid
+
+    env = PettingZooWrapper(env=sumo_grid.parallel_env(name, simulator, duration=3),
+                            use_mask=True, categorical_actions=True, seed=0)
+    try:
+        check_env_specs(env)
+        info = env.observation_spec["agent", "info"]  # the wrapper groups agent_0.. as "agent"
+        assert {"rc_collision", "route", "preferred_route"} <= set(info.keys())
+    finally:
+        env.close()

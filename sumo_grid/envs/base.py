@@ -89,6 +89,8 @@ class DrivingEnv(ParallelEnv):
         self.possible_agents = list(scenario.agent_names)
         self.agents: list[str] = []
         self._specs = {a.name: a for a in scenario.population.agents}
+        self._route_names = common.route_names(scenario)
+        self._route_codes = {name: code for code, name in enumerate(self._route_names)}
         self._obs_space = common.observation_space(scenario)
         self._act_space = common.action_space()
         self._obs_spaces = {a: self._obs_space for a in self.possible_agents}
@@ -110,6 +112,12 @@ class DrivingEnv(ParallelEnv):
         self._states: dict[str, AgentState] = {}
         self._target_index: dict[str, int] = {}
         self._last_obs: dict[str, np.ndarray] = {}
+
+    @property
+    def route_names(self) -> tuple[str, ...]:
+        """The names of the infos' route codes: ``env.route_names[info["route"]]`` is the
+        branch taken at the split, "" before it or without one (``common.route_names``)."""
+        return self._route_names
 
     # PettingZoo requires the same space object on every call.
     def observation_space(self, agent: str) -> spaces.Box:
@@ -251,18 +259,25 @@ class DrivingEnv(ParallelEnv):
 
     def _info(self, agent: str, comps: dict[str, float] | None, reward: float,
               general: float, specific: float) -> dict[str, Any]:
+        """The agent's info: flat and numeric, so that array-minded clients (TorchRL's
+        ``PettingZooWrapper``) take it as it is. ``rc_<name>``: each reward component
+        (the recordings' column names); ``preferred_lane``: -1 for none; ``route`` and
+        ``preferred_route``: integer codes whose names are ``route_names[code]``."""
         state = self._states[agent]
+        spec = self._specs[agent]
+        comps = comps or dict.fromkeys(common.REWARD_COMPONENTS, 0.0)
         return {
-            "reward_components": comps or dict.fromkeys(common.REWARD_COMPONENTS, 0.0),
-            "general_reward": general,
-            "specific_reward": specific,
-            "reward": reward,
-            "lane": state.lane,
-            "preferred_lane": self._specs[agent].preferred_lane,
-            "route": state.route,
-            "preferred_route": " ".join(self._specs[agent].preferred_route),
-            "on_preferred_route": common.on_preferred_route(state.route, self._specs[agent]),
-            "speed": state.speed,
+            **{f"rc_{k}": float(comps[k]) for k in common.REWARD_COMPONENTS},
+            "general_reward": float(general),
+            "specific_reward": float(specific),
+            "reward": float(reward),
+            "lane": int(state.lane),
+            "preferred_lane": -1 if spec.preferred_lane is None else int(spec.preferred_lane),
+            "route": self._route_codes[state.route],
+            "preferred_route": self._route_codes[spec.preferred_route[0]
+                                                 if spec.preferred_route else ""],
+            "on_preferred_route": common.on_preferred_route(state.route, spec),
+            "speed": float(state.speed),
             "crashed": state.status == "crashed",
             "left": state.status == "left",
             "step": self._steps,

@@ -194,6 +194,24 @@ class KinematicsObserver:
         return out.astype(np.float32)
 
 
+# --- infos ------------------------------------------------------------------------------
+
+def components_of(info: dict[str, float]) -> dict[str, float]:
+    """The reward components of an agent's info (its flat ``rc_<name>`` entries), by name."""
+    return {k: float(info[f"rc_{k}"]) for k in REWARD_COMPONENTS}
+
+
+# --- routes, as the infos' integer codes ----------------------------------------------
+
+def route_names(scenario: Scenario) -> tuple[str, ...]:
+    """The names behind the infos' route codes (``info["route"]``, ``info["preferred_route"]``):
+    code 0 is "" (before the split, on a network without one, or no preference), code k
+    the k-th branch of the network's split in its order (``networks/exit``: mainline, ramp).
+    ``route_names(scenario)[code]`` reads a code back as the recordings write it."""
+    split = scenario.network.split
+    return ("", *(split.branches if split is not None else ()))
+
+
 # --- reward ------------------------------------------------------------------------------
 
 def on_preferred_route(route: str, agent: AgentSpec) -> bool:

@@ -106,7 +106,7 @@ class StepArrays:
     general: np.ndarray
     """(n, agents) float64: its general part (``info["general_reward"]``)."""
     components: np.ndarray
-    """(n, agents, len(REWARD_COMPONENTS)) float64 (``info["reward_components"]``)."""
+    """(n, agents, len(REWARD_COMPONENTS)) float64 (``info["rc_<name>"]``)."""
     lane: np.ndarray
     """(n, agents) int64 (``info["lane"]``)."""
     terminated: np.ndarray
@@ -172,10 +172,9 @@ class _Worker:
                 out.lane[w, i] = infos[agent]["lane"] if infos else -1
                 continue
             info = infos[agent]
-            comps = info["reward_components"]
             out.rewards[w, i] = rewards[agent]
             out.general[w, i] = info["general_reward"]
-            out.components[w, i] = [comps[k] for k in REWARD_COMPONENTS]
+            out.components[w, i] = [info[f"rc_{k}"] for k in REWARD_COMPONENTS]
             out.lane[w, i] = info["lane"]
             out.terminated[w, i] = term[agent]
             out.truncated[w, i] = trunc[agent]

@@ -93,7 +93,7 @@ class SumoEnv(DrivingEnv):
     simulator = "sumo"
 
     def __init__(self, scenario: Scenario, seed: int | None = None,
-                 render_mode: str | None = None, backend: str = "libsumo",
+                 render_mode: str | None = None, backend: str = "auto",
                  gui: bool = False) -> None:
         super().__init__(scenario, seed, render_mode)
         if gui and sys.platform.startswith("linux") and not (
@@ -103,7 +103,7 @@ class SumoEnv(DrivingEnv):
                 "gui=True opens sumo-gui, which needs a display, and neither DISPLAY nor "
                 "WAYLAND_DISPLAY is set. Fix: run in a desktop session or under xvfb-run, "
                 "or use render_mode='human' (the shared renderer's window, headless too)")
-        self.sim = Simulator("traci" if gui else backend, gui=gui)
+        self.sim = Simulator(backend, gui=gui)
         self._tmp = tempfile.TemporaryDirectory(prefix="sumo_grid_")
         routes = scenario.traffic.routes_file
         if routes is None:

@@ -4,6 +4,12 @@ libsumo runs SUMO inside this process and is fast, but holds one simulation per 
 is not thread safe (eclipse-sumo/sumo #7694, #14176). TraCI talks to a SUMO (or sumo-gui)
 subprocess over a socket: slower, but any number per process, and it can show the GUI.
 Both expose the same API (``conn.vehicle``, ``conn.simulation``, ``conn.simulationStep``).
+
+The default backend, ``auto``, is libsumo while this process has no other libsumo
+simulation open, and TraCI (with one ``SimulatorFallbackWarning``) for a second one, so
+that tools which build two environments side by side (PettingZoo's ``seed_test``,
+Gymnasium's ``check_env``) work unchanged; ``backend="libsumo"`` refuses the second one
+(``SimulatorInUseError``). Both backends give the same trajectories.
 """
 
 from __future__ import annotations
@@ -11,18 +17,23 @@ from __future__ import annotations
 import contextlib
 import itertools
 import os
+import warnings
 import weakref
 from typing import Any
 
 from sumo_grid.sumo_home import sumo_binary
 
-BACKENDS = ("libsumo", "traci")
+BACKENDS = ("auto", "libsumo", "traci")
 _labels = itertools.count()
 _libsumo_owner: weakref.ref | None = None
 
 
 class SimulatorInUseError(RuntimeError):
     """A second libsumo simulation was requested in a process that already runs one."""
+
+
+class SimulatorFallbackWarning(UserWarning):
+    """``backend="auto"`` ran a second simulation of this process over TraCI."""
 
 
 def _import_libsumo() -> Any:
@@ -56,12 +67,14 @@ class Simulator:
     path, so the seam costs nothing per call.
     """
 
-    def __init__(self, backend: str = "libsumo", gui: bool = False) -> None:
+    def __init__(self, backend: str = "auto", gui: bool = False) -> None:
         if backend not in BACKENDS:
             raise ValueError(f"backend={backend!r}; use one of {BACKENDS}")
-        if gui and backend != "traci":
+        if gui and backend == "libsumo":
             raise ValueError("the SUMO GUI needs backend='traci'")
-        self.backend = backend
+        self.requested = "traci" if gui else backend
+        self.backend = self.requested
+        """The backend in use ("auto" until the first start picks one)."""
         self.gui = gui
         self.conn: Any = None
         self._label: str | None = None
@@ -77,10 +90,18 @@ class Simulator:
             self.conn.load(args)
             return
         binary = sumo_binary("sumo-gui" if self.gui else "sumo")
+        global _libsumo_owner
+        owner = _libsumo_owner() if _libsumo_owner is not None else None
+        taken = owner is not None and owner is not self and owner.running
+        if self.requested == "auto":  # chosen afresh at each start, kept across reloads
+            self.backend = "traci" if taken else "libsumo"
+            if taken:
+                warnings.warn("another sumo_grid environment in this process holds libsumo's "
+                              "one simulation; this one runs SUMO over TraCI (same results, "
+                              "slower). Pass backend='traci' to choose it, or close the "
+                              "other first", SimulatorFallbackWarning, stacklevel=4)
         if self.backend == "libsumo":
-            global _libsumo_owner
-            owner = _libsumo_owner() if _libsumo_owner is not None else None
-            if owner is not None and owner is not self and owner.running:
+            if taken:
                 raise SimulatorInUseError(
                     "libsumo runs one simulation per process and another sumo_grid "
                     "environment in this process still has one open. Close it first "

@@ -25,40 +25,11 @@ GROUP = "agents"
 """TorchRL's name of the one group that holds every agent."""
 
 
-def numeric_infos(env: Any) -> Any:
-    """``env`` with each agent's ``info`` reduced to numbers (TorchRL turns infos into
-    tensors): nested dicts flattened to ``outer.inner``, strings (route names) dropped."""
-    from pettingzoo.utils import BaseParallelWrapper
-
-    def clean(infos: dict[str, dict[str, Any]]) -> dict[str, dict[str, float]]:
-        out = {}
-        for agent, info in infos.items():
-            row: dict[str, float] = {}
-            for key, value in info.items():
-                if isinstance(value, dict):
-                    row.update({f"{key}.{k}": float(v) for k, v in value.items()})
-                elif isinstance(value, int | float | bool):
-                    row[key] = float(value)
-            out[agent] = row
-        return out
-
-    class NumericInfos(BaseParallelWrapper):
-        def reset(self, seed: int | None = None, options: dict | None = None):
-            """The wrapped reset, with numeric infos."""
-            obs, infos = self.env.reset(seed=seed, options=options)
-            return obs, clean(infos)
-
-        def step(self, actions: dict[str, int]):
-            """The wrapped step, with numeric infos."""
-            obs, rewards, terms, truncs, infos = self.env.step(actions)
-            return obs, rewards, terms, truncs, clean(infos)
-
-    return NumericInfos(env)
-
-
 def make_env(scenario: str, simulator: str, seed: int, duration: float | None) -> Any:
     """The scenario's ParallelEnv as a TorchRL env: one group, dead agents masked, the
-    observation flattened per agent, the episode return summed per agent."""
+    observation flattened per agent, the episode return summed per agent. The env's infos
+    are flat and numeric, so the wrapper takes them as they are (TorchRL's own
+    ``check_env_specs`` passes on it)."""
     from torchrl.envs import Compose, FlattenObservation, RewardSum, TransformedEnv
     from torchrl.envs.libs.pettingzoo import PettingZooWrapper
     from torchrl.envs.utils import MarlGroupMapType
@@ -67,7 +38,7 @@ def make_env(scenario: str, simulator: str, seed: int, duration: float | None) -
 
     overrides = {} if duration is None else {"duration": duration}
     base = PettingZooWrapper(
-        env=numeric_infos(sumo_grid.parallel_env(scenario, simulator, **overrides)),
+        env=sumo_grid.parallel_env(scenario, simulator, **overrides),
         group_map=MarlGroupMapType.ALL_IN_ONE_GROUP, use_mask=True,
         categorical_actions=True, done_on_any=False, seed=seed)
     return TransformedEnv(base, Compose(

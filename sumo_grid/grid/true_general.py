@@ -4,7 +4,7 @@ Per transition, the weighted sum of the scenario's general components (``GENERAL
 
     true_general = sum_k coefficient_k * component_k,   k in GENERAL_COMPONENTS
 
-with the unweighted components the environment reports (``info["reward_components"]``,
+with the unweighted components the environment reports (``info["rc_<name>"]``,
 a recording's ``rc_*`` columns, a rollout batch's ``components``), then mapped onto the
 run's reward range by the same kind of map as GRID's R_g (``Rescaling``: the 1st and 99th
 percentiles of the true general reward over the grid stage's training rows go to the

@@ -130,9 +130,10 @@ class Cohort:
             for i in range(len(ws)):
                 w, k = int(ws[i]), int(ks[i])
                 reward, done = float(rewards[i]), bool(term[i] or trunc[i])
-                comp = dict(zip(REWARD_COMPONENTS, comps[i].tolist(), strict=True))
                 info = {"lane": int(lanes[i]), "general_reward": float(general[i]),
-                        "reward_components": comp, "crashed": bool(crashed[i])}
+                        "crashed": bool(crashed[i]),
+                        **{f"rc_{k}": v for k, v in zip(REWARD_COMPONENTS, comps[i].tolist(),
+                                                        strict=True)}}
                 traj[names[k]].add(w, self.agents[k], batch[i], acts[i], values[i], logps[i],
                                    reward, bool(term[i]), bool(trunc[i]), final[i],
                                    next_obs[i], info)

@@ -35,8 +35,8 @@ class EpisodeStats:
         """Count one transition; close the episode when ``done``."""
         self.ret += reward
         self.length += 1
-        for k, v in info["reward_components"].items():
-            self.components[k] += v
+        for k in REWARD_COMPONENTS:
+            self.components[k] += info[f"rc_{k}"]
         self.lanes[int(info["lane"])] += 1
         if done:
             self.returns.append(self.ret)

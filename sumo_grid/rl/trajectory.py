@@ -139,8 +139,7 @@ class Trajectories:
         info = info or {}
         s.lanes.append(int(info.get("lane", -1)))
         s.general.append(float(info.get("general_reward", 0.0)))
-        comps = info.get("reward_components", {})
-        s.components.append(tuple(float(comps.get(k, 0.0)) for k in REWARD_COMPONENTS))
+        s.components.append(tuple(float(info.get(f"rc_{k}", 0.0)) for k in REWARD_COMPONENTS))
         s.starts.append(s.next_start)
         s.next_start = bool(terminated or truncated)
 

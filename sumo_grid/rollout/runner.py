@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from sumo_grid.envs.base import DrivingEnv
-from sumo_grid.envs.common import REWARD_COMPONENTS
+from sumo_grid.envs.common import REWARD_COMPONENTS, route_names
 from sumo_grid.envs.pool import EnvPool, StepResult
 from sumo_grid.policies import Policy
 
@@ -47,20 +47,20 @@ def _as_pool(pool_or_env: EnvPool | LocalPool | DrivingEnv) -> EnvPool | LocalPo
     return LocalPool(pool_or_env) if isinstance(pool_or_env, DrivingEnv) else pool_or_env
 
 
-def _row(ep: dict[str, Any], agent: str, p: int, action: int, res: StepResult
-         ) -> dict[str, Any]:
+def _row(ep: dict[str, Any], agent: str, p: int, action: int, res: StepResult,
+         routes: tuple[str, ...]) -> dict[str, Any]:
     info = res.infos[agent]
-    comps = info["reward_components"]
-    preferred = info["preferred_lane"]
     return {
         "seed": ep["seed"], "episode": ep["index"], "t": ep["t"], "agent": agent, "p": p,
         "obs": np.asarray(ep["obs"][agent], dtype=np.float32).reshape(-1),
         "action": int(action), "reward": float(res.rewards[agent]),
         "general_reward": float(info["general_reward"]),
         "specific_reward": float(info["specific_reward"]),
-        **{f"rc_{k}": float(comps[k]) for k in REWARD_COMPONENTS},
-        "lane": int(info["lane"]), "preferred_lane": -1 if preferred is None else int(preferred),
-        "preferred_route": info["preferred_route"], "route": info["route"],
+        **{f"rc_{k}": float(info[f"rc_{k}"]) for k in REWARD_COMPONENTS},
+        "lane": int(info["lane"]), "preferred_lane": int(info["preferred_lane"]),
+        # The infos carry route codes; the recordings keep the names.
+        "preferred_route": routes[int(info["preferred_route"])],
+        "route": routes[int(info["route"])],
         "on_preferred_route": bool(info["on_preferred_route"]),
         "speed": float(info["speed"]), "crashed": bool(info["crashed"]),
         "terminated": bool(res.terminated[agent]), "truncated": bool(res.truncated[agent]),
@@ -95,6 +95,7 @@ def run_episodes(pool_or_env: EnvPool | LocalPool | DrivingEnv,
         else:
             groups.append((policies[agent], [agent]))
     index = {a: k for k, a in enumerate(agents)}
+    routes = route_names(pool.scenario)
     queue = list(enumerate(int(s) for s in seeds))
     running: dict[int, dict[str, Any]] = {}  # worker -> episode state
     done: dict[int, list[dict[str, Any]]] = {}
@@ -128,7 +129,8 @@ def run_episodes(pool_or_env: EnvPool | LocalPool | DrivingEnv,
         for w, res in results.items():
             ep = running[w]
             for agent in ep["alive"]:
-                ep["rows"].append(_row(ep, agent, index[agent], actions[w][agent], res))
+                ep["rows"].append(_row(ep, agent, index[agent], actions[w][agent], res,
+                                       routes))
             ep["t"] += 1
             ep["obs"] = res.obs
             ep["alive"] = [a for a in ep["alive"] if not (res.terminated[a] or res.truncated[a])]
