@@ -25,6 +25,7 @@ USAGE = """usage: sumo-grid [-m] [--cfg job] [key=value ...]   (or: python -m su
        sumo-grid validate FILE...       check scenario files without running them
        sumo-grid list                   the shipped scenarios and networks
        sumo-grid build-networks [NAME]  netconvert the plain-XML network sources (--help)
+       sumo-grid evaluate POLICY...     score policies in both simulators (--help)
 
 Runs the study's stages into out/<stage>/; a stage whose inputs have not changed is skipped.
 
@@ -299,15 +300,20 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-SUBCOMMANDS = ("validate", "list", "build-networks")
+SUBCOMMANDS = ("validate", "list", "build-networks", "evaluate")
 
 
 def subcommand(name: str, argv: list[str]) -> int:
-    """``sumo-grid validate|list|build-networks ...`` (``sumo_grid.authoring``)."""
+    """``sumo-grid validate|list|build-networks ...`` (``sumo_grid.authoring``) and
+    ``sumo-grid evaluate ...`` (``sumo_grid.evaluation_command``)."""
     from sumo_grid import authoring
     from sumo_grid.console import error_line
 
     try:
+        if name == "evaluate":
+            from sumo_grid import evaluation_command
+
+            return evaluation_command.main(argv)
         if name == "validate":
             return authoring.validate(argv)
         if name == "list":
@@ -325,14 +331,17 @@ def error_text(err: BaseException) -> str:
     """The CLI's one ``error:`` line for a failure (the exception's type named unless it is
     a usage, scenario, executor, artefact, run-lock or stale-upstream error, whose text
     says all)."""
+    from sumo_grid.evaluation_command import CommandError
     from sumo_grid.executor import ExecutorError
     from sumo_grid.integrity import ArtifactError
     from sumo_grid.pipeline import StaleUpstreamError
+    from sumo_grid.policies.source import PolicySourceError
     from sumo_grid.run_lock import RunLockedError
     from sumo_grid.scenario import ScenarioError
 
     plain = isinstance(err, ScenarioError | UsageError | ExecutorError | ArtifactError
-                       | RunLockedError | StaleUpstreamError)
+                       | RunLockedError | StaleUpstreamError | CommandError
+                       | PolicySourceError)
     kind = "" if plain else f"{type(err).__name__}: "
     return f"error: {kind}{' '.join(str(err).split())}"
 

@@ -159,6 +159,32 @@ def estimate(episodes: pd.DataFrame, figure: str, scenario,
     return within_run(episodes, figure, scenario, summary)
 
 
+def ratio_across(numerator: np.ndarray, denominator: np.ndarray) -> Estimate:
+    """mean(numerator) / mean(denominator) over paired units (the same seeds in two
+    simulators), with a percentile bootstrap 95% interval that resamples the pairs
+    (seeded ``SEED``, ``RESAMPLES``): a transfer ratio and how sure it is. Pairs with a
+    NaN are left out; no ratio where the denominator's mean is 0."""
+    a, b = np.asarray(numerator, dtype=float), np.asarray(denominator, dtype=float)
+    keep = np.isfinite(a) & np.isfinite(b)
+    a, b = a[keep], b[keep]
+    n = len(a)
+    if n == 0 or b.mean() == 0:
+        return Estimate(None, None, None, n, EPISODES)
+    ratio = float(a.mean() / b.mean())
+    if n == 1:
+        return Estimate(ratio, None, None, 1, EPISODES)
+
+    def statistic(x, y, axis=-1):
+        return x.mean(axis=axis) / y.mean(axis=axis)
+
+    with np.errstate(divide="ignore", invalid="ignore"):
+        res = stats.bootstrap((a, b), statistic, paired=True, vectorized=True,
+                              confidence_level=CONFIDENCE, method="percentile",
+                              n_resamples=RESAMPLES, rng=np.random.default_rng(SEED))
+    low, high = _clean(res.confidence_interval.low), _clean(res.confidence_interval.high)
+    return Estimate(ratio, low, high, n, EPISODES)
+
+
 def separated(a: Estimate, b: Estimate) -> int:
     """+1 where ``a``'s interval lies wholly above ``b``'s, -1 wholly below, 0 where they
     overlap or either has none (no ordering is called then)."""

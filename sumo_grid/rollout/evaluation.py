@@ -114,10 +114,13 @@ def team_rows(pool: Any, team: dict[str, Policy], seeds: Sequence[int], *,
 
 
 def evaluate_teams(pool: Any, teams: dict[str, dict[str, Policy]], seeds: Sequence[int], *,
-                   deterministic: bool) -> tuple[dict[str, dict[str, Any]], pd.DataFrame]:
+                   deterministic: bool, on_episode: Callable[[], None] | None = None
+                   ) -> tuple[dict[str, dict[str, Any]], pd.DataFrame]:
     """Run each team on ``seeds``: (``metrics.summarise`` per team, every team's
-    vehicle-episodes with a ``policy`` column naming the team)."""
-    frames = [team_episodes(pool, team, seeds, deterministic=deterministic).assign(policy=name)
+    vehicle-episodes with a ``policy`` column naming the team); ``on_episode`` is called
+    after each episode (a progress bar)."""
+    frames = [team_episodes(pool, team, seeds, deterministic=deterministic,
+                            on_episode=on_episode).assign(policy=name)
               for name, team in teams.items()]
     episodes = pd.concat(frames, ignore_index=True)
     summaries = {name: metrics.summarise(episodes[episodes["policy"] == name], pool.scenario)
