@@ -104,9 +104,9 @@ def _choices(text: str, allowed: Sequence[str], what: str) -> list[str]:
 
 
 def _name(text: str) -> str:
-    """A team's name in the tables: the folder's or file's name, or module:function."""
-    path = Path(text)
-    return path.stem if path.suffix == ".zip" else (path.name or text)
+    """A team's name in the tables: the argument as given (a trailing slash dropped), so
+    that policy folders of the same name in different runs stay apart."""
+    return text.rstrip("/") or text
 
 
 def teams_of(texts: list[str], scenario: Any) -> dict[str, dict[str, Any]]:
@@ -136,8 +136,7 @@ def teams_of(texts: list[str], scenario: Any) -> dict[str, dict[str, Any]]:
             continue
         name = _name(text)
         if name in teams:
-            raise CommandError(f"{text}: a second policy named {name!r}. Fix: give each "
-                               "policy once (rename a folder or file)")
+            raise CommandError(f"{text}: given twice. Fix: give each policy once")
         teams[name] = dict.fromkeys(agents, load(text))
     if pairs:
         missing = [a for a in agents if a not in pairs]

@@ -84,14 +84,14 @@ def test_policy_folder_zip_and_callable_in_both_simulators(folder, ppo_zip, tmp_
     # Every team, mode and simulator drove every agent on the same two seeds.
     for _, g in episodes.groupby(["team", "mode", "simulator"]):
         assert sorted(set(g["seed"])) == seeds and sorted(set(g["agent"])) == sorted(agents)
-    assert set(episodes["team"]) == {"mine", "ppo", "test_evaluate_command:faster"}
+    assert set(episodes["team"]) == {str(folder), str(ppo_zip), "test_evaluate_command:faster"}
     assert set(episodes["simulator"]) == {"sumo", "highway"}
     assert set(episodes["mode"]) == {"greedy", "sampled"}
     # The tables are the episodes' figures.
     table = pd.read_csv(out / "table.csv")
-    row = table[(table["team"] == "ppo") & (table["mode"] == "greedy")
+    row = table[(table["team"] == str(ppo_zip)) & (table["mode"] == "greedy")
                 & (table["simulator"] == "highway") & (table["agent"] == "all")].iloc[0]
-    mine = episodes[(episodes["team"] == "ppo") & (episodes["mode"] == "greedy")
+    mine = episodes[(episodes["team"] == str(ppo_zip)) & (episodes["mode"] == "greedy")
                     & (episodes["simulator"] == "highway")]
     assert row["return"] == pytest.approx(mine["return"].mean())
     assert row["crash_rate"] == pytest.approx(mine["crashed"].mean())

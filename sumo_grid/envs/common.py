@@ -206,8 +206,9 @@ def components_of(info: dict[str, float]) -> dict[str, float]:
 def route_names(scenario: Scenario) -> tuple[str, ...]:
     """The names behind the infos' route codes (``info["route"]``, ``info["preferred_route"]``):
     code 0 is "" (before the split, on a network without one, or no preference), code k
-    the k-th branch of the network's split in its order (``networks/exit``: mainline, ramp).
-    ``route_names(scenario)[code]`` reads a code back as the recordings write it."""
+    the k-th branch of the split in ``Split.branches`` order (``networks/exit``: 1 ramp,
+    2 mainline). ``route_names(scenario)[code]`` reads a code back as the recordings
+    write it."""
     split = scenario.network.split
     return ("", *(split.branches if split is not None else ()))
 
