@@ -225,13 +225,15 @@ def evaluate(req: Request) -> pd.DataFrame:
 
 
 def summaries(episodes: pd.DataFrame, scenario: Any) -> dict[str, Any]:
-    """``metrics.summarise`` per team, mode, simulator and agent (``all``: pooled)."""
+    """``metrics.summarise`` per team, mode, simulator and agent (``all``: pooled, where
+    there are several)."""
     from sumo_grid.rollout import metrics
 
     out: dict[str, Any] = {}
     for (team, mode, sim), g in episodes.groupby(["team", "mode", "simulator"], sort=False):
         here = out.setdefault(team, {}).setdefault(mode, {}).setdefault(sim, {})
-        here["all"] = metrics.summarise(g, scenario)
+        if g["agent"].nunique() > 1:  # one agent: its own row says it all
+            here["all"] = metrics.summarise(g, scenario)
         for agent, mine in g.groupby("agent", sort=True):
             here[str(agent)] = metrics.summarise(mine, scenario)
     return out
