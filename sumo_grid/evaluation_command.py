@@ -128,7 +128,7 @@ def teams_of(texts: list[str], scenario: Any) -> dict[str, dict[str, Any]]:
     pairs: dict[str, Any] = {}
     for text in texts:
         agent, sep, source = text.partition("=")
-        if sep and re.fullmatch(r"[A-Za-z_]\w*", agent):
+        if sep and re.fullmatch(r"[A-Za-z_]\w*", agent) and not Path(text).exists():
             if agent not in agents:
                 raise CommandError(f"{text}: {scenario.name} has no agent {agent!r}. Fix: name "
                                    f"its agents, {', '.join(agents)}")
