@@ -114,7 +114,8 @@ class KinematicsObserver:
     rows of absent vehicles are zeros. On a network with a split the ego's x is measured
     from the split, as highway-env's ExitObservation (exit-v0) measures it from the exit
     lane: negative before, positive after, so that a policy and GRID's rewards can tell
-    the exit lane from the ramp it becomes.
+    the exit lane from the ramp it becomes. On a network where an on-ramp's lane ends
+    (``merge``) it is measured from that end: how far the ramp's traffic has left.
     """
 
     def __init__(self, scenario: Scenario) -> None:
@@ -133,8 +134,9 @@ class KinematicsObserver:
         table = {"presence": 0, "x": 1, "y": 2, "vx": 3, "vy": 4}
         self._columns = [table[f] for f in obs.features]
         self._all_columns = self._columns == [0, 1, 2, 3, 4]
-        split = scenario.network.split
-        self._ego_x0 = split.x if split is not None else 0.0
+        net = scenario.network
+        self._ego_x0 = (net.split.x if net.split is not None
+                        else net.lane_end.x if net.lane_end is not None else 0.0)
 
     def observe(self, ego: np.ndarray, others: np.ndarray) -> np.ndarray:
         """Observation of a vehicle with state ``ego`` = (x, y, vx, vy) among ``others``.

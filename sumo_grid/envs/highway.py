@@ -75,6 +75,7 @@ straight lanes along +x), and for tests that put upstream vehicles on the road.
 from __future__ import annotations
 
 import bisect
+import itertools
 import math
 from typing import Any, ClassVar
 
@@ -86,7 +87,7 @@ from highway_env.road.road import LaneIndex, Road, RoadNetwork
 from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.controller import MDPVehicle
 from highway_env.vehicle.kinematics import Vehicle
-from highway_env.vehicle.objects import Landmark
+from highway_env.vehicle.objects import Landmark, Obstacle
 
 from sumo_grid.envs import common, placement
 from sumo_grid.envs.base import AgentState, Command, DrivingEnv
@@ -116,8 +117,13 @@ def check_representable(scenario: Scenario) -> None:
     net = scenario.network
     if net.straight:
         return
-    problem = _split_problem(net) if net.split is not None else None
-    if net.split is not None and problem is None:
+    if net.split is not None:
+        problem = _split_problem(net)
+    elif net.lane_end is not None:
+        problem = _chain_problem(net, scenario.population.route)
+    else:
+        problem = None
+    if (net.split is not None or net.lane_end is not None) and problem is None:
         return
     missing = problem or "; ".join(net.features) or "a network that is not one straight road"
     raise ScenarioError(
@@ -125,9 +131,27 @@ def check_representable(scenario: Scenario) -> None:
         f"simulator='highway' cannot represent network {net.net_file.name}: it has "
         f"{missing}; the twin builds one straight road of parallel lanes (highway-v0) or a "
         "trunk dividing into parallel straight branches that go on in the trunk's lanes "
-        "(exit-v0, straight), never an approximation",
+        "(exit-v0, straight), or a chain of straight edges on which an on-ramp's lane "
+        "ends (merge-v0, straight), never an approximation",
         "run this scenario with simulator='sumo', or give it a network of one of those "
-        "two kinds (networks/4lane, networks/exit)")
+        "three kinds (networks/4lane, networks/exit, networks/merge)")
+
+
+def _chain_problem(net: Network, route: tuple[str, ...]) -> str | None:
+    """Why a network with a lane end is not a chain of straight edges along the route, on
+    one lane grid, with barriers on the route's first edge only; None when it is."""
+    if not net.lane_geometry:
+        return "lanes that are not straight west-to-east lines on one lane grid"
+    if set(net.edges) != set(route):
+        return "edges beside the population's route"
+    x = 0.0
+    for edge in route:
+        if any(abs(x0 - x) > 1e-3 for x0, _, _ in net.lane_geometry[edge]):
+            return f"edge {edge!r} not starting where the one before it ends"
+        x = net.lane_geometry[edge][0][1]
+    if any(edge != route[0] for edge in net.barriers):
+        return "a barrier between lanes beyond the route's first edge"
+    return None
 
 
 def _split_problem(net: Network) -> str | None:
@@ -236,6 +260,48 @@ class SplitRoadNetwork(RoadNetwork):
                 self.add_lane(*key, StraightLane([x0, common_y], [end, common_y],
                                                  width=net.lane_width, line_types=line_types,
                                                  speed_limit=speed_limit))
+
+
+class ChainRoadNetwork(RoadNetwork):
+    """A chain of straight edges (``networks/merge``): SUMO's lanes as highway-env
+    ``StraightLane``s in the common frame, highway-env index 0 = the leftmost lane of its
+    edge.
+
+    Edge i runs from node ``str(i)`` to ``str(i + 1)``; lanes a barrier parts from the
+    edge's leftmost ones (the on-ramp beside the approach) form an edge of their own, from
+    node ``"i.s"`` (s: its first SUMO lane), so that neither upstream's lane changes nor
+    ours cross the barrier (merge-v0 builds its ramp as edges of its own too). At an edge's
+    end upstream's ``next_lane`` takes the next edge's lane closest to the lane's centre
+    line: the lane of the same scenario number, the one SUMO's connections lead onto. The
+    last edge runs on past its end by ``extra`` metres (as the straight road does).
+    """
+
+    def __init__(self, net: Network, route: tuple[str, ...], extra: float,
+                 speed_limit: float = SPEED_LIMIT) -> None:
+        super().__init__()
+        self.keys: dict[tuple[str, int], tuple[str, str]] = {}
+        """(SUMO edge, SUMO lane) -> highway-env edge."""
+        self.ranges: dict[tuple[str, str], tuple[int, int]] = {}
+        """highway-env edge -> its scenario lanes (first, end)."""
+        for i, edge in enumerate(route):
+            rows = net.lane_geometry[edge]
+            cuts = [0, *(k + 1 for k in net.barriers.get(edge, ())), len(rows)]
+            offset = net.lane_offset.get(edge, 0)
+            for lo, hi in itertools.pairwise(cuts):
+                key = (str(i) if hi == len(rows) else f"{i}.{lo}", str(i + 1))
+                self.ranges[key] = (lo + offset, hi + offset)
+                for j in range(hi - lo):  # highway-env order: from the left
+                    x0, x1, y = rows[hi - 1 - j]
+                    self.keys[(edge, hi - 1 - j)] = key
+                    end = x1 + (extra if i == len(route) - 1 else 0.0)
+                    line_types = (LineType.CONTINUOUS_LINE if j == 0 else LineType.STRIPED,
+                                  LineType.CONTINUOUS_LINE if j == hi - lo - 1
+                                  else LineType.NONE)
+                    common_y = net.left_lane_y - y
+                    self.add_lane(*key, StraightLane([x0, common_y], [end, common_y],
+                                                     width=net.lane_width,
+                                                     line_types=line_types,
+                                                     speed_limit=speed_limit))
 
 
 class TwinRoad(Road):
@@ -374,6 +440,7 @@ class _Core(UpstreamHighwayEnv):
         traffic = traffic(lanes) if traffic is not None else None
         self.road = TwinRoad(self.twin.network, np_random=self.np_random,
                              record_history=self.config["show_trajectories"], traffic=traffic)
+        self.twin._lane_end_obstacle(self.road)
 
     def _create_vehicles(self) -> None:
         self.controlled_vehicles = self.twin._populate(self.road)
@@ -407,12 +474,12 @@ class HighwayEnv(DrivingEnv):
                              "the road splits)")
         check_representable(scenario)
         if traffic == "auto":
-            traffic = "compiled" if scenario.network.split is None else "upstream"
-        elif traffic in ("compiled", "batched") and scenario.network.split is not None:
-            raise ValueError(f"traffic={traffic!r} drives parallel straight lanes only, and "
-                             f"{scenario.network.net_file.name} splits at "
-                             f"{scenario.network.split.trunk!r}; use traffic='upstream' or "
-                             "'auto'")
+            traffic = "compiled" if scenario.network.straight else "upstream"
+        elif traffic in ("compiled", "batched") and not scenario.network.straight:
+            raise ValueError(f"traffic={traffic!r} drives one straight road of parallel lanes "
+                             f"only, and {scenario.network.net_file.name} has "
+                             f"{'; '.join(scenario.network.features)}; use traffic='upstream' "
+                             "or 'auto'")
         self.traffic = traffic
         super().__init__(scenario, seed, render_mode)
         timing = scenario.timing
@@ -421,9 +488,13 @@ class HighwayEnv(DrivingEnv):
         # no lane ends under anyone; vehicles beyond the route end are removed anyway.
         road_length = self.length + scenario.population.vtype.max_speed * timing.duration + 100
         net = scenario.network
-        if net.split is None:
-            self.network: RoadNetwork = StraightRoadNetwork(scenario.lanes, net.lane_width,
-                                                            road_length)
+        self._chain = net.lane_end is not None
+        if self._chain:
+            self.network: RoadNetwork = ChainRoadNetwork(net, scenario.population.route,
+                                                         road_length - self.length)
+            keys = {}
+        elif net.split is None:
+            self.network = StraightRoadNetwork(scenario.lanes, net.lane_width, road_length)
             keys = {scenario.population.route[0]: NODES}
         else:
             self.network = SplitRoadNetwork(net, road_length - self.length)
@@ -433,6 +504,9 @@ class HighwayEnv(DrivingEnv):
         self._edges = {key: edge for edge, key in keys.items()}
         self._ranges = {key: net.scenario_lanes(e) if net.split else (0, scenario.lanes)
                         for e, key in keys.items()}
+        if self._chain:
+            self._edges = {key: edge for (edge, _), key in self.network.keys.items()}
+            self._ranges = dict(self.network.ranges)
         self._branches = set(net.split.branches) if net.split else set()
         self._dt = timing.step_length
         self._vehicles: dict[str, MDPVehicle] = {}
@@ -442,6 +516,23 @@ class HighwayEnv(DrivingEnv):
         # from highway-env's viewer.
         self.core = _Core(self, self._config(), None)
         self._building = False
+
+    def _key(self, edge: str, lane: int) -> tuple[str, str]:
+        """highway-env edge of scenario lane ``lane`` of SUMO edge ``edge``."""
+        if self._chain:
+            offset = self.scenario.network.lane_offset.get(edge, 0)
+            return self.network.keys[(edge, lane - offset)]
+        return self._keys[edge]
+
+    def _edge_at(self, front: float, route: tuple[str, ...]) -> str:
+        """The SUMO edge of ``route`` that a front ``front`` m along it is on (SUMO's rule:
+        the next edge once the front has passed an edge's end)."""
+        lengths = self.scenario.network.edge_lengths
+        for edge in route[:-1]:
+            if front <= lengths[edge]:
+                return edge
+            front -= lengths[edge]
+        return route[-1]
 
     def _lane_index(self, edge: tuple[str, str], lane: int) -> LaneIndex:
         """highway-env index of scenario lane ``lane`` on highway-env edge ``edge``."""
@@ -532,7 +623,7 @@ class HighwayEnv(DrivingEnv):
         agents = []
         for agent in self.possible_agents:
             lane, front = spots[agent]
-            index = self._lane_index(self._keys[pop.route[0]], lane)
+            index = self._lane_index(self._key(pop.route[0], lane), lane)
             position = self.network.get_lane(index).position(front - vt.length / 2, 0)
             vehicle = MDPVehicle(road, position, heading=0.0, speed=pop.initial_speed,
                                  target_lane_index=index, target_speed=pop.initial_speed,
@@ -544,6 +635,22 @@ class HighwayEnv(DrivingEnv):
         road.vehicles[:0] = agents
         return agents
 
+    def _lane_end_obstacle(self, road: TwinRoad) -> None:
+        """Where lanes end (merge-v0's obstacle), a standing object just past the end of
+        each, which the background's IDM brakes for and MOBIL will not change in front
+        of; it takes part in no collision (an agent's crash there is ``_sweep``'s rule,
+        the same as SUMO's), and the lanes are ``forbidden``: no background changes into
+        them (SUMO's drivers bound for the mainline do not either)."""
+        end = self.scenario.network.lane_end
+        if end is None:
+            return
+        for lane in end.lanes:
+            stretch = self.network.get_lane(self._lane_index(self._key(end.edge, lane), lane))
+            stretch.forbidden = True
+            obstacle = Obstacle(road, stretch.position(stretch.length + Vehicle.LENGTH / 2, 0))
+            obstacle.collidable = False
+            road.objects.append(obstacle)
+
     def _shape(self, vehicle: MDPVehicle) -> None:
         vt = self.scenario.population.vtype
         if (vt.length, vt.width, vt.max_speed) != (Vehicle.LENGTH, Vehicle.WIDTH,
@@ -553,11 +660,20 @@ class HighwayEnv(DrivingEnv):
 
     def _background_vehicle(self, road: TwinRoad, p: placement.Placed) -> IDMVehicle:
         """An IDM/MOBIL vehicle at a laid-out spot, driving at its desired speed."""
-        lane = self.network.get_lane(self._lane_index(self._keys[self.scenario.traffic.route[0]],
-                                                      p.lane))
-        vehicle = IDMVehicle(road, lane.position(p.front - Vehicle.LENGTH / 2, 0),
+        route = self.scenario.traffic.route
+        key = self._key(self._edge_at(p.front, route), p.lane)
+        lane = self.network.get_lane(self._lane_index(key, p.lane))
+        vehicle = IDMVehicle(road, lane.position(p.front - Vehicle.LENGTH / 2
+                                                 - float(lane.start[0]), 0),
                              heading=0.0, speed=p.speed, target_speed=p.speed)
         vehicle.check_collisions = False  # SUMO's background does not crash either
+        end = self.scenario.network.lane_end
+        if end is not None and p.lane in end.lanes:
+            # Bound for the lane beside the end: MOBIL's lane changes for a planned lane
+            # (upstream's route), as SUMO's strategic changes leave the ending lane.
+            into = max(end.lanes) + 1
+            target = self._lane_index(self._key(end.edge, into), into)
+            vehicle.route = ([(*key, None)] if key != target[:2] else []) + [target]
         return vehicle
 
     # --- one decision ------------------------------------------------------------------
@@ -568,19 +684,25 @@ class HighwayEnv(DrivingEnv):
             if cmd.lane_changed:
                 # On the edge it drives: before the split, the new lane's branch is the one
                 # upstream's next_lane takes at the trunk's end (SplitRoadNetwork).
-                vehicle.target_lane_index = self._lane_index(self._on_edge(vehicle),
-                                                             cmd.lane)
+                vehicle.target_lane_index = self._lane_index(
+                    self._on_edge(vehicle, cmd.lane if self._chain else None), cmd.lane)
             if cmd.speed_changed:
                 vehicle.speed_index = self._target_index[agent]
                 vehicle.target_speed = cmd.speed
 
-    def _on_edge(self, vehicle: MDPVehicle) -> tuple[str, str]:
+    def _on_edge(self, vehicle: MDPVehicle, lane: int | None = None) -> tuple[str, str]:
         """The highway-env edge ``vehicle`` is on by SUMO's rule: the trunk until its front
         passes the split, then the branch its target lane leads onto. (Upstream's
         ``follow_road`` switches the target lane when the centre is 2.5 m before a lane's
         end, at the next ``act``: one decision late for a vehicle that got there in the
         last substep, and not at the front for a vehicle of another length.)"""
         key = vehicle.target_lane_index[:2]
+        if self._chain:
+            front = float(vehicle.position[0]) + vehicle.LENGTH / 2
+            edge = self._edge_at(front, self.scenario.population.route)
+            lane = self._scenario_lane(vehicle.target_lane_index) if lane is None else lane
+            offset = self.scenario.network.lane_offset.get(edge, 0)
+            return self.network.keys.get((edge, lane - offset), key)
         if not self._branches:
             return key
         split = self.scenario.network.split
@@ -605,6 +727,14 @@ class HighwayEnv(DrivingEnv):
         end = self.length
         if road.traffic is not None:
             road.traffic.sweep(end)
+        lane_end = self.scenario.network.lane_end
+        if lane_end is not None:  # into the end of its lane: a crash, as in SUMO
+            for agent, v in self._vehicles.items():
+                if (agent not in self._gone and not v.crashed
+                        and float(v.position[0]) + v.LENGTH / 2 >= lane_end.x
+                        and self._scenario_lane(v.target_lane_index) in lane_end.lanes
+                        and self._edges[v.target_lane_index[:2]] == lane_end.edge):
+                    v.crashed = True
         if not any(v.crashed or v.position[0] + v.LENGTH / 2 >= end for v in road.vehicles):
             return
         keep = []
@@ -641,7 +771,7 @@ class HighwayEnv(DrivingEnv):
             i = index[id(vehicle)]
             lane = self._scenario_lane(vehicle.target_lane_index)
             edge = self._on_edge(vehicle)
-            if edge != NODES and vehicle.target_lane_index[:2] == NODES:
+            if not self._chain and edge != NODES and vehicle.target_lane_index[:2] == NODES:
                 # Past the split: onto the branch now, as upstream's next act would.
                 vehicle.target_lane_index = self._lane_index(edge, lane)
             states[agent] = AgentState(
@@ -651,7 +781,8 @@ class HighwayEnv(DrivingEnv):
                 forward_speed=float(vehicle.speed * np.cos(vehicle.heading)),
                 # The branch once the front has passed the split, as in SUMO.
                 route=self._edges[edge] if self._edges[edge] in self._branches else "",
-                lane_range=self._ranges[edge] if self._branches else None,
+                lane_range=(self.scenario.network.lane_range(self._edges[edge], lane)
+                            if self._branches or self._chain else None),
             )
         return states
 

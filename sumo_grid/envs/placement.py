@@ -38,23 +38,31 @@ class Placed:
 def background_layout(scenario: Scenario, rng: np.random.Generator) -> list[Placed]:
     """``traffic.vehicles`` background vehicles along the traffic route, jittered evenly.
 
-    Each vehicle picks a lane uniformly; the m vehicles of a lane sit one per m-th of the
+    Each vehicle picks a lane uniformly (by the lane's length where a lane ends on the
+    route, ``Network.lane_extent``); the m vehicles of a lane sit one per m-th of the
     route, at most a quarter gap off centre (never closer than half a gap, so nobody starts
     inside another's IDM safety distance at 4lane's density), with desired speeds uniform in
     [speed_min, speed_max]. Sorted by position.
     """
     tr = scenario.traffic
-    lanes = scenario.network.route_lanes(tr.route)
-    length = scenario.network.route_length(tr.route)
+    net = scenario.network
+    lanes = net.route_lanes(tr.route)
+    extents = [net.lane_extent(tr.route, k) for k in range(lanes)]
     if tr.vehicles <= 0:
         return []
-    per_lane = np.bincount(rng.integers(lanes, size=tr.vehicles), minlength=lanes)
+    if len(set(extents)) == 1:
+        choice = rng.integers(lanes, size=tr.vehicles)
+    else:  # a lane that ends (an on-ramp's) takes vehicles by its length
+        metres = np.array([b - a for a, b in extents])
+        choice = rng.choice(lanes, size=tr.vehicles, p=metres / metres.sum())
+    per_lane = np.bincount(choice, minlength=lanes)
     out = []
     for lane, m in enumerate(per_lane):
         if m == 0:
             continue
-        gap = length / m
-        fronts = gap * (np.arange(m) + 0.5) + rng.uniform(-0.25, 0.25, m) * gap
+        start, end = extents[lane]
+        gap = (end - start) / m
+        fronts = start + gap * (np.arange(m) + 0.5) + rng.uniform(-0.25, 0.25, m) * gap
         speeds = rng.uniform(tr.speed_min, tr.speed_max, m)
         out += [Placed(lane, float(x), float(v)) for x, v in zip(fronts, speeds, strict=True)]
     out.sort(key=lambda p: p.front)

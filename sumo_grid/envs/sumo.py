@@ -136,7 +136,10 @@ class SumoEnv(DrivingEnv):
         self._split = net.split
         self._offset = net.lane_offset
         self._internal = net.internal
-        self._ranges = {e: net.scenario_lanes(e) for e in net.edges} if net.split else {}
+        # Lanes an agent may change to (AgentState.lane_range): the edge's, up to its
+        # barriers; None on one straight road, where every lane is open.
+        self._ranged = not net.straight
+        self._lane_end = net.lane_end
         self._edge: dict[str, str] = {}  # the edge each agent was on at the last decision
         self._branch: dict[str, str] = {}  # the branch each agent's route now ends with
 
@@ -242,8 +245,9 @@ class SumoEnv(DrivingEnv):
             # The laid-out background goes on by the lane it starts in (SUMO's lane-change
             # model then keeps it on a lane of its route); the twin's does the same.
             branch = f".{self._split.branch_of(p.lane)}" if self._split else ""
+            lane = p.lane - self._offset.get(edge, 0)  # scenario lane -> the edge's SUMO lane
             conn.vehicle.add(vid, f"{BACKGROUND_ROUTE}{k}{branch}", typeID=vtype, depart="now",
-                             departLane=str(p.lane), departPos=f"{pos:.3f}",
+                             departLane=str(lane), departPos=f"{pos:.3f}",
                              departSpeed=f"{p.speed:.3f}")
             conn.vehicle.setSpeedFactor(vid, p.speed / speeds[edge])
 
@@ -319,6 +323,8 @@ class SumoEnv(DrivingEnv):
                 edge = self._edge.get(agent, "")
                 if self._split and edge in self.scenario.population.route:
                     self._follow_lane(agent, vid, edge, cmd.lane)
+                elif self._lane_end is not None and edge == self._lane_end.edge:
+                    self._change_before_end(agent, vid, edge, cmd.lane)
                 vehicle.changeLane(vid, cmd.lane - self._offset.get(edge, 0), self._period)
             if cmd.speed_changed:
                 vehicle.setSpeed(vid, cmd.speed)
@@ -333,17 +339,24 @@ class SumoEnv(DrivingEnv):
         if edge == self._split.trunk:
             # SUMO changes lanes after it moves: a vehicle that crosses the split in the
             # first substep would do so in its old lane, which does not lead onto its new
-            # route. Within reach of the split the change is made now, at the same spot
-            # and speed (SUMO's changes are instantaneous anyway), as the twin steers onto
-            # the new lane's branch at once.
-            pos = conn.vehicle.getLanePosition(vid)
-            state = self._states[agent]
-            reach = 2 * (state.speed + self.scenario.population.vtype.accel
-                         * self.scenario.timing.step_length) * self.scenario.timing.step_length
-            if self.scenario.network.edge_lengths[edge] - pos <= reach:
-                conn.vehicle.moveTo(vid, f"{edge}_{lane - self._offset.get(edge, 0)}", pos)
+            # route. Within reach of the split the change is made now (_change_before_end).
+            self._change_before_end(agent, vid, edge, lane)
         conn.vehicle.setRoute(vid, self._route_by_lane(route[route.index(edge):], lane))
         self._branch[agent] = branch
+
+    def _change_before_end(self, agent: str, vid: str, edge: str, lane: int) -> None:
+        """Make a lane change at once when the front is within two substeps of the end of
+        ``edge`` (at the same spot and speed: SUMO's changes are instantaneous anyway), as
+        the twin steers onto the new lane at once. SUMO changes lanes after it moves, so
+        otherwise the vehicle would reach the end in its old lane: past a split on the
+        old lane's branch, at a lane end into the lane's end."""
+        conn = self.sim.conn
+        pos = conn.vehicle.getLanePosition(vid)
+        state = self._states[agent]
+        step = self.scenario.timing.step_length
+        reach = 2 * (state.speed + self.scenario.population.vtype.accel * step) * step
+        if self.scenario.network.edge_lengths[edge] - pos <= reach:
+            conn.vehicle.moveTo(vid, f"{edge}_{lane - self._offset.get(edge, 0)}", pos)
 
     def _simulate(self) -> None:
         self._time = round(self._time + self._period, 6)
@@ -392,14 +405,24 @@ class SumoEnv(DrivingEnv):
             # On a junction's internal lane: numbered as, and counted on, the lane ahead.
             edge = self._internal.get(road, road)
             self._edge[agent] = edge
+            lane = int(own[tc.VAR_LANE_INDEX]) + self._offset.get(road, 0)
+            end = self._lane_end
+            if (end is not None and edge == end.edge and lane in end.lanes
+                    and own[tc.VAR_POSITION][0] >= end.x - 1e-3):
+                # Into the end of its lane (SUMO stops it there): a crash, as in the twin.
+                self._release(conn, self._vid[agent])
+                states[agent] = AgentState("crashed", lane=lane,
+                                           route=self._states[agent].route)
+                continue
             states[agent] = AgentState(
                 "alive", ego=ego[:4], others=others,
-                lane=int(own[tc.VAR_LANE_INDEX]) + self._offset.get(road, 0),
+                lane=lane,
                 speed=float(ego[4]),
                 # Without the sublane model a SUMO vehicle always points along its lane.
                 forward_speed=float(ego[4]),
                 route=self._split.route_of(edge) if self._split else "",
-                lane_range=self._ranges.get(edge),
+                lane_range=self.scenario.network.lane_range(edge, lane) if self._ranged
+                else None,
             )
         return states
 
@@ -433,7 +456,7 @@ class SumoEnv(DrivingEnv):
                              edge)])
             for vid in conn.edge.getLastStepVehicleIDs(edge):
                 if vid not in agents:
-                    rows.append((conn.vehicle.getLaneIndex(vid),
+                    rows.append((conn.vehicle.getLaneIndex(vid) + self._offset.get(edge, 0),
                                  offset + conn.vehicle.getLanePosition(vid),
                                  conn.vehicle.getSpeed(vid)))
         return np.array(rows, dtype=float).reshape(-1, 3)

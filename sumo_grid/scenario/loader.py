@@ -26,6 +26,7 @@ from sumo_grid.scenario.model import (
     SUBSTEPS_REMEDY,
     SUMO_MIN_GAP,
     AgentSpec,
+    LaneEnd,
     Network,
     ObservationConfig,
     Population,
@@ -770,6 +771,15 @@ def load_network(net_file: Path) -> Network:
                     f"{', '.join(repr(b) for b in split.branches)}"]
         if why:
             features.append(why)
+    lane_end = None
+    if split is None:
+        lane_end, drop_offsets = _lane_end(net_file, edges, connections, edge_lines, shapes)
+        offsets.update(drop_offsets)
+        if lane_end is not None:
+            features = [f"an on-ramp: lanes {', '.join(map(str, lane_end.lanes))} of edge "
+                        f"{lane_end.edge!r} end at x = {lane_end.x:g} m"]
+            geometry = _straight_geometry(shapes, widths[0], shapes[lane_end.edge])
+    barriers = _barriers(tree)
     # A junction's internal lane is numbered as the lane it leads onto.
     internal: dict[str, str] = {}
     for via, to, to_lane in vias:
@@ -782,8 +792,88 @@ def load_network(net_file: Path) -> Network:
         left_lane_y=left_y, straight=not features, features=tuple(features),
         edge_speeds=speeds, split=split, lane_offset=offsets, lane_geometry=geometry,
         internal=internal, connections=connections, edge_lines=edge_lines,
-        lane_widths=lane_widths,
+        lane_widths=lane_widths, lane_end=lane_end, barriers=barriers,
     )
+
+
+def _barriers(tree: etree._ElementTree) -> dict[str, tuple[int, ...]]:
+    """Edge -> the SUMO lanes k between which and k + 1 no car may change: lane k's
+    ``changeLeft`` or lane k + 1's ``changeRight`` names vehicle classes without
+    ``passenger`` (SUMO's lists of the classes that may change)."""
+    def closed(value: str | None) -> bool:
+        return value is not None and not {"passenger", "all"} & set(value.split())
+
+    out: dict[str, tuple[int, ...]] = {}
+    for edge in tree.getroot().iter("edge"):
+        if edge.get("function") == "internal":
+            continue
+        lanes = sorted(edge.findall("lane"), key=lambda ln: int(ln.get("index")))
+        ks = tuple(k for k in range(len(lanes) - 1)
+                   if closed(lanes[k].get("changeLeft")) or closed(lanes[k + 1].get("changeRight")))
+        if ks:
+            out[edge.get("id")] = ks
+    return out
+
+
+def _lane_end(net_file: Path, edges: dict[str, int],
+              connections: dict[tuple[str, str], tuple[tuple[int, int], ...]],
+              edge_lines: dict[str, int], shapes: dict[str, list[list[tuple[float, float]]]]
+              ) -> tuple[LaneEnd | None, dict[str, int]]:
+    """The lane end of a network whose edges form one chain and on which, from one edge to
+    the next, the rightmost m lanes end while the others go on shifted by m (an on-ramp's
+    acceleration lane); and the scenario lane offsets it gives (m on every edge after it).
+    (None, {}) for any other network: a lane that ends elsewhere stays refused on a route
+    (``check_route_lanes``)."""
+    nexts: dict[str, set[str]] = {}
+    for a, b in connections:
+        nexts.setdefault(a, set()).add(b)
+    if any(len(v) != 1 for v in nexts.values()):
+        return None, {}
+    drops = []
+    for (a, b), pairs in connections.items():
+        shifts = {i - j for i, j in pairs}
+        fed = {i for i, _ in pairs}
+        m = edges[a] - edges[b]
+        if m > 0 and shifts == {m} and fed == set(range(m, edges[a])):
+            drops.append((a, b, m))
+    if len(drops) != 1:
+        return None, {}
+    a, b, m = drops[0]
+    offsets: dict[str, int] = {}
+    edge, seen = b, {a}
+    while edge is not None and edge not in seen:
+        seen.add(edge)
+        offsets[edge] = m
+        (following,) = nexts.get(edge, {None})
+        if following is not None:
+            problem = _lane_goes_on(edge, following, edges[edge], connections)
+            if problem:
+                raise ScenarioError(net_file, edge_lines.get(edge), "edge", problem,
+                                    "rebuild the network so that every lane goes on in its "
+                                    "own lane (a .con.xml with a connection per lane)")
+        edge = following
+    x = max(p[0] for lane in shapes[a][:m] for p in lane)
+    return LaneEnd(edge=a, lanes=tuple(range(m)), x=x, next=b), offsets
+
+
+def _straight_geometry(shapes: dict[str, list[list[tuple[float, float]]]], width: float,
+                       grid: list[list[tuple[float, float]]]) -> dict[str, tuple]:
+    """(x start, x end, SUMO y) of every lane of every edge when all run straight west to
+    east on the lane grid of ``grid``'s lanes (what highway-env's straight lanes can
+    match); empty otherwise."""
+    base = grid[0][0][1]
+    geometry: dict[str, tuple] = {}
+    for edge, lanes in shapes.items():
+        rows = []
+        for lane in lanes:
+            ys = {round(y, 3) for _, y in lane}
+            k = (lane[0][1] - base) / width
+            if len(lane) != 2 or len(ys) != 1 or lane[1][0] <= lane[0][0] or abs(
+                    k - round(k)) > 1e-6:
+                return {}
+            rows.append((lane[0][0], lane[1][0], lane[0][1]))
+        geometry[edge] = tuple(rows)
+    return geometry
 
 
 def _route_choice(net_file: Path, edges: dict[str, int],
@@ -887,9 +977,17 @@ def check_route_lanes(network: Network, route: tuple[str, ...], path: Path,
                       line: int | None) -> None:
     """Refuse a population route on which a lane an agent may hold ends or changes its
     number from one edge to the next (``_lane_goes_on``); lanes are counted along the
-    route, SUMO's lane 0 the rightmost of each edge."""
+    route, SUMO's lane 0 the rightmost of each edge.
+
+    One lane end is accepted: the network's ``lane_end`` (an on-ramp's acceleration lane,
+    the rightmost lanes ending while the others go on in the lanes of their scenario
+    number, checked when the network is read). There an agent still in an ending lane
+    when its front reaches the end crashes, in both simulators (``LaneEnd``)."""
     lanes = network.route_lanes(route)
+    end = network.lane_end
     for a, b in itertools.pairwise(route):
+        if end is not None and a == end.edge:
+            break  # the drop and the chain after it were checked by _lane_end
         problem = _lane_goes_on(a, b, lanes, network.connections)
         if problem:
             raise ScenarioError(path, line, "population", f"route {' '.join(route)!r} of "

@@ -150,6 +150,25 @@ class Split:
 
 
 @dataclass(frozen=True)
+class LaneEnd:
+    """Where the rightmost lanes of an edge end on a route (``networks/merge``: the on-ramp's
+    acceleration lane), the other lanes going on in the lanes of the same scenario number.
+
+    A vehicle still in an ending lane (by its target lane, which SUMO changes at once) when
+    its front reaches ``x`` has driven into the lane's end: it crashes, in both simulators
+    (highway-env's merge-v0 puts an obstacle there)."""
+
+    edge: str
+    """The edge whose lanes end."""
+    lanes: tuple[int, ...]
+    """Scenario lanes that end there (0 = rightmost)."""
+    x: float
+    """SUMO x where they end: the edge's end."""
+    next: str
+    """The edge the other lanes go on onto."""
+
+
+@dataclass(frozen=True)
 class Network:
     """The road network a scenario drives on, as read from its ``.net.xml``."""
 
@@ -189,14 +208,44 @@ class Network:
         default_factory=dict)
     """(x start, x end, SUMO y) of every lane of every edge, by SUMO lane index, on a
     network whose lanes all run straight west to east (empty otherwise)."""
+    lane_end: LaneEnd | None = None
+    """The lanes that end on the route (an on-ramp's acceleration lane), if any."""
+    barriers: dict[str, tuple[int, ...]] = field(default_factory=dict)
+    """Edge -> the SUMO lanes k from which no car may change to lane k + 1 nor back (the
+    lanes' changeLeft / changeRight exclude the passenger class): the ramp beside the
+    approach of ``merge``."""
 
     def route_length(self, route: tuple[str, ...]) -> float:
         """Length (m) of ``route``: the sum of its edges' lengths."""
         return float(sum(self.edge_lengths[e] for e in route))
 
     def route_lanes(self, route: tuple[str, ...]) -> int:
-        """Lanes along ``route``: those of its narrowest edge."""
+        """Scenario lanes along ``route``: those of its narrowest edge, or on a route through
+        a lane end, every lane of it (the ramp's lane 0 and the lanes that go on)."""
+        if self.lane_end is not None and self.lane_end.edge in route:
+            return max(self.lane_offset.get(e, 0) + self.edges[e] for e in route)
         return min(self.edges[e] for e in route)
+
+    def lane_range(self, edge: str, lane: int) -> tuple[int, int]:
+        """(first, end): the scenario lanes a vehicle in scenario lane ``lane`` of ``edge``
+        may drive to: the edge's lanes, up to the barriers on either side of it."""
+        first, end = self.scenario_lanes(edge)
+        offset = self.lane_offset.get(edge, 0)
+        for k in self.barriers.get(edge, ()):
+            if k + offset < lane:
+                first = max(first, k + offset + 1)
+            else:
+                end = min(end, k + offset + 1)
+        return first, end
+
+    def lane_extent(self, route: tuple[str, ...], lane: int) -> tuple[float, float]:
+        """(start, end) m along ``route`` of scenario lane ``lane``: the whole route, or on a
+        route through a lane end up to that end for the lanes that end there."""
+        if (self.lane_end is not None and self.lane_end.edge in route
+                and lane in self.lane_end.lanes):
+            k = route.index(self.lane_end.edge)
+            return 0.0, self.route_length(route[: k + 1])
+        return 0.0, self.route_length(route)
 
     def scenario_lanes(self, edge: str) -> tuple[int, int]:
         """(first, end): the scenario lanes ``first .. end - 1`` of ``edge``."""
@@ -248,7 +297,11 @@ class Traffic:
 
 def background_count(density: float, network: Network, route: tuple[str, ...]) -> int:
     """Background vehicles that ``density`` (vehicles/km/lane) puts on ``route``: the one
-    place this count is computed."""
+    place this count is computed (a lane that ends counts up to its end)."""
+    if network.lane_end is not None and network.lane_end.edge in route:
+        metres = sum(b - a for a, b in (network.lane_extent(route, k)
+                                        for k in range(network.route_lanes(route))))
+        return round(density * metres / 1000.0)
     return round(density * network.route_length(route) / 1000.0 * network.route_lanes(route))
 
 
@@ -384,8 +437,8 @@ class Scenario:
 
     @property
     def lanes(self) -> int:
-        """Number of lanes on the population's route (its narrowest edge)."""
-        return min(self.network.edges[e] for e in self.population.route)
+        """Number of scenario lanes on the population's route (``Network.route_lanes``)."""
+        return self.network.route_lanes(self.population.route)
 
     def feature_ranges(self) -> dict[str, tuple[float, float]]:
         """Normalisation range of every observed feature, highway-env defaults filled in."""
