@@ -220,10 +220,23 @@ def lanes_driven(path: Path, sim: str, steps: int) -> list[tuple[int, str]]:
     return out
 
 
-def test_a_lane_drop_on_the_route_is_refused_naming_the_lane(corpus):
-    path = case(corpus, "drop", "wide narrow", '<agent start_lane="1"/>')
-    err = refused(path, "lane 0 of edge 'wide' has no connection onto 'narrow'")
-    assert err.line == line_of(path.read_text(), "<population")
+def test_a_lane_drop_on_the_right_is_the_ramps_lane_end(corpus):
+    """The rightmost lane ending while the others go on in their numbers is an on-ramp's
+    acceleration lane (``networks/merge``, issue 35): accepted, lanes numbered as the first
+    edge's, and an agent that keeps the ending lane crashes at its end (before issue 35
+    it was refused: the agent would have stood there for the rest of the episode)."""
+    path = case(corpus, "drop", "wide narrow", '<agent start_lane="0"/>', x=400.0)
+    sc = load_scenario(path)
+    assert sc.network.lane_end.lanes == (0,) and sc.lanes == 3
+    assert sc.network.scenario_lanes("narrow") == (1, 3)
+    driven = lanes_driven(path, "sumo", 8)
+    env = sumo_grid.make_env(sc, "sumo", seed=0, density=0)
+    try:
+        env.reset(seed=0)
+        ends = [env.step({})[2].get("agent_0") for _ in range(6)]
+    finally:
+        env.close()
+    assert {lane for lane, _ in driven} == {0} and True in ends  # into the lane's end
 
 
 def test_lanes_renumbered_along_the_route_are_refused(corpus):

@@ -1,10 +1,12 @@
 """Both simulators' background traffic beside real highway traffic (the highD dataset).
 
     python -m sumo_grid.analysis.traffic_realism [--scenario 4lane] [--seeds 5]
+                                                 [--lane-changes highway-env]
                                                  [--out docs/results/traffic_realism.md]
 
 For each simulator (SUMO, and the highway-env twin with its default background) this runs
-one episode per seed of the scenario with every agent IDLE, its defaults unchanged, and
+one episode per seed of the scenario with every agent IDLE, its defaults unchanged but
+for the background's lane-change profile (``--lane-changes``, ``envs.lane_changes``), and
 reads at every decision the background (``env.background()``: lane, front position, speed
 of every vehicle that is not an agent) and its lanes by vehicle (``env.background_lanes()``):
 
@@ -33,6 +35,7 @@ import sumo_grid
 from sumo_grid.analysis.twin_traffic import headways
 from sumo_grid.atomic import write_text_atomic
 from sumo_grid.envs.common import Action
+from sumo_grid.envs.lane_changes import DEFAULT, PROFILES
 
 SIMULATORS = ("sumo", "highway")
 QUANTILES = (0.1, 0.5, 0.9)
@@ -109,7 +112,8 @@ def study(scenario: str, seeds: range, **overrides: Any) -> dict[str, dict[str, 
     return {sim: measure(scenario, sim, seeds, **overrides) for sim in SIMULATORS}
 
 
-def table(result: dict[str, dict[str, Any]], scenario: str, seeds: range) -> str:
+def table(result: dict[str, dict[str, Any]], scenario: str, seeds: range,
+          lane_changes: str = DEFAULT) -> str:
     """The comparison as markdown."""
     sumo, twin = result["sumo"], result["highway"]
 
@@ -140,7 +144,8 @@ def table(result: dict[str, dict[str, Any]], scenario: str, seeds: range) -> str
     lines = [
         f"Scenario `{scenario}`, every agent IDLE, seeds {seeds.start}-{seeds.stop - 1} "
         f"(one episode each; {sumo['decisions']} SUMO and {twin['decisions']} twin "
-        f"decisions), the scenario's defaults unchanged. Lane 0 is the rightmost. Time "
+        f"decisions), the scenario's defaults unchanged but for the background's "
+        f"lane-change profile, `{lane_changes}`. Lane 0 is the rightmost. Time "
         f"headway: bumper gap to the vehicle ahead in the lane over the follower's speed, "
         f"{sumo['thw_samples']} SUMO and {twin['thw_samples']} twin samples "
         "(vehicle-decisions).", "",
@@ -157,11 +162,15 @@ def table(result: dict[str, dict[str, Any]], scenario: str, seeds: range) -> str
               "complete changes.",
               "", f"Per vehicle-km, SUMO's background changes lanes "
               f"{sumo['per_km'] / highd_rate():.1f}x as often as highD's drivers and the "
-              f"twin's {twin['per_km'] / highd_rate():.1f}x. No default was changed for this "
-              "table: SUMO's lane-change settings were matched to the twin's MOBIL drivers "
-              "(`docs/results/parity/`), not to highD, and highD's recordings (about 420 m "
-              "stretches of German motorways near Cologne, cars and trucks) are not the "
-              "scenario's 4-lane road of identical cars."]
+              f"twin's {twin['per_km'] / highd_rate():.1f}x. " + (
+                  "No default was changed for this table: SUMO's lane-change settings were "
+                  "matched to the twin's MOBIL drivers (`docs/results/parity/`), not to "
+                  "highD" if lane_changes == DEFAULT else
+                  f"The `{lane_changes}` profile (`sumo_grid/envs/lane_changes.py`) was "
+                  "calibrated on this scenario to bring both within 1.5x of highD's rate") +
+              ", and highD's recordings (about 420 m stretches of German motorways near "
+              "Cologne, cars and trucks) are not the scenario's 4-lane road of identical "
+              "cars."]
     return "\n".join(lines) + "\n"
 
 
@@ -170,13 +179,17 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="4lane")
     parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--lane-changes", default=DEFAULT, choices=list(PROFILES),
+                        help="the background's lane-change profile (envs.lane_changes)")
     parser.add_argument("--out", type=Path, default=Path("docs/results/traffic_realism.md"))
     args = parser.parse_args()
     seeds = range(args.seeds)
-    result = study(args.scenario, seeds)
+    result = study(args.scenario, seeds, lane_changes=args.lane_changes)
+    flag = "" if args.lane_changes == DEFAULT else f" --lane-changes {args.lane_changes}"
     text = (f"# Background traffic beside highD\n\n"
             f"`python -m sumo_grid.analysis.traffic_realism --scenario {args.scenario} "
-            f"--seeds {args.seeds}`\n\n" + table(result, args.scenario, seeds))
+            f"--seeds {args.seeds}{flag}`\n\n"
+            + table(result, args.scenario, seeds, args.lane_changes))
     print(text)
     write_text_atomic(args.out, text)
 

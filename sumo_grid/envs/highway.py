@@ -91,6 +91,7 @@ from highway_env.vehicle.objects import Landmark, Obstacle
 
 from sumo_grid.envs import common, placement
 from sumo_grid.envs.base import AgentState, Command, DrivingEnv
+from sumo_grid.envs.lane_changes import profile as lane_change_profile
 from sumo_grid.envs.twin_traffic import BatchedTraffic, CompiledTraffic
 from sumo_grid.scenario.errors import ScenarioError
 from sumo_grid.scenario.model import Network, Scenario
@@ -437,7 +438,8 @@ class _Core(UpstreamHighwayEnv):
         lanes = self.twin.network.graph[NODES[0]][NODES[1]]
         traffic = {"compiled": CompiledTraffic, "batched": BatchedTraffic}.get(
             self.twin.traffic)
-        traffic = traffic(lanes) if traffic is not None else None
+        gain = lane_change_profile(self.twin.scenario.traffic.lane_changes).mobil_min_gain
+        traffic = traffic(lanes, gain) if traffic is not None else None
         self.road = TwinRoad(self.twin.network, np_random=self.np_random,
                              record_history=self.config["show_trajectories"], traffic=traffic)
         self.twin._lane_end_obstacle(self.road)
@@ -667,6 +669,9 @@ class HighwayEnv(DrivingEnv):
                                                  - float(lane.start[0]), 0),
                              heading=0.0, speed=p.speed, target_speed=p.speed)
         vehicle.check_collisions = False  # SUMO's background does not crash either
+        gain = lane_change_profile(self.scenario.traffic.lane_changes).mobil_min_gain
+        if gain != vehicle.LANE_CHANGE_MIN_ACC_GAIN:
+            vehicle.LANE_CHANGE_MIN_ACC_GAIN = gain  # upstream's mobil reads it from self
         end = self.scenario.network.lane_end
         if end is not None and p.lane in end.lanes:
             # Bound for the lane beside the end: MOBIL's lane changes for a planned lane

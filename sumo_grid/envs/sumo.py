@@ -35,6 +35,7 @@ import numpy as np
 
 from sumo_grid.envs import placement
 from sumo_grid.envs.base import AgentState, Command, DrivingEnv
+from sumo_grid.envs.lane_changes import profile
 from sumo_grid.envs.sumo_connection import Simulator, constants
 from sumo_grid.scenario.model import DENSITY_MIN_GAP, Scenario
 
@@ -80,6 +81,19 @@ def density_routes(scenario: Scenario) -> str:
         f'  <route id="bg" edges="{" ".join(tr.route)}"/>\n{flows}\n</routes>\n')
 
 
+def with_lane_changes(routes: Path, lc2013: dict[str, str], out: Path) -> Path:
+    """A copy of route file ``routes`` at ``out`` whose every vehicle type carries the
+    LC2013 attributes ``lc2013`` (a lane-change profile's, ``envs.lane_changes``)."""
+    from sumo_grid.scenario.loader import parse_xml  # the one safe XML reader
+
+    tree = parse_xml(routes, None, "route file")
+    for vtype in tree.getroot().iter("vType"):
+        for key, value in lc2013.items():
+            vtype.set(key, value)
+    tree.write(str(out), xml_declaration=True, encoding="UTF-8")
+    return out
+
+
 class SumoEnv(DrivingEnv):
     """PettingZoo ParallelEnv over SUMO; see the module docstring for the control model.
 
@@ -109,6 +123,9 @@ class SumoEnv(DrivingEnv):
         if routes is None:
             routes = Path(self._tmp.name) / "density.rou.xml"
             routes.write_text(density_routes(scenario))
+        lc2013 = profile(scenario.traffic.lane_changes).lc2013
+        if lc2013:
+            routes = with_lane_changes(routes, lc2013, Path(self._tmp.name) / "lc.rou.xml")
         self._base_args = [
             "-n", str(scenario.network.net_file), "-r", str(routes),
             "--step-length", repr(scenario.timing.step_length),

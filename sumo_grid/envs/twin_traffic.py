@@ -91,7 +91,8 @@ class BatchedTraffic:
     entry (its handle in ``background_lanes`` and in placement's ``taken``).
     """
 
-    def __init__(self, lanes: Sequence[AbstractLane]) -> None:
+    def __init__(self, lanes: Sequence[AbstractLane],
+                 min_gain: float = IDM.LANE_CHANGE_MIN_ACC_GAIN) -> None:
         for lane in lanes:
             if not (isinstance(lane, StraightLane) and lane.direction[0] == 1.0
                     and lane.direction[1] == 0.0):
@@ -107,6 +108,9 @@ class BatchedTraffic:
         # Index -1 (a vehicle off these lanes) has no speed limit.
         self.speed_limit = np.array([np.inf if lane.speed_limit is None else
                                      float(lane.speed_limit) for lane in lanes] + [np.inf])
+        self.min_gain = float(min_gain)
+        """MOBIL's least acceleration gain (m/s^2) for a lane change (upstream's class
+        constant unless a lane-change profile sets it, ``envs.lane_changes``)."""
         self.clear()
 
     # --- the population ----------------------------------------------------------------
@@ -494,7 +498,7 @@ class Scene:
         safe = ~(new_rear_pred_a < -IDM.LANE_CHANGE_MAX_BRAKING_IMPOSED)
         jerk = self_pred_a - self_a + IDM.POLITENESS * (
             new_rear_pred_a - new_rear_a + old_rear_pred_a - old_rear_a)
-        return safe & ~(jerk < IDM.LANE_CHANGE_MIN_ACC_GAIN)
+        return safe & ~(jerk < self.min_gain)
 
 
 def kernel_params() -> np.ndarray:
@@ -520,9 +524,11 @@ class CompiledTraffic(BatchedTraffic):
     new state back into their ``MDPVehicle`` objects.
     """
 
-    def __init__(self, lanes: Sequence[AbstractLane]) -> None:
-        super().__init__(lanes)
+    def __init__(self, lanes: Sequence[AbstractLane],
+                 min_gain: float = IDM.LANE_CHANGE_MIN_ACC_GAIN) -> None:
+        super().__init__(lanes, min_gain)
         self._params = kernel_params()
+        self._params[twin_kernel.PARAMS.index("LANE_CHANGE_MIN_ACC_GAIN")] = self.min_gain
         self._ext: np.ndarray | None = None
         self._agents: list[MDPVehicle] = []
         self._state = np.zeros((0, len(twin_kernel.AGENT)))

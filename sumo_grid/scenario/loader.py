@@ -437,6 +437,7 @@ def _traffic(r: _Reader, el: etree._Element, network: Network, pop: Population) 
                      f"{room}, {MAX_DENSITY:g} per km and lane)", f"use at most {room}")
     traffic = Traffic(routes_file=routes_file, density=density, route=route, vehicles=vehicles,
                       vtype=vtype, min_gap=min_gap,
+                      lane_changes=el.get("lane_changes", _default(Traffic, "lane_changes")),
                       speed_min=r.num(el, "speed_min", _default(Traffic, "speed_min")),
                       speed_max=r.num(el, "speed_max", _default(Traffic, "speed_max")))
     if traffic.speed_min > traffic.speed_max:

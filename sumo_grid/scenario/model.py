@@ -293,6 +293,10 @@ class Traffic:
     min_gap: float = DENSITY_MIN_GAP
     """The largest minGap (m) among the background's vehicle types: the least spacing
     SUMO can insert an agent with (``spacing_problem``)."""
+    lane_changes: str = "highway-env"
+    """The background's lane-change profile in both simulators (``envs.lane_changes``):
+    ``highway-env`` (the route file's own LC2013 settings and upstream's MOBIL) or
+    ``highd`` (calibrated to highD's lane changes per vehicle-km)."""
 
 
 def background_count(density: float, network: Network, route: tuple[str, ...]) -> int:
@@ -453,8 +457,8 @@ class Scenario:
 
         Accepted names: every field of ``Timing``, ``RewardConfig`` and ``ObservationConfig``
         (reward fields prefixed ``reward_``), ``density`` (background vehicles/km/lane in place
-        of the route file; 0 is an empty road), ``agents`` (keep the first N agents) and
-        ``target_speeds``.
+        of the route file; 0 is an empty road), ``agents`` (keep the first N agents),
+        ``target_speeds`` and ``lane_changes`` (the background's lane-change profile).
         """
         scenario = self
         for key, value in overrides.items():
@@ -495,6 +499,12 @@ def _apply_override(s: Scenario, key: str, value: Any) -> Scenario:
             vehicles=background_count(density, s.network, s.traffic.route),
             min_gap=DENSITY_MIN_GAP)
         return dataclasses.replace(s, traffic=traffic)
+    if key == "lane_changes":
+        from sumo_grid.envs.lane_changes import profile  # the one list of profiles
+
+        profile(str(value))
+        return dataclasses.replace(s, traffic=dataclasses.replace(s.traffic,
+                                                                  lane_changes=str(value)))
     if key == "agents":
         n = int(value)
         if not 1 <= n <= len(s.population.agents):
@@ -507,6 +517,6 @@ def _apply_override(s: Scenario, key: str, value: Any) -> Scenario:
         timing_fields
         | obs_fields
         | {f"reward_{r}" for r in reward_fields}
-        | {"density", "agents", "target_speeds"}
+        | {"density", "agents", "target_speeds", "lane_changes"}
     )
     raise TypeError(f"unknown scenario override {key!r}; valid names: {', '.join(valid)}")
