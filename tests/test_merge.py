@@ -168,8 +168,7 @@ def test_same_seed_same_traffic_in_merge(merge):
             try:
                 env.reset(seed=5)
                 obs = [env.step({a: int(L) for a in env.agents})[0] for _ in range(6)]
-                runs.append(np.concatenate([np.ravel(o[a]) for o_ in obs for o in [o_]
-                                            for a in sorted(o)]))
+                runs.append(np.concatenate([np.ravel(o[a]) for o in obs for a in sorted(o)]))
             finally:
                 env.close()
         assert np.array_equal(*runs), sim

@@ -43,3 +43,30 @@ def test_table_cites_highd_beside_both(tiny):
     for sim in realism.SIMULATORS:
         assert f"{tiny[sim]['per_km']:.3f}" in text
     assert np.isfinite(tiny["sumo"]["vehicle_km"])
+
+
+def test_highd_profile_sets_lc2013_on_every_vehicle_type(tmp_path):
+    """The profile's LC2013 attributes land on every vType of a copy of the route file;
+    the original is untouched."""
+    from lxml import etree
+
+    from sumo_grid.envs.lane_changes import profile
+    from sumo_grid.envs.sumo import with_lane_changes
+    from sumo_grid.scenario.loader import SCENARIOS_DIR
+
+    lc2013 = profile("highd").lc2013
+    out = with_lane_changes(SCENARIOS_DIR / "4lane.rou.xml", lc2013, tmp_path / "lc.rou.xml")
+    vtypes = etree.parse(str(out)).getroot().findall("vType")
+    assert vtypes and all(v.get(k) == x for v in vtypes for k, x in lc2013.items())
+    assert 'lcSpeedGain="0.1"' in (SCENARIOS_DIR / "4lane.rou.xml").read_text()
+
+
+def test_highd_profile_changes_lanes_less_in_both_simulators():
+    """Two full 4lane episodes (IDLE agents) per simulator and profile: ``highd`` changes
+    lanes less often than the default in both, at most 1.5x highD's rate."""
+    seeds = range(2)
+    default = realism.study("4lane", seeds)
+    highd = realism.study("4lane", seeds, lane_changes="highd")
+    for sim in realism.SIMULATORS:
+        assert highd[sim]["per_km"] < default[sim]["per_km"], sim
+        assert highd[sim]["per_km"] <= 1.5 * realism.highd_rate(), (sim, highd[sim]["per_km"])

@@ -30,6 +30,7 @@ import pandas as pd
 
 import sumo_grid
 from sumo_grid.atomic import write_json_atomic, write_text_atomic
+from sumo_grid.envs.lane_changes import DEFAULT, PROFILES
 from sumo_grid.rollout import builtin_team, metrics, run_episodes
 
 SIMULATORS = ("sumo", "highway")
@@ -341,6 +342,8 @@ def main(argv: list[str] | None = None) -> Path:
     parser.add_argument("--policies", nargs="+", default=list(POLICIES), choices=POLICIES)
     parser.add_argument("--duration", type=float, default=None,
                         help="episode length override (s), for quick runs")
+    parser.add_argument("--lane-changes", default=DEFAULT, choices=list(PROFILES),
+                        help="the background's lane-change profile (envs.lane_changes)")
     parser.add_argument("--lane-change-seeds", type=int, default=10,
                         help="IDLE episodes that count the background's lane changes (0: skip)")
     parser.add_argument("--from-json", type=Path, default=None,
@@ -350,7 +353,9 @@ def main(argv: list[str] | None = None) -> Path:
                         help="parity.json of an earlier run (e.g. an older scenario version): "
                              "adds a before/after table")
     args = parser.parse_args(argv)
-    overrides = {} if args.duration is None else {"duration": args.duration}
+    overrides: dict[str, Any] = {} if args.duration is None else {"duration": args.duration}
+    if args.lane_changes != DEFAULT:
+        overrides["lane_changes"] = args.lane_changes
     policies = tuple(args.policies)
     scenario = sumo_grid.load_scenario(args.scenario)
     lanes = scenario.lanes
@@ -367,6 +372,10 @@ def main(argv: list[str] | None = None) -> Path:
         episodes, seed0 = args.episodes, args.seed
         now = {**to_json(summary, scenario, episodes, seed0), "lane_changes": changes}
     text = markdown(summary, policies, lanes, args.scenario, episodes, seed0, changes)
+    if args.lane_changes != DEFAULT:
+        text = (f"Background lane-change profile `{args.lane_changes}` "
+                f"(`--lane-changes {args.lane_changes}`, `sumo_grid/envs/lane_changes.py`).\n\n"
+                + text)
     if args.before is not None:
         old = json.loads(args.before.read_text())
         text += "\n" + "\n".join(before_after(

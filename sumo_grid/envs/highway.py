@@ -31,6 +31,14 @@ edge (``AgentState.route``). What cannot be matched is refused by ``check_repres
 with the feature named (a ramp that bends or jogs, branches of different lengths, more
 than one split).
 
+A network on which an on-ramp's lane ends (``networks/merge``: ``Network.lane_end``)
+becomes ``ChainRoadNetwork``, SUMO's edges as a chain of straight highway-env edges, the
+ramp beside the approach an edge of its own (the barrier), the way merge-v0 builds its
+ramp. An agent whose target lane is the ending lane when its front reaches the lane's end
+crashes (``_sweep``; SUMO's env applies the same rule), and the background on the ramp
+merges by MOBIL towards a planned lane, braking for a non-colliding obstacle at the end
+(merge-v0's); ``docs/notes/merge.md``.
+
 What differs, and is expected: highway-env has no inflow, so its background (``traffic.
 vehicles`` IDM/MOBIL vehicles, the same layout SUMO places at t = 0) is placed once per
 reset and thins behind the agents; SUMO's flows keep feeding the start of the road.
@@ -46,8 +54,8 @@ The background's model, ``traffic=`` (an environment option: ``make_env(..., tra
 ``HighwayEnv(..., traffic=)``, or ``EnvSpec.overrides``; not a scenario setting, since it
 changes how the twin computes, not what it simulates):
 
-- ``"auto"`` (default): compiled on one straight road, upstream on a network with a split
-  (``exit``), whose branches neither batch drives.
+- ``"auto"`` (default): compiled on one straight road, upstream on any other network
+  (``exit``, ``merge``), whose edges neither batch drives.
 - ``"compiled"``: ``twin_traffic.CompiledTraffic``, highway-env's IDM/MOBIL/steering/
   bicycle model as one compiled loop per substep (``twin_kernel``, numba) over all
   background vehicles, held in ``core.road.traffic`` (``core.road.vehicles`` then holds the
@@ -99,8 +107,8 @@ from sumo_grid.scenario.model import Network, Scenario
 TRAFFIC_MODELS = ("auto", "compiled", "batched", "upstream")
 """How the background moves: ``twin_traffic.CompiledTraffic`` (one compiled loop),
 ``twin_traffic.BatchedTraffic`` (numpy), highway-env's own ``IDMVehicle`` objects, or
-``auto`` (the default): compiled on one straight road, upstream on a network with a split
-(the batches drive parallel straight lanes only)."""
+``auto`` (the default): compiled on one straight road, upstream on any other network
+(the batches drive one edge of parallel straight lanes only)."""
 SPEED_LIMIT = 30.0
 """Road speed limit (m/s): highway-v0's, and the 4-lane network's."""
 NODES = ("0", "1")
@@ -142,7 +150,8 @@ def _chain_problem(net: Network, route: tuple[str, ...]) -> str | None:
     """Why a network with a lane end is not a chain of straight edges along the route, on
     one lane grid, with barriers on the route's first edge only; None when it is."""
     if not net.lane_geometry:
-        return "lanes that are not straight west-to-east lines on one lane grid"
+        return next((f for f in net.features if "not a straight" in f),
+                    "lanes that are not straight west-to-east lines on one lane grid")
     if set(net.edges) != set(route):
         return "edges beside the population's route"
     x = 0.0
@@ -478,10 +487,11 @@ class HighwayEnv(DrivingEnv):
         if traffic == "auto":
             traffic = "compiled" if scenario.network.straight else "upstream"
         elif traffic in ("compiled", "batched") and not scenario.network.straight:
-            raise ValueError(f"traffic={traffic!r} drives one straight road of parallel lanes "
-                             f"only, and {scenario.network.net_file.name} has "
-                             f"{'; '.join(scenario.network.features)}; use traffic='upstream' "
-                             "or 'auto'")
+            net = scenario.network
+            has = (f"splits at {net.split.trunk!r}" if net.split is not None
+                   else f"has {'; '.join(net.features)}")
+            raise ValueError(f"traffic={traffic!r} drives parallel straight lanes only, and "
+                             f"{net.net_file.name} {has}; use traffic='upstream' or 'auto'")
         self.traffic = traffic
         super().__init__(scenario, seed, render_mode)
         timing = scenario.timing

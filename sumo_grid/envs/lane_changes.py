@@ -36,8 +36,8 @@ class LaneChangeProfile:
 
 PROFILES: dict[str, LaneChangeProfile] = {
     "highway-env": LaneChangeProfile(),
-    "highd": LaneChangeProfile(lc2013={"lcSpeedGain": "0.02", "lcKeepRight": "0.05"},
-                               mobil_min_gain=1.0),
+    "highd": LaneChangeProfile(lc2013={"lcSpeedGain": "0.055", "lcKeepRight": "0.135"},
+                               mobil_min_gain=0.3),
 }
 """Every lane-change profile by name; the XSD's ``laneChanges`` type lists the same names."""
 DEFAULT = "highway-env"

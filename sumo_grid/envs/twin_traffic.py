@@ -498,7 +498,7 @@ class Scene:
         safe = ~(new_rear_pred_a < -IDM.LANE_CHANGE_MAX_BRAKING_IMPOSED)
         jerk = self_pred_a - self_a + IDM.POLITENESS * (
             new_rear_pred_a - new_rear_a + old_rear_pred_a - old_rear_a)
-        return safe & ~(jerk < self.min_gain)
+        return safe & ~(jerk < self.t.min_gain)
 
 
 def kernel_params() -> np.ndarray:

@@ -777,9 +777,13 @@ def load_network(net_file: Path) -> Network:
         lane_end, drop_offsets = _lane_end(net_file, edges, connections, edge_lines, shapes)
         offsets.update(drop_offsets)
         if lane_end is not None:
-            features = [f"an on-ramp: lanes {', '.join(map(str, lane_end.lanes))} of edge "
+            plural = "s" if len(lane_end.lanes) > 1 else ""
+            features = [f"an on-ramp: lane{plural} {', '.join(map(str, lane_end.lanes))} of edge "
                         f"{lane_end.edge!r} end at x = {lane_end.x:g} m"]
-            geometry = _straight_geometry(shapes, widths[0], shapes[lane_end.edge])
+            geometry, why = _straight_geometry(shapes, widths[0],
+                                               shapes[lane_end.edge][0][0][1])
+            if why:
+                features.append(why.replace("the grid", "one lane grid"))
     barriers = _barriers(tree)
     # A junction's internal lane is numbered as the lane it leads onto.
     internal: dict[str, str] = {}
@@ -858,23 +862,23 @@ def _lane_end(net_file: Path, edges: dict[str, int],
 
 
 def _straight_geometry(shapes: dict[str, list[list[tuple[float, float]]]], width: float,
-                       grid: list[list[tuple[float, float]]]) -> dict[str, tuple]:
-    """(x start, x end, SUMO y) of every lane of every edge when all run straight west to
-    east on the lane grid of ``grid``'s lanes (what highway-env's straight lanes can
-    match); empty otherwise."""
-    base = grid[0][0][1]
+                       base_y: float) -> tuple[dict[str, tuple], str]:
+    """(geometry, why not): (x start, x end, SUMO y) of every lane of every edge when all
+    run straight west to east on the grid of lanes ``width`` apart through ``base_y`` (what
+    highway-env's straight lanes can match); otherwise ({}, the lane that does not)."""
     geometry: dict[str, tuple] = {}
     for edge, lanes in shapes.items():
         rows = []
-        for lane in lanes:
+        for k, lane in enumerate(lanes):
             ys = {round(y, 3) for _, y in lane}
-            k = (lane[0][1] - base) / width
+            grid = (lane[0][1] - base_y) / width
             if len(lane) != 2 or len(ys) != 1 or lane[1][0] <= lane[0][0] or abs(
-                    k - round(k)) > 1e-6:
-                return {}
+                    grid - round(grid)) > 1e-6:
+                return {}, (f"lane {k} of edge {edge!r} is not a straight west-to-east line "
+                            "on the grid")
             rows.append((lane[0][0], lane[1][0], lane[0][1]))
         geometry[edge] = tuple(rows)
-    return geometry
+    return geometry, ""
 
 
 def _route_choice(net_file: Path, edges: dict[str, int],
@@ -940,19 +944,8 @@ def _route_choice(net_file: Path, edges: dict[str, int],
     x = max(p[0] for lane in shapes[trunk] for p in lane)
     split = Split(trunk=trunk, x=x, branches={b: tuple(sorted(branches[b])) for b in branches},
                   beyond=beyond)
-    geometry: dict[str, tuple] = {}
-    for edge, lanes in shapes.items():
-        rows = []
-        for k, lane in enumerate(lanes):
-            ys = {round(y, 3) for _, y in lane}
-            grid = (lane[0][1] - trunk_ys[0]) / width
-            if len(lane) != 2 or len(ys) != 1 or lane[1][0] <= lane[0][0] or abs(
-                    grid - round(grid)) > 1e-6:
-                return split, offsets, {}, (f"lane {k} of edge {edge!r} is not a straight "
-                                            "west-to-east line on the lanes of the trunk")
-            rows.append((lane[0][0], lane[1][0], lane[0][1]))
-        geometry[edge] = tuple(rows)
-    return split, offsets, geometry, ""
+    geometry, why = _straight_geometry(shapes, width, trunk_ys[0])
+    return split, offsets, geometry, why.replace("the grid", "the lanes of the trunk")
 
 
 def _lane_goes_on(a: str, b: str, lanes: int,
