@@ -50,8 +50,8 @@ def test_highd_profile_sets_lc2013_on_every_vehicle_type(tmp_path):
     the original is untouched."""
     from lxml import etree
 
-    from sumo_grid.envs.lane_changes import profile
     from sumo_grid.envs.sumo import with_lane_changes
+    from sumo_grid.scenario.lane_changes import profile
     from sumo_grid.scenario.loader import SCENARIOS_DIR
 
     lc2013 = profile("highd").lc2013
@@ -70,3 +70,12 @@ def test_highd_profile_changes_lanes_less_in_both_simulators():
     for sim in realism.SIMULATORS:
         assert highd[sim]["per_km"] < default[sim]["per_km"], sim
         assert highd[sim]["per_km"] <= 1.5 * realism.highd_rate(), (sim, highd[sim]["per_km"])
+
+
+def test_default_profile_is_upstreams_mobil():
+    from highway_env.vehicle.behavior import IDMVehicle
+
+    from sumo_grid.scenario.lane_changes import PROFILES, UPSTREAM_MIN_GAIN
+
+    assert UPSTREAM_MIN_GAIN == IDMVehicle.LANE_CHANGE_MIN_ACC_GAIN
+    assert PROFILES["highway-env"].lc2013 == {}  # the route file's own LC2013 settings

@@ -30,8 +30,8 @@ import pandas as pd
 
 import sumo_grid
 from sumo_grid.atomic import write_json_atomic, write_text_atomic
-from sumo_grid.envs.lane_changes import DEFAULT, PROFILES
 from sumo_grid.rollout import builtin_team, metrics, run_episodes
+from sumo_grid.scenario.lane_changes import DEFAULT, PROFILES
 
 SIMULATORS = ("sumo", "highway")
 POLICIES = ("idle", "faster", "random", "lane_keeping")
@@ -343,7 +343,7 @@ def main(argv: list[str] | None = None) -> Path:
     parser.add_argument("--duration", type=float, default=None,
                         help="episode length override (s), for quick runs")
     parser.add_argument("--lane-changes", default=DEFAULT, choices=list(PROFILES),
-                        help="the background's lane-change profile (envs.lane_changes)")
+                        help="the background's lane-change profile (scenario.lane_changes)")
     parser.add_argument("--lane-change-seeds", type=int, default=10,
                         help="IDLE episodes that count the background's lane changes (0: skip)")
     parser.add_argument("--from-json", type=Path, default=None,
@@ -374,7 +374,7 @@ def main(argv: list[str] | None = None) -> Path:
     text = markdown(summary, policies, lanes, args.scenario, episodes, seed0, changes)
     if args.lane_changes != DEFAULT:
         text = (f"Background lane-change profile `{args.lane_changes}` "
-                f"(`--lane-changes {args.lane_changes}`, `sumo_grid/envs/lane_changes.py`).\n\n"
+                f"(`--lane-changes {args.lane_changes}`, `sumo_grid/scenario/lane_changes.py`).\n\n"
                 + text)
     if args.before is not None:
         old = json.loads(args.before.read_text())

@@ -6,7 +6,7 @@
 
 For each simulator (SUMO, and the highway-env twin with its default background) this runs
 one episode per seed of the scenario with every agent IDLE, its defaults unchanged but
-for the background's lane-change profile (``--lane-changes``, ``envs.lane_changes``), and
+for the background's lane-change profile (``--lane-changes``, ``scenario.lane_changes``), and
 reads at every decision the background (``env.background()``: lane, front position, speed
 of every vehicle that is not an agent) and its lanes by vehicle (``env.background_lanes()``):
 
@@ -35,7 +35,7 @@ import sumo_grid
 from sumo_grid.analysis.twin_traffic import headways
 from sumo_grid.atomic import write_text_atomic
 from sumo_grid.envs.common import Action
-from sumo_grid.envs.lane_changes import DEFAULT, PROFILES
+from sumo_grid.scenario.lane_changes import DEFAULT, PROFILES
 
 SIMULATORS = ("sumo", "highway")
 QUANTILES = (0.1, 0.5, 0.9)
@@ -166,7 +166,7 @@ def table(result: dict[str, dict[str, Any]], scenario: str, seeds: range,
                   "No default was changed for this table: SUMO's lane-change settings were "
                   "matched to the twin's MOBIL drivers (`docs/results/parity/`), not to "
                   "highD" if lane_changes == DEFAULT else
-                  f"The `{lane_changes}` profile (`sumo_grid/envs/lane_changes.py`) was "
+                  f"The `{lane_changes}` profile (`sumo_grid/scenario/lane_changes.py`) was "
                   "calibrated on this scenario to bring both within 1.5x of highD's rate") +
               ", and highD's recordings (about 420 m stretches of German motorways near "
               "Cologne, cars and trucks) are not the scenario's 4-lane road of identical "
@@ -180,7 +180,7 @@ def main() -> None:
     parser.add_argument("--scenario", default="4lane")
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--lane-changes", default=DEFAULT, choices=list(PROFILES),
-                        help="the background's lane-change profile (envs.lane_changes)")
+                        help="the background's lane-change profile (scenario.lane_changes)")
     parser.add_argument("--out", type=Path, default=Path("docs/results/traffic_realism.md"))
     args = parser.parse_args()
     seeds = range(args.seeds)

@@ -99,9 +99,9 @@ from highway_env.vehicle.objects import Landmark, Obstacle
 
 from sumo_grid.envs import common, placement
 from sumo_grid.envs.base import AgentState, Command, DrivingEnv
-from sumo_grid.envs.lane_changes import profile as lane_change_profile
 from sumo_grid.envs.twin_traffic import BatchedTraffic, CompiledTraffic
 from sumo_grid.scenario.errors import ScenarioError
+from sumo_grid.scenario.lane_changes import profile as lane_change_profile
 from sumo_grid.scenario.model import Network, Scenario
 
 TRAFFIC_MODELS = ("auto", "compiled", "batched", "upstream")

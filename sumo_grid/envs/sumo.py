@@ -35,8 +35,8 @@ import numpy as np
 
 from sumo_grid.envs import placement
 from sumo_grid.envs.base import AgentState, Command, DrivingEnv
-from sumo_grid.envs.lane_changes import profile
 from sumo_grid.envs.sumo_connection import Simulator, constants
+from sumo_grid.scenario.lane_changes import profile
 from sumo_grid.scenario.model import DENSITY_MIN_GAP, Scenario
 
 AGENT_TYPE = "sumo_grid_agent"
@@ -83,7 +83,7 @@ def density_routes(scenario: Scenario) -> str:
 
 def with_lane_changes(routes: Path, lc2013: dict[str, str], out: Path) -> Path:
     """A copy of route file ``routes`` at ``out`` whose every vehicle type carries the
-    LC2013 attributes ``lc2013`` (a lane-change profile's, ``envs.lane_changes``)."""
+    LC2013 attributes ``lc2013`` (a lane-change profile's, ``scenario.lane_changes``)."""
     from sumo_grid.scenario.loader import parse_xml  # the one safe XML reader
 
     tree = parse_xml(routes, None, "route file")

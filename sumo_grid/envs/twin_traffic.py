@@ -110,7 +110,7 @@ class BatchedTraffic:
                                      float(lane.speed_limit) for lane in lanes] + [np.inf])
         self.min_gain = float(min_gain)
         """MOBIL's least acceleration gain (m/s^2) for a lane change (upstream's class
-        constant unless a lane-change profile sets it, ``envs.lane_changes``)."""
+        constant unless a lane-change profile sets it, ``scenario.lane_changes``)."""
         self.clear()
 
     # --- the population ----------------------------------------------------------------

@@ -14,6 +14,9 @@ from typing import Any
 
 import numpy as np
 
+from sumo_grid.scenario.lane_changes import DEFAULT as DEFAULT_LANE_CHANGES
+from sumo_grid.scenario.lane_changes import profile as lane_change_profile
+
 # highway-env's Kinematics defaults (highway_env/envs/common/observation.py: x within
 # 5 MAX_SPEED, v within 2 MAX_SPEED; Vehicle.MAX_SPEED 40 m/s, lane width 4 m).
 DEFAULT_FEATURE_RANGES: dict[str, tuple[float, float]] = {
@@ -293,8 +296,8 @@ class Traffic:
     min_gap: float = DENSITY_MIN_GAP
     """The largest minGap (m) among the background's vehicle types: the least spacing
     SUMO can insert an agent with (``spacing_problem``)."""
-    lane_changes: str = "highway-env"
-    """The background's lane-change profile in both simulators (``envs.lane_changes``):
+    lane_changes: str = DEFAULT_LANE_CHANGES
+    """The background's lane-change profile in both simulators (``scenario.lane_changes``):
     ``highway-env`` (the route file's own LC2013 settings and upstream's MOBIL) or
     ``highd`` (calibrated to highD's lane changes per vehicle-km)."""
 
@@ -500,9 +503,7 @@ def _apply_override(s: Scenario, key: str, value: Any) -> Scenario:
             min_gap=DENSITY_MIN_GAP)
         return dataclasses.replace(s, traffic=traffic)
     if key == "lane_changes":
-        from sumo_grid.envs.lane_changes import profile  # the one list of profiles
-
-        profile(str(value))
+        lane_change_profile(str(value))  # a ValueError naming the profiles
         return dataclasses.replace(s, traffic=dataclasses.replace(s.traffic,
                                                                   lane_changes=str(value)))
     if key == "agents":

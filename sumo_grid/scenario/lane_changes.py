@@ -21,7 +21,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from highway_env.vehicle.behavior import IDMVehicle
+UPSTREAM_MIN_GAIN = 0.2
+"""highway-env's ``IDMVehicle.LANE_CHANGE_MIN_ACC_GAIN`` (m/s^2), its MOBIL threshold
+(``tests/test_traffic_realism.py`` holds it against the installed highway-env)."""
 
 
 @dataclass(frozen=True)
@@ -30,7 +32,7 @@ class LaneChangeProfile:
 
     lc2013: dict[str, str] = field(default_factory=dict)
     """vType attributes set on every background type (empty: the route file's own)."""
-    mobil_min_gain: float = IDMVehicle.LANE_CHANGE_MIN_ACC_GAIN
+    mobil_min_gain: float = UPSTREAM_MIN_GAIN
     """MOBIL's least acceleration gain (m/s^2) for a lane change (upstream: 0.2)."""
 
 
@@ -50,4 +52,4 @@ def profile(name: str) -> LaneChangeProfile:
     return PROFILES[name]
 
 
-__all__ = ["DEFAULT", "PROFILES", "LaneChangeProfile", "profile"]
+__all__ = ["DEFAULT", "PROFILES", "UPSTREAM_MIN_GAIN", "LaneChangeProfile", "profile"]
