@@ -4,7 +4,8 @@ run's own number of controlled vehicles, and the paper's columns (which describe
 with 3 vehicles) are left out.
 
 What each scenario adds: ``dense`` a team of 6 on 3 lanes (default suite, about a
-minute and a half on 2 loaded cores); ``exit`` a network with a choice of route and 4
+minute and a half on 2 loaded cores); ``merge`` an on-ramp whose lane ends, 4 agents, two
+of them on the ramp (default suite); ``exit`` a network with a choice of route and 4
 agents; ``crowd12`` 12 vehicles sharing learners by preference group (learners.json).
 The last two are ``expensive``: the same code path, a longer run."""
 
@@ -21,6 +22,7 @@ TABLES = ("table1_sumo", "lanes_sumo", "finetune_sumo", "transfer")
 
 @pytest.mark.parametrize("name", [
     "dense",
+    "merge",
     pytest.param("exit", marks=pytest.mark.expensive),
     pytest.param("crowd12", marks=pytest.mark.expensive),
 ])
