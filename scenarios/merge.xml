@@ -14,14 +14,15 @@
      acceleration lane after 2-10 s and its end after 10-18 s of the 40 s episode. An agent
      still in lane 0 when its front reaches x = 700 m drives into the lane's end and
      crashes (merge-v0 puts an obstacle there), in both simulators; the ego's x in the
-     observation counts from that end. Background: 45 vehicles laid out at t = 0 (the
-     ramp's lane up to its end), as many as SUMO's flows (merge.rou.xml: 1500 veh/h on the
-     highway, 400 on the ramp) keep on the road (43-45 over 120 s, seed 0). Fine-tuning holds out lane 3, which no agent prefers. -->
+     observation counts from that end. Background: 36 vehicles laid out at t = 0 (about
+     5.4 per km and lane, the ramp's lane counted up to its end); SUMO's flows
+     (merge.rou.xml: 1500 veh/h on the highway, 400 on the ramp) then raise that to 43-45
+     (seed 0, over 120 s), while the twin, without inflow, thins. Fine-tuning holds out lane 3, which no agent prefers. -->
 <scenario name="merge" version="1">
   <description>On-ramp merge: agents 0-1 on the ramp (prefer lanes 1, 2), 2-3 on the highway (prefer lanes 2, 1).</description>
   <network name="merge"/>
   <timing step_length="0.1" decision_period="1.0" duration="40" warmup="0"/>
-  <traffic routes="merge.rou.xml" vehicles="45"/>
+  <traffic routes="merge.rou.xml" vehicles="36"/>
   <population route="approach accel mainline" initial_speed="25" spawn_min="250" spawn_max="450" spacing="30">
     <vtype length="5" width="2" accel="5" decel="5" max_speed="40"/>
     <agent start_lane="0" preferred_lane="1"/>
