@@ -14,7 +14,7 @@ simulators keep changing lanes alike:
 - ``highd``: fewer changes for speed and to the right in SUMO, a higher MOBIL threshold in
   the twin, calibrated to bring both within 1.5x of highD's 0.124 lane changes per
   vehicle-km (Krajewski et al., ITSC 2018: 5,600 complete lane changes in 45,000 km);
-  the figures and the command are in ``docs/results/traffic_realism_highd.md``.
+  the calibration and the figures are in ``docs/notes/lane-changes-highd.md``.
 """
 
 from __future__ import annotations
