@@ -12,8 +12,9 @@ simulators keep changing lanes alike:
   Measured on ``4lane``: 0.43 (SUMO) and 0.37 (twin) lane changes per vehicle-km, 3.5x and
   3.0x highD's (``docs/results/traffic_realism.md``).
 - ``highd``: fewer changes for speed and to the right in SUMO, a higher MOBIL threshold in
-  the twin, calibrated to bring both within 1.5x of highD's 0.124 lane changes per
-  vehicle-km (Krajewski et al., ITSC 2018: 5,600 complete lane changes in 45,000 km);
+  the twin, calibrated on seeds 0-2 towards highD's 0.124 lane changes per vehicle-km
+  (Krajewski et al., ITSC 2018: 5,600 complete lane changes in 45,000 km). On seeds 0-9:
+  SUMO 0.150 (1.2x), the twin 0.224 (1.8x, outside the 1.5x aimed at);
   the calibration and the figures are in ``docs/notes/lane-changes-highd.md``.
 """
 
