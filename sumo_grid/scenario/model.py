@@ -14,6 +14,9 @@ from typing import Any
 
 import numpy as np
 
+from sumo_grid.scenario.lane_changes import DEFAULT as DEFAULT_LANE_CHANGES
+from sumo_grid.scenario.lane_changes import profile as lane_change_profile
+
 # highway-env's Kinematics defaults (highway_env/envs/common/observation.py: x within
 # 5 MAX_SPEED, v within 2 MAX_SPEED; Vehicle.MAX_SPEED 40 m/s, lane width 4 m).
 DEFAULT_FEATURE_RANGES: dict[str, tuple[float, float]] = {
@@ -150,6 +153,25 @@ class Split:
 
 
 @dataclass(frozen=True)
+class LaneEnd:
+    """Where the rightmost lanes of an edge end on a route (``networks/merge``: the on-ramp's
+    acceleration lane), the other lanes going on in the lanes of the same scenario number.
+
+    A vehicle still in an ending lane (by its target lane, which SUMO changes at once) when
+    its front reaches ``x`` has driven into the lane's end: it crashes, in both simulators
+    (highway-env's merge-v0 puts an obstacle there)."""
+
+    edge: str
+    """The edge whose lanes end."""
+    lanes: tuple[int, ...]
+    """Scenario lanes that end there (0 = rightmost)."""
+    x: float
+    """SUMO x where they end: the edge's end."""
+    next: str
+    """The edge the other lanes go on onto."""
+
+
+@dataclass(frozen=True)
 class Network:
     """The road network a scenario drives on, as read from its ``.net.xml``."""
 
@@ -189,14 +211,44 @@ class Network:
         default_factory=dict)
     """(x start, x end, SUMO y) of every lane of every edge, by SUMO lane index, on a
     network whose lanes all run straight west to east (empty otherwise)."""
+    lane_end: LaneEnd | None = None
+    """The lanes that end on the route (an on-ramp's acceleration lane), if any."""
+    barriers: dict[str, tuple[int, ...]] = field(default_factory=dict)
+    """Edge -> the SUMO lanes k from which no car may change to lane k + 1 nor back (the
+    lanes' changeLeft / changeRight exclude the passenger class): the ramp beside the
+    approach of ``merge``."""
 
     def route_length(self, route: tuple[str, ...]) -> float:
         """Length (m) of ``route``: the sum of its edges' lengths."""
         return float(sum(self.edge_lengths[e] for e in route))
 
     def route_lanes(self, route: tuple[str, ...]) -> int:
-        """Lanes along ``route``: those of its narrowest edge."""
+        """Scenario lanes along ``route``: those of its narrowest edge, or on a route through
+        a lane end, every lane of it (the ramp's lane 0 and the lanes that go on)."""
+        if self.lane_end is not None and self.lane_end.edge in route:
+            return max(self.lane_offset.get(e, 0) + self.edges[e] for e in route)
         return min(self.edges[e] for e in route)
+
+    def lane_range(self, edge: str, lane: int) -> tuple[int, int]:
+        """(first, end): the scenario lanes a vehicle in scenario lane ``lane`` of ``edge``
+        may drive to: the edge's lanes, up to the barriers on either side of it."""
+        first, end = self.scenario_lanes(edge)
+        offset = self.lane_offset.get(edge, 0)
+        for k in self.barriers.get(edge, ()):
+            if k + offset < lane:
+                first = max(first, k + offset + 1)
+            else:
+                end = min(end, k + offset + 1)
+        return first, end
+
+    def lane_extent(self, route: tuple[str, ...], lane: int) -> tuple[float, float]:
+        """(start, end) m along ``route`` of scenario lane ``lane``: the whole route, or on a
+        route through a lane end up to that end for the lanes that end there."""
+        if (self.lane_end is not None and self.lane_end.edge in route
+                and lane in self.lane_end.lanes):
+            k = route.index(self.lane_end.edge)
+            return 0.0, self.route_length(route[: k + 1])
+        return 0.0, self.route_length(route)
 
     def scenario_lanes(self, edge: str) -> tuple[int, int]:
         """(first, end): the scenario lanes ``first .. end - 1`` of ``edge``."""
@@ -244,11 +296,19 @@ class Traffic:
     min_gap: float = DENSITY_MIN_GAP
     """The largest minGap (m) among the background's vehicle types: the least spacing
     SUMO can insert an agent with (``spacing_problem``)."""
+    lane_changes: str = DEFAULT_LANE_CHANGES
+    """The background's lane-change profile in both simulators (``scenario.lane_changes``):
+    ``highway-env`` (the route file's own LC2013 settings and upstream's MOBIL) or
+    ``highd`` (calibrated to highD's lane changes per vehicle-km)."""
 
 
 def background_count(density: float, network: Network, route: tuple[str, ...]) -> int:
     """Background vehicles that ``density`` (vehicles/km/lane) puts on ``route``: the one
-    place this count is computed."""
+    place this count is computed (a lane that ends counts up to its end)."""
+    if network.lane_end is not None and network.lane_end.edge in route:
+        metres = sum(b - a for a, b in (network.lane_extent(route, k)
+                                        for k in range(network.route_lanes(route))))
+        return round(density * metres / 1000.0)
     return round(density * network.route_length(route) / 1000.0 * network.route_lanes(route))
 
 
@@ -384,8 +444,8 @@ class Scenario:
 
     @property
     def lanes(self) -> int:
-        """Number of lanes on the population's route (its narrowest edge)."""
-        return min(self.network.edges[e] for e in self.population.route)
+        """Number of scenario lanes on the population's route (``Network.route_lanes``)."""
+        return self.network.route_lanes(self.population.route)
 
     def feature_ranges(self) -> dict[str, tuple[float, float]]:
         """Normalisation range of every observed feature, highway-env defaults filled in."""
@@ -400,8 +460,8 @@ class Scenario:
 
         Accepted names: every field of ``Timing``, ``RewardConfig`` and ``ObservationConfig``
         (reward fields prefixed ``reward_``), ``density`` (background vehicles/km/lane in place
-        of the route file; 0 is an empty road), ``agents`` (keep the first N agents) and
-        ``target_speeds``.
+        of the route file; 0 is an empty road), ``agents`` (keep the first N agents),
+        ``target_speeds`` and ``lane_changes`` (the background's lane-change profile).
         """
         scenario = self
         for key, value in overrides.items():
@@ -442,6 +502,10 @@ def _apply_override(s: Scenario, key: str, value: Any) -> Scenario:
             vehicles=background_count(density, s.network, s.traffic.route),
             min_gap=DENSITY_MIN_GAP)
         return dataclasses.replace(s, traffic=traffic)
+    if key == "lane_changes":
+        lane_change_profile(str(value))  # a ValueError naming the profiles
+        return dataclasses.replace(s, traffic=dataclasses.replace(s.traffic,
+                                                                  lane_changes=str(value)))
     if key == "agents":
         n = int(value)
         if not 1 <= n <= len(s.population.agents):
@@ -454,6 +518,6 @@ def _apply_override(s: Scenario, key: str, value: Any) -> Scenario:
         timing_fields
         | obs_fields
         | {f"reward_{r}" for r in reward_fields}
-        | {"density", "agents", "target_speeds"}
+        | {"density", "agents", "target_speeds", "lane_changes"}
     )
     raise TypeError(f"unknown scenario override {key!r}; valid names: {', '.join(valid)}")
