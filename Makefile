@@ -34,11 +34,15 @@ STUDY_SIMS ?= sumo,highway
 STUDY_OUT ?= docs/results/study-4lane-default
 comma := ,
 STUDY_RUNS = $(foreach m,$(subst $(comma), ,$(STUDY_SIMS)),$(foreach s,$(subst $(comma), ,$(STUDY_SEEDS)),runs/4lane-$(m)$(STUDY_TAG)-seed$(s)))
+# Each run's bundle is the study's record, committed under $(STUDY_OUT)/runs/<run>/: a run
+# whose bundle there matches its configuration is not rerun (a new machine adds only the
+# missing seeds), and the report is made from the bundles.
+STUDY_BUNDLES = $(patsubst runs/%,$(STUDY_OUT)/runs/%,$(STUDY_RUNS))
 
 study: $(STAMP)
-	$(PY) -m sumo_grid.run -m seed=$(STUDY_SEEDS) scenario=4lane simulator=$(STUDY_SIMS) $(STUDY_POPULATION) $(ARGS)
-	rm -rf $(STUDY_OUT)
-	$(PY) -m sumo_grid.report.crosssim $(STUDY_RUNS) --out $(STUDY_OUT) --command "make $(STUDY_TARGET) STUDY_SEEDS=$(STUDY_SEEDS) STUDY_SIMS=$(STUDY_SIMS)"
+	$(PY) -m sumo_grid.run -m seed=$(STUDY_SEEDS) scenario=4lane simulator=$(STUDY_SIMS) $(STUDY_POPULATION) bundles=$(STUDY_OUT)/runs $(ARGS)
+	test ! -d $(STUDY_OUT) || find $(STUDY_OUT) -mindepth 1 -maxdepth 1 ! -name runs -exec rm -rf {} +
+	$(PY) -m sumo_grid.report.crosssim $(STUDY_BUNDLES) --out $(STUDY_OUT) --command "make $(STUDY_TARGET) STUDY_SEEDS=$(STUDY_SEEDS) STUDY_SIMS=$(STUDY_SIMS)"
 
 # The same study recorded from the rule-based drivers instead of IPPO (no IPPO trained).
 study-drivers: STUDY_POPULATION = record.demonstrators=drivers

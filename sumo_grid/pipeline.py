@@ -180,13 +180,20 @@ def _cpu_seconds() -> float:
     return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
 
 
+def stage_prints(cfg: DictConfig) -> dict[str, str]:
+    """Every registered stage's fingerprint under ``cfg`` (``OFF`` for a stage the
+    configuration turns off), computed without running anything."""
+    prints: dict[str, str] = {}
+    for st in STAGES.values():  # in order, so upstream prints are known
+        prints[st.name] = OFF if st.off(cfg) else fingerprint(cfg, st, prints)
+    return prints
+
+
 def run_stages(cfg: DictConfig, run_dir: Path, names: list[str], force: bool = False,
                log: Callable[[str], None] = print) -> dict[str, dict[str, Any]]:
     """Run the selected stages; return each stage's metrics (read back when cached)."""
     chosen = select(names)
-    prints: dict[str, str] = {}
-    for st in STAGES.values():  # fingerprints of all stages, so upstream ones are known
-        prints[st.name] = OFF if st.off(cfg) else fingerprint(cfg, st, prints)
+    prints = stage_prints(cfg)
     results = {}
     layout = RunLayout(run_dir)
     for st in chosen:

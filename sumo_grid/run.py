@@ -201,6 +201,13 @@ def run(cfg: DictConfig) -> dict:
     from sumo_grid.study.layout import RunLayout
 
     scenario = check(cfg)  # fail before any work on a bad config or scenario
+    if cfg.bundles and not cfg.force and not cfg.stages:
+        from sumo_grid.study.bundle import current_bundle
+
+        done = current_bundle(cfg)
+        if done is not None:  # a study's record already holds this run
+            print(f"[bundle] {done} holds this configuration's finished run; not rerun")
+            return {}
     cfg.progress = show_progress(cfg.progress)  # null: bars only on a terminal
     seed_everything(cfg.seed)
     run_dir = Path(cfg.out)
@@ -217,9 +224,14 @@ def run(cfg: DictConfig) -> dict:
         write_text_atomic(RunLayout(run_dir).population_csv,
                           population_csv(scenario.population.agents))
         results = run_stages(cfg, run_dir, list(cfg.stages), force=cfg.force)
-        if "evaluate" in results:  # the study's end: the headline and the run's own report
+        if "evaluate" in results:  # the study's end: its bundle, headline and own report
             from sumo_grid.report.crosssim import finish_run
+            from sumo_grid.study.bundle import publish, size, write_bundle
 
+            bundle = write_bundle(run_dir)
+            print(f"[bundle] {bundle} ({size(bundle) / 1e6:.2f} MB)")
+            if cfg.bundles:
+                print(f"[bundle] copied to {publish(run_dir, Path(cfg.bundles) / run_dir.name)}")
             print(finish_run(run_dir))
     return results
 

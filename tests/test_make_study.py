@@ -28,7 +28,11 @@ def test_make_study_sweeps_three_seeds_in_both_simulators_and_reports_over_their
     sweep, remove, report = out[-3:]
     assert sweep.startswith("python -m sumo_grid.run -m seed=0,1,2 scenario=4lane "
                             "simulator=sumo,highway")
-    assert remove == "rm -rf docs/results/study-4lane-default"
+    # The old report goes, the study's bundles (runs/) stay.
+    assert remove == ("test ! -d docs/results/study-4lane-default || find "
+                      "docs/results/study-4lane-default -mindepth 1 -maxdepth 1 ! -name runs "
+                      "-exec rm -rf {} +")
+    assert "bundles=docs/results/study-4lane-default/runs" in sweep.split()
     assert report.startswith("python -m sumo_grid.report.crosssim ")
     words = report.split()
     out_at = words.index("--out")
@@ -36,7 +40,8 @@ def test_make_study_sweeps_three_seeds_in_both_simulators_and_reports_over_their
     assert words[out_at + 1] == "docs/results/study-4lane-default"
     # The report names the one command that regenerates it.
     assert report.endswith('--command "make study STUDY_SEEDS=0,1,2 STUDY_SIMS=sumo,highway"')
-    # The folders the report reads are the ones the sweep's runs write.
+    # The bundles the report reads are those of the runs the sweep writes.
     jobs = expand_sweeps(sweep.split()[4:])
-    assert sorted(compose(job).out for job in jobs) == sorted(runs)
+    bundles = "docs/results/study-4lane-default/runs"
+    assert sorted(f"{bundles}/{Path(compose(job).out).name}" for job in jobs) == sorted(runs)
     assert len(runs) == 6 and {compose(job).simulator for job in jobs} == {"sumo", "highway"}

@@ -356,6 +356,15 @@ class RunConfig:
     sweep_jobs: int | None = None
     """Runs of a ``-m`` sweep at once (each in its own process, or a Ray task of one CPU
     under executor=ray); None: one per CPU of this machine, or of the Ray cluster."""
+    launcher: str = "process"
+    """How a ``-m`` sweep's runs are started: process (a process of this machine each, or
+    a Ray task under executor=ray) or ray (each whole run a Ray task declaring its CPUs,
+    at ``ray_address``; its log streamed here and its bundle gathered into its run
+    folder here, so cluster nodes need no shared filesystem)."""
+    bundles: str | None = None
+    """A folder of published bundles (a study's ``docs/results/<study>/runs``): a run
+    whose bundle there matches its configuration is not rerun, and a finished run copies
+    its bundle there (``sumo_grid.study.bundle``)."""
     rollout: RolloutConfig = field(default_factory=RolloutConfig)
     ippo: IppoConfig = field(default_factory=IppoConfig)
     record: RecordConfig = field(default_factory=RecordConfig)

@@ -26,6 +26,7 @@ import pandas as pd
 
 from sumo_grid.envs import SIMULATORS
 from sumo_grid.envs.common import to_highway_lane
+from sumo_grid.integrity import ArtifactError
 from sumo_grid.report import claims, statistics
 from sumo_grid.report.tables import write_table
 from sumo_grid.rollout.metrics import format_pm as cell
@@ -41,7 +42,8 @@ class ReportError(ValueError):
 
 @dataclass
 class Run:
-    """One run directory's evaluation and what it came from."""
+    """One run's evaluation and what it came from, read from its bundle
+    (``sumo_grid.study.bundle``; ``dir`` is the bundle folder)."""
 
     dir: Path
     info: dict[str, Any]
@@ -51,6 +53,13 @@ class Run:
     """Wall seconds per stage (``timing.json``)."""
     cpu: dict[str, float] = field(default_factory=dict)
     """CPU seconds per stage, where recorded."""
+    name: str = ""
+    """The run's name (its run folder's), as the report shows it."""
+    manifest: dict[str, Any] = field(default_factory=dict)
+    """The bundle's manifest (format, scenario, budget, fingerprints, digests)."""
+
+    def __post_init__(self) -> None:
+        self.name = self.name or self.dir.name
 
     @property
     def simulator(self) -> str:
@@ -67,20 +76,36 @@ class Run:
         """The scenario name or path the run used."""
         return str(self.info["config"]["scenario"])
 
+    @property
+    def budget(self) -> str:
+        """The budget preset the run was composed with."""
+        return str(self.info["config"].get("budget", "?"))
+
+    @property
+    def scenario_version(self) -> Any:
+        """The version of the scenario the run used, as its run.json records it."""
+        return self.info.get("scenario", {}).get("version")
+
 
 def load_run(path: str | Path) -> Run:
-    """Read a run directory; ``ReportError`` when it has no evaluation."""
+    """Read a run from its bundle: ``path`` is a run folder (read through its bundle,
+    written first where missing or stale) or a bundle; ``ReportError`` when it has no
+    evaluation, ``ArtifactError`` when a bundle file changed."""
+    from sumo_grid.study import bundle as bundles
+
     path = Path(path)
-    layout = RunLayout(path)
-    info_file, results_file = layout.run_json, layout.results
-    if not info_file.is_file():
-        raise ReportError(f"{path} is not a run directory (no run.json); pass the folder "
-                          "`python -m sumo_grid.run` wrote (out=...)")
-    if not results_file.is_file():
+    if bundles.is_run_folder(path) and not RunLayout(path).results.is_file():
         raise ReportError(f"{path} has no evaluate/results.parquet; run its evaluate stage: "
                           f"python -m sumo_grid.run out={path} stages=[evaluate] (with the "
                           "run's other settings)")
-    info = json.loads(info_file.read_text())
+    if not (bundles.is_run_folder(path) or bundles.is_bundle(path)):
+        raise ReportError(f"{path} is not a run directory (no run.json) nor a run bundle "
+                          "(no manifest.json); pass the folder `python -m sumo_grid.run` "
+                          "wrote (out=...), its bundle/, or a folder of bundles")
+    folder = bundles.bundle_of(path)
+    manifest = bundles.open_bundle(folder)
+    layout = RunLayout(folder)
+    info = json.loads(layout.run_json.read_text())
     timings, cpu = {}, {}
     for timing in layout.timings():
         record = json.loads(timing.read_text())
@@ -88,10 +113,40 @@ def load_run(path: str | Path) -> Run:
         if "cpu_s" in record:
             cpu[timing.parent.name] = float(record["cpu_s"])
     evaluation = json.loads(layout.metrics("evaluate").read_text())
-    results = pd.read_parquet(results_file).assign(run=path.name)
+    name = str(manifest.get("run") or folder.name)
+    results = pd.read_parquet(layout.results).assign(run=name)
     if "mode" not in results:  # a run evaluated in one mode, before the modes
         results["mode"] = "greedy" if evaluation.get("deterministic") else "sampled"
-    return Run(path, info, results, evaluation, timings, cpu)
+    return Run(folder, info, results, evaluation, timings, cpu, name, manifest)
+
+
+def load_runs(paths: list[str | Path]) -> list[Run]:
+    """The runs named by ``paths`` (run folders, bundles or folders of bundles, mixed),
+    refused with a ``ReportError`` naming them where they cannot be combined: another
+    scenario, scenario version or budget than the others (never averaged in)."""
+    from sumo_grid.study.bundle import expand
+
+    runs = [load_run(p) for p in expand(paths)]
+    if not runs:
+        raise ReportError("no run directories given")
+    names = {r.scenario for r in runs}
+    if len(names) > 1:
+        raise ReportError(f"the runs use different scenarios ({', '.join(sorted(names))}); "
+                          "combine runs of one scenario")
+    current = load_scenario(runs[0].scenario).version
+    for what, of in (("scenario version", lambda r: r.scenario_version),
+                     ("budget", lambda r: r.budget)):
+        groups: dict[str, list[str]] = {}
+        for r in runs:
+            groups.setdefault(str(of(r)), []).append(f"{r.name} ({r.dir})")
+        if what == "scenario version" and str(current) not in groups:
+            groups.setdefault(f"{current} (this code's scenario file)", [])
+        if len(groups) > 1:
+            shown = "; ".join(f"{what} {k}: {', '.join(v) or 'none of the runs'}"
+                              for k, v in sorted(groups.items()))
+            raise ReportError(f"the runs differ in {what} ({shown}); a report combines runs "
+                              f"of one {what}: leave out the others or rerun them")
+    return runs
 
 
 def pooled(runs: list[Run]) -> pd.DataFrame:
@@ -466,8 +521,8 @@ def cross_pearson_general(runs: list[Run]) -> tuple[pd.DataFrame, str | None]:
     for m in models:
         for rec in records:
             score = score_general(RunLayout(m.dir).grid_model, RunLayout(rec.dir).recordings)
-            out.append({"model_run": m.dir.name, "model_trained_in": m.simulator,
-                        "recordings_run": rec.dir.name, "recordings_from": rec.simulator,
+            out.append({"model_run": m.name, "model_trained_in": m.simulator,
+                        "recordings_run": rec.name, "recordings_from": rec.simulator,
                         # by path: two runs may share a folder name under different parents
                         "own_run": m.dir.resolve() == rec.dir.resolve(),
                         "pearson_general": score["pearson_general"], "rows": score["rows"]})
@@ -522,17 +577,7 @@ def build_report(run_dirs: list[str | Path], out: str | Path, command: str | Non
     from sumo_grid.atomic import write_text_atomic
     from sumo_grid.report import figures
 
-    # A report folder inside runs/ (``sumo-grid-crosssim runs/* --out runs/report``) is
-    # passed over rather than refused.
-    run_dirs = [d for d in run_dirs if (Path(d) / "run.json").is_file()
-                or not (Path(d) / "report.md").is_file()]
-    runs = [load_run(d) for d in run_dirs]
-    if not runs:
-        raise ReportError("no run directories given")
-    names = {r.scenario for r in runs}
-    if len(names) > 1:
-        raise ReportError(f"the runs use different scenarios ({', '.join(sorted(names))}); "
-                          "combine runs of one scenario")
+    runs = load_runs(run_dirs)
     scenario = load_scenario(runs[0].scenario)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -587,14 +632,15 @@ def build_report(run_dirs: list[str | Path], out: str | Path, command: str | Non
         write_table(summary, summary, out, "cross_pearson_summary",
                     "### cross_pearson_general by simulator")
         lines += ["Pearson r of each run's learned R_g with the true general reward, by where "
-                  "R_g was learnt and where the recordings come from: on another run's "
-                  "recordings (what generalises) and on its own run's (which hold the rows "
-                  "it was fitted on: optimistic); mean [min, max] over the pairs:", "",
+                  "R_g was learnt and where the recordings come from, on each run's held-out "
+                  "episodes (GRID's held-out split, which no R_g was fitted on): another "
+                  "run's (what generalises) and its own run's; mean [min, max] over the "
+                  "pairs:", "",
                   summary.to_markdown(index=False), "", "Every pair:", "",
                   pearson.to_markdown(index=False), ""]
     lines += ["## Run configurations", ""]
     for r in runs:
-        lines += [f"<details><summary>{r.dir.name}: config and scenario</summary>", "",
+        lines += [f"<details><summary>{r.name}: config and scenario</summary>", "",
                   "```json", json.dumps({"config": r.info.get("config"),
                                          "scenario": r.info.get("scenario")}, indent=1,
                                         sort_keys=True), "```", "", "</details>", ""]
@@ -651,13 +697,12 @@ def claims_by_simulator(runs: list[Run], frame: pd.DataFrame, scenario, vehicles
 
 
 def _truth_response(run: Run) -> dict[str, float | None]:
-    """The true general reward's speed and collision response on the run's recordings
-    (none where the run has no recordings)."""
-    recordings = RunLayout(run.dir).recordings
-    if not recordings.is_dir():
-        return {}
-    from sumo_grid.grid.diagnostics import truth_response  # torch only when it is needed
-    return truth_response(recordings)
+    """The true general reward's speed and collision response on all the run's
+    recordings, as its bundle records it (none where the run has no recordings)."""
+    from sumo_grid.study.bundle import TRUTH_RESPONSE
+
+    path = run.dir / TRUTH_RESPONSE
+    return json.loads(path.read_text()) if path.is_file() else {}
 
 
 def _vehicles(n: int) -> str:
@@ -685,7 +730,7 @@ def _runs_table(runs: list[Run]) -> pd.DataFrame:
         scen = r.info.get("scenario", {})
         prov = r.info.get("provenance", {})
         rows.append({
-            "run": r.dir.name, "trained in": r.simulator, "seed": r.seed,
+            "run": r.name, "trained in": r.simulator, "seed": r.seed,
             "scenario": f"{scen.get('name', r.scenario)} v{scen.get('version', '?')}",
             "version": prov.get("version", "-"),
             "commit": (prov.get("commit") or "-")[:10],
@@ -769,7 +814,8 @@ def main(argv: list[str] | None = None) -> int:
     """The command line: one ``error:`` line and exit 2 on bad input."""
     parser = argparse.ArgumentParser(prog="sumo-grid-crosssim",
                                      description=__doc__.splitlines()[0])
-    parser.add_argument("runs", nargs="+", type=Path, help="run directories (out=...)")
+    parser.add_argument("runs", nargs="+", type=Path,
+                        help="run directories (out=...), run bundles, or folders of bundles")
     parser.add_argument("--out", type=Path, default=Path("runs/crosssim"),
                         help="report folder (default runs/crosssim)")
     parser.add_argument("--command", default=None,
@@ -777,7 +823,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         report = build_report(args.runs, args.out, args.command)
-    except (ReportError, FileNotFoundError) as err:
+    except (ReportError, ArtifactError, FileNotFoundError) as err:
         print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
         return 2
     print(f"report: {report}")

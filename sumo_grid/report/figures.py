@@ -114,7 +114,7 @@ def finetune_curves(runs: list[Any], path: Path) -> str:
         row[0].set_ylabel("held-out lane abs. occupancy", fontsize=FONT["label"])
         row[1].set_ylabel("general return", fontsize=FONT["label"])
         for ax in row:
-            ax.set_title(f"{run.dir.name} (trained in {run.simulator})",
+            ax.set_title(f"{run.name} (trained in {run.simulator})",
                          fontsize=FONT["title"])
             ax.set_xlabel("environment steps", fontsize=FONT["label"])
             ax.tick_params(labelsize=FONT["tick"])
@@ -152,7 +152,7 @@ def general_reward_vs_speed(runs: list[Any], path: Path) -> str:
             general = decompose(RunLayout(m.dir).grid_model, data)["general"]
             ax.plot(centres, [general[idx == i].mean() for i in sorted(set(idx))
                               if 0 < i < len(bins)], marker="o", ms=3,
-                    label=f"R_g of {m.dir.name} on {rec.simulator} recordings ({rec.dir.name})")
+                    label=f"R_g of {m.name} on {rec.simulator} recordings ({rec.name})")
     ax.set_xlabel("speed after the step (m/s)")
     ax.set_ylabel("mean reward in the speed bin")
     ax.set_title("learned R_g against speed (dashed: true general reward)")
