@@ -68,7 +68,7 @@ setup-ray: $(RAY_STAMP)
 # Fails, rather than skipping every test, when Ray did not install.
 test-ray: $(RAY_STAMP)
 	$(RAY_PY) -c "import ray, ray.rllib"
-	$(RAY_PY) -m pytest tests/test_ray.py $(ARGS)
+	$(RAY_PY) -m pytest tests/test_ray.py tests/test_ray_launcher.py $(ARGS)
 
 bench: $(STAMP)
 	$(PY) benchmarks/env_throughput.py

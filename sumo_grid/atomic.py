@@ -27,10 +27,74 @@ def _umask_mode(base: int = 0o666) -> int:
     return base & ~mask
 
 
+class DiskFullError(OSError):
+    """A write that found no space left on its filesystem: names the file being written,
+    what it had written when the disk filled and what is free there. The partial file is
+    removed, so the same command resumes once space is freed."""
+
+    def __init__(self, path: str | Path, written: int, free: int | None) -> None:
+        self.path, self.written, self.free = Path(path), int(written), free
+        have = "" if free is None else f", {_mb(free)} free there"
+        super().__init__(
+            f"{self.path}: no space left on the device while writing it (it needs more than "
+            f"the {_mb(written)} written when the disk filled{have}). Fix: free space on that "
+            "filesystem (or point out= elsewhere) and rerun the same command: finished "
+            "stages are kept")
+
+    def __reduce__(self) -> tuple:
+        return type(self), (self.path, self.written, self.free)
+
+
+def _mb(n: int) -> str:
+    return f"{n / 1e6:.1f} MB" if n >= 100_000 else f"{n / 1e3:.0f} kB"
+
+
+LOW_SPACE = 1_000_000
+"""Bytes free below which a failed write is taken for a full disk (``disk_full``)."""
+
+
+def disk_full(err: BaseException, path: str | Path | None = None) -> bool:
+    """Whether ``err`` is a write that ran out of space (ENOSPC or a quota), however the
+    library that wrote reports it: safetensors and pyarrow say so only in their message,
+    and torch's writer not at all (``unexpected pos``), so a write to ``path`` that failed
+    with less than ``LOW_SPACE`` left on its filesystem counts too."""
+    import errno
+
+    if not isinstance(err, Exception):
+        return False  # an interrupt is not a full disk
+    for e in (err, err.__cause__, err.__context__):
+        if isinstance(e, OSError) and e.errno in (errno.ENOSPC, errno.EDQUOT):
+            return True
+        if e is not None and ("No space left on device" in str(e)
+                              or "Disk quota exceeded" in str(e)):
+            return True
+    if path is None:
+        return False
+    try:
+        return shutil.disk_usage(Path(path).parent).free < LOW_SPACE
+    except OSError:
+        return False
+
+
+def _full(path: Path, partial: Path) -> DiskFullError:
+    """The ``DiskFullError`` of writing ``path`` (``partial``: its temporary file or
+    folder, whose bytes say how far the write got)."""
+    if partial.is_dir():
+        written = sum(f.stat().st_size for f in partial.rglob("*") if f.is_file())
+    else:
+        written = partial.stat().st_size if partial.exists() else 0
+    try:
+        free = shutil.disk_usage(path.parent).free
+    except OSError:
+        free = None
+    return DiskFullError(path, written, free)
+
+
 @contextmanager
 def _replacing(path: str | Path) -> Iterator[str]:
     """A temporary file name beside ``path``; once the block succeeds the file is synced,
-    given the umask's mode and renamed over ``path``; on an exception it is removed."""
+    given the umask's mode and renamed over ``path``; on an exception it is removed (a
+    full disk is raised as ``DiskFullError``)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".partial")
@@ -41,8 +105,11 @@ def _replacing(path: str | Path) -> Iterator[str]:
             os.fsync(fh.fileno())
         os.chmod(tmp, _umask_mode())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as err:
+        full = _full(path, Path(tmp)) if disk_full(err, path) else None
         Path(tmp).unlink(missing_ok=True)
+        if full is not None:
+            raise full from None
         raise
 
 
@@ -95,6 +162,15 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
         if path.exists():
             shutil.rmtree(path)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as err:
+        full = None
+        if disk_full(err, path) and not isinstance(err, DiskFullError):
+            # The file being written is the folder's newest one.
+            files = sorted((f for f in tmp.rglob("*") if f.is_file()),
+                           key=lambda f: f.stat().st_mtime_ns)
+            name = files[-1].relative_to(tmp) if files else None
+            full = _full(path / name if name else path, tmp)
         shutil.rmtree(tmp, ignore_errors=True)
+        if full is not None:
+            raise full from None
         raise

@@ -36,6 +36,10 @@ options:
 Errors print one line and exit 2; HYDRA_FULL_ERROR=1 shows the traceback."""
 
 
+LAUNCHERS = ("process", "ray")
+"""How a sweep's runs start (``launcher=``; ``sumo_grid.sweep``)."""
+
+
 class UsageError(ValueError):
     """A bad command line: unknown key, wrong type, bad value."""
 
@@ -153,6 +157,12 @@ def check(cfg: DictConfig) -> Any:
         check_choices(cfg)
     except ValueError as err:
         raise UsageError(str(err)) from None
+    if cfg.launcher not in LAUNCHERS:
+        raise UsageError(f"launcher={cfg.launcher}: use {' or '.join(LAUNCHERS)}")
+    if cfg.launcher == "ray":
+        from sumo_grid.executor import ray_module
+
+        ray_module()
     if cfg.sweep_jobs is not None and cfg.sweep_jobs < 1:
         raise UsageError(f"sweep_jobs={cfg.sweep_jobs}: use 1 or more (or null: one per CPU)")
     from_config(cfg)
@@ -270,8 +280,10 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point: parse, run, and turn every expected failure into one line."""
     argv = list(sys.argv[1:] if argv is None else argv)
     from sumo_grid.console import error_line, survive_closed_pipe
+    from sumo_grid.signals import EXIT_CODE, Terminated, end_on_sigterm
 
     survive_closed_pipe()
+    end_on_sigterm()
     if argv and argv[0] in SUBCOMMANDS:
         return subcommand(argv[0], argv[1:])
     try:
@@ -293,16 +305,17 @@ def main(argv: list[str] | None = None) -> int:
             check(cfg)
         from sumo_grid.sweep import fan_out, runs_by_directory
 
-        if multirun and len(runs_by_directory(cfgs)) > 1:
+        launched = any(str(c.launcher) == "ray" for c in cfgs)
+        if launched or (multirun and len(runs_by_directory(cfgs)) > 1):
             return fan_out(jobs, cfgs)
         for job, cfg in zip(jobs, cfgs, strict=True):
             if multirun:
                 print(f"== {' '.join(job)}")
             run(cfg)
-    except KeyboardInterrupt:
-        print("interrupted: finished stages are kept; rerun the same command to resume",
-              file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as err:
+        how = "terminated (SIGTERM)" if isinstance(err, Terminated) else "interrupted"
+        error_line(f"{how}: finished stages are kept; rerun the same command to resume")
+        return EXIT_CODE if isinstance(err, Terminated) else 130
     except Exception as err:  # the CLI's contract: one line, no traceback
         if os.environ.get("HYDRA_FULL_ERROR") == "1":
             raise
@@ -335,8 +348,9 @@ def subcommand(name: str, argv: list[str]) -> int:
 
 def error_text(err: BaseException) -> str:
     """The CLI's one ``error:`` line for a failure (the exception's type named unless it is
-    a usage, scenario, executor, artefact, run-lock or stale-upstream error, whose text
-    says all)."""
+    a usage, scenario, executor, artefact, run-lock, stale-upstream or full-disk error,
+    whose text says all)."""
+    from sumo_grid.atomic import DiskFullError
     from sumo_grid.executor import ExecutorError
     from sumo_grid.integrity import ArtifactError
     from sumo_grid.pipeline import StaleUpstreamError
@@ -344,7 +358,7 @@ def error_text(err: BaseException) -> str:
     from sumo_grid.scenario import ScenarioError
 
     plain = isinstance(err, ScenarioError | UsageError | ExecutorError | ArtifactError
-                       | RunLockedError | StaleUpstreamError)
+                       | RunLockedError | StaleUpstreamError | DiskFullError)
     kind = "" if plain else f"{type(err).__name__}: "
     return f"error: {kind}{' '.join(str(err).split())}"
 

@@ -231,6 +231,9 @@ class _Worker:
 
 def _worker(remote, spec: EnvSpec) -> None:
     """A local worker process: answer the pool's commands over a pipe until ``close``."""
+    from sumo_grid.signals import end_on_sigterm
+
+    end_on_sigterm()  # SIGTERM: the same quiet end as Ctrl-C
     worker = None
     try:
         worker = _Worker(spec)
@@ -239,10 +242,11 @@ def _worker(remote, spec: EnvSpec) -> None:
             remote.send(("ok", worker.handle(cmd, arg)))
             if cmd == "close":
                 break
-    except (KeyboardInterrupt, EOFError):
-        pass
+    except (KeyboardInterrupt, EOFError, BrokenPipeError, ConnectionResetError):
+        pass  # interrupted, or the parent is gone: nobody to answer, nothing to print
     except Exception:  # report to the parent instead of dying silently
-        remote.send(("error", traceback.format_exc()))
+        with contextlib.suppress(OSError):
+            remote.send(("error", traceback.format_exc()))
     finally:
         if worker is not None:
             worker.close()

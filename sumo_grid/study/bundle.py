@@ -6,7 +6,8 @@ the report can be made from alone. The bundle is that folder: a miniature run fo
 holding exactly what ``sumo_grid.report`` reads and cannot recompute::
 
     run.json, population.csv             the resolved config, scenario and provenance
-    <stage>/metrics.json, timing.json    every finished stage's figures and times
+    <stage>/metrics.json, timing.json    every finished stage's figures and times (these
+                                         and run.json without indentation)
     evaluate/results.parquet             every policy's vehicle-episodes in both simulators
     grid/model/                          GRID's fitted model (R_g, scored on other runs)
     grid/truth_response.json             the true general reward's response on all the
@@ -27,10 +28,9 @@ again where the run's stages changed since), so the report has one way in.
 
 from __future__ import annotations
 
+import contextlib
 import json
-import os
 import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -170,7 +170,7 @@ def _manifest(bundle: Path, run_dir: Path) -> dict[str, Any]:
 def write_bundle(run_dir: str | Path) -> Path:
     """Write ``run_dir/bundle`` from a finished run folder (its evaluate stage done);
     the old bundle is replaced only once the new one is whole. Returns the bundle."""
-    from sumo_grid.atomic import write_json_atomic
+    from sumo_grid.atomic import atomic_dir, write_json_atomic
 
     run_dir = Path(run_dir)
     layout = RunLayout(run_dir)
@@ -179,24 +179,20 @@ def write_bundle(run_dir: str | Path) -> Path:
                             f"finish the run: python -m sumo_grid.run out={run_dir} "
                             "(with the run's other settings)")
     target = run_dir / FOLDER
-    work = Path(tempfile.mkdtemp(dir=run_dir, prefix=f".{FOLDER}.", suffix=".partial"))
-    try:
+    with atomic_dir(target) as work:  # the old bundle goes once the new one is whole
         for path in _copied_files(layout):
             dest = work / path.relative_to(run_dir)
             dest.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(path, dest)
+            if path.parent in (run_dir, *(layout.stage(n) for n in STAGE_ORDER)) \
+                    and path.suffix == ".json":
+                # A stage's figures without the indentation: half the bytes, same values.
+                dest.write_text(json.dumps(json.loads(path.read_text()), sort_keys=True,
+                                           separators=(",", ":")))
+            else:
+                shutil.copyfile(path, dest)
         _held_out_recordings(layout, work / "record")
         _truth_response(layout, work)
         write_json_atomic(work / MANIFEST, _manifest(work, run_dir))
-        old = run_dir / f".{FOLDER}.old"
-        shutil.rmtree(old, ignore_errors=True)
-        if target.exists():
-            os.replace(target, old)
-        os.replace(work, target)
-        shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(work, ignore_errors=True)
-        raise
     return target
 
 
@@ -323,22 +319,33 @@ def matches(bundle: str | Path, prints: dict[str, str]) -> bool:
 def publish(run_dir: str | Path, into: str | Path) -> Path:
     """Copy a run's bundle (written again if stale) to ``into`` (a study's
     ``runs/<run>/``), replacing what was there once the copy is whole."""
-    source = bundle_of(run_dir)
+    return unpack(pack(bundle_of(run_dir)), into)
+
+
+def pack(bundle: str | Path) -> dict[str, bytes]:
+    """A whole bundle's files (path in the bundle -> bytes, the manifest among them),
+    checked first: what a ``launcher=ray`` task sends back to the sweep's driver."""
+    bundle = Path(bundle)
+    manifest = open_bundle(bundle)
+    return {rel: (bundle / rel).read_bytes() for rel in [*manifest["files"], MANIFEST]}
+
+
+def unpack(files: dict[str, bytes], into: str | Path) -> Path:
+    """Write a packed bundle to ``into``, replacing what was there once it is whole and
+    checked; a bundle already there with the same bytes is kept as it is."""
+    from sumo_grid.atomic import atomic_dir
+
     into = Path(into)
-    into.parent.mkdir(parents=True, exist_ok=True)
-    work = Path(tempfile.mkdtemp(dir=into.parent, prefix=f".{into.name}.", suffix=".partial"))
-    try:
-        shutil.copytree(source, work, dirs_exist_ok=True)
+    if is_bundle(into) and (into / MANIFEST).read_bytes() == files.get(MANIFEST):
+        with contextlib.suppress(ArtifactError):
+            open_bundle(into)
+            return into
+    with atomic_dir(into) as work:
+        for rel, data in files.items():
+            dest = work / rel
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            dest.write_bytes(data)
         open_bundle(work)
-        old = into.parent / f".{into.name}.old"
-        shutil.rmtree(old, ignore_errors=True)
-        if into.exists():
-            os.replace(into, old)
-        os.replace(work, into)
-        shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(work, ignore_errors=True)
-        raise
     return into
 
 
