@@ -132,6 +132,8 @@ def _held_out_recordings(layout: RunLayout, into: Path) -> None:
         episodes = sorted({int(e) for e in frame.loc[keep.to_numpy(), "episode"]})
         entries.append({**entry, "episodes": episodes, "rows": kept.num_rows,
                         "sha256": digest})
+    if not entries:  # nothing held out (grid.held_out=0): no recordings to score on
+        return
     write_json_atomic(into / "manifest.json", {
         **manifest, "shards": entries, "rows": sum(e["rows"] for e in entries),
         "written": len(entries), "planned": len(entries), "complete": True,
