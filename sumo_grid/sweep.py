@@ -54,7 +54,9 @@ def run_jobs(jobs: list[list[str]], out: str, cwd: str, stream: str | None = Non
     if not Path(cwd).is_dir():  # a cluster node without the sweep's filesystem
         return [f"error: the sweep's folder {cwd} does not exist on this Ray node. Fix: "
                 "start the sweep from a folder that every node shares"] * len(jobs)
-    end_on_sigterm()
+    ray = sys.modules.get("ray")
+    if ray is None or not ray.is_initialized():  # a Ray worker keeps Ray's own handling
+        end_on_sigterm()
     os.chdir(cwd)
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)

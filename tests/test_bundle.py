@@ -76,7 +76,7 @@ def test_a_finished_run_writes_a_bundle_of_what_the_report_reads(tiny_run):
     assert recorded == pytest.approx(truth_response(run / "record"))
     # Its size, as the manifest records it and as the disk holds it; a tiny run's is small.
     on_disk = sum(p.stat().st_size for p in bundle.rglob("*") if p.is_file()
-                  and p.name != bundles.MANIFEST)
+                  and p != bundle / bundles.MANIFEST)
     assert manifest["bytes"] == on_disk == bundles.size(bundle) < 2 * MB
     assert manifest["scenario"] == {"name": "4lane", "version": manifest["scenario"]["version"]}
     assert manifest["budget"] == "tiny" and manifest["run"] == run.name

@@ -43,15 +43,20 @@ def sweep(*args: str) -> subprocess.CompletedProcess:
 
 
 def same_bundle(a: Path, b: Path) -> None:
-    """Two bundles of one configuration hold the same bytes, times and provenance aside."""
+    """Two bundles of one configuration hold the same bytes: times and provenance aside,
+    and the run folder's path, which the stages' JSON files name, read as ``RUN``."""
     ma, mb = bundles.open_bundle(a), bundles.open_bundle(b)
     assert ma["stages"] == mb["stages"]
     fixed = {k for k in ma["files"] if k not in VARYING and not k.endswith("timing.json")}
     assert fixed == {k for k in mb["files"] if k not in VARYING
                      and not k.endswith("timing.json")}
-    for rel in sorted(fixed):
-        assert ma["files"][rel]["sha256"] == mb["files"][rel]["sha256"], rel
     ca, cb = (json.loads((x / "run.json").read_text())["config"] for x in (a, b))
+    for rel in sorted(fixed):
+        da, db = (a / rel).read_bytes(), (b / rel).read_bytes()
+        if rel.endswith(".json"):
+            da = da.replace(str(ca["out"]).encode(), b"RUN")
+            db = db.replace(str(cb["out"]).encode(), b"RUN")
+        assert da == db, rel
     for key in ("out", "launcher", "ray_address", "progress"):
         ca.pop(key), cb.pop(key)
     assert ca == cb

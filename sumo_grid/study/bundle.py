@@ -118,6 +118,8 @@ def _held_out_recordings(layout: RunLayout, into: Path) -> None:
     shards = [source / e["file"] for e in manifest.get("shards", [])]
     verify_shards(manifest_file, shards)
     held = pd.DataFrame(json.loads(split_file.read_text()).get("held_out_episodes", []))
+    if not len(held):  # nothing held out (grid.held_out=0): no recordings to score on
+        return
     keys = ["simulator", "checkpoint", "episode"]
     entries = []
     for entry, shard in zip(manifest["shards"], shards, strict=True):
@@ -130,9 +132,10 @@ def _held_out_recordings(layout: RunLayout, into: Path) -> None:
         path = into / entry["file"]
         digest = write_shard_atomic(kept, path)
         episodes = sorted({int(e) for e in frame.loc[keep.to_numpy(), "episode"]})
-        entries.append({**entry, "episodes": episodes, "rows": kept.num_rows,
-                        "sha256": digest})
-    if not entries:  # nothing held out (grid.held_out=0): no recordings to score on
+        seeds = dict(zip(entry.get("episodes", []), entry.get("seeds", []), strict=False))
+        entries.append({**entry, "episodes": episodes, "seeds": [seeds.get(e) for e in episodes],
+                        "rows": kept.num_rows, "sha256": digest})
+    if not entries:
         return
     write_json_atomic(into / "manifest.json", {
         **manifest, "shards": entries, "rows": sum(e["rows"] for e in entries),
