@@ -51,13 +51,13 @@ def from_config(cfg: Any) -> Executor:
     return executor
 
 
-def ray_module() -> ModuleType:
-    """``import ray``, or one line that names the remedy."""
+def ray_module(asked: str = "executor=ray", instead: str = "executor=local") -> ModuleType:
+    """``import ray``, or one line that names what asked for it and the remedy."""
     try:
         import ray
     except ImportError:
-        raise ExecutorError(f"executor=ray needs Ray, which is not installed. Fix: "
-                            f"{RAY_REMEDY} (or executor=local)") from None
+        raise ExecutorError(f"{asked} needs Ray, which is not installed. Fix: "
+                            f"{RAY_REMEDY} (or {instead})") from None
     return ray
 
 

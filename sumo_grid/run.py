@@ -162,7 +162,7 @@ def check(cfg: DictConfig) -> Any:
     if cfg.launcher == "ray":
         from sumo_grid.executor import ray_module
 
-        ray_module()
+        ray_module("launcher=ray", "launcher=process")
     if cfg.sweep_jobs is not None and cfg.sweep_jobs < 1:
         raise UsageError(f"sweep_jobs={cfg.sweep_jobs}: use 1 or more (or null: one per CPU)")
     from_config(cfg)

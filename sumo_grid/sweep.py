@@ -173,7 +173,7 @@ def _launched_runs(groups: list[tuple[list[list[str]], str]], cpus: list[int],
     """``_ray_runs`` for ``launcher=ray``: a task per run directory declaring its CPUs;
     each finished run's bundle written into its run directory here."""
     from sumo_grid.executor import connect
-    from sumo_grid.study.bundle import unpack
+    from sumo_grid.study.bundle import FOLDER, unpack
 
     # Every line of every run's log reaches this terminal (Ray folds alike lines by default).
     os.environ.setdefault("RAY_DEDUP_LOGS", "0")
@@ -204,7 +204,7 @@ def _launched_runs(groups: list[tuple[list[list[str]], str]], cpus: list[int],
                     yield g, err
                     continue
                 if files:
-                    unpack(files, Path(groups[g][1]) / "bundle")
+                    unpack(files, Path(groups[g][1]) / FOLDER)
                 yield g, results
     finally:
         for ref in running:
