@@ -29,20 +29,27 @@ def _umask_mode(base: int = 0o666) -> int:
 
 class DiskFullError(OSError):
     """A write that found no space left on its filesystem: names the file being written,
-    what it had written when the disk filled and what is free there. The partial file is
-    removed, so the same command resumes once space is freed."""
+    the space it needs (``needed``, where the writer knows it; else more than the
+    ``written`` bytes it had written when the disk filled) and what is free there. The
+    partial file is removed, so the same command resumes once space is freed."""
 
-    def __init__(self, path: str | Path, written: int, free: int | None) -> None:
-        self.path, self.written, self.free = Path(path), int(written), free
+    def __init__(self, path: str | Path, needed: int | None, written: int,
+                 free: int | None) -> None:
+        self.path, self.needed, self.written, self.free = Path(path), needed, written, free
+        need = (f"it needs {_mb(needed)}" if needed else
+                f"it needs more than the {_mb(written)} written when the disk filled")
         have = "" if free is None else f", {_mb(free)} free there"
         super().__init__(
-            f"{self.path}: no space left on the device while writing it (it needs more than "
-            f"the {_mb(written)} written when the disk filled{have}). Fix: free space on that "
-            "filesystem (or point out= elsewhere) and rerun the same command: finished "
-            "stages are kept")
+            f"{self.path}: no space left on the device while writing it ({need}{have}). "
+            "Fix: free space on that filesystem (or point out= elsewhere) and rerun the same "
+            "command: finished stages are kept")
 
     def __reduce__(self) -> tuple:
-        return type(self), (self.path, self.written, self.free)
+        return type(self), (self.path, self.needed, self.written, self.free)
+
+    def moved(self, path: Path) -> DiskFullError:
+        """The same error naming ``path`` (the file's final name, not its temporary one)."""
+        return DiskFullError(path, self.needed, self.written, self.free)
 
 
 def _mb(n: int) -> str:
@@ -76,18 +83,21 @@ def disk_full(err: BaseException, path: str | Path | None = None) -> bool:
         return False
 
 
-def _full(path: Path, partial: Path) -> DiskFullError:
+def _free(path: Path) -> int | None:
+    try:
+        return shutil.disk_usage(path.parent).free
+    except OSError:
+        return None
+
+
+def _full(path: Path, partial: Path, needed: int | None = None) -> DiskFullError:
     """The ``DiskFullError`` of writing ``path`` (``partial``: its temporary file or
     folder, whose bytes say how far the write got)."""
     if partial.is_dir():
         written = sum(f.stat().st_size for f in partial.rglob("*") if f.is_file())
     else:
         written = partial.stat().st_size if partial.exists() else 0
-    try:
-        free = shutil.disk_usage(path.parent).free
-    except OSError:
-        free = None
-    return DiskFullError(path, written, free)
+    return DiskFullError(path, needed, written, _free(path))
 
 
 @contextmanager
@@ -164,7 +174,9 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
         os.replace(tmp, path)
     except BaseException as err:
         full = None
-        if disk_full(err, path) and not isinstance(err, DiskFullError):
+        if isinstance(err, DiskFullError) and err.path.is_relative_to(tmp):
+            full = err.moved(path / err.path.relative_to(tmp))
+        elif disk_full(err, path) and not isinstance(err, DiskFullError):
             # The file being written is the folder's newest one.
             files = sorted((f for f in tmp.rglob("*") if f.is_file()),
                            key=lambda f: f.stat().st_mtime_ns)

@@ -12,6 +12,7 @@ one ``error:`` line. A folder written before digests existed loads with an
 from __future__ import annotations
 
 import hashlib
+import shutil
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
@@ -106,6 +107,25 @@ def require_finite(tensors: Mapping[str, Any], path: str | Path) -> None:
     if bad:
         shown = ", ".join(bad[:3]) + (f" and {len(bad) - 3} more" if len(bad) > 3 else "")
         raise ArtifactError(path, f"weights are not finite (NaN or inf in {shown})")
+
+
+def save_tensors(tensors: Mapping[str, Any], path: str | Path,
+                 metadata: dict[str, str] | None = None) -> None:
+    """Write tensors as a safetensors file (nothing pickled); a full disk is a
+    ``DiskFullError`` naming the file and the bytes it needs (safetensors itself says only
+    ``I/O error``)."""
+    from safetensors.torch import save_file
+
+    from sumo_grid.atomic import DiskFullError, disk_full
+
+    try:
+        save_file(dict(tensors), str(path), metadata=metadata)
+    except Exception as err:
+        if not disk_full(err, path):
+            raise
+        needed = sum(t.numel() * t.element_size() for t in tensors.values())
+        raise DiskFullError(path, needed, 0, shutil.disk_usage(Path(path).parent).free
+                            ) from None
 
 
 def load_tensors(path: str | Path, expected: str | None, meta_file: str | Path

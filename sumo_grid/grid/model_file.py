@@ -19,14 +19,19 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from safetensors.torch import save_file
 
 from sumo_grid.atomic import atomic_dir
 from sumo_grid.grid.config import config_from_dict, config_to_dict
 from sumo_grid.grid.fitted import FittedGrid
 from sumo_grid.grid.model import GridModel
 from sumo_grid.grid.rescaling import Rescaling
-from sumo_grid.integrity import DIGEST_KEY, ArtifactError, load_tensors, sha256_file
+from sumo_grid.integrity import (
+    DIGEST_KEY,
+    ArtifactError,
+    load_tensors,
+    save_tensors,
+    sha256_file,
+)
 
 FORMAT = "sumo_grid.grid"
 SCHEMA_VERSION = 1
@@ -65,7 +70,7 @@ def save(fitted: FittedGrid, path: str | Path) -> Path:
         "extra": fitted.extra,
     }
     with atomic_dir(folder) as tmp:
-        save_file(tensors, str(tmp / WEIGHTS_FILE), metadata={"format": FORMAT})
+        save_tensors(tensors, tmp / WEIGHTS_FILE, metadata={"format": FORMAT})
         meta[DIGEST_KEY] = sha256_file(tmp / WEIGHTS_FILE)
         (tmp / META_FILE).write_text(json.dumps(meta, indent=2) + "\n")
     return folder

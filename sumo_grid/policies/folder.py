@@ -41,7 +41,13 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor
 
 from sumo_grid.atomic import atomic_dir, write_json_atomic
-from sumo_grid.integrity import DIGEST_KEY, ArtifactError, load_tensors, sha256_file
+from sumo_grid.integrity import (
+    DIGEST_KEY,
+    ArtifactError,
+    load_tensors,
+    save_tensors,
+    sha256_file,
+)
 
 FORMAT = "sumo_grid.policy"
 VERSION = 1
@@ -118,8 +124,6 @@ def save_policy(folder: str | Path, sb3_policy: ActorCriticPolicy, *, scenario: 
                 trained_in: str, trainer: str, extra: dict[str, Any] | None = None) -> Path:
     """Write ``sb3_policy`` as a policy folder (atomically: a reader sees the whole folder
     or none); returns the folder. ``scenario`` is the ``Scenario`` it was trained on."""
-    from safetensors.torch import save_file
-
     space = sb3_policy.observation_space
     meta = {"format": FORMAT, "version": VERSION, **architecture(sb3_policy),
             "observation": {"shape": list(space.shape), "low": space.low.tolist(),
@@ -133,7 +137,7 @@ def save_policy(folder: str | Path, sb3_policy: ActorCriticPolicy, *, scenario: 
                for k, v in sb3_policy.state_dict().items()}
     folder = Path(folder)
     with atomic_dir(folder) as tmp:
-        save_file(weights, str(tmp / WEIGHTS), metadata={"format": FORMAT})
+        save_tensors(weights, tmp / WEIGHTS, metadata={"format": FORMAT})
         write_json_atomic(tmp / META, meta | {DIGEST_KEY: sha256_file(tmp / WEIGHTS)})
     return folder
 

@@ -23,11 +23,16 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import torch
-from safetensors.torch import save_file
 from torch import nn
 
 from sumo_grid.atomic import atomic_dir
-from sumo_grid.integrity import DIGEST_KEY, ArtifactError, load_tensors, sha256_file
+from sumo_grid.integrity import (
+    DIGEST_KEY,
+    ArtifactError,
+    load_tensors,
+    save_tensors,
+    sha256_file,
+)
 
 REWARD_FORMAT = "sumo_grid.airl_reward"
 REWARD_VERSION = 1
@@ -193,7 +198,7 @@ def save_reward(folder: str | Path, disc: AirlDiscriminator, extra: dict | None 
     folder = Path(folder)
     with atomic_dir(folder) as tmp:
         tensors = {k: v.detach().cpu().contiguous() for k, v in disc.state_dict().items()}
-        save_file(tensors, str(tmp / "reward.safetensors"), metadata={"format": REWARD_FORMAT})
+        save_tensors(tensors, tmp / "reward.safetensors", metadata={"format": REWARD_FORMAT})
         meta = {"format": REWARD_FORMAT, "version": REWARD_VERSION, **disc.config(),
                 "extra": extra or {}, DIGEST_KEY: sha256_file(tmp / "reward.safetensors")}
         (tmp / "reward.json").write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
