@@ -167,51 +167,6 @@ def launched_run(jobs: list[list[str]], out: str, cwd: str, name: str
     return results, (pack(bundle) if is_bundle(bundle) else {})
 
 
-def _launched_runs(groups: list[tuple[list[list[str]], str]], cpus: list[int],
-                   parallel: int | None, executor: Any
-                   ) -> Iterator[tuple[int, list[str | None] | BaseException]]:
-    """``_ray_runs`` for ``launcher=ray``: a task per run directory declaring its CPUs;
-    each finished run's bundle written into its run directory here."""
-    from sumo_grid.executor import connect
-    from sumo_grid.study.bundle import FOLDER, unpack
-
-    # Every line of every run's log reaches this terminal (Ray folds alike lines by default).
-    os.environ.setdefault("RAY_DEDUP_LOGS", "0")
-    ray = connect(executor)
-    task = ray.remote(max_calls=1)(launched_run)
-    # A task asking for more CPUs than any node has would wait for ever.
-    largest = max((n["Resources"].get("CPU", 0) for n in ray.nodes() if n.get("Alive")),
-                  default=1)
-    if any(c > largest for c in cpus):
-        print(f"launcher=ray: no node has more than {largest:g} CPUs; runs asking for more "
-              f"declare {largest:g}")
-        cpus = [min(c, int(largest)) or 1 for c in cpus]
-    queue = list(enumerate(groups))
-    running: dict[Any, int] = {}
-    try:
-        while queue or running:
-            while queue and (parallel is None or len(running) < parallel):
-                g, (jobs, out) = queue.pop(0)
-                ref = task.options(num_cpus=cpus[g]).remote(jobs, out, os.getcwd(),
-                                                            Path(out).name)
-                running[ref] = g
-            done, _ = ray.wait(list(running), num_returns=1)
-            for ref in done:
-                g = running.pop(ref)
-                try:
-                    results, files = ray.get(ref)
-                except ray.exceptions.RayError as err:
-                    yield g, err
-                    continue
-                if files:
-                    unpack(files, Path(groups[g][1]) / FOLDER)
-                yield g, results
-    finally:
-        for ref in running:
-            with contextlib.suppress(Exception):
-                ray.cancel(ref, force=True)
-
-
 def _process_runs(groups: list[tuple[list[list[str]], str]], parallel: int
                   ) -> Iterator[tuple[int, list[str | None] | BaseException]]:
     """(group index, its results or the failure) as each group finishes, in processes."""
@@ -234,26 +189,49 @@ def _process_runs(groups: list[tuple[list[list[str]], str]], parallel: int
 
 
 def _ray_runs(groups: list[tuple[list[list[str]], str]], parallel: int | None,
-              executor: Any) -> Iterator[tuple[int, list[str | None] | BaseException]]:
-    """The same as ``_process_runs`` with one Ray task per group (a worker used once)."""
+              executor: Any, cpus: list[int] | None = None
+              ) -> Iterator[tuple[int, list[str | None] | BaseException]]:
+    """The same as ``_process_runs`` with one Ray task per group (a worker used once):
+    ``run_jobs`` on one CPU, or, given each group's ``cpus`` (``launcher=ray``),
+    ``launched_run`` declaring them, whose bundle is written into its run directory here."""
     from sumo_grid.executor import connect
+    from sumo_grid.study.bundle import FOLDER, unpack
 
+    launched = cpus is not None
+    if launched:  # every line of every run's log here (Ray folds alike lines by default)
+        os.environ.setdefault("RAY_DEDUP_LOGS", "0")
     ray = connect(executor)
-    task = ray.remote(num_cpus=1, max_calls=1)(run_jobs)
+    task = ray.remote(max_calls=1)(launched_run if launched else run_jobs)
+    if cpus is None:
+        cpus = [1] * len(groups)
+    # A task asking for more CPUs than any node has would wait for ever.
+    largest = max((n["Resources"].get("CPU", 0) for n in ray.nodes() if n.get("Alive")),
+                  default=1)
+    if any(c > largest for c in cpus):
+        print(f"launcher=ray: no node has more than {largest:g} CPUs; runs asking for more "
+              f"declare {largest:g}")
+        cpus = [min(c, int(largest)) or 1 for c in cpus]
     queue = list(enumerate(groups))
     running: dict[Any, int] = {}
     try:
         while queue or running:
             while queue and (parallel is None or len(running) < parallel):
                 g, (jobs, out) = queue.pop(0)
-                running[task.remote(jobs, out, os.getcwd())] = g
+                args = (jobs, out, os.getcwd(), *([Path(out).name] if launched else []))
+                running[task.options(num_cpus=cpus[g]).remote(*args)] = g
             done, _ = ray.wait(list(running), num_returns=1)
             for ref in done:
                 g = running.pop(ref)
                 try:
-                    yield g, ray.get(ref)
+                    outcome = ray.get(ref)
                 except ray.exceptions.RayError as err:
                     yield g, err
+                    continue
+                if launched:
+                    outcome, files = outcome
+                    if files:
+                        unpack(files, Path(groups[g][1]) / FOLDER)
+                yield g, outcome
     finally:
         for ref in running:
             with contextlib.suppress(Exception):
@@ -294,8 +272,7 @@ def fan_out(jobs: list[list[str]], cfgs: list[Any]) -> int:
     started = time.perf_counter()
     if launched:
         cpus = [max(launch_cpus(cfgs[i]) for i in idx) for idx in by_dir.values()]
-        stream = _launched_runs(groups, cpus, parallel,
-                                Executor("ray", first.ray_address or None))
+        stream = _ray_runs(groups, parallel, Executor("ray", first.ray_address or None), cpus)
     elif executor.is_ray:
         stream = _ray_runs(groups, parallel, executor)
     else:
