@@ -54,8 +54,10 @@ STAGE_FILES = ("metrics.json", "timing.json")
 
 
 class BundleError(ArtifactError):
-    """A bundle that cannot be used, or cannot join the others of a report (another
-    format, scenario version or budget): the message names it and the remedy."""
+    """A bundle that cannot be used (no readable manifest, another format, a file that
+    changed, is missing or is not listed): the message names the file and the remedy.
+    Bundles that cannot join one report (another scenario version or budget) are the
+    report's to refuse (``report.crosssim.load_runs``)."""
 
 
 def is_bundle(path: str | Path) -> bool:
