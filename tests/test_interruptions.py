@@ -33,6 +33,14 @@ def children(pid: int) -> list[int]:
     return out
 
 
+def alive(pid: int) -> bool:
+    """Whether process ``pid`` still runs (a zombie waiting to be reaped does not)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
 def shared_memory_of(pid: int) -> set[str]:
     """The POSIX shared-memory blocks process ``pid`` has mapped."""
     try:
@@ -70,7 +78,10 @@ def test_sigterm_ends_a_run_as_ctrl_c_does(tmp_path):
     for noise in ("Traceback", "BrokenPipeError", "leaked", "Error"):
         assert noise not in err, err
     assert not any(Path(b).exists() for b in blocks), "shared memory left behind"
-    assert not any(Path(f"/proc/{w}").exists() for w in workers), "workers left running"
+    deadline = time.monotonic() + 15  # the resource tracker ends once it has cleaned up
+    while time.monotonic() < deadline and any(alive(w) for w in workers):
+        time.sleep(0.2)
+    assert not [w for w in workers if alive(w)], "workers left running"
     assert (tmp_path / "run" / "rollout" / "fingerprint").is_file()  # finished stage kept
 
 
