@@ -42,9 +42,27 @@ def sweep(*args: str) -> subprocess.CompletedProcess:
                           text=True, timeout=1800, check=False, cwd=ROOT)
 
 
+TIMES = frozenset({"time_per_update", "seconds", "env_steps_per_s", "wall_s", "cpu_s",
+                   "finished", "started"})
+"""Keys of the stages' JSON files that hold times, which differ between any two runs."""
+
+
+def _figures(data: bytes, run: str) -> object:
+    """A bundle JSON file's values, times left out and the run folder's path read as RUN."""
+    def strip(node: object) -> object:
+        if isinstance(node, dict):
+            return {k: strip(v) for k, v in node.items() if k not in TIMES}
+        if isinstance(node, list):
+            return [strip(v) for v in node]
+        return node.replace(run, "RUN") if isinstance(node, str) else node
+
+    return strip(json.loads(data))
+
+
 def same_bundle(a: Path, b: Path) -> None:
-    """Two bundles of one configuration hold the same bytes: times and provenance aside,
-    and the run folder's path, which the stages' JSON files name, read as ``RUN``."""
+    """Two bundles of one configuration hold the same bytes in every data file (results,
+    weights, recordings, curves) and the same figures in every JSON file, the times, the
+    run folder's path and provenance aside."""
     ma, mb = bundles.open_bundle(a), bundles.open_bundle(b)
     assert ma["stages"] == mb["stages"]
     fixed = {k for k in ma["files"] if k not in VARYING and not k.endswith("timing.json")}
@@ -54,9 +72,9 @@ def same_bundle(a: Path, b: Path) -> None:
     for rel in sorted(fixed):
         da, db = (a / rel).read_bytes(), (b / rel).read_bytes()
         if rel.endswith(".json"):
-            da = da.replace(str(ca["out"]).encode(), b"RUN")
-            db = db.replace(str(cb["out"]).encode(), b"RUN")
-        assert da == db, rel
+            assert _figures(da, str(ca["out"])) == _figures(db, str(cb["out"])), rel
+        else:
+            assert da == db, rel
     for key in ("out", "launcher", "ray_address", "progress"):
         ca.pop(key), cb.pop(key)
     assert ca == cb
