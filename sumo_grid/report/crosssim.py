@@ -113,7 +113,9 @@ def load_run(path: str | Path) -> Run:
         if "cpu_s" in record:
             cpu[timing.parent.name] = float(record["cpu_s"])
     evaluation = json.loads(layout.metrics("evaluate").read_text())
-    name = str(manifest.get("run") or folder.name)
+    # A run folder is named as it is now (it may have been copied or renamed); a bundle
+    # by the run folder that wrote it.
+    name = path.name if folder != path else str(manifest.get("run") or folder.name)
     results = pd.read_parquet(layout.results).assign(run=name)
     if "mode" not in results:  # a run evaluated in one mode, before the modes
         results["mode"] = "greedy" if evaluation.get("deterministic") else "sampled"
