@@ -37,6 +37,10 @@ options:
 Errors print one line and exit 2; HYDRA_FULL_ERROR=1 shows the traceback."""
 
 
+LAUNCHERS = ("process", "ray")
+"""How a sweep's runs start (``launcher=``; ``sumo_grid.sweep``)."""
+
+
 class UsageError(ValueError):
     """A bad command line: unknown key, wrong type, bad value."""
 
@@ -154,6 +158,12 @@ def check(cfg: DictConfig) -> Any:
         check_choices(cfg)
     except ValueError as err:
         raise UsageError(str(err)) from None
+    if cfg.launcher not in LAUNCHERS:
+        raise UsageError(f"launcher={cfg.launcher}: use {' or '.join(LAUNCHERS)}")
+    if cfg.launcher == "ray":
+        from sumo_grid.executor import ray_module
+
+        ray_module("launcher=ray", "launcher=process")
     if cfg.sweep_jobs is not None and cfg.sweep_jobs < 1:
         raise UsageError(f"sweep_jobs={cfg.sweep_jobs}: use 1 or more (or null: one per CPU)")
     from_config(cfg)
@@ -202,6 +212,13 @@ def run(cfg: DictConfig) -> dict:
     from sumo_grid.study.layout import RunLayout
 
     scenario = check(cfg)  # fail before any work on a bad config or scenario
+    if cfg.bundles and not cfg.force and not cfg.stages:
+        from sumo_grid.study.bundle import current_bundle
+
+        done = current_bundle(cfg)
+        if done is not None:  # a study's record already holds this run
+            print(f"[bundle] {done} holds this configuration's finished run; not rerun")
+            return {}
     cfg.progress = show_progress(cfg.progress)  # null: bars only on a terminal
     seed_everything(cfg.seed)
     run_dir = Path(cfg.out)
@@ -218,9 +235,14 @@ def run(cfg: DictConfig) -> dict:
         write_text_atomic(RunLayout(run_dir).population_csv,
                           population_csv(scenario.population.agents))
         results = run_stages(cfg, run_dir, list(cfg.stages), force=cfg.force)
-        if "evaluate" in results:  # the study's end: the headline and the run's own report
+        if "evaluate" in results:  # the study's end: its bundle, headline and own report
             from sumo_grid.report.crosssim import finish_run
+            from sumo_grid.study.bundle import publish, size, write_bundle
 
+            bundle = write_bundle(run_dir)
+            print(f"[bundle] {bundle} ({size(bundle) / 1e6:.2f} MB)")
+            if cfg.bundles:
+                print(f"[bundle] copied to {publish(run_dir, Path(cfg.bundles) / run_dir.name)}")
             print(finish_run(run_dir))
     return results
 
@@ -259,8 +281,10 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point: parse, run, and turn every expected failure into one line."""
     argv = list(sys.argv[1:] if argv is None else argv)
     from sumo_grid.console import error_line, survive_closed_pipe
+    from sumo_grid.signals import EXIT_CODE, Terminated, end_on_sigterm
 
     survive_closed_pipe()
+    end_on_sigterm()
     if argv and argv[0] in SUBCOMMANDS:
         return subcommand(argv[0], argv[1:])
     try:
@@ -282,16 +306,17 @@ def main(argv: list[str] | None = None) -> int:
             check(cfg)
         from sumo_grid.sweep import fan_out, runs_by_directory
 
-        if multirun and len(runs_by_directory(cfgs)) > 1:
+        launched = any(str(c.launcher) == "ray" for c in cfgs)
+        if launched or (multirun and len(runs_by_directory(cfgs)) > 1):
             return fan_out(jobs, cfgs)
         for job, cfg in zip(jobs, cfgs, strict=True):
             if multirun:
                 print(f"== {' '.join(job)}")
             run(cfg)
-    except KeyboardInterrupt:
-        print("interrupted: finished stages are kept; rerun the same command to resume",
-              file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as err:
+        how = "terminated (SIGTERM)" if isinstance(err, Terminated) else "interrupted"
+        error_line(f"{how}: finished stages are kept; rerun the same command to resume")
+        return EXIT_CODE if isinstance(err, Terminated) else 130
     except Exception as err:  # the CLI's contract: one line, no traceback
         if os.environ.get("HYDRA_FULL_ERROR") == "1":
             raise
@@ -329,8 +354,9 @@ def subcommand(name: str, argv: list[str]) -> int:
 
 def error_text(err: BaseException) -> str:
     """The CLI's one ``error:`` line for a failure (the exception's type named unless it is
-    a usage, scenario, executor, artefact, run-lock or stale-upstream error, whose text
-    says all)."""
+    a usage, scenario, executor, artefact, run-lock, stale-upstream, full-disk or
+    evaluate-command error, whose text says all)."""
+    from sumo_grid.atomic import DiskFullError
     from sumo_grid.evaluation_command import CommandError
     from sumo_grid.executor import ExecutorError
     from sumo_grid.integrity import ArtifactError
@@ -340,8 +366,8 @@ def error_text(err: BaseException) -> str:
     from sumo_grid.scenario import ScenarioError
 
     plain = isinstance(err, ScenarioError | UsageError | ExecutorError | ArtifactError
-                       | RunLockedError | StaleUpstreamError | CommandError
-                       | PolicySourceError)
+                       | RunLockedError | StaleUpstreamError | DiskFullError
+                       | CommandError | PolicySourceError)
     kind = "" if plain else f"{type(err).__name__}: "
     return f"error: {kind}{' '.join(str(err).split())}"
 
