@@ -54,11 +54,18 @@ class Stage:
     run: Callable[[StageContext], dict[str, Any]]
     inputs: tuple[str, ...]
     """Config keys the stage reads (top-level names or sections)."""
-    after: tuple[str, ...] = ()
+    after: tuple[str, ...] | Callable[[], tuple[str, ...]] = ()
     """Stages whose outputs this one reads (names of stages not registered are passed
-    over, so a stage can list the whole study while its stages land one by one)."""
+    over, so a stage can list the whole study while its stages land one by one), or a
+    function giving them when asked (the evaluate stage's: every stage that trains a
+    method of ``study.methods``, so a method registered later is waited for)."""
     off_when: Callable[[DictConfig], str | None] | None = None
     """Why this configuration turns the stage off (None: it runs)."""
+
+    def upstream(self) -> tuple[str, ...]:
+        """The registered stages whose outputs this one reads."""
+        after = self.after() if callable(self.after) else self.after
+        return tuple(u for u in after if u in STAGES)
 
     def off(self, cfg: DictConfig) -> str | None:
         """The reason the stage does not run under ``cfg``, or None."""
@@ -73,7 +80,8 @@ OFF = "off"
 """The fingerprint of a stage the configuration turns off."""
 
 
-def stage(name: str, inputs: tuple[str, ...], after: tuple[str, ...] = (),
+def stage(name: str, inputs: tuple[str, ...],
+          after: tuple[str, ...] | Callable[[], tuple[str, ...]] = (),
           off_when: Callable[[DictConfig], str | None] | None = None
           ) -> Callable[[Callable[[StageContext], dict[str, Any]]], Callable]:
     """Register a function as the stage ``name``."""
@@ -96,7 +104,7 @@ def order_stages(names: tuple[str, ...]) -> None:
         raise ValueError(f"order {names} must name every stage; it lacks {missing}")
     names = tuple(n for n in names if n in STAGES)
     for i, name in enumerate(names):
-        late = [u for u in STAGES[name].after if u in STAGES and u not in names[:i]]
+        late = [u for u in STAGES[name].upstream() if u not in names[:i]]
         if late:
             raise ValueError(f"stage {name} needs {late} before it")
     ordered = {n: STAGES[n] for n in names}
@@ -113,7 +121,7 @@ def fingerprint(cfg: DictConfig, st: Stage, upstream: dict[str, str]) -> str:
 
         inputs["scenario_version"] = load_scenario(cfg.scenario).version
     blob = json.dumps({"stage": st.name, "inputs": inputs,
-                       "upstream": {u: upstream.get(u) for u in st.after if u in STAGES}},
+                       "upstream": {u: upstream.get(u) for u in st.upstream()}},
                       sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
@@ -196,7 +204,7 @@ def run_stages(cfg: DictConfig, run_dir: Path, names: list[str], force: bool = F
             continue
         folder = layout.stage(st.name)
         metrics_file, print_file = layout.metrics(st.name), layout.fingerprint(st.name)
-        upstream = {u: held_print(cfg, layout, u) for u in st.after if u in STAGES}
+        upstream = {u: held_print(cfg, layout, u) for u in st.upstream()}
         stale = [u for u, p in upstream.items() if p != prints[u]]
         if stale:
             raise StaleUpstreamError(_stale_text(st.name, stale, layout))

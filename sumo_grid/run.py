@@ -169,7 +169,7 @@ def check_choices(cfg: Any) -> None:
     in ``sumo_grid/conf/schema.py``) with a ``ValueError`` naming the key, the value,
     the choices and the remedy; ``check`` turns it into the command line's one-line
     error before any work starts."""
-    from sumo_grid.conf.schema import GENERALIST_CONTROLS
+    from sumo_grid.conf.schema import baseline_methods, generalist_controls
     from sumo_grid.grid.rescaling import REWARD_RANGES
 
     value = OmegaConf.select(cfg, "grid.reward_range")
@@ -180,12 +180,13 @@ def check_choices(cfg: Any) -> None:
 
     check_demonstrators(OmegaConf.select(cfg, "record.demonstrators"),
                         list(OmegaConf.select(cfg, "record.epsilons") or []))
-    controls = list(OmegaConf.select(cfg, "generalist.controls") or [])
-    unknown = [c for c in controls if c not in GENERALIST_CONTROLS]
-    if unknown:
-        raise ValueError(f"generalist.controls={controls}: {', '.join(map(str, unknown))} "
-                         f"not a control. Fix: choose from {list(GENERALIST_CONTROLS)} "
-                         "([] for none)")
+    for key, valid, what in (("generalist.controls", generalist_controls(), "a control"),
+                             ("baselines.methods", baseline_methods(), "a baseline")):
+        chosen = list(OmegaConf.select(cfg, key) or [])
+        unknown = [c for c in chosen if c not in valid]
+        if unknown:
+            raise ValueError(f"{key}={chosen}: {', '.join(map(str, unknown))} not {what}. "
+                             f"Fix: choose from {valid} ([] for none)")
 
 
 def run(cfg: DictConfig) -> dict:

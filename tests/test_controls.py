@@ -61,7 +61,7 @@ def test_controls_train_like_the_grid_generalist(tiny_run):
     table = (out / "generalist" / "table.md").read_text()
     for name in CONTROLS:
         record = methods.METHODS[name]
-        assert record.kind == "generalist" and record.trainer == "generalist"
+        assert record.kind == "generalist" and record.stage == "generalist"
         assert not record.published
         c = m["controls"][name]
         policy = sumo_grid.load_policy(layout.policy(name))

@@ -1,10 +1,15 @@
-"""The method records (issue 20): a new baseline is one record and one trainer, and it
-reaches the evaluate stage's results and the report's tables; a method without the
-paper's figures is shown without them (no KeyError). The toy trainer writes an untrained
-policy (real torch, real SB3 policy folder); the evaluation and the report are real."""
+"""The method records (issues 20 and 30): a new baseline is one record and one trainer.
+The toy baseline here is exactly that: its record names the baselines stage and its
+trainer; the real pipeline (``run_stages``, fingerprints and upstream checks included)
+trains it beside BC and AIRL, the evaluate stage waits for it and evaluates it, and the
+report shows it in Table 1 (with its budget columns from the record), the lane table, the
+transfer matrix and the claims. A method without the paper's figures is shown without
+them. The toy trainer writes an untrained policy (real torch, real SB3 policy folder);
+the pipeline, the evaluation and the report are real."""
 
 from __future__ import annotations
 
+import json
 import shutil
 
 import pandas as pd
@@ -13,24 +18,27 @@ from omegaconf import OmegaConf
 
 import sumo_grid
 from sumo_grid.envs import common
-from sumo_grid.pipeline import StageContext
+from sumo_grid.pipeline import run_stages
 from sumo_grid.policies.folder import save_policy
 from sumo_grid.report.crosssim import build_report, table1_rows
 from sumo_grid.rl.bc import build_policy
-from sumo_grid.stages import evaluate as evaluate_stage
+from sumo_grid.stages import STUDY  # noqa: F401  (registers the stages)
+from sumo_grid.stages.baselines import Demonstrations
 from sumo_grid.study import methods
 from sumo_grid.study.layout import RunLayout
 from sumo_grid.study.methods import METHODS, Method
 
-TOY = Method("toy", "Toy baseline", "generalist", "toy/policy", "toy")
+TOY = Method("toy", "Toy baseline", "generalist", "baselines/toy/policy", stage="baselines",
+             trainer=f"{__name__}:train_toy", demonstrations="expert")
 
 
-def train_toy(run_dir, scenario, simulator: str) -> None:
+def train_toy(d: Demonstrations) -> dict:
     """The toy baseline's trainer: an untrained [16] policy in its policy folder."""
-    space = common.observation_space(scenario)
+    space = common.observation_space(d.scenario)
     policy = build_policy(space, len(common.Action), [16], seed=3)
-    save_policy(RunLayout(run_dir).policy("toy"), policy, scenario=scenario,
-                trained_in=simulator, trainer="toy")
+    save_policy(d.layout.policy("toy"), policy, scenario=d.scenario,
+                trained_in=str(d.ctx.cfg.simulator), trainer="toy")
+    return {"rows_seen": len(d.frame)}
 
 
 @pytest.fixture
@@ -50,18 +58,46 @@ def test_records_pair_generalists_with_their_fine_tuned_selves():
     assert methods.label("no-such-method") == "no-such-method"
 
 
-def test_a_toy_method_reaches_results_and_report(tiny_run, tmp_path, toy_method,
-                                                 monkeypatch):
+def test_the_lists_derive_from_the_records(toy_method):
+    from sumo_grid.conf.schema import baseline_methods, finetune_policies, generalist_controls
+    from sumo_grid.pipeline import STAGES
+    from sumo_grid.study.layout import reference_models
+
+    assert baseline_methods() == ["bc", "airl", "toy"]
+    assert generalist_controls() == ["oracle", "ceiling", "pooled"]
+    assert reference_models() == ("ceiling", "pooled")
+    assert finetune_policies() == ["grid", "bc", "airl", "wrong", "right"]
+    assert set(STAGES["evaluate"].upstream()) == {"ippo", "generalist", "baselines",
+                                                  "finetune"}
+
+
+def test_a_toy_baseline_runs_through_the_pipeline_into_the_report(tiny_run, tmp_path,
+                                                                   toy_method, monkeypatch):
     source, _ = tiny_run
     run = tmp_path / "run"
     shutil.copytree(source, run)
-    cfg = OmegaConf.create(OmegaConf.to_container(OmegaConf.load(run / "run.json").config))
+    layout = RunLayout(run)
+    cfg = OmegaConf.create(OmegaConf.to_container(OmegaConf.load(layout.run_json).config))
     scenario = sumo_grid.load_scenario(str(cfg.scenario))
-    train_toy(run, scenario, str(cfg.simulator))
-    assert toy_method.name in [m.name for m in methods.of_kind("generalist")]
-    metrics = evaluate_stage.run(StageContext(cfg, run, run / "evaluate"))
+    before = {s: layout.fingerprint(s).read_text() for s in ("baselines", "evaluate")}
+    bc_weights = (layout.policy("bc") / "policy.safetensors").read_bytes()
+    cfg.baselines.methods = ["bc", "airl", "toy"]  # the default once the record exists
+    logs: list[str] = []
+    run_stages(cfg, run, ["baselines", "finetune", "evaluate"], log=logs.append)
+    assert "[baselines] running" in logs[0] and any("[evaluate] running" in x for x in logs)
+    for s, old in before.items():  # a new input: new fingerprints
+        assert layout.fingerprint(s).read_text() != old
+    assert json.loads(layout.metrics("baselines").read_text())["toy"] == {
+        "rows_seen": json.loads(layout.metrics("baselines").read_text())["expert_rows"]}
+    # BC, trained again beside the toy, is the same BC (one seed, same weights).
+    assert (layout.policy("bc") / "policy.safetensors").read_bytes() == bc_weights
+    # Run again: every stage is up to date (the fingerprints are stable).
+    logs.clear()
+    run_stages(cfg, run, ["baselines", "finetune", "evaluate"], log=logs.append)
+    assert all("up to date" in line for line in logs), logs
+    metrics = json.loads(layout.metrics("evaluate").read_text())
     assert "toy" in metrics["evaluated"]
-    results = pd.read_parquet(RunLayout(run).results)
+    results = pd.read_parquet(layout.results)
     toy = results[results["policy"] == "toy"]
     assert set(toy["simulator"]) == set(cfg.evaluate.simulators)
     assert set(toy["n_vehicles"]) == {len(scenario.agent_names), 1}  # the team, and alone
@@ -76,11 +112,19 @@ def test_a_toy_method_reaches_results_and_report(tiny_run, tmp_path, toy_method,
     assert list(row["mode"]) == ["greedy", "sampled"]  # one row per evaluation mode
     assert row["generalist_return"].notna().all()
     assert row["paper_generalist_return"].isna().all()  # no published figures: blank
+    # The budget columns, from the record: no env steps, the expert demonstrations (BC's).
+    expert = json.loads(layout.metrics("record").read_text())["expert"]["episodes"]
+    assert expert > 0 and (row["generalist_demonstrations"] == expert).all()
+    assert (row["generalist_env_steps"] == 0).all()
+    bc = table1[table1["method"] == "BC"]
+    assert (bc["generalist_demonstrations"] == expert).all()
     lanes = pd.read_csv(out.parent / f"lanes_{cfg.simulator}.csv")
     assert "toy" in set(lanes["method"])
     transfer = pd.read_csv(out.parent / "transfer.csv")
     assert "toy" in set(transfer["method"])
-    assert "Toy baseline" in out.read_text()
+    report = out.read_text()
+    assert "Toy baseline" in report
+    assert "longer than BC's and AIRL's and Toy baseline's" in report  # the claims
 
 
 def test_unknown_method_kind_is_refused():

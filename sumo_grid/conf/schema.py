@@ -12,6 +12,8 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from omegaconf import OmegaConf
 
+from sumo_grid.study import methods
+
 
 @dataclass
 class RolloutConfig:
@@ -200,8 +202,21 @@ class PpoOverrides:
     """Update counts whose weights are kept (the final one always is)."""
 
 
-GENERALIST_CONTROLS: tuple[str, ...] = ("oracle", "ceiling", "pooled")
-"""The generalist stage's controls (method records of the same names)."""
+def generalist_controls() -> list[str]:
+    """The generalist stage's controls: ``study.methods``' controls, in study order."""
+    return [m.name for m in methods.controls()]
+
+
+def baseline_methods() -> list[str]:
+    """The baselines stage's methods: ``study.methods``' records of that stage."""
+    return [m.name for m in methods.trained_by("baselines")]
+
+
+def finetune_policies() -> list[str]:
+    """The fine-tuning stage's policies: the keys of ``study.methods``' records, the
+    fine-tuned priors first (study order), then those trained from scratch."""
+    keyed = [m for m in methods.of_kind("finetune") if m.finetune_key]
+    return [m.finetune_key for m in sorted(keyed, key=lambda m: m.prior is None)]
 
 
 @dataclass
@@ -213,7 +228,7 @@ class GeneralistConfig:
     """PPO settings (unset fields: ``ippo``'s)."""
     duration: float | None = None
     """Training episode length override in seconds (None: the scenario's)."""
-    controls: list[str] = field(default_factory=lambda: list(GENERALIST_CONTROLS))
+    controls: list[str] = field(default_factory=generalist_controls)
     """Controls trained beside the GRID generalist with its PPO settings, budget, seed
     and env, each on another reward mapped onto ``grid.reward_range``: oracle (the true
     general reward), ceiling (the grid stage's (s, a) fit of it) and pooled (its (s, a)
@@ -262,8 +277,9 @@ class BaselinesConfig:
     """The ``baselines`` stage: BC and AIRL generalists from the expert demonstrations
     (``record.expert_episodes``), each one policy shared by every controlled vehicle."""
 
-    methods: list[str] = field(default_factory=lambda: ["bc", "airl"])
-    """Which baselines to train (AIRL needs BC: it starts from it)."""
+    methods: list[str] = field(default_factory=baseline_methods)
+    """Which baselines to train (``study.methods``' records of this stage, each with its
+    trainer; a baseline's prior is trained with it: AIRL starts from BC)."""
     bc: BCConfig = field(default_factory=BCConfig)
     """Behavioural Cloning."""
     airl: AirlConfig = field(default_factory=AirlConfig)
@@ -288,8 +304,7 @@ class FinetuneConfig:
     """The ``finetune`` stage: KL-control fine-tuning of each prior to the held-out lane,
     and the Right Specialist from scratch, all with the same step budget."""
 
-    policies: list[str] = field(
-        default_factory=lambda: ["grid", "bc", "airl", "wrong", "right"])
+    policies: list[str] = field(default_factory=finetune_policies)
     """Which of grid, bc, airl, wrong, right to train."""
     ppo: PpoOverrides = field(default_factory=lambda: PpoOverrides(updates=6))
     """PPO settings shared by all five (unset fields: ``ippo``'s); the learning rate is

@@ -116,18 +116,20 @@ def policy_claims(get: Lookup, modes: list[str]) -> list[Claim]:
     """The claims on the policies, one per mode."""
     out = []
     tuned = [m.name for m in methods.of_kind("finetune") if m.finetune_key]
+    baselines = methods.trained_by("baselines")
     for mode in modes:
         ent = get("generalist", "entropy_bits", mode)
         length = get("generalist", "length", mode)
-        bc, airl = get("bc", "length", mode), get("airl", "length", mode)
+        base = {m.label: get(m.name, "length", mode) for m in baselines}
+        theirs = " and ".join(label + "'s" for label in base)
         out.append(Claim(
             "The GRID generalist's lane entropy is near 2 bits and its episodes are longer "
-            "than BC's and AIRL's",
-            combine([against(ent, ENTROPY_NEAR_2), compare(length, bc),
-                     compare(length, airl)]),
+            f"than {theirs}",
+            combine([against(ent, ENTROPY_NEAR_2),
+                     *(compare(length, e) for e in base.values())]),
             [f"entropy {interval(ent)} against {ENTROPY_NEAR_2} bits",
-             f"length: GRID {interval(length, 1)}, BC {interval(bc, 1)}, "
-             f"AIRL {interval(airl, 1)}"], mode))
+             f"length: GRID {interval(length, 1)}, "
+             + ", ".join(f"{b} {interval(e, 1)}" for b, e in base.items())], mode))
         grid = get("finetune/grid", "held_out_abs", mode)
         others = {n: get(n, "held_out_abs", mode) for n in tuned if n != "finetune/grid"}
         others = {n: e for n, e in others.items() if e.mean is not None}
@@ -177,11 +179,6 @@ def side_by_side(found: dict[str, list[Claim]], across: str = "simulators",
     return [*lines, ""] if differing else lines
 
 
-CONTROLS: tuple[str, ...] = ("oracle", "ceiling", "pooled")
-"""The controls of the gap decomposition (method names; trained by the generalist
-stage)."""
-
-
 def gap_decomposition(episodes: pd.DataFrame, scenario, mode: str) -> list[str]:
     """GRID against the oracle, the ceiling and the pooled regression, mode ``mode``:
     each return, the differences oracle - GRID (the whole gap), oracle - ceiling ((s, a)
@@ -189,9 +186,10 @@ def gap_decomposition(episodes: pd.DataFrame, scenario, mode: str) -> list[str]:
     oracle; per run where there are several. ``episodes``: the home simulator's
     vehicle-episodes with the run's team (columns ``policy``, ``mode``, ``run``)."""
     here = episodes[episodes["mode"] == mode]
-    present = [c for c in CONTROLS if (here["policy"] == c).any()]
+    controls = [m.name for m in methods.controls()]
+    present = [c for c in controls if (here["policy"] == c).any()]
     if not present:
-        return [f"The controls ({', '.join(CONTROLS)}) were not trained in these runs: no "
+        return [f"The controls ({', '.join(controls)}) were not trained in these runs: no "
                 "gap decomposition."]
     names = ["generalist", *present]
     runs = sorted(set(here["run"]))

@@ -150,40 +150,27 @@ def _dig(d: Any, *keys: str) -> Any:
     return d
 
 
-DEMONSTRATIONS: dict[str, str] = {"generalist": "recorded", "ceiling": "recorded",
-                                  "pooled": "recorded", "bc": "expert", "airl": "expert"}
-"""What each method learns from: ``recorded`` (the record stage's episodes of every
-checkpoint, GRID's data and the ceiling's and pooled regressions'), ``expert`` (the
-record stage's expert demonstrations, BC's and AIRL's); the others none."""
-
-
 def training_budget(run: Run) -> dict[str, dict[str, int | None]]:
     """Per method: training env steps (PPO steps in the environment; fine-tuned methods:
     the fine-tuning steps on top of their prior) and demonstrations (episodes it learns
-    from), read from the stages' ``metrics.json``. A method whose stage did not record
-    a figure gets None."""
-    ippo, gen = _metrics(run, "ippo"), _metrics(run, "generalist")
-    base, tune, rec = _metrics(run, "baselines"), _metrics(run, "finetune"), _metrics(run, "record")
-    recorded = (len(rec.get("rows_per_checkpoint", {})) * int(rec["episodes_per_checkpoint"])
-                if "episodes_per_checkpoint" in rec else None)
-    expert = _dig(rec, "expert", "episodes")
-    steps: dict[str, int | None] = {
-        "ippo": _dig(ippo, "training", "env_steps"),
-        "generalist": _dig(gen, "training", "env_steps"),
-        "bc": 0 if base.get("bc") is not None else None,
-        "airl": _dig(base, "airl", "training", "env_steps")}
-    for name in ("oracle", "ceiling", "pooled"):  # the controls, trained by the generalist stage
-        steps[name] = _dig(gen, "controls", name, "training", "env_steps")
-    for m in methods.of_kind("finetune"):
-        steps[m.name] = (_dig(tune, "policies", m.finetune_key, "env_steps")
-                         if m.finetune_key else _dig(tune, "wrong_prior", "training",
-                                                     "env_steps"))
+    from: ``recorded``, the record stage's episodes of every checkpoint, or ``expert``,
+    its expert demonstrations), each where its ``study.methods`` record says its stage's
+    ``metrics.json`` holds it. A method whose stage did not record a figure gets None."""
+    rec = _metrics(run, "record")
+    demos = {"recorded": (len(rec.get("rows_per_checkpoint", {}))
+                          * int(rec["episodes_per_checkpoint"])
+                          if "episodes_per_checkpoint" in rec else None),
+             "expert": _dig(rec, "expert", "episodes"), None: 0}
     out = {}
-    for name, n in steps.items():
-        source = DEMONSTRATIONS.get(name)
-        demos = recorded if source == "recorded" else expert if source == "expert" else 0
-        out[name] = {"env_steps": None if n is None else int(n),
-                     "demonstrations": None if demos is None else int(demos)}
+    for m in METHODS.values():
+        if m.stage is None:
+            continue
+        metrics = _metrics(run, m.stage)
+        steps = (_dig(metrics, *m.env_steps) if m.env_steps is not None
+                 else 0 if metrics.get(m.name) is not None else None)
+        count = demos[m.demonstrations]
+        out[m.name] = {"env_steps": None if steps is None else int(steps),
+                       "demonstrations": None if count is None else int(count)}
     return out
 
 

@@ -10,15 +10,22 @@ pooled, the same rows for both), each one policy shared by every controlled vehi
   collected. ``baselines/airl/policy/`` and the learnt reward g in
   ``baselines/airl/reward/`` (safetensors + JSON).
 
-Both train in the run's simulator. ``table.md``: both next to the demonstrators, scored on
-the ground-truth general reward on the evaluation seeds.
+Both train in the run's simulator. Each is a ``study.methods`` record of this stage whose
+``trainer`` the stage calls (a new baseline: its trainer and its record). ``table.md``:
+the baselines next to the demonstrators, scored on the ground-truth general reward on the
+evaluation seeds.
 """
 
 from __future__ import annotations
 
+import importlib
+import shutil
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import pandas as pd
 import torch
 
 from sumo_grid.data import read_recordings
@@ -36,15 +43,17 @@ from sumo_grid.rl.airl import (
     save_reward,
     transitions_from_rows,
 )
-from sumo_grid.rl.bc import build_policy, train_bc
+from sumo_grid.rl.bc import build_policy
+from sumo_grid.rl.bc import train_bc as train_bc_policy
 from sumo_grid.rl.ppo_settings import ppo_settings
 from sumo_grid.rl.trajectory import RolloutBatch
 from sumo_grid.rollout.evaluation import env_spec, evaluate_run, team_of
-from sumo_grid.scenario import load_scenario
+from sumo_grid.scenario import Scenario, load_scenario
 from sumo_grid.stages.demonstrators import expert_label, expert_team
 from sumo_grid.stages.resume import run_key
+from sumo_grid.study import methods
 from sumo_grid.study.layout import RunLayout
-from sumo_grid.study.methods import METHODS
+from sumo_grid.study.methods import METHODS, Method
 
 LEARNER = "airl"
 
@@ -100,73 +109,141 @@ class AirlReward:
         self.airl.optimiser.load_state_dict(state["optimiser"])
 
 
+@dataclass(frozen=True)
+class Demonstrations:
+    """What a baseline's trainer (``Method.trainer``) is called with: the run and the
+    expert demonstrations, all agents pooled."""
+
+    ctx: StageContext
+    layout: RunLayout
+    scenario: Scenario
+    frame: pd.DataFrame
+    """The expert rows (``record.expert_episodes``)."""
+    obs: np.ndarray
+    """(rows, *observation shape) float32."""
+    actions: np.ndarray
+    """(rows,) int64."""
+    groups: np.ndarray
+    """(rows,) the episode of each row (held-out splits keep episodes whole)."""
+    n_envs: int
+    """Environments in parallel for a trainer that drives the environment."""
+
+
+def train_bc(d: Demonstrations) -> dict[str, Any]:
+    """BC: an SB3 MlpPolicy's actor fitted by cross-entropy; its policy folder."""
+    cfg, bc_cfg = d.ctx.cfg, d.ctx.cfg.baselines.bc
+    obs_space = common.observation_space(d.scenario)
+    policy = build_policy(obs_space, len(common.Action), list(bc_cfg.net_arch),
+                          policy_kwargs(list(bc_cfg.net_arch), cfg.ippo.obs_scale),
+                          seed=int(cfg.seed))
+    fit = train_bc_policy(d.obs, d.actions, policy, groups=d.groups,
+                          learning_rate=float(bc_cfg.learning_rate),
+                          batch_size=int(bc_cfg.batch_size), epochs=int(bc_cfg.epochs),
+                          val_fraction=float(bc_cfg.val_fraction),
+                          patience=int(bc_cfg.patience), seed=int(cfg.seed),
+                          progress=bool(cfg.progress))
+    save_policy(d.layout.policy("bc"), fit.policy, scenario=d.scenario,
+                trained_in=str(cfg.simulator), trainer="bc", extra=fit.summary())
+    return fit.summary()
+
+
+def train_airl(d: Demonstrations) -> dict[str, Any]:
+    """AIRL: the generator PPO starts from its prior (BC) and learns from the
+    discriminator; its policy folder and the learnt reward."""
+    cfg, acfg, layout = d.ctx.cfg, d.ctx.cfg.baselines.airl, d.layout
+    obs_space = common.observation_space(d.scenario)
+    prior = load_policy(layout.policy(METHODS["airl"].prior))
+    ppo = ppo_settings(cfg.ippo, acfg.ppo, learners="shared")
+    disc = AirlDiscriminator(obs_space.shape, len(common.Action), float(ppo.gamma),
+                             list(acfg.hidden), cfg.ippo.obs_scale)
+    airl = Airl(disc, float(acfg.learning_rate), int(acfg.batch_size), int(cfg.seed))
+    hook = AirlReward(airl, transitions_from_rows(d.frame, obs_space.shape), prior.module,
+                      int(acfg.disc_steps))
+    record_print = layout.fingerprint("record").read_text().strip()
+    with EnvPool(env_spec(cfg, cfg.baselines.duration), d.n_envs) as pool:
+        agents = list(pool.possible_agents)
+        summary = training.train(ppo, pool, layout.training("airl"), seed=int(cfg.seed),
+                                 key=run_key(cfg, ppo, record_print + str(acfg)),
+                                 learners=LearnerMap.shared(agents, LEARNER),
+                                 relabel=hook, init={LEARNER: prior}, trainer="airl",
+                                 progress=bool(cfg.progress),
+                                 policy_dirs={LEARNER: layout.policy("airl")})
+    save_reward(layout.airl_reward, disc,
+                extra={"trained_with": layout.relative(layout.policy("airl")),
+                       "env_steps": summary["env_steps"]})
+    return {"training": summary, "discriminator": hook.last}
+
+
+def trainer_of(method: Method) -> Callable[[Demonstrations], dict[str, Any]]:
+    """The function named by a baseline's ``Method.trainer`` (``module:function``)."""
+    module, _, name = str(method.trainer).partition(":")
+    try:
+        return getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError) as err:
+        raise ValueError(f"baseline {method.name}: its trainer {method.trainer!r} does not "
+                         f"load ({err}); fix its study.methods record") from None
+
+
+def with_priors(chosen: list[str], records: list[Method]) -> list[Method]:
+    """The records to train for ``chosen``, in study order: each chosen baseline and the
+    prior of this stage it starts from (AIRL needs BC)."""
+    names = {m.name: m for m in records}
+    wanted, todo = set(), list(chosen)
+    while todo:
+        name = todo.pop()
+        if name not in wanted:
+            wanted.add(name)
+            prior = names[name].prior
+            if prior in names:
+                todo.append(prior)
+    return [m for m in records if m.name in wanted]
+
+
 @stage("baselines", inputs=("scenario", "simulator", "backend", "seed", "ippo", "baselines",
                             "evaluate"), after=("ippo", "record"))
 def run(ctx: StageContext) -> dict[str, Any]:
-    """Fit BC, then AIRL from BC; evaluate both next to the demonstrators."""
+    """Train each chosen baseline (``study.methods``' records of this stage, by their
+    trainers, a prior before what starts from it); evaluate them next to the
+    demonstrators."""
     cfg, bcfg = ctx.cfg, ctx.cfg.baselines
     layout = RunLayout(ctx.run_dir)
-    methods = [str(m) for m in bcfg.methods]
-    unknown = sorted(set(methods) - {"bc", "airl"})
+    records = methods.trained_by("baselines")
+    chosen = [str(m) for m in bcfg.methods]
+    unknown = sorted(set(chosen) - {m.name for m in records})
     if unknown:
-        raise ValueError(f"baselines.methods: unknown {unknown}; choose from bc, airl")
+        raise ValueError(f"baselines.methods: unknown {unknown}; choose from "
+                         f"{', '.join(m.name for m in records)}")
     scenario = load_scenario(cfg.scenario)
     obs_space = common.observation_space(scenario)
     frame = expert_rows(ctx)
     obs = np.stack([np.asarray(o, dtype=np.float32) for o in frame["obs"]]).reshape(
         (len(frame), *obs_space.shape))
-    actions = frame["action"].to_numpy(np.int64)
-    groups = frame["episode"].to_numpy(np.int64)
     torch.set_num_threads(max(1, int(cfg.ippo.torch_threads)))
+    demos = Demonstrations(ctx, layout, scenario, frame, obs,
+                           frame["action"].to_numpy(np.int64),
+                           frame["episode"].to_numpy(np.int64),
+                           training.n_processes(cfg.ippo.n_envs))
     out: dict[str, Any] = {"expert_rows": len(frame),
                            "expert_episodes": int(frame["episode"].nunique())}
-    # BC (AIRL starts from it, so it is fitted whenever AIRL is asked for).
-    bc_cfg = bcfg.bc
-    policy = build_policy(obs_space, len(common.Action), list(bc_cfg.net_arch),
-                          policy_kwargs(list(bc_cfg.net_arch), cfg.ippo.obs_scale),
-                          seed=int(cfg.seed))
-    fit = train_bc(obs, actions, policy, groups=groups, learning_rate=float(bc_cfg.learning_rate),
-                   batch_size=int(bc_cfg.batch_size), epochs=int(bc_cfg.epochs),
-                   val_fraction=float(bc_cfg.val_fraction), patience=int(bc_cfg.patience),
-                   seed=int(cfg.seed), progress=bool(cfg.progress))
-    save_policy(layout.policy("bc"), fit.policy, scenario=scenario,
-                trained_in=str(cfg.simulator), trainer="bc", extra=fit.summary())
-    out["bc"] = fit.summary()
-    bc = load_policy(layout.policy("bc"))
-    n_envs = training.n_processes(cfg.ippo.n_envs)
-    policies: dict[str, Any] = {METHODS["bc"].label: bc} if "bc" in methods else {}
-    if "airl" in methods:
-        acfg = bcfg.airl
-        ppo = ppo_settings(cfg.ippo, acfg.ppo, learners="shared")
-        disc = AirlDiscriminator(obs_space.shape, len(common.Action), float(ppo.gamma),
-                                 list(acfg.hidden), cfg.ippo.obs_scale)
-        airl = Airl(disc, float(acfg.learning_rate), int(acfg.batch_size), int(cfg.seed))
-        hook = AirlReward(airl, transitions_from_rows(frame, obs_space.shape), bc.module,
-                          int(acfg.disc_steps))
-        record_print = layout.fingerprint("record").read_text().strip()
-        with EnvPool(env_spec(cfg, bcfg.duration), n_envs) as pool:
-            agents = list(pool.possible_agents)
-            summary = training.train(ppo, pool, layout.method_dir("airl") / "training",
-                                     seed=int(cfg.seed),
-                                     key=run_key(cfg, ppo, record_print + str(acfg)),
-                                     learners=LearnerMap.shared(agents, LEARNER),
-                                     relabel=hook, init={LEARNER: bc}, trainer="airl",
-                                     progress=bool(cfg.progress),
-                                     policy_dirs={LEARNER: layout.policy("airl")})
-        save_reward(layout.airl_reward, disc,
-                    extra={"trained_with": layout.relative(layout.policy("airl")),
-                           "env_steps": summary["env_steps"]})
-        out["airl"] = {"training": summary, "discriminator": hook.last}
-        policies[METHODS["airl"].label] = load_policy(layout.policy("airl"))
+    trained = with_priors(chosen, records)
+    for m in records:  # a baseline not trained leaves no policy for evaluate to find
+        if m not in trained:
+            shutil.rmtree(layout.method_dir(m), ignore_errors=True)
+    for m in trained:
+        out[m.name] = trainer_of(m)(demos)
+    policies = {m.label: load_policy(layout.policy(m)) for m in trained if m.name in chosen}
     summaries, episodes, _, seeds = evaluate_run(cfg, lambda pool: {
         **{name: team_of(p, pool.possible_agents) for name, p in policies.items()},
         expert_label(cfg): expert_team(cfg, ctx.run_dir, pool.scenario)})
-    caption = (f"BC and AIRL generalists vs the {expert_label(cfg)}, {cfg.scenario} "
+    labels = list(policies)
+    names = (", ".join(labels[:-1]) + " and " + labels[-1] if len(labels) > 1
+             else labels[0] if labels else "No baselines")
+    caption = (f"{names} generalists vs the {expert_label(cfg)}, {cfg.scenario} "
                f"({cfg.simulator}), {len(seeds)} evaluation seeds, every controlled vehicle "
                f"driven by the policy; {out['expert_episodes']} expert episodes "
                f"({len(frame)} agent-steps); return = ground-truth general reward "
                f"normalised to [0, 1] per step; mean ± s.e. over vehicle-episodes")
     publish_tables(ctx.dir, summaries, episodes, scenario.lanes, caption)
     return out | {"evaluation": summaries, "eval_seeds": seeds,
-                  "policies": {m: layout.relative(layout.policy(m)) for m in ("bc", "airl")},
+                  "policies": {m.name: layout.relative(layout.policy(m)) for m in trained},
                   "airl_reward": layout.relative(layout.airl_reward)}

@@ -20,10 +20,11 @@ from sumo_grid.rollout.evaluation import env_overrides, eval_modes
 from sumo_grid.scenario import load_scenario
 from sumo_grid.seeding import evaluation_seeds
 from sumo_grid.stages import demonstrators
+from sumo_grid.study import methods
 
 
 @stage("evaluate", inputs=("scenario", "simulator", "backend", "seed", "evaluate"),
-       after=("ippo", "generalist", "baselines", "finetune"))
+       after=methods.training_stages)
 def run(ctx: StageContext) -> dict[str, Any]:
     """Evaluate what the run produced; skip (and name) what it did not."""
     cfg, ecfg = ctx.cfg, ctx.cfg.evaluate

@@ -26,7 +26,6 @@ evaluation seeds, all scored on the ground-truth general reward.
 from __future__ import annotations
 
 import shutil
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -59,27 +58,31 @@ class Generalist:
 
     method: str
     """Its ``study.methods`` record (policy folder, label)."""
-    source: Callable[[RunLayout], Path]
-    """The run's file or folder its reward is read from."""
-    true_general: bool = False
-    """Its reward is the true general reward of each transition (the oracle), else a GRID
-    model folder's R_g(s, a)."""
+    control: str | None = None
+    """Its record's ``control``: ``true_general`` (the oracle), ``reference_model`` (a
+    reference model folder of its name), None (GRID's model)."""
+
+    def source(self, layout: RunLayout) -> Path:
+        """The run's file or folder its reward is read from."""
+        if self.control == "true_general":
+            return layout.oracle_reward
+        if self.control == "reference_model":
+            return layout.reference_model(self.method)
+        return layout.grid_model
 
     def hook(self, layout: RunLayout, reward_range: str) -> GeneralRewardRelabel:
         """Its relabelling hook, mapping onto ``reward_range``."""
         path = self.source(layout)
-        if self.true_general:
+        if self.control == "true_general":
             return TrueGeneralRelabel(TrueGeneralReward.load(path, reward_range))
         return GeneralRewardRelabel(GeneralReward.from_file(path, reward_range=reward_range))
 
 
-GENERALISTS: tuple[Generalist, ...] = (
-    Generalist("generalist", lambda layout: layout.grid_model),
-    Generalist("oracle", lambda layout: layout.oracle_reward, true_general=True),
-    Generalist("ceiling", lambda layout: layout.reference_model("ceiling")),
-    Generalist("pooled", lambda layout: layout.reference_model("pooled")),
-)
-"""The GRID generalist, then its controls (``generalist.controls`` picks those)."""
+def generalists() -> list[Generalist]:
+    """The GRID generalist, then its controls (``study.methods``' records with a
+    ``control``; ``generalist.controls`` picks those trained)."""
+    return [Generalist("generalist"), *(Generalist(m.name, m.control)
+                                        for m in methods.controls())]
 
 
 def label(name: str) -> str:
@@ -98,9 +101,9 @@ def run(ctx: StageContext) -> dict[str, Any]:
     layout = RunLayout(ctx.run_dir)
     # Not among the inputs: the grid stage's fingerprint, upstream of this one, holds it.
     reward_range = str(cfg.grid.reward_range)
-    chosen = [g for g in GENERALISTS
-              if g.method == "generalist" or g.method in list(gcfg.controls)]
-    for g in GENERALISTS:  # a control switched off leaves no policy for evaluate to find
+    every = generalists()
+    chosen = [g for g in every if g.method == "generalist" or g.method in list(gcfg.controls)]
+    for g in every:  # a control switched off leaves no policy for evaluate to find
         if g not in chosen:
             shutil.rmtree(layout.method_dir(g.method), ignore_errors=True)
     hooks = {}

@@ -34,7 +34,7 @@ from sumo_grid.grid.true_general import TrueGeneralReward
 from sumo_grid.pipeline import StageContext, stage
 from sumo_grid.scenario import load_scenario
 from sumo_grid.scenario.model import GENERAL_COMPONENTS
-from sumo_grid.study.layout import REFERENCE_MODELS, RunLayout
+from sumo_grid.study.layout import RunLayout, reference_models
 
 
 @stage("grid", inputs=("scenario", "seed", "grid", "ippo", "record"), after=("record",))
@@ -77,7 +77,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
     oracle.save(layout.oracle_reward)
     rewards["oracle"] = oracle
     saved = {}
-    for name in REFERENCE_MODELS:
+    for name in reference_models():
         folder = layout.reference_model(name)
         if name not in references:  # not fitted: no stale folder for a control to use
             shutil.rmtree(folder, ignore_errors=True)

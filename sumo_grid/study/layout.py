@@ -22,10 +22,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from sumo_grid.study import methods
 from sumo_grid.study.methods import METHODS, Method
 
-REFERENCE_MODELS: tuple[str, ...] = ("ceiling", "pooled")
-"""GRID's (s, a) references the grid stage saves as model folders."""
+
+def reference_models() -> tuple[str, ...]:
+    """GRID's (s, a) references the grid stage saves as model folders: the controls whose
+    reward is one (``study.methods``, ``control="reference_model"``)."""
+    return tuple(m.name for m in methods.controls("reference_model"))
+
 
 STAGE_ORDER: tuple[str, ...] = ("rollout", "ippo", "record", "grid", "generalist", "baselines",
                                 "finetune", "evaluate")
@@ -107,8 +112,8 @@ class RunLayout:
         """One of GRID's (s, a) references, saved as a GRID model folder: ``ceiling`` (R_g's
         network fitted to the true general reward) or ``pooled`` (fitted to R_p without
         agent identity)."""
-        if name not in REFERENCE_MODELS:
-            raise ValueError(f"no reference model {name!r}; there are {REFERENCE_MODELS}")
+        if name not in reference_models():
+            raise ValueError(f"no reference model {name!r}; there are {reference_models()}")
         return self.stage("grid") / "references" / name
 
     @property
