@@ -2,16 +2,13 @@
 
 from __future__ import annotations
 
-# The one place the version is written: pyproject.toml reads it from here, and it comes
-# before the imports because sumo_grid.provenance reads it.
-__version__ = "0.1.0"
-
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from sumo_grid.envs import env, make_env, parallel_env
 from sumo_grid.provenance import provenance
 from sumo_grid.scenario import Scenario, ScenarioError, load_scenario
+from sumo_grid.version import __version__
 
 if TYPE_CHECKING:
     from sumo_grid.policies.folder import NeuralPolicy

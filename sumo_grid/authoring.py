@@ -27,7 +27,7 @@ def validate(files: list[str]) -> int:
     """Load every scenario in ``files`` (paths or shipped names); print one ``ok`` line per
     good file on stdout and the loader's one-line error per bad one on stderr. Returns the
     exit status: 0 when every file loads, 2 otherwise (also for no file at all)."""
-    from sumo_grid.envs.highway import check_representable
+    from sumo_grid.envs import SIMULATORS
 
     if not files:
         print("error: validate needs one or more scenario files. Fix: sumo-grid validate "
@@ -41,11 +41,13 @@ def validate(files: list[str]) -> int:
             print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
             status = 2
             continue
-        try:
-            check_representable(scenario)
-            simulators = "sumo and highway"
-        except ScenarioError as err:  # valid, but only SUMO draws this road
-            simulators = f"sumo only (highway: {err.problem})"
+        # Valid, but a simulator may not draw this road (the twin: straight lanes only).
+        refusals = {name: sim.refusal(scenario) for name, sim in SIMULATORS.items()}
+        takers = [name for name, why in refusals.items() if why is None]
+        simulators = " and ".join(takers) or "no simulator"
+        if len(takers) < len(refusals):
+            simulators += (" only (" + "; ".join(f"{name}: {why}" for name, why
+                                                 in refusals.items() if why) + ")")
         print(f"{name}: ok ({scenario.name}: {len(scenario.agent_names)} agents, "
               f"{scenario.lanes} lanes, {scenario.timing.duration:g} s; {simulators})")
     return status

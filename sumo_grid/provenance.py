@@ -15,12 +15,12 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-import sumo_grid
+from sumo_grid.version import __version__
 
 # The libraries whose versions change results; read from their metadata, nothing imported.
 LIBRARIES = ("eclipse-sumo", "highway-env", "gymnasium", "pettingzoo", "stable-baselines3",
              "torch", "numpy")
-SOURCE_ROOT = Path(sumo_grid.__file__).resolve().parents[1]
+SOURCE_ROOT = Path(__file__).resolve().parents[1]
 
 
 def _git(*args: str) -> str | None:
@@ -69,7 +69,7 @@ def provenance() -> dict[str, Any]:
     commit, dirty = git_commit()
     return {
         "package": "sumo_grid",
-        "version": sumo_grid.__version__,
+        "version": __version__,
         "commit": commit,
         "dirty": dirty,
         "date": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),

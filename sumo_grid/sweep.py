@@ -38,7 +38,7 @@ def run_jobs(jobs: list[list[str]], out: str, cwd: str) -> list[str | None]:
     """Run ``jobs`` (override lists writing run directory ``out``) one after another from
     folder ``cwd`` (the sweep's, so relative paths mean what they mean alone), their
     output appended to ``out/run.log``; per job None, or its one-line error."""
-    from sumo_grid.run import compose, error_text, run
+    from sumo_grid.launch import compose, error_text, run
 
     if not Path(cwd).is_dir():  # a cluster node without the sweep's filesystem
         return [f"error: the sweep's folder {cwd} does not exist on this Ray node. Fix: "
@@ -127,7 +127,7 @@ def fan_out(jobs: list[list[str]], cfgs: list[Any]) -> int:
     executor, first = from_config(cfgs[0]), cfgs[0]
     kinds = {str(c.executor) for c in cfgs}
     if len(kinds) > 1:
-        from sumo_grid.run import UsageError
+        from sumo_grid.launch import UsageError
 
         raise UsageError(f"a sweep runs on one executor, not {' and '.join(sorted(kinds))}. "
                          "Fix: give executor= once, outside the sweep")

@@ -60,7 +60,7 @@ def scale_overrides(base: Path, scale: int, out: Path) -> list[str]:
 
 def run_scale(base: Path, scale: int, work: Path, extra: list[str]) -> dict[str, Any]:
     """Record, fit and train scale ``scale`` (resumable); its figures."""
-    from sumo_grid.run import compose, run
+    from sumo_grid.launch import compose, run
 
     out = work / f"x{scale}"
     ippo = RunLayout(out).stage("ippo")
@@ -237,7 +237,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.scales or any(not 1 <= s <= 64 for s in args.scales):
         print(f"error: --scales {args.scales}: each must be in 1..64", file=sys.stderr)
         return 2
-    from sumo_grid.run import UsageError
+    from sumo_grid.launch import UsageError
 
     scales = sorted(set(args.scales))
     command = (f"python -m sumo_grid.analysis.grid_data_scale runs/{args.run.name} --scales "

@@ -236,7 +236,7 @@ def table(frame: pd.DataFrame, budget: str | None) -> pd.DataFrame:
     """Per simulator, budget and stage: mean wall and CPU minutes over the runs and,
     with ``budget``, the projected CPU and wall minutes there. Runs of different budgets
     are never averaged together."""
-    from sumo_grid.run import compose
+    from sumo_grid.launch import compose
 
     rows = []
     for (sim, run_budget, stage), g in frame.groupby(["simulator", "budget", "stage"],
@@ -363,7 +363,7 @@ def main(argv: list[str] | None = None) -> int:
     command = "python -m sumo_grid.analysis.study_time " + " ".join(
         [*(f"runs/{r.name}" for r in args.runs),
          *(["--budget", args.budget] if args.budget else [])])
-    from sumo_grid.run import UsageError
+    from sumo_grid.launch import UsageError
 
     try:
         waiting = {r.name: not_started(r) for r in args.runs}

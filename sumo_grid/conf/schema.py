@@ -117,7 +117,7 @@ def _simulators() -> tuple[str, ...]:
     """The simulators there are (``envs.SIMULATORS``, the one list)."""
     from sumo_grid.envs import SIMULATORS
 
-    return SIMULATORS
+    return tuple(SIMULATORS)
 
 
 @dataclass

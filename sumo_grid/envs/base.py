@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import functools
 from abc import abstractmethod
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
@@ -18,6 +18,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from sumo_grid.envs import common
+from sumo_grid.envs.state import AgentState
 from sumo_grid.scenario.model import Scenario
 
 if TYPE_CHECKING:
@@ -34,25 +35,6 @@ class Command:
     """Target speed (m/s) from the ladder."""
     lane_changed: bool
     speed_changed: bool
-
-
-@dataclass
-class AgentState:
-    """One controlled vehicle after a decision period, in the common frame."""
-
-    status: str
-    """``alive``, ``crashed`` or ``left`` (drove off the network)."""
-    ego: np.ndarray = field(default_factory=lambda: np.zeros(4))
-    """(x, y, vx, vy) of the vehicle's centre."""
-    others: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
-    """(n, 4) rows of (x, y, vx, vy) around the ego: at least the vehicles within perception."""
-    lane: int = -1
-    speed: float = 0.0
-    forward_speed: float = 0.0
-    route: str = ""
-    """The branch taken at the network's split (its edge); "" before it, or without one."""
-    lane_range: tuple[int, int] | None = None
-    """(first, end) scenario lanes of the edge the vehicle is on; None: all of them."""
 
 
 def traffic_seed(seed: int | None) -> list[int] | None:
@@ -274,6 +256,22 @@ class DrivingEnv(ParallelEnv):
         self._close_window()
 
     # --- what each simulator fills in --------------------------------------------------
+
+    @classmethod
+    def check_scenario(cls, scenario: Scenario) -> None:
+        """Refuse (``ScenarioError``) a scenario this simulator cannot drive; the default
+        accepts every scenario the loader accepts."""
+
+    @abstractmethod
+    def background(self) -> np.ndarray:
+        """The traffic contract: (n, 3) rows of (lane, front position, speed) of every
+        vehicle that is not an agent, as it is now (scenario lane numbering, metres along
+        the population's route, m/s)."""
+
+    @abstractmethod
+    def background_lanes(self) -> dict[str, int]:
+        """The traffic contract: the lane (scenario numbering) of every vehicle that is
+        not an agent, by a vehicle id that is stable while the vehicle is on the road."""
 
     @abstractmethod
     def _start_episode(self, seed: int | None) -> None:

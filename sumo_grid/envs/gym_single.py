@@ -16,6 +16,7 @@ import gymnasium
 import numpy as np
 
 from sumo_grid.envs.base import DrivingEnv
+from sumo_grid.envs.registry import get_simulator, make_env
 from sumo_grid.scenario import Scenario
 
 
@@ -34,13 +35,11 @@ class SingleAgentEnv(gymnasium.Env):
 
     def __init__(self, scenario: Scenario | str | Path = "4lane", simulator: str = "sumo",
                  render_mode: str | None = None, **overrides: Any) -> None:
-        from sumo_grid.envs import make_env
-
         if overrides.get("agents", 1) != 1:
             raise ValueError("the single-agent view controls one vehicle; use "
                              "sumo_grid.parallel_env for several")
         overrides["agents"] = 1
-        if simulator == "sumo" and render_mode is not None:
+        if "backend" in get_simulator(simulator).options and render_mode is not None:
             overrides.setdefault("backend", "traci")
         self.env: DrivingEnv = make_env(scenario, simulator, render_mode=render_mode,
                                         **overrides)

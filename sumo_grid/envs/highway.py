@@ -397,6 +397,7 @@ class HighwayEnv(DrivingEnv):
         "name": "sumo_grid_highway_v0", "render_modes": ["rgb_array", "human"],
         "render_fps": 1}
     simulator = "highway"
+    check_scenario = staticmethod(check_representable)
 
     def __init__(self, scenario: Scenario, seed: int | None = None,
                  render_mode: str | None = None, traffic: str = "auto") -> None:
@@ -655,17 +656,17 @@ class HighwayEnv(DrivingEnv):
             )
         return states
 
-    def background_lanes(self) -> dict[int, int]:
+    def background_lanes(self) -> dict[str, int]:
         """The lane (scenario numbering) of every vehicle that is not an agent, by object
-        id for upstream vehicles and by batch id (``BatchedTraffic.ids``) for batched ones
-        (``SumoEnv.background_lanes``'s twin)."""
+        id for upstream vehicles and by batch id (``BatchedTraffic.ids``) for batched ones,
+        as text like SUMO's ids (``SumoEnv.background_lanes``'s twin)."""
         agents = {id(v) for v in self._vehicles.values()}
         lanes = self.scenario.lanes
-        out = {id(v): self._scenario_lane(v.lane_index)
+        out = {str(id(v)): self._scenario_lane(v.lane_index)
                for v in self.core.road.vehicles if id(v) not in agents}
         traffic = self.core.road.traffic
         if traffic is not None:  # batched vehicles by their ids
-            out.update(zip(traffic.ids.tolist(),
+            out.update(zip(map(str, traffic.ids.tolist()),
                            common.from_highway_lane(traffic.lane, lanes).tolist(), strict=True))
         return out
 

@@ -27,16 +27,14 @@ import os
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from PIL import Image, ImageDraw
 
 from sumo_grid.atomic import write_with_atomic
+from sumo_grid.envs.state import AgentState
 from sumo_grid.scenario.model import Scenario
-
-if TYPE_CHECKING:
-    from sumo_grid.envs.base import AgentState
 
 SCALE = 5.0
 """Pixels per metre (highway-env's viewer uses 5.5)."""

@@ -109,11 +109,13 @@ def build_config(args: argparse.Namespace) -> Any:
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     """The example's command line; ``--save`` comes back absolute (RLlib reads a relative
     path as a URI without a scheme and fails after training)."""
+    from sumo_grid.envs import SIMULATORS
+
     parser = argparse.ArgumentParser(prog="python -m sumo_grid.examples.rllib_ppo",
                                      description=__doc__.split("\n")[0])
     parser.add_argument("--iterations", type=int, default=10, help="PPO iterations")
     parser.add_argument("--scenario", default="4lane", help="scenario name or XML path")
-    parser.add_argument("--simulator", default="sumo", choices=["sumo", "highway"])
+    parser.add_argument("--simulator", default="sumo", choices=list(SIMULATORS))
     parser.add_argument("--duration", type=float, default=None,
                         help="episode length in seconds (default: the scenario's)")
     parser.add_argument("--shared", action="store_true",

@@ -102,13 +102,15 @@ def build(env: Any, hidden: int) -> tuple[Any, Any]:
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     """The example's command line."""
+    from sumo_grid.envs import SIMULATORS
+
     parser = argparse.ArgumentParser(prog="python -m sumo_grid.examples.torchrl_ppo",
                                      description=__doc__.split("\n")[0])
     parser.add_argument("--iterations", type=int, default=10, help="PPO iterations")
     parser.add_argument("--frames", type=int, default=1000,
                         help="env steps (decisions of the whole group) per iteration")
     parser.add_argument("--scenario", default="4lane", help="scenario name or XML path")
-    parser.add_argument("--simulator", default="sumo", choices=["sumo", "highway"])
+    parser.add_argument("--simulator", default="sumo", choices=list(SIMULATORS))
     parser.add_argument("--duration", type=float, default=None,
                         help="episode length in seconds (default: the scenario's)")
     parser.add_argument("--epochs", type=int, default=4, help="passes over each batch")

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from sumo_grid.envs.common import Action
+from sumo_grid.policies.drivers import CarefulLaneKeeping, LaneKeeping, Overtaking
 from sumo_grid.policies.protocol import Policy, Rng, sample_actions
 from sumo_grid.scenario.model import Scenario
 
@@ -33,43 +34,6 @@ class RandomPolicy:
         """One uniform draw per row, mapped onto the five actions."""
         probs = np.full((len(obs), N_ACTIONS), 1.0 / N_ACTIONS)
         return sample_actions(probs, deterministic=False, rng=rng)
-
-
-class LaneKeeping:
-    """Move to ``preferred_lane`` (scenario numbering, 0 = rightmost), then hold it at
-    the top of the speed ladder; the ego's lane is read from its observation row."""
-
-    def __init__(self, preferred_lane: int | None, scenario: Scenario) -> None:
-        features = scenario.observation.features
-        if "y" not in features:
-            raise ValueError("lane_keeping reads the ego's lane from the observation's y "
-                             f"feature; the scenario observes only {features}")
-        self.preferred = preferred_lane
-        self.column = features.index("y")
-        lo, hi = scenario.feature_ranges()["y"]
-        self.lo, self.hi = lo, hi
-        self.normalized = scenario.observation.normalize
-        self.width = scenario.network.lane_width
-        self.lanes = scenario.lanes
-
-    def lanes_of(self, obs: np.ndarray) -> np.ndarray:
-        """Ego lane of each row (scenario numbering): its y (common frame: leftmost lane
-        centre at 0, y to the right) is un-normalised and rounded to a lane centre."""
-        y = np.asarray(obs, dtype=np.float64)[:, 0, self.column]
-        if self.normalized:
-            y = self.lo + (y + 1.0) * (self.hi - self.lo) / 2.0
-        from_left = np.clip(np.rint(y / self.width), 0, self.lanes - 1).astype(np.int64)
-        return self.lanes - 1 - from_left
-
-    def act(self, obs: np.ndarray, *, deterministic: bool = True, rng: Rng = None
-            ) -> np.ndarray:
-        """FASTER in the preferred lane (or with none), else one lane change towards it."""
-        lanes = self.lanes_of(obs)
-        out = np.full(len(obs), int(Action.FASTER), dtype=np.int64)
-        if self.preferred is not None:
-            out[lanes < self.preferred] = int(Action.LANE_LEFT)  # left = higher SUMO index
-            out[lanes > self.preferred] = int(Action.LANE_RIGHT)
-        return out
 
 
 class SB3Policy:
@@ -115,9 +79,6 @@ def builtin(name: str, scenario: Scenario, preferred_lane: int | None = None) ->
     if name == "lane_keeping":
         return LaneKeeping(preferred_lane, scenario)
     if name in ("careful", "overtaking"):
-        # Imported here: drivers builds on this module's LaneKeeping.
-        from sumo_grid.policies.drivers import CarefulLaneKeeping, Overtaking
-
         return (CarefulLaneKeeping if name == "careful" else Overtaking)(preferred_lane,
                                                                           scenario)
     raise KeyError(f"unknown policy {name!r}; built-in policies: {', '.join(BUILTIN)}")

@@ -4,6 +4,8 @@ They read only the agent's own Kinematics observation (no simulator state), like
 policy, and serve as yardsticks for the IPPO demonstrators
 (``python -m sumo_grid.analysis.expert_bounds``):
 
+- ``LaneKeeping`` moves to its preferred lane and stays there (the built-in
+  ``lane_keeping``; the two below build on it).
 - ``CarefulLaneKeeping`` moves to its preferred lane and stays there, FASTER while the time
   headway to its leader exceeds ``faster_above`` seconds and SLOWER below
   ``slower_below``: the fastest way to drive that never leaves the lane.
@@ -25,9 +27,45 @@ from typing import Any
 import numpy as np
 
 from sumo_grid.envs.common import Action, HeadwayReader
-from sumo_grid.policies.builtin import LaneKeeping
 from sumo_grid.policies.protocol import Policy, Rng, sample_actions
 from sumo_grid.scenario.model import Scenario
+
+
+class LaneKeeping:
+    """Move to ``preferred_lane`` (scenario numbering, 0 = rightmost), then hold it at
+    the top of the speed ladder; the ego's lane is read from its observation row."""
+
+    def __init__(self, preferred_lane: int | None, scenario: Scenario) -> None:
+        features = scenario.observation.features
+        if "y" not in features:
+            raise ValueError("lane_keeping reads the ego's lane from the observation's y "
+                             f"feature; the scenario observes only {features}")
+        self.preferred = preferred_lane
+        self.column = features.index("y")
+        lo, hi = scenario.feature_ranges()["y"]
+        self.lo, self.hi = lo, hi
+        self.normalized = scenario.observation.normalize
+        self.width = scenario.network.lane_width
+        self.lanes = scenario.lanes
+
+    def lanes_of(self, obs: np.ndarray) -> np.ndarray:
+        """Ego lane of each row (scenario numbering): its y (common frame: leftmost lane
+        centre at 0, y to the right) is un-normalised and rounded to a lane centre."""
+        y = np.asarray(obs, dtype=np.float64)[:, 0, self.column]
+        if self.normalized:
+            y = self.lo + (y + 1.0) * (self.hi - self.lo) / 2.0
+        from_left = np.clip(np.rint(y / self.width), 0, self.lanes - 1).astype(np.int64)
+        return self.lanes - 1 - from_left
+
+    def act(self, obs: np.ndarray, *, deterministic: bool = True, rng: Rng = None
+            ) -> np.ndarray:
+        """FASTER in the preferred lane (or with none), else one lane change towards it."""
+        lanes = self.lanes_of(obs)
+        out = np.full(len(obs), int(Action.FASTER), dtype=np.int64)
+        if self.preferred is not None:
+            out[lanes < self.preferred] = int(Action.LANE_LEFT)  # left = higher SUMO index
+            out[lanes > self.preferred] = int(Action.LANE_RIGHT)
+        return out
 
 
 class CarefulLaneKeeping:

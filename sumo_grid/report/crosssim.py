@@ -492,12 +492,8 @@ def _sentences(matrix: pd.DataFrame) -> list[str]:
 
 
 def _provenance() -> str:
-    try:
-        from sumo_grid.provenance import provenance_line
-    except ImportError:
-        import sumo_grid
+    from sumo_grid.provenance import provenance_line
 
-        return f"sumo_grid {getattr(sumo_grid, '__version__', 'unknown')}"
     return provenance_line()
 
 

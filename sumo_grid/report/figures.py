@@ -45,7 +45,8 @@ def _save(fig, path: Path) -> str:
 
 def _sim_rank(sim: str) -> tuple[int, str]:
     """Known simulators first, in their order; any other after them, by name."""
-    return (SIMULATORS.index(sim) if sim in SIMULATORS else len(SIMULATORS), sim)
+    order = list(SIMULATORS)
+    return (order.index(sim) if sim in order else len(order), sim)
 
 
 def lane_occupancy_bars(frame: pd.DataFrame, scenario, path: Path) -> str:

@@ -18,6 +18,7 @@ from omegaconf import OmegaConf
 
 from sumo_grid import executor
 from sumo_grid.envs.pool import EnvSpec
+from sumo_grid.envs.registry import get_simulator
 from sumo_grid.policies import Policy
 from sumo_grid.rollout import metrics
 from sumo_grid.rollout.runner import run_episodes
@@ -36,7 +37,7 @@ def env_overrides(cfg: Any, simulator: str | None = None, duration: float | None
         over["duration"] = duration
     if agents is not None:
         over["agents"] = int(agents)
-    if sim == "sumo":
+    if "backend" in get_simulator(sim).options:  # SUMO's libsumo or TraCI
         over["backend"] = cfg.backend
     return over
 

@@ -117,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--fps {args.fps}: must be > 0")
         policy = None
         if args.policy is not None:
-            from sumo_grid import load_policy
+            from sumo_grid.policies.folder import load_policy
 
             policy = load_policy(args.policy)
         overrides: dict[str, Any] = {} if args.duration is None else {"duration": args.duration}
