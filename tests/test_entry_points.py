@@ -130,7 +130,7 @@ def test_public_reads_of_the_vehicle(empty_road):
     front, back = sorted(env.agents, key=lambda a: -env.vehicle_state(a).ego[0])
     gap = (env.vehicle_state(front).ego[0] - env.vehicle_state(back).ego[0]
            - env.scenario.population.vtype.length)
-    assert env.headway(back) == pytest.approx(gap) and env.headway(front) is None
+    assert env.gap_m(back) == pytest.approx(gap) and env.gap_m(front) is None
     assert env.vehicle_state(back).lane == 1 and env.vehicle_state(back).status == "alive"
 
 

@@ -183,7 +183,7 @@ def careful(env, change: bool) -> int:
     """Keep 30 m to the car ahead (SLOWER below it); with ``change``, move one lane to the
     right whenever 20 m around the spot there are clear."""
     state = env.vehicle_state("agent_0")
-    gap = env.headway("agent_0")
+    gap = env.gap_m("agent_0")
     if gap is not None and gap < 30.0:
         return int(Action.SLOWER)
     if change and state.lane > 0:

@@ -329,7 +329,7 @@ def test_headway_reader_on_built_observations(scenario):
         observe(ego, np.array([[520.0, 2 * lane, 22.0, 0.0]])),  # no leader
         observe(ego, np.array([[504.0, lane, 22.0, 0.0]])),  # touching: headway 0
     ])
-    h = common.HeadwayReader(scenario).headway(obs)
+    h = common.HeadwayReader(scenario).headway_s(obs)
     np.testing.assert_allclose(h, [1.0, np.inf, 0.0], atol=1e-5)
     np.testing.assert_allclose(common.headway_component(h, 1.5), [1 / 3, 0.0, 1.0], atol=1e-5)
     assert [headway_by_hand(o, scenario) for o in obs] == pytest.approx([1 / 3, 0.0, 1.0],

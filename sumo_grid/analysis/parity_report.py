@@ -79,7 +79,7 @@ def collect(scenario: str, episodes: int, seed0: int, policies: tuple[str, ...],
                                          deterministic=True):
                     ep = metrics.vehicle_episodes(rows, env.scenario)
                     frame = pd.DataFrame(rows)
-                    ep["headways"] = [metrics.headways(frame[frame["agent"] == a],
+                    ep["headways"] = [metrics.gaps_m(frame[frame["agent"] == a],
                                                        env.scenario) for a in ep["agent"]]
                     frames.append(ep.assign(policy=name, simulator=sim))
         finally:

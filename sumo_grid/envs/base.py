@@ -173,7 +173,7 @@ class DrivingEnv(ParallelEnv):
         one batch (a crash step's is zeroed by ``reward_components``)."""
         if self._headway is None or not agents:
             return np.zeros(len(agents))
-        h = self._headway.headway(np.stack([obs[a] for a in agents]))
+        h = self._headway.headway_s(np.stack([obs[a] for a in agents]))
         return common.headway_component(h, self.scenario.reward.min_headway)
 
     def _validate(self, actions: dict[str, Any]) -> dict[str, int]:
@@ -341,16 +341,12 @@ class DrivingEnv(ParallelEnv):
         the environment keeps using this object)."""
         return self._states[agent]
 
-    def headway(self, agent: str) -> float | None:
-        """Bumper gap (m) to the nearest vehicle ahead in the agent's lane within
-        perception; ``None`` when none is seen or the agent is done."""
-        state = self._states[agent]
-        if state.status != "alive" or not len(state.others):
+    def gap_m(self, agent: str) -> float | None:
+        """Bumper gap (m) to the agent's leader in its last observation (the one leader
+        gap, ``common.HeadwayReader.gap_m``); ``None`` when none is seen or the agent is
+        done."""
+        if agent not in self.agents or agent not in self._last_obs:
             return None
-        rel = state.others - state.ego
-        half = self.scenario.network.lane_width / 2
-        ahead = rel[(rel[:, 0] > 0) & (np.abs(rel[:, 1]) < half), 0]
-        ahead = ahead[ahead < self.scenario.observation.perception]
-        if not len(ahead):
-            return None
-        return float(ahead.min() - self.scenario.population.vtype.length)
+        gap = float(common.HeadwayReader(self.scenario, common.HeadwayReader.GAP_FEATURES)
+                    .gap_m(self._last_obs[agent][None])[0])
+        return gap if np.isfinite(gap) else None

@@ -259,23 +259,30 @@ def combine_reward(
 # --- headway, read from an observation ---------------------------------------------------
 
 class HeadwayReader:
-    """The time headway to the leader in the ego's lane, read from Kinematics observations
-    (the same in both simulators, since both build the same observation)::
+    """The one leader gap: the leader in the ego's lane read from Kinematics observations
+    (the same in both simulators, since both build the same observation), for the env's
+    headway component, the drivers, the metrics and GRID's diagnostics::
 
-        headway = (leader's x - ego x - vehicle length) / max(ego speed, 1 m/s)
+        leader_m  = leader's x - ego x                        (front to front)
+        gap_m     = leader_m - vehicle length                 (bumper to bumper)
+        headway_s = max(gap_m, 0) / max(ego speed, 1 m/s)
 
     the leader being the nearest present vehicle ahead whose lateral offset is under half
-    a lane; +inf where none is seen."""
+    a lane (the observation holds only vehicles within perception); +inf where none is
+    seen. ``features``: the observation features it needs (``GAP_FEATURES`` for the gap
+    alone, ``FEATURES`` for the headway too)."""
 
+    GAP_FEATURES = ("presence", "x", "y")
     FEATURES = ("presence", "x", "y", "vx")
 
-    def __init__(self, scenario: Scenario) -> None:
-        features = list(scenario.observation.features)
-        missing = [f for f in self.FEATURES if f not in features]
+    def __init__(self, scenario: Scenario, features: tuple[str, ...] = FEATURES) -> None:
+        observed = list(scenario.observation.features)
+        missing = [f for f in features if f not in observed]
         if missing:
-            raise ValueError(f"the headway is read from presence, x, y and vx in the "
-                             f"observation; the scenario's observation lacks {missing}")
-        self._col = {f: features.index(f) for f in self.FEATURES}
+            raise ValueError(f"the {'headway' if 'vx' in features else 'leader gap'} is "
+                             f"read from {', '.join(features)} in the observation; the "
+                             f"scenario's observation lacks {missing}")
+        self._col = {f: observed.index(f) for f in self.FEATURES if f in observed}
         self._range = scenario.feature_ranges()
         self._normalized = bool(scenario.observation.normalize)
         self._half_lane = 0.5 * float(scenario.network.lane_width)
@@ -289,19 +296,28 @@ class HeadwayReader:
         lo, hi = self._range[feature]
         return (v + 1.0) * 0.5 * (hi - lo) + lo
 
-    def headway(self, obs: np.ndarray) -> np.ndarray:
-        """Time headway (s) for each observation (T, V, F); +inf where no leader is seen."""
+    def leader_m(self, obs: np.ndarray) -> np.ndarray:
+        """Metres from the ego to its leader, front to front, for each observation
+        (T, V, F); +inf where no leader is seen."""
         present = obs[:, 1:, self._col["presence"]] > 0.5
         dx, dy = self.metres(obs[:, 1:], "x"), self.metres(obs[:, 1:], "y")
-        speed = np.maximum(self.metres(obs[:, 0], "vx"), 1.0)
         ahead = present & (dx > 0) & (np.abs(dy) < self._half_lane)
-        gap = np.where(ahead, dx - self._length, np.inf).min(axis=1)
-        return np.maximum(gap, 0.0) / speed
+        return np.where(ahead, dx, np.inf).min(axis=1)
+
+    def gap_m(self, obs: np.ndarray) -> np.ndarray:
+        """Bumper gap (m) to the leader for each observation (T, V, F); +inf where no
+        leader is seen."""
+        return self.leader_m(obs) - self._length
+
+    def headway_s(self, obs: np.ndarray) -> np.ndarray:
+        """Time headway (s) for each observation (T, V, F); +inf where no leader is seen."""
+        speed = np.maximum(self.metres(obs[:, 0], "vx"), 1.0)
+        return np.maximum(self.gap_m(obs), 0.0) / speed
 
 
-def headway_component(headway: np.ndarray, min_headway: float) -> np.ndarray:
+def headway_component(headway_s: np.ndarray, min_headway: float) -> np.ndarray:
     """The headway reward component, ``clip(1 - headway / min_headway, 0, 1)``: 0 at a
     headway of ``min_headway`` seconds or more (or no leader seen), 1 bumper to bumper.
     Trained agents crash mostly by driving into their leader, and the collision component
     arrives once, at the end; this one pays every step of the approach."""
-    return np.clip(1.0 - np.asarray(headway, dtype=np.float64) / min_headway, 0.0, 1.0)
+    return np.clip(1.0 - np.asarray(headway_s, dtype=np.float64) / min_headway, 0.0, 1.0)

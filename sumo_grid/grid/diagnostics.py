@@ -51,6 +51,7 @@ import numpy as np
 import pandas as pd
 import torch
 
+from sumo_grid.envs.common import HeadwayReader
 from sumo_grid.grid.dataset import GridDataset
 from sumo_grid.grid.fitted import FittedGrid
 from sumo_grid.grid.model import GridModel
@@ -179,26 +180,19 @@ def speed_before(rows: pd.DataFrame) -> np.ndarray:
     return before.reindex(rows.index).to_numpy(np.float64)
 
 
-def leader_gap(data: GridDataset) -> np.ndarray:
-    """Metres to the nearest vehicle ahead in the ego's lane, from each row's observation
-    (NaN: none perceived). Un-normalises with the recorded scenario's feature ranges."""
+def leader_m(data: GridDataset) -> np.ndarray:
+    """Metres to the leader, front to front (``common.HeadwayReader.leader_m``, the one
+    leader gap), from each row's observation (NaN: none perceived), read with the
+    recorded scenario's observation layout."""
     from sumo_grid.scenario import load_scenario  # only for the observation's layout
 
     scenario = load_scenario(str(data.rows["scenario"].iloc[0]))
     obs_cfg = scenario.observation
     features = list(obs_cfg.features)
-    if not {"presence", "x", "y"} <= set(features):
+    if not set(HeadwayReader.GAP_FEATURES) <= set(features):
         return np.full(len(data), np.nan)
     obs = data.s.reshape(len(data), obs_cfg.vehicles, len(features)).astype(np.float64)
-    ranges = scenario.feature_ranges()
-    cols = {f: obs[:, 1:, features.index(f)] for f in ("presence", "x", "y")}
-    if obs_cfg.normalize:
-        for f in ("x", "y"):
-            lo, hi = ranges[f]
-            cols[f] = (cols[f] + 1.0) / 2.0 * (hi - lo) + lo
-    ahead = (cols["presence"] > 0.5) & (cols["x"] > 0) & (
-        np.abs(cols["y"]) < scenario.network.lane_width / 2)
-    dx = np.where(ahead, cols["x"], np.inf).min(axis=1)
+    dx = HeadwayReader(scenario, HeadwayReader.GAP_FEATURES).leader_m(obs)
     return np.where(np.isfinite(dx), dx, np.nan)
 
 
@@ -206,7 +200,7 @@ def state_overlap(data: GridDataset) -> dict[int, float]:
     """Per checkpoint: share of rows in (lane, speed, leader-gap, action) cells that at
     least two agents visit (cells of ``SPEED_BIN`` m/s and ``GAP_BIN`` m)."""
     rows = as_rows(data).rows
-    gap = leader_gap(data)
+    gap = leader_m(data)
     cells = pd.DataFrame({
         "checkpoint": rows["checkpoint"].to_numpy(), "p": data.p, "lane": rows["lane"],
         "speed": np.floor(rows["speed"].to_numpy() / SPEED_BIN),

@@ -84,7 +84,7 @@ class CarefulLaneKeeping:
 
     def speed_actions(self, obs: np.ndarray) -> np.ndarray:
         """FASTER / IDLE / SLOWER by the headway to the leader in the ego's lane."""
-        headway = self.reader.headway(obs)
+        headway = self.reader.headway_s(obs)
         out = np.full(len(obs), int(Action.IDLE), dtype=np.int64)
         out[headway > self.faster_above] = int(Action.FASTER)
         out[headway < self.slower_below] = int(Action.SLOWER)
@@ -150,7 +150,7 @@ class Overtaking(CarefulLaneKeeping):
             out[below & self.clear(obs, -1, *back)] = int(Action.LANE_LEFT)
             out[above & self.clear(obs, +1, *back)] = int(Action.LANE_RIGHT)
         # Only from the preferred lane: a driver already out of it waits for its way back.
-        blocked = in_lane & (self.reader.headway(obs) < self.trigger)
+        blocked = in_lane & (self.reader.headway_s(obs) < self.trigger)
         overtake_left = blocked & can_left
         overtake_right = blocked & ~can_left & can_right
         out[overtake_left] = int(Action.LANE_LEFT)

@@ -47,7 +47,12 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from sumo_grid.envs.common import GENERAL_COMPONENTS, reward_span, to_highway_lane
+from sumo_grid.envs.common import (
+    GENERAL_COMPONENTS,
+    HeadwayReader,
+    reward_span,
+    to_highway_lane,
+)
 from sumo_grid.scenario.model import Scenario, weighted_sum
 
 FIGURES: tuple[str, ...] = ("return", "raw_return", "length", "crash_rate", "mean_speed",
@@ -219,29 +224,19 @@ def summarise_by(episodes: pd.DataFrame, scenario: Scenario, by: Sequence[str]
             for key, group in episodes.groupby(list(by), sort=True)}
 
 
-def headways(rows: pd.DataFrame | Iterable[dict[str, Any]], scenario: Scenario) -> np.ndarray:
-    """Bumper gap (m) to the nearest vehicle ahead in the ego's lane, read from each row's
-    observation (the one its action was chosen from), for rows that saw one."""
+def gaps_m(rows: pd.DataFrame | Iterable[dict[str, Any]], scenario: Scenario) -> np.ndarray:
+    """Bumper gap (m) to the leader (``common.HeadwayReader.gap_m``, the one leader gap),
+    read from each row's observation (the one its action was chosen from), for rows that
+    saw one."""
     frame = as_frame(rows)
     obs_cfg = scenario.observation
     features = list(obs_cfg.features)
-    if frame.empty or not {"presence", "x", "y"} <= set(features):
+    if frame.empty or not set(HeadwayReader.GAP_FEATURES) <= set(features):
         return np.array([])
     obs = np.stack(frame["obs"].to_numpy()).reshape(len(frame), obs_cfg.vehicles,
                                                     len(features))
-    ranges = scenario.feature_ranges()
-    cols = {f: features.index(f) for f in ("presence", "x", "y")}
-    rel = {}
-    for f in ("x", "y"):
-        lo, hi = ranges[f]
-        v = obs[:, 1:, cols[f]].astype(float)
-        # The observer maps relative offsets with the same [lo, hi] -> [-1, 1] map.
-        rel[f] = lo + (v + 1.0) * (hi - lo) / 2.0 if obs_cfg.normalize else v
-    present = obs[:, 1:, cols["presence"]] > 0.5
-    ahead = present & (rel["x"] > 0) & (np.abs(rel["y"]) < scenario.network.lane_width / 2)
-    dx = np.where(ahead, rel["x"], np.inf).min(axis=1)
-    seen = np.isfinite(dx) & (dx < obs_cfg.perception)
-    return dx[seen] - scenario.population.vtype.length
+    gap = HeadwayReader(scenario, HeadwayReader.GAP_FEATURES).gap_m(obs)
+    return gap[np.isfinite(gap)]
 
 
 def format_pm(mean: float | None, se: float | None = None, digits: int = 2) -> str:
