@@ -73,14 +73,44 @@ def test_task_reward_pays_only_the_held_out_lane():
         traj.add(0, "agent_0", obs, 1, 0.0, -1.6, 0.9, crashed, False,
                  info=info(lane, crashed, general=0.3))
     batch = traj.batch()
-    np.testing.assert_array_equal(HeldOutLane(0)(batch), [1, 0, 0, 0, 0])
+    # The crash step in lane 0 counts, as the held-out-lane occupancy counts it.
+    np.testing.assert_array_equal(HeldOutLane(0)(batch), [1, 0, 0, 0, 1])
     np.testing.assert_array_equal(HeldOutLane(2)(batch), [0, 0, 1, 0, 0])
     # The env's own reward (0.9) is withdrawn entirely; the Right Specialist keeps the
-    # general part and adds the lane coefficient in the held-out lane.
+    # general part and adds the lane coefficient in the held-out lane, as the lane
+    # component would pay it (nothing on the crash step).
     np.testing.assert_allclose(GeneralPlusHeldOutLane(0, 0.1)(batch),
                                [0.4, 0.3, 0.3, 0.3, 0.3])
     assert KLControl(HeldOutLane(0), TablePrior([0.0] * 5), 0.0)("x", batch).tolist() == \
-        [1, 0, 0, 0, 0]
+        [1, 0, 0, 0, 1]
+
+
+def test_the_task_pays_the_steps_the_held_out_occupancy_counts():
+    """One crash-step rule: the task reward's sum over an episode that ends in a crash in
+    the held-out lane is the episode's held-out-lane steps as ``rollout.metrics`` counts
+    them (``held_out_abs`` x the maximum steps)."""
+    import sumo_grid
+    from sumo_grid.rollout import metrics
+
+    scenario = sumo_grid.load_scenario("4lane_paper").with_overrides(duration=10)
+    held = scenario.held_out_lane
+    lanes = [held, held + 1, held, held]  # the last step: a crash in the held-out lane
+    traj = Trajectories(0.9, 0.95)
+    rows = []
+    for t, lane in enumerate(lanes):
+        crashed = t == len(lanes) - 1
+        traj.add(0, "agent_0", np.zeros((5, 5), np.float32), 1, 0.0, -1.6, 0.0, crashed,
+                 False, info=info(lane, crashed))
+        rows.append({"seed": 0, "episode": 0, "t": t, "agent": "agent_0", "p": 0,
+                     "reward": 0.0, "general_reward": 0.0, "specific_reward": 0.0,
+                     "rc_high_speed": 0.0, "rc_collision": float(crashed),
+                     "rc_lane_preference": 0.0, "rc_route_preference": 0.0,
+                     "rc_headway": 0.0, "lane": lane, "preferred_lane": 3, "speed": 20.0,
+                     "crashed": crashed, "terminated": crashed, "truncated": False})
+    paid = HeldOutLane(held)(traj.batch()).sum()
+    episode = metrics.vehicle_episodes(rows, scenario).iloc[0]
+    assert paid == 3.0
+    assert paid == episode["held_out_abs"] * scenario.timing.max_steps
     with pytest.raises(ValueError, match="beta"):
         KLControl(HeldOutLane(0), None, -1.0)
 

@@ -208,6 +208,24 @@ def on_preferred_route(route: str, agent: AgentSpec) -> bool:
     return bool(route) and route in agent.preferred_route
 
 
+def in_lane(lanes: np.ndarray | list[int], lane: int) -> np.ndarray:
+    """1.0 for each step whose lane is ``lane``, else 0.0: the occupancy rule of every
+    figure (``rollout.metrics``' ``steps_lane_<k>`` and ``held_out_abs``) and of the
+    fine-tuning task. A crash step counts in the lane the car was in: both simulators
+    report the last lane there. (The reward has its own crash-step rule:
+    ``crash_components``.)"""
+    return (np.asarray(lanes) == int(lane)).astype(np.float64)
+
+
+def crash_components() -> dict[str, float]:
+    """The reward's crash-step rule: a crashed vehicle earns only the collision
+    component on its last step, in both simulators (its speed and lane at the moment of
+    the crash are not comparable between SUMO, which removes the vehicle mid-step, and
+    highway-env, where it skids to a halt)."""
+    return {"high_speed": 0.0, "collision": 1.0, "lane_preference": 0.0,
+            "route_preference": 0.0, "headway": 0.0}
+
+
 def reward_components(
     forward_speed: float,
     lane: int,
@@ -220,13 +238,10 @@ def reward_components(
     """The five reward components of one agent for one decision; ``headway`` is the
     agent's headway component (``headway_component``, computed for all agents at once).
 
-    A crashed vehicle earns only the collision component on its last step, in both
-    simulators: its speed and lane at the moment of the crash are not comparable between
-    SUMO (vehicle removed mid-step) and highway-env (vehicle skids to a halt).
+    A crashed vehicle earns ``crash_components()`` on its last step.
     """
     if crashed:
-        return {"high_speed": 0.0, "collision": 1.0, "lane_preference": 0.0,
-                "route_preference": 0.0, "headway": 0.0}
+        return crash_components()
     scaled = (forward_speed - config.speed_min) / (config.speed_max - config.speed_min)
     return {
         "high_speed": min(max(float(scaled), 0.0), 1.0),

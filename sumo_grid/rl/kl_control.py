@@ -13,8 +13,10 @@ policy's, i.e. the weights that collected the rollout. With beta = 0 (or no prio
 returns the task reward unchanged, so the update is plain PPO's.
 
 The fine-tuning task (``HeldOutLane``): the speed and collision rewards are withdrawn and
-each step pays the RAW lane-preference component for the held-out lane: 1 when the agent
-is in that lane after the step (and did not crash in it), else 0, unnormalised. beta's
+each step pays 1 when the agent is in the held-out lane after the step, else 0,
+unnormalised: the steps the evaluation's held-out-lane occupancy (``held_out_abs``)
+counts, by the same rule (``common.in_lane``: a crash step counts in the lane the car
+was in), so the task pays what it is scored on. beta's
 meaning depends on that scale: with beta = 0.05 a step's KL term equals the task reward
 when log pi_prior - log pi = 20. Evaluation scores the fine-tuned policies on the
 ground-truth general reward plus the held-out-lane occupancy, i.e. adds the general
@@ -31,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from sumo_grid.envs import common
 from sumo_grid.envs.common import reward_span
 from sumo_grid.rl.trajectory import RolloutBatch
 
@@ -43,14 +46,13 @@ def kl_bonus(prior_log_probs: np.ndarray, log_probs: np.ndarray, beta: float) ->
                           - np.asarray(log_probs, dtype=np.float64))
 
 
-def held_out_lane_indicator(batch: RolloutBatch, lane: int) -> np.ndarray:
-    """1.0 where the agent is in ``lane`` after the step and did not crash, else 0.0.
-
-    The environment's reward components pay no lane component on a crash step; the task
-    reward follows that rule.
-    """
+def lane_component(batch: RolloutBatch, lane: int) -> np.ndarray:
+    """The lane-preference component an agent preferring ``lane`` would have been paid:
+    1.0 in ``lane`` after the step, 0.0 elsewhere and on a crash step (the reward's
+    crash-step rule, ``common.crash_components``)."""
     crashed = np.asarray(batch.components["collision"], dtype=np.float64) > 0
-    return ((np.asarray(batch.lane) == int(lane)) & ~crashed).astype(np.float64)
+    return np.where(crashed, common.crash_components()["lane_preference"],
+                    common.in_lane(batch.lane, lane))
 
 
 class HeldOutLane:
@@ -60,7 +62,7 @@ class HeldOutLane:
         self.lane = int(lane)
 
     def __call__(self, batch: RolloutBatch) -> np.ndarray:
-        return held_out_lane_indicator(batch, self.lane)
+        return common.in_lane(batch.lane, self.lane)
 
 
 class GeneralPlusHeldOutLane:
@@ -74,7 +76,7 @@ class GeneralPlusHeldOutLane:
 
     def __call__(self, batch: RolloutBatch) -> np.ndarray:
         general = np.asarray(batch.general_reward, dtype=np.float64)
-        return general + self.coefficient * held_out_lane_indicator(batch, self.lane)
+        return general + self.coefficient * lane_component(batch, self.lane)
 
 
 def lane_coefficient(scenario: Any) -> float:

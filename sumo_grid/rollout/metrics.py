@@ -50,6 +50,7 @@ from scipy import stats
 from sumo_grid.envs.common import (
     GENERAL_COMPONENTS,
     HeadwayReader,
+    in_lane,
     reward_span,
     to_highway_lane,
 )
@@ -94,7 +95,7 @@ def vehicle_episodes(rows: pd.DataFrame | Iterable[dict[str, Any]], scenario: Sc
                          _speed=frame["speed"].where(~frame["crashed"].astype(bool)))
     lane = frame["lane"].to_numpy(int)
     for k in range(lanes):
-        frame[f"steps_lane_{k}"] = (lane == k).astype(np.int64)
+        frame[f"steps_lane_{k}"] = in_lane(lane, k).astype(np.int64)
     grouped = frame.groupby(keys, sort=True)
     out = grouped.agg(
         p=("p", "first"), preferred_lane=("preferred_lane", "first"),
