@@ -57,15 +57,17 @@ ADDED: dict[int, dict[str, object]] = {
 """Columns each schema version added, with the value that rows of older shards read as."""
 
 
-def arrow_schema(metadata: dict[str, str] | None = None) -> pa.Schema:
-    """The Arrow schema of a shard, with ``metadata`` (keys prefixed ``sumo_grid.``)."""
+def arrow_schema(metadata: dict[str, str] | None = None,
+                 components: tuple[str, ...] = REWARD_COMPONENTS) -> pa.Schema:
+    """The Arrow schema of a shard, with ``metadata`` (keys prefixed ``sumo_grid.``): one
+    ``rc_<name>`` column per reward component (``scenario.model.REWARD_TABLE``)."""
     fields = [
         ("run_id", pa.string()), ("simulator", pa.string()), ("scenario", pa.string()),
         ("checkpoint", pa.int32()), ("seed", pa.int64()), ("episode", pa.int32()),
         ("t", pa.int32()), ("agent", pa.string()), ("p", pa.int32()),
         ("obs", pa.list_(pa.float32())), ("action", pa.int32()), ("reward", pa.float64()),
         ("general_reward", pa.float64()), ("specific_reward", pa.float64()),
-        *[(f"rc_{k}", pa.float64()) for k in REWARD_COMPONENTS],
+        *[(f"rc_{k}", pa.float64()) for k in components],
         ("lane", pa.int32()), ("preferred_lane", pa.int32()),
         ("preferred_route", pa.string()), ("route", pa.string()),
         ("on_preferred_route", pa.bool_()), ("speed", pa.float64()),

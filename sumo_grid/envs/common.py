@@ -26,6 +26,7 @@ from sumo_grid.scenario.model import (
     AgentSpec,
     RewardConfig,
     Scenario,
+    crash_values,
     reward_span,
 )
 
@@ -221,9 +222,9 @@ def crash_components() -> dict[str, float]:
     """The reward's crash-step rule: a crashed vehicle earns only the collision
     component on its last step, in both simulators (its speed and lane at the moment of
     the crash are not comparable between SUMO, which removes the vehicle mid-step, and
-    highway-env, where it skids to a halt)."""
-    return {"high_speed": 0.0, "collision": 1.0, "lane_preference": 0.0,
-            "route_preference": 0.0, "headway": 0.0}
+    highway-env, where it skids to a halt): each component's ``crash_value`` in
+    ``scenario.model.REWARD_TABLE``."""
+    return crash_values()
 
 
 def reward_components(

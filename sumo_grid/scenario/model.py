@@ -56,11 +56,7 @@ LIMITS: dict[str, tuple[float, float]] = {
     "group.seed": (0, 2**32 - 1),
     "group.lane_weight": (0.0, 1e6),
     "route.share": (0.0, 1.0),
-    "reward.high_speed": (-1000.0, 1000.0),
-    "reward.collision": (-1000.0, 1000.0),
-    "reward.lane_preference": (-1000.0, 1000.0),
-    "reward.route_preference": (-1000.0, 1000.0),
-    "reward.headway": (-1000.0, 1000.0),
+    # reward.<component>: each component's coefficient range, from REWARD_TABLE (below).
     "reward.min_headway": (0.01, 100.0),
     "reward.speed_min": (0.0, 100.0),
     "reward.speed_max": (0.0, 100.0),
@@ -306,29 +302,109 @@ class RewardConfig:
     """Map the weighted sum onto [0, 1] like highway-env's ``normalize_reward``."""
 
 
-# The reward is data: a weighted sum over these components, each paid in [0, 1] (collision
-# is 1 on a crash step), their coefficients the RewardConfig fields of the same names. A new
-# component is its XSD attribute, its field here, its name below and its function in
-# envs.common.reward_components.
-REWARD_COMPONENTS: tuple[str, ...] = ("high_speed", "collision", "lane_preference",
-                                      "route_preference", "headway")
-GENERAL_COMPONENTS: tuple[str, ...] = ("high_speed", "collision", "headway")
+@dataclass(frozen=True)
+class RewardComponent:
+    """One reward component: the reward is the coefficient-weighted sum of them, each
+    coefficient the ``RewardConfig`` field (and the scenario XSD's ``<reward>``
+    attribute) of the component's name."""
+
+    name: str
+    side: str
+    """``general`` (shared by every driver) or ``specific`` (the agent's own preference)."""
+    computed: str
+    """How its value is computed each step (``envs.common.reward_components``)."""
+    bounds: tuple[float, float] = (0.0, 1.0)
+    """Its value's range on a step that is not a crash."""
+    crash_value: float = 0.0
+    """Its value on a crash step (``envs.common.crash_components``)."""
+    coefficient_limits: tuple[float, float] = (-1000.0, 1000.0)
+    """The coefficient's accepted range at load (``LIMITS["reward.<name>"]``)."""
+
+
+REWARD_TABLE: tuple[RewardComponent, ...] = (
+    RewardComponent("high_speed", "general", "forward speed mapped linearly from "
+                    "[speed_min, speed_max] onto [0, 1], clipped"),
+    RewardComponent("collision", "general", "1 on the step the vehicle crashes, else 0",
+                    bounds=(0.0, 0.0), crash_value=1.0),
+    RewardComponent("lane_preference", "specific", "1 in the agent's preferred lane after "
+                    "the step, else 0"),
+    RewardComponent("route_preference", "specific", "1 once the vehicle is past the split "
+                    "on its preferred branch, else 0"),
+    RewardComponent("headway", "general", "clip(1 - time headway / min_headway, 0, 1), "
+                    "the time headway read from the observation after the step"),
+)
+"""The reward components, one row each, in the recordings' column order: the one table
+that the scenario's coefficient limits (``LIMITS``), the crash step's values, the
+recording schema's ``rc_<name>`` columns, the span of every normalisation
+(``reward_span``) and the XSD check (``xsd_reward_problem``) read. A new component is
+its row here, its ``RewardConfig`` field and XSD attribute, and its value in
+``envs.common.reward_components``."""
+
+REWARD_COMPONENTS: tuple[str, ...] = tuple(c.name for c in REWARD_TABLE)
+GENERAL_COMPONENTS: tuple[str, ...] = tuple(c.name for c in REWARD_TABLE
+                                            if c.side == "general")
 """Shared by every driver: drive briskly, keep a safe headway, do not crash."""
-SPECIFIC_COMPONENTS: tuple[str, ...] = ("lane_preference", "route_preference")
+SPECIFIC_COMPONENTS: tuple[str, ...] = tuple(c.name for c in REWARD_TABLE
+                                             if c.side == "specific")
 """The agent's own preference."""
 
 
-def reward_span(config: RewardConfig, components: Sequence[str] = REWARD_COMPONENTS
-                ) -> tuple[float, float]:
-    """[lo, hi] of the weighted sum of ``components``, each in [0, 1]: a crash step pays
-    only the collision coefficient; any other step sums the other components, each at 0 or
-    1 (a negative coefficient, such as the headway penalty's, at its worst 1 for lo and 0
-    for hi). The one span every normalisation of the reward uses."""
-    coefs = [float(getattr(config, name)) for name in components if name != "collision"]
-    lo = sum(min(c, 0.0) for c in coefs)
-    hi = sum(max(c, 0.0) for c in coefs)
-    if "collision" in components:
-        lo, hi = min(lo, float(config.collision)), max(hi, float(config.collision))
+def reward_limits(table: Sequence[RewardComponent] = REWARD_TABLE
+                  ) -> dict[str, tuple[float, float]]:
+    """``LIMITS``' entry of every component's coefficient (``reward.<name>``)."""
+    return {f"reward.{c.name}": c.coefficient_limits for c in table}
+
+
+LIMITS.update(reward_limits())
+REWARD_SETTINGS: tuple[str, ...] = ("min_headway", "speed_min", "speed_max", "normalize")
+"""``RewardConfig``'s fields that are not a component's coefficient."""
+
+
+def crash_values(table: Sequence[RewardComponent] = REWARD_TABLE) -> dict[str, float]:
+    """Every component's value on a crash step."""
+    return {c.name: float(c.crash_value) for c in table}
+
+
+def xsd_reward_problem(xsd: Path, table: Sequence[RewardComponent] = REWARD_TABLE
+                       ) -> str | None:
+    """What the scenario XSD's ``<reward>`` attributes lack or have beyond the table's
+    components and ``REWARD_SETTINGS`` (None: they match)."""
+    from lxml import etree
+
+    ns = {"xs": "http://www.w3.org/2001/XMLSchema"}
+    tree = etree.parse(str(xsd), etree.XMLParser(resolve_entities=False, no_network=True))
+    found = set(tree.xpath("//xs:complexType[@name='reward']/xs:attribute/@name",
+                           namespaces=ns))
+    wanted = {c.name for c in table} | set(REWARD_SETTINGS)
+    lacks, extra = sorted(wanted - found), sorted(found - wanted)
+    if not lacks and not extra:
+        return None
+    return (f"{xsd.name}'s <reward> " + "; ".join(
+        ([f"lacks {', '.join(lacks)}"] if lacks else [])
+        + ([f"has {', '.join(extra)} beyond the components and settings"] if extra else [])))
+
+
+def reward_span(config: RewardConfig | Mapping[str, float],
+                components: Sequence[str] = REWARD_COMPONENTS,
+                table: Sequence[RewardComponent] = REWARD_TABLE) -> tuple[float, float]:
+    """[lo, hi] of the weighted sum of ``components``: a crash step pays each
+    component's crash value; any other step each component anywhere in its bounds (a
+    negative coefficient, such as the headway penalty's, at its worst end for lo). The
+    one span every normalisation of the reward uses; ``config`` the scenario's
+    coefficients or a mapping of them."""
+    rows = [c for c in table if c.name in components]
+    coef = (config if isinstance(config, Mapping)
+            else {c.name: getattr(config, c.name) for c in rows})
+    lo = hi = 0.0
+    crash = 0.0
+    for c in rows:
+        k = float(coef[c.name])
+        if c.bounds != (0.0, 0.0):  # a component paid on ordinary steps
+            ends = (k * c.bounds[0], k * c.bounds[1])
+            lo, hi = lo + min(ends), hi + max(ends)
+        crash += k * c.crash_value
+    if any(c.crash_value for c in rows):
+        lo, hi = min(lo, crash), max(hi, crash)
     return lo, hi
 
 
