@@ -56,12 +56,6 @@ def atomic_file(path: str | Path, mode: str = "wb") -> Iterator[IO]:
         yield fh
 
 
-def write_bytes_atomic(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically."""
-    with atomic_file(path, "wb") as fh:
-        fh.write(data)
-
-
 def write_text_atomic(path: str | Path, text: str) -> None:
     """Write ``text`` (UTF-8) to ``path`` atomically."""
     with atomic_file(path, "w") as fh:

@@ -72,9 +72,10 @@ class IppoConfig:
     its observation before its networks (a fixed, untrained scaling inside the policy);
     the environment's observation, checkpoints and recordings stay raw. None: unscaled."""
     learners: str = "per_agent"
-    """Agent-to-learner mapping (``sumo_grid.rl.learners``): per_agent (Independent PPO,
-    one learner per agent), shared (one learner for all agents) or group (agents with the
-    same preferred lane and route share a learner, e.g. ``lane_2+route_ramp``)."""
+    """Agent-to-learner mapping (``sumo_grid.policies.team.LearnerMap``): per_agent
+    (Independent PPO, one learner per agent), shared (one learner for all agents) or group
+    (agents with the same preferred lane and route share a learner, e.g.
+    ``lane_2+route_ramp``)."""
     eval_episodes: int = 10
     """Evaluation episodes of the final population and of the random policy."""
     eval_deterministic: bool = False

@@ -1,18 +1,6 @@
-"""Which learner drives which agent, and how a learner is built.
-
-A ``LearnerMap`` assigns every agent of a scenario to a learner by name. Each learner has
-its own parameters and optimiser; every agent mapped to it feeds it its transitions.
-
-- ``LearnerMap.per_agent(agents)``: one learner per agent (Independent PPO; the learner
-  is named after its agent).
-- ``LearnerMap.shared(agents, name)``: one learner for every controlled vehicle
-  (parameter sharing: the generalist, BC/AIRL generators, fine-tuned policies).
-- ``LearnerMap.by_preference(scenario)``: agents with the same preferred lane and route
-  share a learner, named ``lane_<k>``, ``route_<edges>``, ``lane_<k>+route_<edges>`` or
-  ``no_preference`` (parameters shared within a group, independent across groups).
-
-Config key ``ippo.learners``: ``per_agent`` (default) | ``shared`` | ``group``.
-"""
+"""How a learner is built: an SB3 PPO learner from the run's PPO settings, fresh or
+warm-started from a saved policy (``build_learner``). Which learner drives which agent is
+``policies.team.LearnerMap`` (config key ``ippo.learners``)."""
 
 from __future__ import annotations
 

@@ -51,11 +51,6 @@ class PpoLearner:
         """The learner's live ``ActorCriticPolicy``."""
         return self.model.policy
 
-    @property
-    def gradient_steps(self) -> int:
-        """SB3's count of gradient steps taken so far."""
-        return int(self.model._n_updates)
-
     def train_on(self, buffer: RolloutBuffer, progress_remaining: float) -> dict[str, float]:
         """SB3's PPO epochs on ``buffer``; ``progress_remaining`` (1 -> 0) drives SB3's
         schedules. Returns the losses SB3 logged, as ``losses/<name>``."""

@@ -1,6 +1,6 @@
 """Every policy a run produced, found through the method records
 (``sumo_grid.study.methods``) and the run layout (``sumo_grid.study.layout``), plus the
-reference policies; and the one way to load the IPPO team from a run (``load_team``).
+reference policies (the IPPO team of a run loads with ``policies.team.load_team``).
 
 Each learned policy is a ``load_policy`` folder (``policy.json`` + ``policy.safetensors``)
 at its method's ``folder``; the IPPO experts are one folder per learner under
