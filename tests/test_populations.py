@@ -353,8 +353,8 @@ def test_embedding_spread_measures_groups_of_known_embeddings():
 
     from sumo_grid.grid import GridConfig
     from sumo_grid.grid.dataset import GridDataset
-    from sumo_grid.grid.diagnostics import embedding_spread
     from sumo_grid.grid.model import GridModel
+    from sumo_grid.grid.spread import embedding_spread
 
     names = ("agent_0", "agent_1", "agent_2", "agent_3", "agent_4")
     lanes = (1, 2, 1, 2, 3)

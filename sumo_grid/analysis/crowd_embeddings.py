@@ -5,7 +5,7 @@
 Each RUN is a run folder with the stages ``record`` and ``grid`` done (for instance
 ``sumo-grid scenario=crowd12 stages=[rollout,ippo,record,grid] ...`` and the same with
 ``+grid.overrides.embedding_dim=2``). For every GRID seed of every run it reports the
-embedding spread of the fit (``grid.diagnostics.embedding_spread``, in the run's
+embedding spread of the fit (``grid.spread.embedding_spread``, in the run's
 ``grid/metrics.json``) beside the spread of the same seed's embeddings at
 initialisation (w_p ~ N(0, I), rebuilt from the run's GRID config and seed as
 ``grid.train.fit`` builds them), with the fit's held-out ``pearson_specific``; and, as
@@ -25,7 +25,7 @@ import torch
 
 from sumo_grid.atomic import write_json_atomic, write_text_atomic
 from sumo_grid.grid import GridDataset, GridModel, load_preset
-from sumo_grid.grid.diagnostics import embedding_spread, preference_groups
+from sumo_grid.grid.spread import embedding_spread, preference_groups
 from sumo_grid.provenance import provenance, provenance_line
 
 KEYS = ("within", "between", "ratio", "null_ratio", "p_value", "nearest_own")
@@ -71,7 +71,7 @@ def markdown(results: list[dict[str, Any]], stamp: dict[str, Any]) -> str:
         return "-" if v is None else f"{v:.3f}"
 
     out = ["# GRID agent embeddings by preference group\n", provenance_line(stamp) + "\n",
-           "Spread of w_p (see `sumo_grid.grid.diagnostics.embedding_spread`): within = mean "
+           "Spread of w_p (see `sumo_grid.grid.spread.embedding_spread`): within = mean "
            "pairwise distance inside a preference group, between = mean pairwise distance of "
            "the group centroids, ratio = between / within; null = median ratio of random "
            "regroupings of the same agents, p = share of regroupings at or above the ratio. "

@@ -30,8 +30,8 @@ Figures (all on the rows given, normally held-out episodes):
 - ``headway_gap``: on rows that did not crash, mean R_g where the headway component is
   paid (``rc_headway`` > 0: following closer than ``min_headway``) minus mean R_g
   elsewhere (negative when the headway penalty was learnt), and the same for the truth.
-- ``embedding_spread``: within- and between-group spread of the embeddings w_p, the
-  agents grouped by preference (``preference_groups``).
+- the embeddings' spread by preference: ``grid.spread``; the PNG figures:
+  ``grid.plots``.
 - ``state_overlap``: per checkpoint, the share of rows whose (lane, speed, leader gap,
   action) cell is visited by at least two agents.
 - ``route_figures`` (networks with a choice of route, per agent with a preferred route):
@@ -44,7 +44,6 @@ Figures (all on the rows given, normally held-out episodes):
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -53,39 +52,13 @@ import torch
 
 from sumo_grid.envs.common import HeadwayReader
 from sumo_grid.grid.dataset import GridDataset
-from sumo_grid.grid.fitted import FittedGrid
-from sumo_grid.grid.model import GridModel
-from sumo_grid.grid.model_file import load
-from sumo_grid.grid.reward import GeneralReward
-
-ModelLike = FittedGrid | GeneralReward | GridModel | str | Path
-RowsLike = GridDataset | str | Path
+from sumo_grid.grid.inputs import ModelLike, RowsLike, as_model, as_rows
+from sumo_grid.grid.spread import embedding_spread
 
 SPEED_BIN = 2.0
 """Width in m/s of the speed cells of ``state_overlap``."""
 GAP_BIN = 10.0
 """Width in metres of the leader-gap cells of ``state_overlap`` (no leader: its own cell)."""
-
-
-# --- inputs ---------------------------------------------------------------------------
-
-def as_model(model: ModelLike) -> GridModel:
-    """The GridModel inside any of the accepted forms (a folder is loaded)."""
-    if isinstance(model, GridModel):
-        return model
-    if isinstance(model, (FittedGrid, GeneralReward)):
-        return model.model
-    return load(model).model
-
-
-def as_rows(rows: RowsLike, checkpoints: list[int] | None = None) -> GridDataset:
-    """A dataset with its row table; a folder is read with ``from_recordings``."""
-    if isinstance(rows, GridDataset):
-        if rows.rows is None:
-            raise ValueError("diagnostics need recorded rows (GridDataset.from_recordings): "
-                             "this dataset has no ground-truth table")
-        return rows
-    return GridDataset.from_recordings(rows, checkpoints=checkpoints)
 
 
 @torch.no_grad()
@@ -316,181 +289,3 @@ def diagnose(fitted: ModelLike, data: GridDataset) -> dict[str, Any]:
                              if k not in ("groups", "embeddings")},
         "per_agent_route": route_figures(general, specific, data),
     }
-
-
-def preference_groups(data: GridDataset) -> dict[str, list[str]]:
-    """Agents by preference, from the recorded rows: ``lane_<k>`` (and ``+route_<r>``
-    where the recordings carry a ``preferred_route`` column), in agent order."""
-    rows = as_rows(data).rows
-    cols = [c for c in ("preferred_lane", "preferred_route") if c in rows.columns]
-    first = rows.groupby("agent", sort=False)[cols].first()
-    groups: dict[str, list[str]] = {}
-    for name in data.agents:
-        lane = first.loc[name, "preferred_lane"]
-        key = "no_preference" if pd.isna(lane) or int(lane) < 0 else f"lane_{int(lane)}"
-        route = first.loc[name, "preferred_route"] if "preferred_route" in cols else ""
-        if isinstance(route, str) and route:
-            key = ("" if key == "no_preference" else key + "+") + f"route_{route}"
-        groups.setdefault(key, []).append(name)
-    return groups
-
-
-def _spread(w: np.ndarray, labels: np.ndarray) -> tuple[float | None, float | None]:
-    """(within, between) of ``embedding_spread`` for embeddings ``w`` grouped by ``labels``."""
-    def mean_pairwise(x: np.ndarray) -> float:
-        d = np.linalg.norm(x[:, None, :] - x[None, :, :], axis=-1)
-        return float(d[np.triu_indices(len(x), 1)].mean())
-
-    groups = [w[labels == k] for k in np.unique(labels)]
-    multi = [x for x in groups if len(x) > 1]
-    within = float(np.mean([mean_pairwise(x) for x in multi])) if multi else None
-    centroids = np.array([x.mean(axis=0) for x in groups])
-    return within, (mean_pairwise(centroids) if len(groups) > 1 else None)
-
-
-def embedding_spread(fitted: ModelLike, data: GridDataset, permutations: int = 2000
-                     ) -> dict[str, Any]:
-    """How close the learnt embeddings w_p of agents with the same preference are.
-
-    ``within``: mean over preference groups of two or more agents of the mean pairwise
-    Euclidean distance of their w_p; ``between``: mean pairwise distance of the groups'
-    centroids; ``ratio`` = between / within (scale-free: w_p has no fixed scale or sign),
-    larger when groups separate. Random embeddings give a ratio below 1 (a centroid of
-    m agents varies 1/sqrt(m) as much), so the ratio is judged against ``permutations``
-    random regroupings of the same agents into groups of the same sizes: ``null_ratio``
-    is their median, ``p_value`` the share at or above the observed ratio (with the
-    observed one counted). ``nearest_own``: share of agents (in groups of two or more)
-    nearer the centroid of the rest of their group than any other group's centroid. Also
-    every agent's w_p and the groups.
-    """
-    data = as_rows(data)
-    w = as_model(fitted).embeddings.detach().cpu().double().numpy()
-    index = {name: p for p, name in enumerate(data.agents)}
-    groups = preference_groups(data)
-    order = [index[a] for v in groups.values() for a in v]
-    w = w[order]  # agents in group order
-    labels = np.repeat(np.arange(len(groups)), [len(v) for v in groups.values()])
-    within, between = _spread(w, labels)
-    ratio = between / within if within and between is not None else None
-    null, p_value = None, None
-    if ratio is not None and permutations:
-        rng = np.random.default_rng(0)
-        draws = []
-        for _ in range(permutations):
-            a, b = _spread(w, rng.permutation(labels))
-            draws.append(b / a if a else np.inf)
-        null = float(np.median(draws))
-        p_value = (1 + int(np.sum(np.asarray(draws) >= ratio))) / (1 + permutations)
-    centroids = [w[labels == k].mean(axis=0) for k in range(len(groups))]
-    hits, total = 0, 0
-    for i, k in enumerate(labels):
-        mine = np.flatnonzero(labels == k)
-        if len(mine) < 2:
-            continue
-        own = w[mine[mine != i]].mean(axis=0)
-        near = np.linalg.norm(w[i] - own)
-        hits += int(all(near < np.linalg.norm(w[i] - c)
-                        for j, c in enumerate(centroids) if j != k))
-        total += 1
-    return {
-        "within": within, "between": between, "ratio": ratio, "null_ratio": null,
-        "p_value": p_value, "nearest_own": hits / total if total else None,
-        "groups": groups,
-        "embeddings": {a: [float(v) for v in w[order.index(p)]] for a, p in index.items()},
-    }
-
-
-# --- plots ----------------------------------------------------------------------------
-
-def plot_diagnostics(fitted: ModelLike, data: GridDataset, folder: str | Path,
-                     title: str = "", ceiling: ModelLike | None = None) -> list[Path]:
-    """Three PNGs in the manner of the paper's figures: learned R_g against speed beside
-    the true general term, R_g on crash rows against elsewhere, and R_s per agent by lane
-    beside the true preference. Returns the files written."""
-    import matplotlib
-
-    matplotlib.use("Agg")  # files only; never needs a display
-    import matplotlib.pyplot as plt
-
-    from sumo_grid.atomic import write_with_atomic
-
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    data = as_rows(data)
-    rows = data.rows
-    parts = decompose(fitted, data)
-    general, specific = parts["general"], parts.get("specific")
-    truth_g = rows["general_reward"].to_numpy(np.float64)
-    crashed = rows["crashed"].to_numpy(bool)
-    # R_g's constant offset is arbitrary: align its mean with the truth's on road rows.
-    shift = np.mean(truth_g[~crashed]) - np.mean(general[~crashed])
-    written = []
-
-    def save(fig, name: str) -> None:
-        path = folder / name
-        fig.suptitle(title, fontsize=9)
-        write_with_atomic(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
-        plt.close(fig)
-        written.append(path)
-
-    # 1. R_g against speed.
-    fig, ax = plt.subplots(figsize=(5.5, 4), constrained_layout=True)
-    speed = rows["speed"].to_numpy()
-    on = ~crashed
-    bins = np.arange(np.floor(speed[on].min()), np.ceil(speed[on].max()) + 1.0, 1.0)
-    idx = np.digitize(speed[on], bins)
-    centres, g_mean, t_mean = [], [], []
-    for k in np.unique(idx):
-        m = idx == k
-        if m.sum() >= 5:
-            centres.append(float(speed[on][m].mean()))
-            g_mean.append(float((general[on][m] + shift).mean()))
-            t_mean.append(float(truth_g[on][m].mean()))
-    ax.plot(centres, t_mean, color="k", lw=4, alpha=0.3, label="true general (speed term)")
-    ax.plot(centres, g_mean, color="tab:blue", lw=1.5, marker="o", ms=3, label="learned R_g")
-    ax.set_xlabel("speed after the step (m/s)")
-    ax.set_ylabel("reward (R_g offset aligned)")
-    ax.legend(fontsize=8)
-    save(fig, "general_vs_speed.png")
-
-    # 2. R_g at collisions.
-    fig, ax = plt.subplots(figsize=(5.5, 4), constrained_layout=True)
-    series = [("truth", truth_g), ("learned R_g", general + shift)]
-    if ceiling is not None:
-        c = decompose(ceiling, data)["general"]
-        series.append(("ceiling R_g", c + np.mean(truth_g[on]) - np.mean(c[on])))
-    for k, (_, v) in enumerate(series):
-        if crashed.any():
-            ax.boxplot([v[~crashed], v[crashed]], positions=[3 * k, 3 * k + 1], widths=0.7,
-                       showfliers=False)
-    ax.set_xticks([3 * k + j for k in range(len(series)) for j in (0, 1)],
-                  [f"{name}\n{kind}" for name, _ in series for kind in ("road", "crash")],
-                  fontsize=7)
-    ax.set_ylabel("general reward (offset aligned)")
-    ax.set_title(f"{int(crashed.sum())} crash rows of {len(crashed)}", fontsize=8)
-    save(fig, "general_at_collisions.png")
-
-    # 3. R_s per agent by lane.
-    if specific is not None:
-        lanes = sorted(set(rows["lane"]))
-        names = list(data.agents or [str(p) for p in range(data.n_agents)])
-        fig, axes = plt.subplots(1, len(names), figsize=(3.2 * len(names), 3.5),
-                                 constrained_layout=True, sharey=True, squeeze=False)
-        truth_s = rows["specific_reward"].to_numpy(np.float64)
-        for p, ax in enumerate(axes[0]):
-            mine = data.p == p
-            by_lane = pd.DataFrame({"lane": rows["lane"][mine], "learned": specific[mine],
-                                    "truth": truth_s[mine]}).groupby("lane").mean()
-            by_lane = by_lane.reindex(lanes)
-            learned = by_lane["learned"] - np.nanmean(by_lane["learned"])
-            truth = by_lane["truth"] - np.nanmean(by_lane["truth"])
-            x = np.arange(len(lanes))
-            ax.bar(x - 0.2, truth, width=0.4, color="0.7", label="true (centred)")
-            ax.bar(x + 0.2, learned, width=0.4, color="tab:green", label="R_s (centred)")
-            ax.set_xticks(x, [str(k) for k in lanes])
-            ax.set_xlabel("lane")
-            ax.set_title(names[p], fontsize=9)
-        axes[0][0].set_ylabel("mean specific reward in the lane")
-        axes[0][0].legend(fontsize=7)
-        save(fig, "specific_by_lane.png")
-    return written

@@ -21,15 +21,12 @@ from omegaconf import OmegaConf
 from sumo_grid.atomic import write_json_atomic, write_text_atomic
 from sumo_grid.grid import FittedGrid, GeneralReward, GridConfig, GridDataset, load_preset, save
 from sumo_grid.grid.assessment import assess, diagnostics_markdown
-from sumo_grid.grid.diagnostics import (
-    decompose,
-    embedding_spread,
-    plot_diagnostics,
-    state_overlap,
-)
+from sumo_grid.grid.diagnostics import decompose, state_overlap
 from sumo_grid.grid.model import GridModel
+from sumo_grid.grid.plots import plot_diagnostics
 from sumo_grid.grid.rescaling import REWARD_RANGES, Rescaling
 from sumo_grid.grid.reward_range import range_figures, range_markdown, speed_bands
+from sumo_grid.grid.spread import embedding_spread
 from sumo_grid.grid.true_general import TrueGeneralReward
 from sumo_grid.pipeline import StageContext, stage
 from sumo_grid.scenario import load_scenario
