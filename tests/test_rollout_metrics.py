@@ -128,3 +128,19 @@ def test_sampling_draws_once_per_row_by_inverse_cdf():
     actions = RandomPolicy().act(np.zeros((5000, 5, 5)), rng=np.random.default_rng(0))
     counts = np.bincount(actions, minlength=5)
     assert counts.min() > 900 and counts.max() < 1100
+
+
+def test_a_figure_named_in_figures_is_summarised_and_estimated(ten_steps, monkeypatch):
+    """The metric recipe: a column of ``vehicle_episodes`` named in ``FIGURES`` gets its
+    mean, s.e. and interval in ``summarise`` and its estimate in ``report.statistics``.
+    The toy figure is ``general_raw_return``, a column that is not in ``FIGURES``."""
+    from sumo_grid.report import statistics
+
+    episodes = metrics.vehicle_episodes(hand_rows(), ten_steps)
+    assert "general_raw_return" not in metrics.summarise(episodes, ten_steps)
+    monkeypatch.setattr(metrics, "FIGURES", (*metrics.FIGURES, "general_raw_return"))
+    figure = metrics.summarise(episodes, ten_steps)["general_raw_return"]
+    expected = episodes["general_raw_return"].mean()
+    assert figure["mean"] == pytest.approx(expected) and figure["se"] is not None
+    assert statistics.estimate(episodes, "general_raw_return", ten_steps).mean == \
+        pytest.approx(expected)
