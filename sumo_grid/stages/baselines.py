@@ -202,9 +202,10 @@ def with_priors(chosen: list[str], records: list[Method]) -> list[Method]:
 @stage("baselines", inputs=("scenario", "simulator", "backend", "seed", "ippo", "baselines",
                             "evaluate"), after=("ippo", "record"))
 def run(ctx: StageContext) -> dict[str, Any]:
-    """Train each chosen baseline (``study.methods``' records of this stage, by their
-    trainers, a prior before what starts from it); evaluate them next to the
-    demonstrators."""
+    """Fit the chosen baselines (BC, AIRL) and evaluate them next to the demonstrators.
+
+    The baselines are ``study.methods``' records of this stage, each trained by its
+    record's trainer, a prior before what starts from it."""
     cfg, bcfg = ctx.cfg, ctx.cfg.baselines
     layout = RunLayout(ctx.run_dir)
     records = methods.trained_by("baselines")
