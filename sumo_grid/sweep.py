@@ -48,7 +48,7 @@ def run_jobs(jobs: list[list[str]], out: str, cwd: str, stream: str | None = Non
     folder ``cwd`` (the sweep's, so relative paths mean what they mean alone), their
     output appended to ``out/run.log`` (and, with ``stream``, written to this process's
     own stdout too, each line led by ``[stream]``); per job None, or its one-line error."""
-    from sumo_grid.run import compose, error_text, run
+    from sumo_grid.launch import compose, error_text, run
     from sumo_grid.signals import end_on_sigterm
 
     if not Path(cwd).is_dir():  # a cluster node without the sweep's filesystem
@@ -248,7 +248,7 @@ def fan_out(jobs: list[list[str]], cfgs: list[Any]) -> int:
     for key in ("executor", "launcher"):
         kinds = {str(c[key]) for c in cfgs}
         if len(kinds) > 1:
-            from sumo_grid.run import UsageError
+            from sumo_grid.launch import UsageError
 
             raise UsageError(f"a sweep runs on one {key}, not {' and '.join(sorted(kinds))}. "
                              f"Fix: give {key}= once, outside the sweep")
@@ -297,8 +297,8 @@ def fan_out(jobs: list[list[str]], cfgs: list[Any]) -> int:
 def _not_bundled(by_dir: dict[str, list[int]], jobs: list[list[str]], cfgs: list[Any]
                  ) -> dict[str, list[int]]:
     """The run directories whose runs are not all finished already (a bundle here that
-    matches the run's configuration: ``bundle.current_bundle``), naming those left out."""
-    from sumo_grid.study.bundle import current_bundle
+    matches the run's configuration: ``launch.current_bundle``), naming those left out."""
+    from sumo_grid.launch import current_bundle
 
     left = {}
     for out, idx in by_dir.items():

@@ -179,7 +179,8 @@ def test_the_report_from_bundles_equals_the_report_from_the_run_folders(
 
 
 def test_a_run_whose_published_bundle_matches_is_not_rerun(tiny_run, tmp_path):
-    from sumo_grid.run import compose
+    from sumo_grid import launch
+    from sumo_grid.launch import compose
 
     run = tiny_run[0]
     published = tmp_path / "study" / "runs"
@@ -193,5 +194,5 @@ def test_a_run_whose_published_bundle_matches_is_not_rerun(tiny_run, tmp_path):
     assert "holds this configuration's finished run; not rerun" in proc.stdout
     assert not out.exists()
     # Another seed has no bundle there: it would run.
-    assert bundles.current_bundle(compose([*args, f"out={out}", "seed=1"])) is None
-    assert bundles.current_bundle(compose([*args, f"out={out}"])) == published / run.name
+    assert launch.current_bundle(compose([*args, f"out={out}", "seed=1"])) is None
+    assert launch.current_bundle(compose([*args, f"out={out}"])) == published / run.name

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import functools
 from abc import abstractmethod
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
@@ -18,6 +18,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from sumo_grid.envs import common
+from sumo_grid.envs.state import AgentState
 from sumo_grid.scenario.model import Scenario
 
 if TYPE_CHECKING:
@@ -34,25 +35,6 @@ class Command:
     """Target speed (m/s) from the ladder."""
     lane_changed: bool
     speed_changed: bool
-
-
-@dataclass
-class AgentState:
-    """One controlled vehicle after a decision period, in the common frame."""
-
-    status: str
-    """``alive``, ``crashed`` or ``left`` (drove off the network)."""
-    ego: np.ndarray = field(default_factory=lambda: np.zeros(4))
-    """(x, y, vx, vy) of the vehicle's centre."""
-    others: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
-    """(n, 4) rows of (x, y, vx, vy) around the ego: at least the vehicles within perception."""
-    lane: int = -1
-    speed: float = 0.0
-    forward_speed: float = 0.0
-    route: str = ""
-    """The branch taken at the network's split (its edge); "" before it, or without one."""
-    lane_range: tuple[int, int] | None = None
-    """(first, end) scenario lanes of the edge the vehicle is on; None: all of them."""
 
 
 def traffic_seed(seed: int | None) -> list[int] | None:
@@ -199,7 +181,7 @@ class DrivingEnv(ParallelEnv):
         one batch (a crash step's is zeroed by ``reward_components``)."""
         if self._headway is None or not agents:
             return np.zeros(len(agents))
-        h = self._headway.headway(np.stack([obs[a] for a in agents]))
+        h = self._headway.headway_s(np.stack([obs[a] for a in agents]))
         return common.headway_component(h, self.scenario.reward.min_headway)
 
     def _validate(self, actions: dict[str, Any]) -> dict[str, int]:
@@ -290,6 +272,22 @@ class DrivingEnv(ParallelEnv):
 
     # --- what each simulator fills in --------------------------------------------------
 
+    @classmethod
+    def check_scenario(cls, scenario: Scenario) -> None:
+        """Refuse (``ScenarioError``) a scenario this simulator cannot drive; the default
+        accepts every scenario the loader accepts."""
+
+    @abstractmethod
+    def background(self) -> np.ndarray:
+        """The traffic contract: (n, 3) rows of (lane, front position, speed) of every
+        vehicle that is not an agent, as it is now (scenario lane numbering, metres along
+        the population's route, m/s)."""
+
+    @abstractmethod
+    def background_lanes(self) -> dict[str, int]:
+        """The traffic contract: the lane (scenario numbering) of every vehicle that is
+        not an agent, by a vehicle id that is stable while the vehicle is on the road."""
+
     @abstractmethod
     def _start_episode(self, seed: int | None) -> None:
         """Restart (with ``seed``) or continue the simulation and place the agents."""
@@ -358,16 +356,12 @@ class DrivingEnv(ParallelEnv):
         the environment keeps using this object)."""
         return self._states[agent]
 
-    def headway(self, agent: str) -> float | None:
-        """Bumper gap (m) to the nearest vehicle ahead in the agent's lane within
-        perception; ``None`` when none is seen or the agent is done."""
-        state = self._states[agent]
-        if state.status != "alive" or not len(state.others):
+    def gap_m(self, agent: str) -> float | None:
+        """Bumper gap (m) to the agent's leader in its last observation (the one leader
+        gap, ``common.HeadwayReader.gap_m``); ``None`` when none is seen or the agent is
+        done."""
+        if agent not in self.agents or agent not in self._last_obs:
             return None
-        rel = state.others - state.ego
-        half = self.scenario.network.lane_width / 2
-        ahead = rel[(rel[:, 0] > 0) & (np.abs(rel[:, 1]) < half), 0]
-        ahead = ahead[ahead < self.scenario.observation.perception]
-        if not len(ahead):
-            return None
-        return float(ahead.min() - self.scenario.population.vtype.length)
+        gap = float(common.HeadwayReader(self.scenario, common.HeadwayReader.GAP_FEATURES)
+                    .gap_m(self._last_obs[agent][None])[0])
+        return gap if np.isfinite(gap) else None

@@ -26,6 +26,7 @@ from sumo_grid.scenario.model import (
     AgentSpec,
     RewardConfig,
     Scenario,
+    crash_values,
     reward_span,
 )
 
@@ -229,6 +230,24 @@ def on_preferred_route(route: str, agent: AgentSpec) -> bool:
     return bool(route) and route in agent.preferred_route
 
 
+def in_lane(lanes: np.ndarray | list[int], lane: int) -> np.ndarray:
+    """1.0 for each step whose lane is ``lane``, else 0.0: the occupancy rule of every
+    figure (``rollout.metrics``' ``steps_lane_<k>`` and ``held_out_abs``) and of the
+    fine-tuning task. A crash step counts in the lane the car was in: both simulators
+    report the last lane there. (The reward has its own crash-step rule:
+    ``crash_components``.)"""
+    return (np.asarray(lanes) == int(lane)).astype(np.float64)
+
+
+def crash_components() -> dict[str, float]:
+    """The reward's crash-step rule: a crashed vehicle earns only the collision
+    component on its last step, in both simulators (its speed and lane at the moment of
+    the crash are not comparable between SUMO, which removes the vehicle mid-step, and
+    highway-env, where it skids to a halt): each component's ``crash_value`` in
+    ``scenario.model.REWARD_TABLE``."""
+    return crash_values()
+
+
 def reward_components(
     forward_speed: float,
     lane: int,
@@ -241,13 +260,10 @@ def reward_components(
     """The five reward components of one agent for one decision; ``headway`` is the
     agent's headway component (``headway_component``, computed for all agents at once).
 
-    A crashed vehicle earns only the collision component on its last step, in both
-    simulators: its speed and lane at the moment of the crash are not comparable between
-    SUMO (vehicle removed mid-step) and highway-env (vehicle skids to a halt).
+    A crashed vehicle earns ``crash_components()`` on its last step.
     """
     if crashed:
-        return {"high_speed": 0.0, "collision": 1.0, "lane_preference": 0.0,
-                "route_preference": 0.0, "headway": 0.0}
+        return crash_components()
     scaled = (forward_speed - config.speed_min) / (config.speed_max - config.speed_min)
     return {
         "high_speed": min(max(float(scaled), 0.0), 1.0),
@@ -280,23 +296,30 @@ def combine_reward(
 # --- headway, read from an observation ---------------------------------------------------
 
 class HeadwayReader:
-    """The time headway to the leader in the ego's lane, read from Kinematics observations
-    (the same in both simulators, since both build the same observation)::
+    """The one leader gap: the leader in the ego's lane read from Kinematics observations
+    (the same in both simulators, since both build the same observation), for the env's
+    headway component, the drivers, the metrics and GRID's diagnostics::
 
-        headway = (leader's x - ego x - vehicle length) / max(ego speed, 1 m/s)
+        leader_m  = leader's x - ego x                        (front to front)
+        gap_m     = leader_m - vehicle length                 (bumper to bumper)
+        headway_s = max(gap_m, 0) / max(ego speed, 1 m/s)
 
     the leader being the nearest present vehicle ahead whose lateral offset is under half
-    a lane; +inf where none is seen."""
+    a lane (the observation holds only vehicles within perception); +inf where none is
+    seen. ``features``: the observation features it needs (``GAP_FEATURES`` for the gap
+    alone, ``FEATURES`` for the headway too)."""
 
+    GAP_FEATURES = ("presence", "x", "y")
     FEATURES = ("presence", "x", "y", "vx")
 
-    def __init__(self, scenario: Scenario) -> None:
-        features = list(scenario.observation.features)
-        missing = [f for f in self.FEATURES if f not in features]
+    def __init__(self, scenario: Scenario, features: tuple[str, ...] = FEATURES) -> None:
+        observed = list(scenario.observation.features)
+        missing = [f for f in features if f not in observed]
         if missing:
-            raise ValueError(f"the headway is read from presence, x, y and vx in the "
-                             f"observation; the scenario's observation lacks {missing}")
-        self._col = {f: features.index(f) for f in self.FEATURES}
+            raise ValueError(f"the {'headway' if 'vx' in features else 'leader gap'} is "
+                             f"read from {', '.join(features)} in the observation; the "
+                             f"scenario's observation lacks {missing}")
+        self._col = {f: observed.index(f) for f in self.FEATURES if f in observed}
         self._range = scenario.feature_ranges()
         self._normalized = bool(scenario.observation.normalize)
         self._half_lane = 0.5 * float(scenario.network.lane_width)
@@ -310,19 +333,28 @@ class HeadwayReader:
         lo, hi = self._range[feature]
         return (v + 1.0) * 0.5 * (hi - lo) + lo
 
-    def headway(self, obs: np.ndarray) -> np.ndarray:
-        """Time headway (s) for each observation (T, V, F); +inf where no leader is seen."""
+    def leader_m(self, obs: np.ndarray) -> np.ndarray:
+        """Metres from the ego to its leader, front to front, for each observation
+        (T, V, F); +inf where no leader is seen."""
         present = obs[:, 1:, self._col["presence"]] > 0.5
         dx, dy = self.metres(obs[:, 1:], "x"), self.metres(obs[:, 1:], "y")
-        speed = np.maximum(self.metres(obs[:, 0], "vx"), 1.0)
         ahead = present & (dx > 0) & (np.abs(dy) < self._half_lane)
-        gap = np.where(ahead, dx - self._length, np.inf).min(axis=1)
-        return np.maximum(gap, 0.0) / speed
+        return np.where(ahead, dx, np.inf).min(axis=1)
+
+    def gap_m(self, obs: np.ndarray) -> np.ndarray:
+        """Bumper gap (m) to the leader for each observation (T, V, F); +inf where no
+        leader is seen."""
+        return self.leader_m(obs) - self._length
+
+    def headway_s(self, obs: np.ndarray) -> np.ndarray:
+        """Time headway (s) for each observation (T, V, F); +inf where no leader is seen."""
+        speed = np.maximum(self.metres(obs[:, 0], "vx"), 1.0)
+        return np.maximum(self.gap_m(obs), 0.0) / speed
 
 
-def headway_component(headway: np.ndarray, min_headway: float) -> np.ndarray:
+def headway_component(headway_s: np.ndarray, min_headway: float) -> np.ndarray:
     """The headway reward component, ``clip(1 - headway / min_headway, 0, 1)``: 0 at a
     headway of ``min_headway`` seconds or more (or no leader seen), 1 bumper to bumper.
     Trained agents crash mostly by driving into their leader, and the collision component
     arrives once, at the end; this one pays every step of the approach."""
-    return np.clip(1.0 - np.asarray(headway, dtype=np.float64) / min_headway, 0.0, 1.0)
+    return np.clip(1.0 - np.asarray(headway_s, dtype=np.float64) / min_headway, 0.0, 1.0)

@@ -21,20 +21,17 @@ from omegaconf import OmegaConf
 from sumo_grid.atomic import write_json_atomic, write_text_atomic
 from sumo_grid.grid import FittedGrid, GeneralReward, GridConfig, GridDataset, load_preset, save
 from sumo_grid.grid.assessment import assess, diagnostics_markdown
-from sumo_grid.grid.diagnostics import (
-    decompose,
-    embedding_spread,
-    plot_diagnostics,
-    state_overlap,
-)
+from sumo_grid.grid.diagnostics import decompose, state_overlap
 from sumo_grid.grid.model import GridModel
+from sumo_grid.grid.plots import plot_diagnostics
 from sumo_grid.grid.rescaling import REWARD_RANGES, Rescaling
 from sumo_grid.grid.reward_range import range_figures, range_markdown, speed_bands
+from sumo_grid.grid.spread import embedding_spread
 from sumo_grid.grid.true_general import TrueGeneralReward
 from sumo_grid.pipeline import StageContext, stage
 from sumo_grid.scenario import load_scenario
 from sumo_grid.scenario.model import GENERAL_COMPONENTS
-from sumo_grid.study.layout import REFERENCE_MODELS, RunLayout
+from sumo_grid.study.layout import RunLayout, reference_models
 
 
 @stage("grid", inputs=("scenario", "seed", "grid", "ippo", "record"), after=("record",))
@@ -77,7 +74,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
     oracle.save(layout.oracle_reward)
     rewards["oracle"] = oracle
     saved = {}
-    for name in REFERENCE_MODELS:
+    for name in reference_models():
         folder = layout.reference_model(name)
         if name not in references:  # not fitted: no stale folder for a control to use
             shutil.rmtree(folder, ignore_errors=True)

@@ -359,23 +359,3 @@ def unpack(files: dict[str, bytes], into: str | Path) -> Path:
 def size(bundle: str | Path) -> int:
     """A bundle's bytes, as its manifest records them."""
     return int(read_manifest(bundle).get("bytes", 0))
-
-
-def config_prints(cfg: Any) -> dict[str, str]:
-    """The fingerprints a finished run of ``cfg`` holds for its stages (those the
-    configuration turns off have none), as a bundle's manifest records them."""
-    import sumo_grid.stages  # noqa: F401  (registers the stages)
-    from sumo_grid.pipeline import OFF, stage_prints
-
-    return {k: v for k, v in stage_prints(cfg).items() if v != OFF}
-
-
-def current_bundle(cfg: Any) -> Path | None:
-    """A whole bundle made by exactly this configuration, or None: the published one
-    (``bundles=DIR``: ``DIR/<run>``) first, then the run folder's own."""
-    prints = config_prints(cfg)
-    out = Path(str(cfg.out))
-    places = [out / FOLDER]
-    if cfg.get("bundles"):
-        places.insert(0, Path(str(cfg.bundles)) / out.name)
-    return next((p for p in places if matches(p, prints)), None)
