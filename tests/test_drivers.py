@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from sumo_grid.envs.common import Action, KinematicsObserver
+from sumo_grid.policies.builtin import builtin
 from sumo_grid.policies.drivers import CarefulLaneKeeping, Overtaking
 from sumo_grid.rollout import run_episodes
 
@@ -68,3 +69,24 @@ def test_careful_lane_keeper_reaches_and_holds_its_lane_in_sumo(empty_road):
         assert lanes[-1] == preferred
         assert np.mean(np.array(lanes) == preferred) > 0.8
         assert not any(r["crashed"] for r in rows if r["agent"] == agent)
+
+
+def test_crawler_slows_to_the_lowest_target_speed_and_holds_its_lane_in_sumo(empty_road):
+    # A ladder whose lowest speed lies 15 m/s below the agents' start (25 m/s).
+    env = empty_road(0, 3, target_speeds=(10.0, 20.0, 30.0))
+    crawler = builtin("crawler", env.scenario)
+    team = dict.fromkeys(env.possible_agents, crawler)
+    rows = [r for ep in run_episodes(env, team, [3], deterministic=True) for r in ep]
+    lowest = min(env.scenario.target_speeds)
+    for agent, start in zip(env.possible_agents, (0, 3), strict=False):
+        mine = [r for r in rows if r["agent"] == agent]
+        speeds = np.array([r["speed"] for r in mine])
+        assert lowest == 10.0 and speeds[0] > lowest + 5  # it slows over seconds ...
+        assert np.all(np.diff(speeds[:3]) < 0)
+        assert np.all(np.abs(speeds[len(speeds) // 2:] - lowest) < 1.0)  # ... and settles
+        assert {r["lane"] for r in mine} == {start}  # never changes lane
+        assert not any(r["crashed"] for r in mine)
+    # Its decisions: SLOWER above the lowest target speed, IDLE at it.
+    scenario = env.scenario
+    fast, slow = observation(scenario, 1, [], speed=17.0), observation(scenario, 1, [], 10.0)
+    assert crawler.act(np.concatenate([fast, slow])).tolist() == [Action.SLOWER, Action.IDLE]

@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from sumo_grid.conf.schema import EvaluateConfig
 from sumo_grid.data.writer import record_seeds
 from sumo_grid.rollout.catalogue import discover
 from sumo_grid.scenario import load_scenario
@@ -35,7 +36,7 @@ def test_every_policy_in_both_simulators(tiny_run):
     results = pd.read_parquet(run / "evaluate" / "results.parquet")
     assert all(c in results.columns for c in COLUMNS)
     metrics = json.loads((run / "evaluate" / "metrics.json").read_text())
-    references = ["random", "idle", "careful", "overtaking"]
+    references = EvaluateConfig().references  # the crawler among them
     found, skipped = discover(run, ["agent_0", "agent_1", "agent_2"], "sumo", references)
     # Exactly the policies discovered, nothing skipped that exists, each in both simulators.
     assert set(results["policy"]) == {e.name for e in found}

@@ -126,10 +126,11 @@ class EvaluateConfig:
     """Evaluation seeds per policy, the same in every simulator; the paper used 50."""
     simulators: list[str] = field(default_factory=lambda: list(_simulators()))
     """Simulators every policy is evaluated in, whichever trained it."""
-    references: list[str] = field(default_factory=lambda: ["random", "idle", "careful",
-                                                           "overtaking"])
+    references: list[str] = field(default_factory=lambda: ["random", "idle", "crawler",
+                                                           "careful", "overtaking"])
     """Built-in policies evaluated beside the learned ones (``policies.BUILTIN``; careful
-    and overtaking are the rule-based drivers of ``policies.drivers``)."""
+    and overtaking are the rule-based drivers of ``policies.drivers``; the crawler and
+    the ladder they form are the report's Sensitivity check)."""
     single_vehicle: bool = True
     """Also evaluate each generalist alone (agents=1: one car among the traffic)."""
     modes: list[str] = field(default_factory=lambda: ["greedy", "sampled"])

@@ -1,11 +1,11 @@
-"""The built-in reference policies (idle, faster, random, lane keeping) and SB3's, behind
-the ``Policy`` protocol (``policies.protocol``)."""
+"""The built-in reference policies (idle, faster, random, lane keeping, crawler) and SB3's,
+behind the ``Policy`` protocol (``policies.protocol``)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from sumo_grid.envs.common import Action
+from sumo_grid.envs.common import Action, HeadwayReader
 from sumo_grid.policies.protocol import Policy, Rng, sample_actions
 from sumo_grid.scenario.model import Scenario
 
@@ -72,6 +72,29 @@ class LaneKeeping:
         return out
 
 
+class Crawler:
+    """SLOWER until the ego drives at the scenario's lowest target speed, then IDLE: it
+    never changes lane. A reference for a benchmark's sensitivity: a reward on which
+    crawling scores like good driving measures survival, not driving. The ego's speed
+    is read from its observation row (``vx``), as ``LaneKeeping`` reads its lane."""
+
+    TOLERANCE = 0.5
+    """m/s above the lowest target speed that count as at it (the speed controller
+    settles on the target from above)."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.reader = HeadwayReader(scenario)
+        self.lowest = float(min(scenario.target_speeds))
+
+    def act(self, obs: np.ndarray, *, deterministic: bool = True, rng: Rng = None
+            ) -> np.ndarray:
+        """SLOWER for rows faster than the lowest target speed, IDLE for the others."""
+        speed = self.reader.metres(np.asarray(obs)[:, 0], "vx")
+        out = np.full(len(obs), int(Action.IDLE), dtype=np.int64)
+        out[speed > self.lowest + self.TOLERANCE] = int(Action.SLOWER)
+        return out
+
+
 class SB3Policy:
     """A live SB3 ``ActorCriticPolicy`` (e.g. mid-training) behind the ``Policy`` protocol;
     its observation scaling, if any, lives inside it. A saved policy folder loads with
@@ -96,11 +119,12 @@ class SB3Policy:
         return sample_actions(self.probs(obs), deterministic=deterministic, rng=rng)
 
 
-BUILTIN: tuple[str, ...] = ("idle", "faster", "random", "lane_keeping", "careful",
+BUILTIN: tuple[str, ...] = ("idle", "faster", "random", "lane_keeping", "crawler", "careful",
                              "overtaking")
 """Built-in policies by name; ``careful`` and ``overtaking`` are the rule-based drivers
-of ``policies.drivers`` (``CarefulLaneKeeping``, ``Overtaking``) at their defaults. None
-of them takes a most likely action: each ignores ``deterministic``."""
+of ``policies.drivers`` (``CarefulLaneKeeping``, ``Overtaking``) at their defaults,
+``crawler`` slows to the lowest target speed and holds its lane (``Crawler``). None of
+them takes a most likely action: each ignores ``deterministic``."""
 
 
 def builtin(name: str, scenario: Scenario, preferred_lane: int | None = None) -> Policy:
@@ -114,6 +138,8 @@ def builtin(name: str, scenario: Scenario, preferred_lane: int | None = None) ->
         return RandomPolicy()
     if name == "lane_keeping":
         return LaneKeeping(preferred_lane, scenario)
+    if name == "crawler":
+        return Crawler(scenario)
     if name in ("careful", "overtaking"):
         # Imported here: drivers builds on this module's LaneKeeping.
         from sumo_grid.policies.drivers import CarefulLaneKeeping, Overtaking
