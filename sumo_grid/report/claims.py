@@ -1,5 +1,6 @@
 """The paper's claims, each with a verdict from the runs: ``reproduced``, ``refuted`` or
-``inconclusive``, the figures and intervals behind it, the evaluation mode and the budget.
+``inconclusive``, the paper's figure beside it, the figures and intervals behind it, the
+evaluation mode and the budget.
 
 The rules are data: a claim is one or more comparisons of ``statistics.Estimate``s, and
 a comparison is called only where the intervals separate (``statistics.separated``):
@@ -11,14 +12,26 @@ a comparison is called only where the intervals separate (``statistics.separated
 - ``combine``: a claim of several parts is reproduced where every part is, refuted where
   any part is, inconclusive otherwise.
 
-The claims (Chang et al. 2026): R_g rewards speed and penalises collisions (the grid
-stage's ``pearson_speed`` above 0 and ``collision_gap_matched`` below 0, per run); lane
-preferences land in R_s (``pearson_specific`` above 0 and R_g's ``lane_bias`` below the
-pooled regression's); the GRID generalist's lane entropy near 2 bits (at least
-``ENTROPY_NEAR_2``) and its episodes longer than BC's and AIRL's; GRID fine-tunes to the
-held-out lane best (its held-out-lane absolute occupancy above every other fine-tuned
-policy's); generalist pretraining beats the Right Specialist (the fine-tuned GRID's
-return above the Right Specialist's).
+The claims (Chang et al. 2026, arXiv:2606.18537; its Table 1 figures are the methods'
+``published`` records in ``study.methods``, highway-env, 3 vehicles, 50 seeds):
+
+- on the learned reward, per run's grid stage: R_g rewards speed (``pearson_speed`` above
+  0); R_g penalises collisions (``collision_gap_matched`` below 0); lane preferences land
+  in R_s (``pearson_specific`` above 0 and R_g's ``lane_bias`` below the pooled
+  regression's);
+- on the generalists, per mode: GRID's return above BC's and above AIRL's, and its
+  episodes longer than BC's and AIRL's (each with GRID / baseline as a ratio beside the
+  paper's +16.4% and +20.5% return, +19.6% and +24.7% length); GRID's episodes longer than
+  the demonstrators' (the paper: 37.9 against its IPPO experts' 33.0 steps); GRID's lane
+  entropy near 2 bits (at least ``ENTROPY_NEAR_2``) and at least the oracle's own (the
+  true general reward has no lane term either); BC's and AIRL's most-occupied lane is
+  paper lane 1 (``PAPER_MOST_OCCUPIED``); AIRL's return below BC's;
+- on fine-tuning to the held-out lane, per mode: the fine-tuned GRID's held-out-lane
+  occupancy, return and length each above BC's, AIRL's, the Right and the Wrong
+  Specialist's; the fine-tuned GRID and BC both above the Right Specialist on the
+  held-out lane; the Wrong Specialist above BC and AIRL there, and below GRID;
+  generalist pretraining beats the Right Specialist (the fine-tuned GRID's return above
+  the Right Specialist's).
 """
 
 from __future__ import annotations
@@ -37,6 +50,10 @@ REPRODUCED, REFUTED, INCONCLUSIVE = "reproduced", "refuted", "inconclusive"
 ENTROPY_NEAR_2 = 1.9
 """Bits: 'near 2 bits' (uniform over 4 lanes) means at least this (the generalist
 stage's target)."""
+PAPER_MOST_OCCUPIED: dict[str, tuple[int, float]] = {"bc": (1, 0.361), "airl": (1, 0.375)}
+"""The paper's lane bias of the baselines: (most-occupied paper lane, its share of the
+steps), BC 36.1% and AIRL 37.5% in lane 1 (Chang et al. 2026, lane occupancy of Table 1's
+generalists)."""
 
 
 @dataclass
@@ -47,10 +64,14 @@ class Claim:
     verdict: str
     evidence: list[str] = field(default_factory=list)
     mode: str = "-"
+    paper: str = "-"
+    """The paper's figure for it (``-`` where the paper states it without one)."""
 
     def markdown(self) -> str:
-        """One bullet: the claim, its verdict and mode, the evidence below it."""
-        lines = [f"- **{self.claim}**: {self.verdict} (mode: {self.mode})"]
+        """One bullet: the claim, the paper's figure, its verdict and mode, the evidence
+        below it."""
+        lines = [f"- **{self.claim}** (paper: {self.paper}): {self.verdict} "
+                 f"(mode: {self.mode})"]
         return "\n".join(lines + [f"  - {e}" for e in self.evidence])
 
 
@@ -84,19 +105,21 @@ def interval(e: Estimate, digits: int = 2) -> str:
 
 
 def reward_claims(grid: list[dict]) -> list[Claim]:
-    """The two claims on the learned reward, from each run's grid stage metrics."""
+    """The three claims on the learned reward, from each run's grid stage metrics."""
     def est(key: str) -> Estimate:
         return statistics.across_runs([np.nan if m.get(key) is None else m[key] for m in grid])
 
     speed, matched, raw = est("pearson_speed"), est("collision_gap_matched"), est("collision_gap")
     truth, truth_speed = est("collision_gap_matched_truth"), est("pearson_speed_truth")
-    out = [Claim("R_g rewards speed and penalises collisions",
-                 combine([against(speed, 0.0), against(matched, 0.0, above=False)]),
+    out = [Claim("R_g rewards speed", against(speed, 0.0),
                  [f"Pearson r of R_g with speed (rows without a crash): {interval(speed)}; "
-                  f"the true general reward's own: {interval(truth_speed)}",
-                  f"speed-matched collision response of R_g (crash minus other rows, same "
+                  f"the true general reward's own: {interval(truth_speed)}"], "recordings",
+                 "stated, no figure"),
+           Claim("R_g penalises collisions", against(matched, 0.0, above=False),
+                 [f"speed-matched collision response of R_g (crash minus other rows, same "
                   f"speed band): {interval(matched, 3)}; raw gap {interval(raw, 3)}; the "
-                  f"truth's matched response {interval(truth, 3)}"], "recordings")]
+                  f"truth's matched response {interval(truth, 3)}"], "recordings",
+                 "stated, no figure")]
     spec, bias, pooled = est("pearson_specific"), est("lane_bias"), est("pooled_lane_bias")
     out.append(Claim("Lane preferences land in R_s",
                      combine([against(spec, 0.0), compare(pooled, bias)]),
@@ -104,44 +127,178 @@ def reward_claims(grid: list[dict]) -> list[Claim]:
                       f"{interval(spec)}",
                       f"lane bias of R_g {interval(bias)} against the pooled (s, a) "
                       f"regression's {interval(pooled)} (lower: less lane preference left "
-                      "in R_g)"], "recordings"))
+                      "in R_g)"], "recordings", "stated, no figure"))
     return out
+
+
+def paper_figure(method: str, figure: str) -> float | None:
+    """The paper's Table 1 mean of ``method``'s ``figure`` (None where it has none)."""
+    record = methods.METHODS.get(method)
+    return record.published[figure][0] if record and figure in record.published else None
+
+
+def paper_pair(a: str, b: str, figure: str, digits: int = 1) -> str:
+    """The paper's figures of two methods and a over b as a percentage, e.g.
+    ``34.7 vs 29.8: +16.4%``."""
+    pa, pb = paper_figure(a, figure), paper_figure(b, figure)
+    if pa is None or pb is None:
+        return "-"
+    return f"{pa:.{digits}f} vs {pb:.{digits}f}: {100 * (pa / pb - 1):+.1f}%"
+
+
+def ratio_line(a: Estimate, b: Estimate, names: tuple[str, str], figure: str,
+               paper: float | None) -> str:
+    """Evidence: a / b with its interval (``statistics.ratio``) beside the paper's ratio,
+    and whether our interval holds the paper's."""
+    r = statistics.ratio(a, b)
+    text = f"{names[0]} / {names[1]} {figure}: {interval(r, 3)}"
+    if paper is not None:
+        inside = (r.low is not None and r.high is not None and r.low <= paper <= r.high)
+        text += (f"; the paper's {paper:.3f} is "
+                 f"{'inside' if inside else 'outside' if r.low is not None else 'beside'} it")
+    return text
 
 
 Lookup = Callable[[str, str, str], Estimate]
-"""(policy, figure, mode) -> its estimate in the home simulator with the run's team."""
+"""(policy, figure, mode) -> its estimate in the home simulator with the run's team
+(policy: a policy or a method name: ``ippo`` for the IPPO experts, a reference's name)."""
 
 
-def policy_claims(get: Lookup, modes: list[str]) -> list[Claim]:
-    """The claims on the policies, one per mode."""
+def headline_claims(get: Lookup, mode: str, demonstrators: tuple[str, str] | None,
+                    lanes: int) -> list[Claim]:
+    """The generalists' claims in ``mode``: return and length against BC and AIRL,
+    length against the demonstrators (``(method name, label)``, None where the run has
+    none), lane entropy, BC's and AIRL's most-occupied lane, AIRL against BC."""
     out = []
-    tuned = [m.name for m in methods.of_kind("finetune") if m.finetune_key]
-    for mode in modes:
-        ent = get("generalist", "entropy_bits", mode)
-        length = get("generalist", "length", mode)
-        bc, airl = get("bc", "length", mode), get("airl", "length", mode)
+    for figure, claim, digits in (("return", "GRID's return is above {}'s", 1),
+                                  ("length", "GRID's episodes are longer than {}'s", 1)):
+        grid = get("generalist", figure, mode)
+        for other in ("bc", "airl"):
+            theirs = get(other, figure, mode)
+            pa, pb = paper_figure("generalist", figure), paper_figure(other, figure)
+            out.append(Claim(
+                claim.format(methods.label(other)), compare(grid, theirs),
+                [f"{figure}: GRID {interval(grid, digits)}, {methods.label(other)} "
+                 f"{interval(theirs, digits)}",
+                 ratio_line(grid, theirs, ("GRID", methods.label(other)), figure,
+                            pa / pb if pa and pb else None)], mode,
+                paper_pair("generalist", other, figure)))
+    grid_len = get("generalist", "length", mode)
+    paper_demo = paper_figure("ippo", "length")
+    if demonstrators is None:
+        out.append(Claim("GRID's episodes are longer than the demonstrators'", INCONCLUSIVE,
+                         ["the runs have no evaluation rows of their demonstrators"], mode,
+                         f"37.9 vs {paper_demo}"))
+    else:
+        name, who = demonstrators
+        demo = get(name, "length", mode)
         out.append(Claim(
-            "The GRID generalist's lane entropy is near 2 bits and its episodes are longer "
-            "than BC's and AIRL's",
-            combine([against(ent, ENTROPY_NEAR_2), compare(length, bc),
-                     compare(length, airl)]),
-            [f"entropy {interval(ent)} against {ENTROPY_NEAR_2} bits",
-             f"length: GRID {interval(length, 1)}, BC {interval(bc, 1)}, "
-             f"AIRL {interval(airl, 1)}"], mode))
-        grid = get("finetune/grid", "held_out_abs", mode)
-        others = {n: get(n, "held_out_abs", mode) for n in tuned if n != "finetune/grid"}
-        others = {n: e for n, e in others.items() if e.mean is not None}
+            "GRID's episodes are longer than the demonstrators'", compare(grid_len, demo),
+            [f"length: GRID {interval(grid_len, 1)}, {who} {interval(demo, 1)}",
+             ratio_line(grid_len, demo, ("GRID", who), "length",
+                        (paper_figure("generalist", "length") or 0) / paper_demo
+                        if paper_demo else None)], mode,
+            f"{paper_figure('generalist', 'length')} vs the IPPO experts' {paper_demo}"))
+    ent, oracle = get("generalist", "entropy_bits", mode), get("oracle", "entropy_bits", mode)
+    paper_ent = paper_figure("generalist", "entropy_bits")
+    out.append(Claim("GRID's lane entropy is near 2 bits", against(ent, ENTROPY_NEAR_2),
+                     [f"entropy {interval(ent)} against {ENTROPY_NEAR_2} bits"], mode,
+                     f"{paper_ent} bits"))
+    out.append(Claim("GRID's lane entropy is at least the oracle's",
+                     compare(ent, oracle) if oracle.mean is not None else INCONCLUSIVE,
+                     [f"entropy: GRID {interval(ent)}, oracle (PPO on the true general "
+                      f"reward, which has no lane term) {interval(oracle)}"], mode,
+                     f"{paper_ent} bits; no oracle in the paper"))
+    for base in ("bc", "airl"):
+        lane, share = PAPER_MOST_OCCUPIED[base]
+        occ = [get(base, f"occupancy_paper_{k}", mode) for k in range(lanes)]
+        means = [e.mean for e in occ]
+        if None in means or lane >= lanes:
+            verdict, found = INCONCLUSIVE, "not measured"
+        else:
+            verdict = combine([compare(occ[lane], e) for k, e in enumerate(occ) if k != lane])
+            top = int(np.argmax(means))
+            found = f"most occupied: paper lane {top} ({means[top]:.3f})"
         out.append(Claim(
-            "GRID fine-tunes to the held-out lane best",
-            combine([compare(grid, e) for e in others.values()]) if others else INCONCLUSIVE,
-            [f"held-out-lane absolute occupancy: GRID {interval(grid, 3)}"]
-            + [f"{methods.label(n)} {interval(e, 3)}" for n, e in others.items()], mode))
-        g, r = get("finetune/grid", "return", mode), get("finetune/right", "return", mode)
-        out.append(Claim("Generalist pretraining beats the Right Specialist",
-                         compare(g, r),
-                         [f"return after fine-tuning: GRID {interval(g, 1)}, Right "
-                          f"Specialist {interval(r, 1)}"], mode))
+            f"{methods.label(base)}'s most-occupied lane is paper lane {lane}", verdict,
+            [f"{found}; share per paper lane: "
+             + ", ".join(f"{k}: {interval(e, 3)}" for k, e in enumerate(occ))], mode,
+            f"lane {lane}, {100 * share:.1f}% of the steps"))
+    bc, airl = get("bc", "return", mode), get("airl", "return", mode)
+    out.append(Claim("AIRL's return is below BC's", compare(bc, airl),
+                     [f"return: BC {interval(bc, 1)}, AIRL {interval(airl, 1)}; length: BC "
+                      f"{interval(get('bc', 'length', mode), 1)}, AIRL "
+                      f"{interval(get('airl', 'length', mode), 1)}"], mode,
+                     paper_pair("airl", "bc", "return")))
     return out
+
+
+FINETUNED: tuple[str, ...] = ("finetune/bc", "finetune/airl", "finetune/right",
+                              "finetune/wrong")
+"""The fine-tuned policies GRID's fine-tuned policy is compared with."""
+
+
+def finetune_claims(get: Lookup, mode: str) -> list[Claim]:
+    """The fine-tuning claims in ``mode`` (held-out lane, return, length)."""
+    out = []
+    for figure, claim, digits in (
+            ("held_out_abs", "GRID fine-tunes to the held-out lane best", 3),
+            ("return", "GRID's return after fine-tuning is the highest", 1),
+            ("length", "GRID's episodes after fine-tuning are the longest", 1)):
+        grid = get("finetune/grid", figure, mode)
+        others = {n: get(n, figure, mode) for n in FINETUNED}
+        others = {n: e for n, e in others.items() if e.mean is not None}
+        parts = {n: compare(grid, e) for n, e in others.items()}
+        out.append(Claim(
+            claim, combine(list(parts.values())) if parts else INCONCLUSIVE,
+            [f"{figure.replace('_', ' ')}: GRID {interval(grid, digits)}"]
+            + [f"{methods.label(n)} {interval(e, digits)} (GRID above it: {parts[n]}; paper "
+               f"{paper_pair('finetune/grid', n, figure, digits)})"
+               for n, e in others.items()], mode,
+            ", ".join(f"{methods.label(n)} {paper_figure(n, figure)}"
+                      for n in ("finetune/grid", *FINETUNED))))
+
+    def held(name: str) -> Estimate:
+        return get(name, "held_out_abs", mode)
+
+    right = held("finetune/right")
+    out.append(Claim(
+        "GRID and BC, fine-tuned, beat the Right Specialist on the held-out lane",
+        combine([compare(held("finetune/grid"), right), compare(held("finetune/bc"), right)]),
+        [f"held-out lane: GRID {interval(held('finetune/grid'), 3)}, BC "
+         f"{interval(held('finetune/bc'), 3)}, Right Specialist {interval(right, 3)}"], mode,
+        f"GRID {paper_figure('finetune/grid', 'held_out_abs')}, BC "
+        f"{paper_figure('finetune/bc', 'held_out_abs')}, Right "
+        f"{paper_figure('finetune/right', 'held_out_abs')}"))
+    wrong = held("finetune/wrong")
+    out.append(Claim(
+        "The Wrong Specialist is a better prior than BC and AIRL (held-out lane)",
+        combine([compare(wrong, held("finetune/bc")), compare(wrong, held("finetune/airl"))]),
+        [f"held-out lane: Wrong Specialist {interval(wrong, 3)}, BC "
+         f"{interval(held('finetune/bc'), 3)}, AIRL {interval(held('finetune/airl'), 3)}"],
+        mode, f"Wrong {paper_figure('finetune/wrong', 'held_out_abs')}, BC "
+              f"{paper_figure('finetune/bc', 'held_out_abs')}, AIRL "
+              f"{paper_figure('finetune/airl', 'held_out_abs')}"))
+    out.append(Claim(
+        "The Wrong Specialist is a worse prior than GRID (held-out lane)",
+        compare(held("finetune/grid"), wrong),
+        [f"held-out lane: GRID {interval(held('finetune/grid'), 3)}, Wrong Specialist "
+         f"{interval(wrong, 3)}"], mode, paper_pair("finetune/grid", "finetune/wrong",
+                                                    "held_out_abs", 3)))
+    g, r = get("finetune/grid", "return", mode), get("finetune/right", "return", mode)
+    out.append(Claim("Generalist pretraining beats the Right Specialist", compare(g, r),
+                     [f"return after fine-tuning: GRID {interval(g, 1)}, Right "
+                      f"Specialist {interval(r, 1)}"], mode,
+                     paper_pair("finetune/grid", "finetune/right", "return")))
+    return out
+
+
+def policy_claims(get: Lookup, modes: list[str],
+                  demonstrators: tuple[str, str] | None = ("ippo", "IPPO experts"),
+                  lanes: int = 4) -> list[Claim]:
+    """The claims on the policies, per mode (``headline_claims``, ``finetune_claims``)."""
+    return [c for mode in modes
+            for c in headline_claims(get, mode, demonstrators, lanes) + finetune_claims(get, mode)]
 
 
 def side_by_side(found: dict[str, list[Claim]], across: str = "simulators",
@@ -166,7 +323,9 @@ def side_by_side(found: dict[str, list[Claim]], across: str = "simulators",
             holds = (f"reproduced in {' and '.join(reproduced)} only" if reproduced
                      else "differs")
             differing.append((claim, mode, by_group))
-        rows.append({"claim": claim, "mode": mode, **verdicts, f"across {across}": holds})
+        paper = next((c.paper for c in by_group.values() if c is not None), "-")
+        rows.append({"claim": claim, "paper": paper, "mode": mode, **verdicts,
+                     f"across {across}": holds})
     lines = [f"### Across {across}", "", where, "",
              pd.DataFrame(rows).to_markdown(index=False), ""]
     for claim, mode, by_group in differing:

@@ -171,6 +171,22 @@ def separated(a: Estimate, b: Estimate) -> int:
     return 0
 
 
+def ratio(a: Estimate, b: Estimate,
+          per_run: tuple[np.ndarray, np.ndarray] | None = None) -> Estimate:
+    """a / b: across runs from each run's ratio where ``per_run`` holds two or more runs'
+    (numerator, denominator) values, else the ratio of the means between the bounds of
+    the two intervals (a.low / b.high, a.high / b.low); None where b is not positive."""
+    if per_run is not None and len(per_run[0]) > 1:
+        num, den = (np.asarray(v, dtype=float) for v in per_run)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return across_runs(np.where(den > 0, num / den, np.nan))
+    if a.mean is None or b.mean is None or b.mean <= 0:
+        return Estimate(None, None, None, 0, a.over)
+    bounded = None not in (a.low, a.high, b.low, b.high) and b.low > 0
+    return Estimate(a.mean / b.mean, a.low / b.high if bounded else None,
+                    a.high / b.low if bounded else None, a.n, a.over)
+
+
 def describe(n_runs: int) -> str:
     """What the report's ± and [low, high] mean for ``n_runs`` runs (one sentence)."""
     if n_runs > 1:
