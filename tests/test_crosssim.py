@@ -61,7 +61,15 @@ def test_report_from_one_run(tiny_run, tmp_path):
     assert {"greedy", "sampled"} <= set(pd.read_csv(out / "transfer.csv")["mode"])
     assert "## Claims" in report and "One run: figures are the mean ± s.e." in report
     claims = report.split("## Claims")[1].split("\n## ")[0]
-    assert claims.count("**: ") >= 8  # 2 reward claims + 3 policy claims per mode
+    # 3 reward claims + 20 policy claims per mode, each with the paper's figure beside it.
+    assert claims.count("(paper: ") == 3 + 2 * 20
+    assert "(paper: 34.7 vs 29.8: +16.4%)" in claims
+    # The Sensitivity check opens the report, before the runs, with the crawler in it.
+    assert report.index("## Sensitivity") < report.index("## Runs")
+    sensitivity = report.split("## Sensitivity")[1].split("\n## ")[0]
+    assert "crawler's return at most 0.75 of the overtaker's" in sensitivity
+    assert "fails the Sensitivity check" in sensitivity  # a tiny study cannot pass it
+    assert "crawler" in (out / "table1_sumo.md").read_text()
     assert "(mode: greedy)" in claims and "(mode: sampled)" in claims
     # R_g's speed response is read beside the truth's, computed from the run's recordings.
     assert re.search(r"the true general reward's own: -?\d", claims), claims

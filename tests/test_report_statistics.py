@@ -86,26 +86,71 @@ def test_an_ordering_only_where_the_intervals_separate():
 
 
 def test_policy_claims_on_toy_estimates():
-    table = {("generalist", "entropy_bits"): est(1.95, 1.99),
+    table = {("generalist", "return"): est(33, 35), ("bc", "return"): est(28, 30),
+             ("airl", "return"): est(34, 36),  # overlaps GRID: inconclusive
              ("generalist", "length"): est(38, 40), ("bc", "length"): est(30, 33),
-             ("airl", "length"): est(37, 39),  # overlaps GRID: inconclusive
+             ("airl", "length"): est(39.5, 41),  # overlaps GRID
+             ("overtaking", "length"): est(35, 36),  # the drivers: GRID outlives them
+             ("generalist", "entropy_bits"): est(1.5, 1.6),  # below 1.9 bits ...
+             ("oracle", "entropy_bits"): est(1.2, 1.4),  # ... above the oracle's
              ("finetune/grid", "held_out_abs"): est(0.3, 0.4),
              ("finetune/bc", "held_out_abs"): est(0.1, 0.2),
-             ("finetune/grid", "return"): est(20, 22),
-             ("finetune/right", "return"): est(25, 30)}
+             ("finetune/airl", "held_out_abs"): est(0.05, 0.1),
+             ("finetune/right", "held_out_abs"): est(0.15, 0.25),  # overlaps BC
+             ("finetune/wrong", "held_out_abs"): est(0.21, 0.29),
+             ("finetune/grid", "return"): est(20, 22), ("finetune/right", "return"): est(25, 30),
+             ("finetune/grid", "length"): est(30, 32), ("finetune/bc", "length"): est(20, 22)}
+    # BC in paper lane 1 most; AIRL in paper lane 2, its lane 1 wholly below.
+    for k, (bc, airl) in enumerate([(0.1, 0.1), (0.5, 0.1), (0.2, 0.7), (0.2, 0.1)]):
+        table[("bc", f"occupancy_paper_{k}")] = est(bc - 0.05, bc + 0.05)
+        table[("airl", f"occupancy_paper_{k}")] = est(airl - 0.05, airl + 0.05)
     missing = Estimate(None, None, None, 0, statistics.RUNS)
 
     def get(policy, figure, mode):
         return table.get((policy, figure), missing)
 
-    found = {c.claim: c for c in claims.policy_claims(get, ["greedy"])}
-    assert len(found) == 3
-    entropy = next(c for k, c in found.items() if k.startswith("The GRID generalist"))
-    assert entropy.verdict == claims.INCONCLUSIVE and entropy.mode == "greedy"
-    assert found["GRID fine-tunes to the held-out lane best"].verdict == claims.REPRODUCED
+    found = {c.claim: c for c in claims.policy_claims(
+        get, ["greedy"], ("overtaking", "rule-based drivers"), lanes=4)}
+    verdict = {k: c.verdict for k, c in found.items()}
+    R, F, I = claims.REPRODUCED, claims.REFUTED, claims.INCONCLUSIVE  # noqa: E741
+    assert verdict == {
+        "GRID's return is above BC's": R, "GRID's return is above AIRL's": I,
+        "GRID's episodes are longer than BC's": R, "GRID's episodes are longer than AIRL's": I,
+        "GRID's episodes are longer than the demonstrators'": R,
+        "GRID's lane entropy is near 2 bits": F,
+        "GRID's lane entropy is at least the oracle's": R,
+        "BC's most-occupied lane is paper lane 1": R,
+        "AIRL's most-occupied lane is paper lane 1": F,
+        "AIRL's return is below BC's": F,
+        "GRID fine-tunes to the held-out lane best": R,
+        "GRID's return after fine-tuning is the highest": F,  # below the Right Specialist
+        "GRID's episodes after fine-tuning are the longest": R,  # only BC measured
+        "GRID and BC, fine-tuned, beat the Right Specialist on the held-out lane": I,
+        "The Wrong Specialist is a better prior than BC and AIRL (held-out lane)": R,
+        "The Wrong Specialist is a worse prior than GRID (held-out lane)": R,
+        "Generalist pretraining beats the Right Specialist": F}
+    assert all(c.mode == "greedy" for c in found.values())
+    # The paper's figure beside each: the headline as percentages, the lane bias as a share.
+    assert found["GRID's return is above BC's"].paper == "34.7 vs 29.8: +16.4%"
+    assert found["GRID's return is above AIRL's"].paper == "34.7 vs 28.8: +20.5%"
+    assert found["GRID's episodes are longer than BC's"].paper == "37.9 vs 31.7: +19.6%"
+    assert found["GRID's episodes are longer than AIRL's"].paper == "37.9 vs 30.4: +24.7%"
+    assert found["BC's most-occupied lane is paper lane 1"].paper == "lane 1, 36.1% of the steps"
+    assert found["AIRL's most-occupied lane is paper lane 1"].paper == \
+        "lane 1, 37.5% of the steps"
+    assert "37.9 vs the IPPO experts' 33.0" in found[
+        "GRID's episodes are longer than the demonstrators'"].paper
+    # The ratio with its interval beside the paper's: 34 / 29 between 33 / 30 and 35 / 28.
+    line = found["GRID's return is above BC's"].markdown()
+    assert "GRID / BC return: 1.172 (95% interval [1.100, 1.250]" in line
+    assert "the paper's 1.164 is inside it" in line
+    assert "most occupied: paper lane 2 (0.700)" in found[
+        "AIRL's most-occupied lane is paper lane 1"].markdown()
     beats = found["Generalist pretraining beats the Right Specialist"]
-    assert beats.verdict == claims.REFUTED
     assert "GRID 21.0 (95% interval [20.0, 22.0], 3 runs)" in beats.markdown()
+    # Without the demonstrators' rows (drivers recorded with random actions) it is open.
+    again = {c.claim: c for c in claims.policy_claims(get, ["sampled"], None)}
+    assert again["GRID's episodes are longer than the demonstrators'"].verdict == I
 
 
 def test_reward_claims_from_three_runs_grid_metrics():
@@ -113,11 +158,14 @@ def test_reward_claims_from_three_runs_grid_metrics():
              "collision_gap_matched_truth": -0.9, "pearson_specific": 0.9,
              "lane_bias": 0.1, "pooled_lane_bias": b}
             for s, g, b in ((0.8, -0.3, 0.9), (0.7, -0.2, 0.8), (0.9, -0.25, 0.85))]
-    speed, lanes = claims.reward_claims(grid)
-    assert speed.verdict == claims.REPRODUCED and lanes.verdict == claims.REPRODUCED
+    speed, collisions, lanes = claims.reward_claims(grid)
+    assert speed.verdict == collisions.verdict == lanes.verdict == claims.REPRODUCED
     grid[0]["collision_gap_matched"] = 0.4  # one run's response has the wrong sign
-    speed, _ = claims.reward_claims(grid)
-    assert speed.verdict == claims.INCONCLUSIVE
+    speed, collisions, _ = claims.reward_claims(grid)
+    assert speed.verdict == claims.REPRODUCED and collisions.verdict == claims.INCONCLUSIVE
+    for run in grid:  # R_g falls with speed in every run
+        run["pearson_speed"] = -run["pearson_speed"]
+    assert claims.reward_claims(grid)[0].verdict == claims.REFUTED
 
 
 def test_gap_decomposition_says_when_the_controls_are_missing():
