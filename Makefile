@@ -11,7 +11,7 @@ RAY_VENV := .venv-ray
 RAY_PY := $(RAY_VENV)/bin/python
 RAY_STAMP := $(RAY_VENV)/.installed
 
-.PHONY: setup run study study-drivers test lint bench setup-ray test-ray
+.PHONY: setup run study study-4lane-v3 study-drivers test lint bench setup-ray test-ray
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -22,27 +22,41 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
+# The benchmark (docs/results/benchmark.md): the paper's road and reward (4lane_paper),
+# recorded from the rule-based drivers, on which a crawler cannot pass for a good driver.
+BENCHMARK := scenario=4lane_paper record.demonstrators=drivers
+
 run: $(STAMP)
-	$(PY) -m sumo_grid.run scenario=4lane $(ARGS)
+	$(PY) -m sumo_grid.run $(BENCHMARK) $(ARGS)
 
 # The default study on 3 seeds in each simulator (SUMO and the highway-env twin, 6 runs),
-# then the report over the six runs (per-run statistics, both evaluation modes, the full
-# transfer matrix, the claims) published in place of the old one. Finished stages are
-# kept: rerunning resumes. STUDY_SEEDS=0,1,2,3 for more seeds, STUDY_SIMS=sumo for one.
+# then the report over the six runs (the Sensitivity check, per-run statistics, both
+# evaluation modes, the full transfer matrix, the claims) published in place of the old
+# one. Finished stages are kept: rerunning resumes. STUDY_SEEDS=0,1,2,3 for more seeds,
+# STUDY_SIMS=sumo for one.
 STUDY_SEEDS ?= 0,1,2
 STUDY_SIMS ?= sumo,highway
-STUDY_OUT ?= docs/results/study-4lane-default
+STUDY_SCENARIO ?= 4lane_paper
+STUDY_POPULATION ?= record.demonstrators=drivers
+STUDY_TAG ?= -drivers
+STUDY_OUT ?= docs/results/study-4lane_paper-drivers
 comma := ,
-STUDY_RUNS = $(foreach m,$(subst $(comma), ,$(STUDY_SIMS)),$(foreach s,$(subst $(comma), ,$(STUDY_SEEDS)),runs/4lane-$(m)$(STUDY_TAG)-seed$(s)))
+STUDY_RUNS = $(foreach m,$(subst $(comma), ,$(STUDY_SIMS)),$(foreach s,$(subst $(comma), ,$(STUDY_SEEDS)),runs/$(STUDY_SCENARIO)-$(m)$(STUDY_TAG)-seed$(s)))
 
 study: $(STAMP)
-	$(PY) -m sumo_grid.run -m seed=$(STUDY_SEEDS) scenario=4lane simulator=$(STUDY_SIMS) $(STUDY_POPULATION) $(ARGS)
+	$(PY) -m sumo_grid.run -m seed=$(STUDY_SEEDS) scenario=$(STUDY_SCENARIO) simulator=$(STUDY_SIMS) $(STUDY_POPULATION) $(ARGS)
 	rm -rf $(STUDY_OUT)
 	$(PY) -m sumo_grid.report.crosssim $(STUDY_RUNS) --out $(STUDY_OUT) --command "make $(STUDY_TARGET) STUDY_SEEDS=$(STUDY_SEEDS) STUDY_SIMS=$(STUDY_SIMS)"
 
-# The same study recorded from the rule-based drivers instead of IPPO (no IPPO trained).
-study-drivers: STUDY_POPULATION = record.demonstrators=drivers
-study-drivers: STUDY_TAG = -drivers
+# The former default, kept for comparison: 4lane v3 (its survival-heavy reward) with IPPO
+# demonstrators, and with the rule-based drivers.
+study-4lane-v3: STUDY_SCENARIO = 4lane
+study-4lane-v3: STUDY_POPULATION =
+study-4lane-v3: STUDY_TAG =
+study-4lane-v3: STUDY_OUT = docs/results/study-4lane-v3-default
+study-4lane-v3: STUDY_TARGET = study-4lane-v3
+study-4lane-v3: study
+study-drivers: STUDY_SCENARIO = 4lane
 study-drivers: STUDY_OUT = docs/results/study-4lane-drivers
 study-drivers: STUDY_TARGET = study-drivers
 study-drivers: study

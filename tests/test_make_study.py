@@ -20,20 +20,22 @@ def test_make_study_sweeps_three_seeds_in_both_simulators_and_reports_over_their
 
     # Under ``make test`` the parent make's variables (its ARGS) and its "Entering
     # directory" lines would reach this make: run it as a user would.
-    drop = ("MAKEFLAGS", "MAKELEVEL", "MFLAGS", "ARGS", "STUDY_SEEDS", "STUDY_SIMS", "STUDY_OUT")
+    drop = ("MAKEFLAGS", "MAKELEVEL", "MFLAGS", "ARGS", "STUDY_SEEDS", "STUDY_SIMS", "STUDY_OUT",
+            "STUDY_SCENARIO", "STUDY_POPULATION", "STUDY_TAG")
     env = {k: v for k, v in os.environ.items() if k not in drop}
     out = subprocess.run(["make", "--no-print-directory", "-n", "study", "STAMP=", "PY=python"],
                          cwd=ROOT, env=env, capture_output=True, text=True,
                          check=True).stdout.splitlines()
     sweep, remove, report = out[-3:]
-    assert sweep.startswith("python -m sumo_grid.run -m seed=0,1,2 scenario=4lane "
-                            "simulator=sumo,highway")
-    assert remove == "rm -rf docs/results/study-4lane-default"
+    # The benchmark: the paper's road and reward, recorded from the rule-based drivers.
+    assert sweep.startswith("python -m sumo_grid.run -m seed=0,1,2 scenario=4lane_paper "
+                            "simulator=sumo,highway record.demonstrators=drivers")
+    assert remove == "rm -rf docs/results/study-4lane_paper-drivers"
     assert report.startswith("python -m sumo_grid.report.crosssim ")
     words = report.split()
     out_at = words.index("--out")
     runs = words[3:out_at]
-    assert words[out_at + 1] == "docs/results/study-4lane-default"
+    assert words[out_at + 1] == "docs/results/study-4lane_paper-drivers"
     # The report names the one command that regenerates it.
     assert report.endswith('--command "make study STUDY_SEEDS=0,1,2 STUDY_SIMS=sumo,highway"')
     # The folders the report reads are the ones the sweep's runs write.
