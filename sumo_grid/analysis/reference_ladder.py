@@ -6,7 +6,8 @@ keeper, the overtaker) drives the scenario's whole team on the evaluation seeds 
 seed ``--seed`` through the one evaluation recipe (``rollout.evaluation.evaluate_teams``,
 scored by ``rollout.metrics`` as every table), in each simulator; the page shows each
 return with its 95% bootstrap interval over vehicle-episodes and the Sensitivity check's
-ladder lines (``report.sensitivity.ladder_checks``)::
+lines but the oracle's (``report.sensitivity.simulator_checks``: the ladder, the crawler's
+share, and the rule-based drivers, the overtaker per agent, against the expert bar)::
 
     python -m sumo_grid.analysis.reference_ladder --scenario 4lane_paper --episodes 20 \\
         --out docs/results/reference_ladder_4lane_paper.md
@@ -18,6 +19,7 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import pandas as pd
 
@@ -39,7 +41,10 @@ def ladder(scenario: str, simulator: str, seeds: list[int], references: list[str
     with EnvPool(EnvSpec(scenario, simulator), n_envs) as pool:
         teams = {name: builtin_team(name, pool.scenario) for name in references}
         _, episodes = evaluate_teams(pool, teams, seeds, deterministic=True)
-        return episodes.assign(method=episodes["policy"], simulator=simulator), pool.scenario
+        # The evaluate stage's columns, which the Sensitivity check reads.
+        return episodes.rename(columns={"agent": "vehicle"}).assign(
+            method=episodes["policy"], simulator=simulator, trained_in="none",
+            mode="greedy", run="ladder"), pool.scenario
 
 
 def coefficients(scenario) -> str:
@@ -75,8 +80,12 @@ def page(episodes: pd.DataFrame, scenario, seeds: list[int], command: str,
                 row[title] = f"{f.mean:.{digits}f} ± {f.se:.{digits}f}"
             row["vehicle-episodes"] = len(mine)
             rows.append(row)
-        share = statistics.ratio(returns["crawler"], returns["overtaking"])
-        checks = sensitivity.ladder_checks(returns, share)
+        # The check's lines but the oracle's, the drivers (the overtaker per agent, as
+        # record.demonstrators=drivers records them) standing for the demonstrators.
+        drivers = SimpleNamespace(simulator=sim, dir=Path("."), info={"config": {
+            "record": {"demonstrators": "drivers", "epsilons": [0.0]}}})
+        checks = [c for c in sensitivity.simulator_checks(here, scenario, [drivers])
+                  if not c.name.startswith("oracle")]
         lines += [f"## {sim} ({wall[sim]:.0f} s): {sensitivity.verdict(checks).upper()}", "",
                   pd.DataFrame(rows).to_markdown(index=False), "",
                   *[c.markdown() for c in checks], ""]
