@@ -1,9 +1,15 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!-- The paper's setting WITH THE PAPER'S REWARD (Chang et al. 2026, arXiv:2606.18537):
-     lane preference 0.1, high speed 1, collision -0.5, no headway term. Kept for
-     comparison with the paper's tables; the default study uses 4lane.xml, the same road,
-     traffic and agents with the reward the demonstrators are trained on (its comment and
-     docs/notes/one_reward.md say why). Same network (4lane) and route file (4lane.rou.xml).
+     lane preference 0.1, high speed 1, collision -0.5, no headway term. The default
+     study's benchmark (make run, make study), recorded from the rule-based drivers
+     (record.demonstrators=drivers): on this reward a crash costs half a step at full speed,
+     so speed pays and the built-in references separate (random < IDLE < overtaker, careful
+     lane keeper < overtaker, the crawler that slows to 20 m/s and holds its lane about 0.4
+     of the overtaker; docs/results/benchmark.md). On 4lane.xml's reward (collision -7,
+     headway -3) a surviving step is worth 0.875 of the span and the crawler ties the best
+     driver. IPPO trained on this reward at the default budget does not keep its lane
+     safely (docs/notes/one_reward.md), hence the drivers. Same road, traffic and agents as
+     4lane.xml: network 4lane, route file 4lane.rou.xml.
 
      The paper's driving setting: 3 agents on a
      4-lane highway among background traffic, each preferring its own lane; the fourth lane

@@ -172,7 +172,7 @@ for _method in (
            "finetune", "finetune/wrong_prior/policy", "finetune"),
     Method("random", "random", "reference"),
     Method("idle", "idle", "reference"),
-    Method("crawler", "crawler (slows to the lowest target speed, holds its lane)", "reference"),
+    Method("crawler", "crawler (lowest target speed, no lane change)", "reference"),
     Method("careful", "careful lane keeper", "reference"),
     Method("overtaking", "overtaker", "reference"),
 ):
