@@ -1,5 +1,6 @@
 # @package _global_
-# Small enough that `python -m sumo_grid.run scenario=4lane` finishes in minutes on 2 cores.
+# The default run's sizes (`make run`): about 38 minutes on 2 quiet cores, the generalist
+# stage most of it (docs/results/benchmark.md).
 rollout:
   episodes: 3
 # IPPO for a few minutes on 2 cores (80 updates x 512 steps x n_envs). Departures from
@@ -33,14 +34,19 @@ record:
   episodes: 10
   episodes_per_shard: 5
   expert_episodes: 20
-# The study stages, sized for minutes on 2 cores (generalist <= 3, baselines <= 3,
-# finetune <= 4 for all five): 20 generalist updates and 8 AIRL generator updates of
-# 512 lockstep steps x n_envs; BC on 20 expert episodes (paper: 1000) for up to 500
-# epochs with early stopping; fine-tuning 6 updates of 512 steps x n_envs each (far
-# below budget=paper), curve points every 2 updates on 3 fixed seeds; a Wrong Specialist
-# trained here (only when the IPPO agent of that lane misses the expert bar) gets 10.
+# The study stages: 160 generalist updates and 8 AIRL generator updates of 512 lockstep
+# steps x n_envs; BC on 20 expert episodes (paper: 1000) for up to 500 epochs with early
+# stopping; fine-tuning 6 updates of 512 steps x n_envs each (far below budget=paper),
+# curve points every 2 updates on 3 fixed seeds; a Wrong Specialist trained here (only
+# when the IPPO agent of that lane misses the expert bar) gets 10.
+# 160 generalist updates (GRID and each control; was 20): the smallest measured rung at
+# which the oracle, PPO on the true general reward, returns at least 0.9 of the
+# overtaker's on the benchmark (4lane_paper, the drivers recorded, SUMO, seed 0, 20
+# evaluation seeds, greedy: 20 updates 0.64, 40 0.78, 80 0.88, 160 1.05;
+# docs/results/oracle_curve_4lane_paper.md), so that "GRID reaches the oracle" means
+# "GRID drives well". It costs the 15-minute default run its target (docs/results/benchmark.md).
 generalist:
-  ppo: {updates: 20}
+  ppo: {updates: 160}
 baselines:
   airl: {ppo: {updates: 8}}
 finetune:
