@@ -153,9 +153,11 @@ def ratio_line(a: Estimate, b: Estimate, names: tuple[str, str], figure: str,
     r = statistics.ratio(a, b)
     text = f"{names[0]} / {names[1]} {figure}: {interval(r, 3)}"
     if paper is not None:
-        inside = (r.low is not None and r.high is not None and r.low <= paper <= r.high)
-        text += (f"; the paper's {paper:.3f} is "
-                 f"{'inside' if inside else 'outside' if r.low is not None else 'beside'} it")
+        if r.low is None or r.high is None:
+            text += f"; the paper's {paper:.3f} (no interval here to hold it)"
+        else:
+            text += (f"; the paper's {paper:.3f} is "
+                     f"{'inside' if r.low <= paper <= r.high else 'outside'} it")
     return text
 
 
