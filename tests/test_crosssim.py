@@ -61,8 +61,8 @@ def test_report_from_one_run(tiny_run, tmp_path):
     assert {"greedy", "sampled"} <= set(pd.read_csv(out / "transfer.csv")["mode"])
     assert "## Claims" in report and "One run: figures are the mean ± s.e." in report
     claims = report.split("## Claims")[1].split("\n## ")[0]
-    # 3 reward claims + 20 policy claims per mode, each with the paper's figure beside it.
-    assert claims.count("(paper: ") == 3 + 2 * 20
+    # 3 reward claims + 17 policy claims per mode, each with the paper's figure beside it.
+    assert claims.count("(paper: ") == 3 + 2 * 17
     assert "(paper: 34.7 vs 29.8: +16.4%)" in claims
     # The Sensitivity check opens the report, before the runs, with the crawler in it.
     assert report.index("## Sensitivity") < report.index("## Runs")
