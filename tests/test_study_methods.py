@@ -124,7 +124,7 @@ def test_a_toy_baseline_runs_through_the_pipeline_into_the_report(tiny_run, tmp_
     assert "toy" in set(transfer["method"])
     report = out.read_text()
     assert "Toy baseline" in report
-    assert "longer than BC's and AIRL's and Toy baseline's" in report  # the claims
+    assert "GRID's episodes are longer than Toy baseline's" in report  # the claims
 
 
 def test_unknown_method_kind_is_refused():

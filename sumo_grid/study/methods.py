@@ -245,6 +245,7 @@ for _method in (
            env_steps=("wrong_prior", *TRAINING)),
     Method("random", "random", "reference"),
     Method("idle", "idle", "reference"),
+    Method("crawler", "crawler (lowest target speed, no lane change)", "reference"),
     Method("careful", "careful lane keeper", "reference"),
     Method("overtaking", "overtaker", "reference"),
 ):
