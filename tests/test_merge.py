@@ -52,7 +52,7 @@ def drive(scenario, sim: str, actions: list[int]) -> list[tuple]:
             info = info["agent_0"]
             alive = "agent_0" in env.agents
             out.append((info["lane"], env.vehicle_state("agent_0").lane_range if alive
-                        else None, info["reward_components"]["lane_preference"],
+                        else None, info["rc_lane_preference"],
                         term["agent_0"]))
         return out
     finally:

@@ -36,7 +36,7 @@ from sumo_grid.report import sensitivity, statistics
 from sumo_grid.rl import training
 from sumo_grid.rl.ppo_settings import ppo_settings
 from sumo_grid.rollout.evaluation import env_spec, eval_duration, eval_seeds, evaluate_teams
-from sumo_grid.stages.generalist import GENERALISTS, LEARNER
+from sumo_grid.stages.generalist import LEARNER, generalists
 from sumo_grid.stages.resume import run_key
 from sumo_grid.study.layout import RunLayout
 
@@ -52,7 +52,7 @@ def train_oracle(run: Path, rungs: list[int], progress: bool = False) -> tuple[P
     layout = RunLayout(run)
     ppo = ppo_settings(cfg.ippo, cfg.generalist.ppo, learners="shared",
                        updates=max(rungs), checkpoints=sorted(rungs))
-    oracle = next(g for g in GENERALISTS if g.method == "oracle")
+    oracle = next(g for g in generalists() if g.method == "oracle")
     hook = oracle.hook(layout, str(cfg.grid.reward_range))
     folder = run / "oracle_curve" / "training"
     with EnvPool(env_spec(cfg, cfg.generalist.duration), training.n_processes(cfg.ippo.n_envs)
