@@ -149,6 +149,9 @@ def test_a_simulator_the_report_does_not_know_is_shown(tiny_run, tmp_path):
     run = tmp_path / "run"
     shutil.copytree(source, run)
     frame.drop(columns="run").to_parquet(RunLayout(run).results, index=False)
+    # The report reads a run through its bundle, rewritten only when a stage ran again:
+    # drop the copied one so it is made from the relabelled rows.
+    shutil.rmtree(run / "bundle", ignore_errors=True)
     report = build_report([run], tmp_path / "report").read_text()
     assert "Simulator(s) carla: not in the simulator registry" in report
     assert "in carla" in (tmp_path / "report" / "transfer.md").read_text()

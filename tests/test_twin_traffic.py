@@ -226,7 +226,7 @@ def test_agent_crashes_into_batched_background(scenario):
             car.check_collisions = False
             road.vehicles.append(car)
             vid = id(car)
-        assert vid in env.background_lanes()
+        assert str(vid) in env.background_lanes()  # the registry types lane maps by name
         for k in range(1, 8):
             _, _, terms, _, infos = env.step(dict.fromkeys(env.agents, 1))
             if terms.get("agent_0"):

@@ -30,15 +30,19 @@ from omegaconf import OmegaConf
 
 from sumo_grid.atomic import write_text_atomic, write_with_atomic
 from sumo_grid.envs.pool import EnvPool
+from sumo_grid.grid.true_general import TrueGeneralReward
 from sumo_grid.policies.builtin import builtin_team
 from sumo_grid.policies.team import LearnerMap
 from sumo_grid.report import sensitivity, statistics
 from sumo_grid.rl import training
+from sumo_grid.rl.general_reward_hook import TrueGeneralRelabel
 from sumo_grid.rl.ppo_settings import ppo_settings
+from sumo_grid.rl.resume import run_key
 from sumo_grid.rollout.evaluation import env_spec, eval_duration, eval_seeds, evaluate_teams
-from sumo_grid.stages.generalist import LEARNER, generalists
-from sumo_grid.stages.resume import run_key
 from sumo_grid.study.layout import RunLayout
+
+LEARNER = "generalist"
+"""The learner's name, the generalist stage's (one policy shared by every vehicle)."""
 
 REFERENCES: tuple[str, ...] = ("overtaking", "crawler", "idle")
 """The references drawn beside the curve."""
@@ -52,8 +56,10 @@ def train_oracle(run: Path, rungs: list[int], progress: bool = False) -> tuple[P
     layout = RunLayout(run)
     ppo = ppo_settings(cfg.ippo, cfg.generalist.ppo, learners="shared",
                        updates=max(rungs), checkpoints=sorted(rungs))
-    oracle = next(g for g in generalists() if g.method == "oracle")
-    hook = oracle.hook(layout, str(cfg.grid.reward_range))
+    # The generalist stage's oracle control, built as that stage builds it (an
+    # investigation may not import a stage: the layering test).
+    hook = TrueGeneralRelabel(TrueGeneralReward.load(layout.oracle_reward,
+                                                     str(cfg.grid.reward_range)))
     folder = run / "oracle_curve" / "training"
     with EnvPool(env_spec(cfg, cfg.generalist.duration), training.n_processes(cfg.ippo.n_envs)
                  ) as pool:

@@ -46,11 +46,11 @@ from sumo_grid.rl.airl import (
 from sumo_grid.rl.bc import build_policy
 from sumo_grid.rl.bc import train_bc as train_bc_policy
 from sumo_grid.rl.ppo_settings import ppo_settings
+from sumo_grid.rl.resume import run_key
 from sumo_grid.rl.trajectory import RolloutBatch
 from sumo_grid.rollout.evaluation import env_spec, evaluate_run, team_of
 from sumo_grid.scenario import Scenario, load_scenario
 from sumo_grid.stages.demonstrators import expert_label, expert_team
-from sumo_grid.stages.resume import run_key
 from sumo_grid.study import methods
 from sumo_grid.study.layout import RunLayout
 from sumo_grid.study.methods import METHODS, Method

@@ -36,6 +36,7 @@ from sumo_grid.report.tables import publish_tables
 from sumo_grid.rl import training
 from sumo_grid.rl.kl_control import GeneralPlusHeldOutLane, HeldOutLane, KLControl, lane_coefficient
 from sumo_grid.rl.ppo_settings import env_steps, ppo_settings
+from sumo_grid.rl.resume import run_key
 from sumo_grid.rl.trajectory import RolloutBatch
 from sumo_grid.rollout import SB3Policy, builtin_team, metrics
 from sumo_grid.rollout.evaluation import (
@@ -50,7 +51,6 @@ from sumo_grid.rollout.evaluation import (
 )
 from sumo_grid.seeding import evaluation_seeds
 from sumo_grid.stages.demonstrators import ippo_off
-from sumo_grid.stages.resume import run_key
 from sumo_grid.study.layout import RunLayout
 from sumo_grid.study.methods import METHODS, Method, by_finetune_key, finetune_label, of_kind
 

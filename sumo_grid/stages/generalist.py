@@ -41,10 +41,10 @@ from sumo_grid.report.tables import publish_tables
 from sumo_grid.rl import training
 from sumo_grid.rl.general_reward_hook import GeneralRewardRelabel, TrueGeneralRelabel
 from sumo_grid.rl.ppo_settings import ppo_settings
+from sumo_grid.rl.resume import run_key
 from sumo_grid.rollout import builtin_team
 from sumo_grid.rollout.evaluation import env_spec, evaluate_run, team_of
 from sumo_grid.stages.demonstrators import expert_label, expert_team
-from sumo_grid.stages.resume import run_key
 from sumo_grid.study import methods
 from sumo_grid.study.layout import RunLayout
 
