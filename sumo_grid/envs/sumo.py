@@ -84,7 +84,7 @@ def density_routes(scenario: Scenario) -> str:
 def with_lane_changes(routes: Path, lc2013: dict[str, str], out: Path) -> Path:
     """A copy of route file ``routes`` at ``out`` whose every vehicle type carries the
     LC2013 attributes ``lc2013`` (a lane-change profile's, ``scenario.lane_changes``)."""
-    from sumo_grid.scenario.loader import parse_xml  # the one safe XML reader
+    from sumo_grid.scenario.safe_xml import parse_xml  # the one safe XML reader
 
     tree = parse_xml(routes, None, "route file")
     for vtype in tree.getroot().iter("vType"):

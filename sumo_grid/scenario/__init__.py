@@ -1,7 +1,7 @@
 """Scenarios: the XML format users write, its schema, and the typed ``Scenario``."""
 
 from sumo_grid.scenario.errors import ScenarioError
-from sumo_grid.scenario.loader import load_network, load_scenario
+from sumo_grid.scenario.loader import load_scenario
 from sumo_grid.scenario.model import (
     AgentSpec,
     Network,
@@ -13,6 +13,7 @@ from sumo_grid.scenario.model import (
     Traffic,
     VehicleType,
 )
+from sumo_grid.scenario.sumo_network import load_network
 
 __all__ = [
     "AgentSpec",
