@@ -173,7 +173,7 @@ def request(argv: list[str]) -> Request:
             raise
         raise CommandError(f"{err}. Fix: see sumo-grid evaluate --help") from None
     if "highway" in simulators:
-        from sumo_grid.envs.highway import check_representable
+        from sumo_grid.envs.twin_network import check_representable
 
         check_representable(scenario)
     return Request(teams_of(args.policies, scenario), scenario, simulators,

@@ -24,8 +24,8 @@ from highway_env.vehicle.kinematics import Vehicle
 import sumo_grid
 from sumo_grid.envs import common
 from sumo_grid.envs.common import Action
-from sumo_grid.envs.highway import NODES
 from sumo_grid.envs.sumo import AGENT_ROUTE, AGENT_TYPE
+from sumo_grid.envs.twin_network import NODES
 
 SIMULATORS = ("sumo", "highway")
 TAU = 0.6

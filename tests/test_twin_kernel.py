@@ -15,7 +15,8 @@ from traces import assert_same, random_trace
 
 import sumo_grid
 from sumo_grid.envs import twin_kernel
-from sumo_grid.envs.highway import NODES, StraightRoadNetwork, TwinRoad
+from sumo_grid.envs.twin_network import NODES, StraightRoadNetwork
+from sumo_grid.envs.twin_road import TwinRoad
 from sumo_grid.envs.twin_traffic import CompiledTraffic, kernel_params
 
 DT = 1 / 15

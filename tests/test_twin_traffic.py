@@ -14,7 +14,7 @@ from traces import assert_same, random_trace
 
 import sumo_grid
 from sumo_grid.analysis import twin_traffic as study
-from sumo_grid.envs.highway import NODES, StraightRoadNetwork
+from sumo_grid.envs.twin_network import NODES, StraightRoadNetwork
 from sumo_grid.envs.twin_traffic import BatchedTraffic, Scene
 
 

@@ -45,10 +45,11 @@ reset and thins behind the agents; SUMO's flows keep feeding the start of the ro
 Agents follow highway-env's speed controller (first order, tau 0.6 s, no acceleration cap)
 rather than SUMO's accel/decel-limited ``setSpeed``.
 
-Speed-ups, none of which changes highway-env's dynamics (``tests/test_highway.py`` checks
-bit-identical trajectories against upstream's ``Road``): collision checks only for agents,
-a vectorised neighbour search over the positions of the current substep, and a closed-form
-closest-lane lookup on parallel straight lanes.
+The road is ``twin_network``'s (the scenario's network as highway-env lanes, and what
+cannot be represented refused) and ``twin_road.TwinRoad``'s (upstream's dynamics with
+shortcuts that change none of them: collision checks only for agents, a neighbour
+search by bisection, a closed-form closest-lane lookup on parallel straight lanes;
+``tests/test_highway.py`` checks bit-identical trajectories against upstream's ``Road``).
 
 The background's model, ``traffic=`` (an environment option: ``make_env(..., traffic=)``,
 ``HighwayEnv(..., traffic=)``, or ``EnvSpec.overrides``; not a scenario setting, since it
@@ -82,358 +83,37 @@ straight lanes along +x), and for tests that put upstream vehicles on the road.
 
 from __future__ import annotations
 
-import bisect
-import itertools
-import math
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 from highway_env.envs.highway_env import HighwayEnv as UpstreamHighwayEnv
-from highway_env.road.lane import LineType, StraightLane
-from highway_env.road.road import LaneIndex, Road, RoadNetwork
+from highway_env.road.road import LaneIndex, RoadNetwork
 from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.controller import MDPVehicle
 from highway_env.vehicle.kinematics import Vehicle
-from highway_env.vehicle.objects import Landmark, Obstacle
+from highway_env.vehicle.objects import Obstacle
 
 from sumo_grid.envs import common, placement
 from sumo_grid.envs.base import AgentState, Command, DrivingEnv
+from sumo_grid.envs.twin_network import (
+    NODES,
+    ChainRoadNetwork,
+    SplitRoadNetwork,
+    StraightRoadNetwork,
+    check_representable,
+    route_length,
+)
+from sumo_grid.envs.twin_road import TwinRoad
 from sumo_grid.envs.twin_traffic import BatchedTraffic, CompiledTraffic
-from sumo_grid.scenario.errors import ScenarioError
 from sumo_grid.scenario.lane_changes import profile as lane_change_profile
-from sumo_grid.scenario.model import Network, Scenario
+from sumo_grid.scenario.model import Scenario
 
 TRAFFIC_MODELS = ("auto", "compiled", "batched", "upstream")
 """How the background moves: ``twin_traffic.CompiledTraffic`` (one compiled loop),
 ``twin_traffic.BatchedTraffic`` (numpy), highway-env's own ``IDMVehicle`` objects, or
 ``auto`` (the default): compiled on one straight road, upstream on any other network
 (the batches drive one edge of parallel straight lanes only)."""
-SPEED_LIMIT = 30.0
-"""Road speed limit (m/s): highway-v0's, and the 4-lane network's."""
-NODES = ("0", "1")
-
-
-def check_representable(scenario: Scenario) -> None:
-    """Refuse a scenario that highway-env's straight lanes cannot represent.
-
-    Two kinds of network are built: one straight road of parallel lanes (highway-v0's), and
-    a trunk that divides into branches of parallel straight lanes, each trunk lane going on
-    in a straight line onto the branch that SUMO's lane connections lead it to (exit-v0's
-    road, with straight lanes in place of its circular exit). Anything else is refused,
-    never approximated.
-    """
-    net = scenario.network
-    if net.straight:
-        return
-    if net.split is not None:
-        problem = _split_problem(net)
-    elif net.lane_end is not None:
-        problem = _chain_problem(net, scenario.population.route)
-    else:
-        problem = None
-    if (net.split is not None or net.lane_end is not None) and problem is None:
-        return
-    missing = problem or "; ".join(net.features) or "a network that is not one straight road"
-    raise ScenarioError(
-        scenario.path, scenario.lines.get("network"), "network",
-        f"simulator='highway' cannot represent network {net.net_file.name}: it has "
-        f"{missing}; the twin builds one straight road of parallel lanes (highway-v0) or a "
-        "trunk dividing into parallel straight branches that go on in the trunk's lanes "
-        "(exit-v0, straight), or a chain of straight edges on which an on-ramp's lane "
-        "ends (merge-v0, straight), never an approximation",
-        "run this scenario with simulator='sumo', or give it a network of one of those "
-        "three kinds (networks/4lane, networks/exit, networks/merge)")
-
-
-def _chain_problem(net: Network, route: tuple[str, ...]) -> str | None:
-    """Why a network with a lane end is not a chain of straight edges along the route, on
-    one lane grid, with barriers on the route's first edge only; None when it is."""
-    if not net.lane_geometry:
-        return next((f for f in net.features if "not a straight" in f),
-                    "lanes that are not straight west-to-east lines on one lane grid")
-    if set(net.edges) != set(route):
-        return "edges beside the population's route"
-    x = 0.0
-    for edge in route:
-        if any(abs(x0 - x) > 1e-3 for x0, _, _ in net.lane_geometry[edge]):
-            return f"edge {edge!r} not starting where the one before it ends"
-        x = net.lane_geometry[edge][0][1]
-    if any(edge != route[0] for edge in net.barriers):
-        return "a barrier between lanes beyond the route's first edge"
-    return None
-
-
-def _split_problem(net: Network) -> str | None:
-    """Why a network with a split is not a trunk dividing into parallel straight branches
-    that continue the trunk's lanes; None when it is."""
-    split, geometry = net.split, net.lane_geometry
-    if not geometry:
-        return next((f for f in net.features if "not a straight" in f),
-                    "lanes that are not straight west-to-east lines")
-    if set(net.edges) != {split.trunk, *split.branches}:
-        return "edges beyond the trunk and its branches"
-    ends = {round(x1, 3) for b in split.branches for _, x1, _ in geometry[b]}
-    if len(ends) != 1:
-        return "branches of different lengths (the twin lets vehicles leave at one x)"
-    trunk_y = [y for _, _, y in geometry[split.trunk]]
-    for k, y in enumerate(trunk_y):
-        if round(geometry[split.trunk][k][1], 3) != round(split.x, 3):
-            return f"trunk lane {k} ending before the split"
-        ahead = [b for b in split.branches for x0, _, by in geometry[b]
-                 if abs(by - y) < 1e-3 and abs(x0 - split.x) < 1e-3]
-        if ahead != [split.branch_of(k)]:
-            return (f"trunk lane {k} leading onto {split.branch_of(k)!r} but not going on "
-                    "in a straight line onto it")
-    return None
-
-
-def route_length(scenario: Scenario) -> float:
-    """Length (m) of the population's route: where SUMO's vehicles arrive. With a split,
-    where the branches end (they all end at one x, see ``check_representable``)."""
-    net = scenario.network
-    if net.split is not None:
-        branch = next(iter(net.split.branches))
-        return float(net.lane_geometry[branch][0][1])
-    return float(sum(net.edge_lengths[e] for e in scenario.population.route))
-
-
-# --- the road -----------------------------------------------------------------------------
-
-class StraightRoadNetwork(RoadNetwork):
-    """Parallel straight lanes along +x from x = 0, highway-env index 0 = leftmost (y = 0).
-
-    ``get_closest_lane_index`` is upstream's argmin over ``distance_with_heading``, with the
-    same float operations in the same order, written out for lanes along +x instead of
-    going through numpy for every lane of every vehicle on every substep.
-    """
-
-    def __init__(self, lanes: int, width: float, length: float,
-                 speed_limit: float = SPEED_LIMIT) -> None:
-        super().__init__()
-        for k in range(lanes):
-            line_types = (LineType.CONTINUOUS_LINE if k == 0 else LineType.STRIPED,
-                          LineType.CONTINUOUS_LINE if k == lanes - 1 else LineType.NONE)
-            self.add_lane(*NODES, StraightLane([0.0, k * width], [length, k * width],
-                                               width=width, line_types=line_types,
-                                               speed_limit=speed_limit))
-        self._lanes = self.graph[NODES[0]][NODES[1]]
-        self._ys = [float(lane.start[1]) for lane in self._lanes]
-        self._length = float(self._lanes[0].length)
-
-    def get_closest_lane_index(self, position: np.ndarray,
-                               heading: float | None = None) -> LaneIndex:
-        """Index of the lane closest to ``position`` (and ``heading``), as upstream's."""
-        s = float(position[0])  # dot(delta, (1, 0)) is exactly delta[0]
-        y = float(position[1])
-        extra_end, extra_start = max(s - self._length, 0), max(0 - s, 0)
-        angle = 0.0
-        if heading is not None:
-            # wrap_to_pi(heading - 0.0), as StraightLane.local_angle computes it
-            angle = abs(((heading - 0.0) + np.pi) % (2 * np.pi) - np.pi)
-        best, best_d = 0, math.inf
-        for k, lane_y in enumerate(self._ys):
-            d = abs(y - lane_y) + extra_end + extra_start
-            if heading is not None:
-                d = d + 1.0 * angle
-            if d < best_d:  # strict: the first of equal distances wins, as np.argmin
-                best, best_d = k, d
-        return (*NODES, best)
-
-
-class SplitRoadNetwork(RoadNetwork):
-    """A trunk dividing into branches: SUMO's lanes as highway-env ``StraightLane``s.
-
-    Every lane of the SUMO network runs straight along +x (``check_representable``), so each
-    becomes one straight lane in the common frame, highway-env index 0 = the leftmost lane
-    of its edge; the branches run on past their end by ``extra`` metres (as the straight
-    road does). Edge keys: the trunk is ("0", "1"), a branch is ("1", its SUMO edge id).
-    At the end of a trunk lane upstream's ``next_lane`` takes the branch lane closest to
-    the lane's centre line, which is the one it goes on to in a straight line: the branch
-    SUMO's lane connections lead it onto. Lane lookups are upstream's.
-    """
-
-    def __init__(self, net: Network, extra: float, speed_limit: float = SPEED_LIMIT) -> None:
-        super().__init__()
-        split = net.split
-        self.keys: dict[str, tuple[str, str]] = {split.trunk: NODES}
-        self.keys |= {b: (NODES[1], b) for b in split.branches}
-        for edge, key in self.keys.items():
-            rows = net.lane_geometry[edge]
-            for j in range(len(rows)):  # highway-env order: from the left
-                x0, x1, y = rows[len(rows) - 1 - j]
-                end = x1 + (0.0 if edge == split.trunk else extra)
-                line_types = (LineType.CONTINUOUS_LINE if j == 0 else LineType.STRIPED,
-                              LineType.CONTINUOUS_LINE if j == len(rows) - 1
-                              else LineType.NONE)
-                common_y = net.left_lane_y - y
-                self.add_lane(*key, StraightLane([x0, common_y], [end, common_y],
-                                                 width=net.lane_width, line_types=line_types,
-                                                 speed_limit=speed_limit))
-
-
-class ChainRoadNetwork(RoadNetwork):
-    """A chain of straight edges (``networks/merge``): SUMO's lanes as highway-env
-    ``StraightLane``s in the common frame, highway-env index 0 = the leftmost lane of its
-    edge.
-
-    Edge i runs from node ``str(i)`` to ``str(i + 1)``; lanes a barrier parts from the
-    edge's leftmost ones (the on-ramp beside the approach) form an edge of their own, from
-    node ``"i.s"`` (s: its first SUMO lane), so that neither upstream's lane changes nor
-    ours cross the barrier (merge-v0 builds its ramp as edges of its own too). At an edge's
-    end upstream's ``next_lane`` takes the next edge's lane closest to the lane's centre
-    line: the lane of the same scenario number, the one SUMO's connections lead onto. The
-    last edge runs on past its end by ``extra`` metres (as the straight road does).
-    """
-
-    def __init__(self, net: Network, route: tuple[str, ...], extra: float,
-                 speed_limit: float = SPEED_LIMIT) -> None:
-        super().__init__()
-        self.keys: dict[tuple[str, int], tuple[str, str]] = {}
-        """(SUMO edge, SUMO lane) -> highway-env edge."""
-        self.ranges: dict[tuple[str, str], tuple[int, int]] = {}
-        """highway-env edge -> its scenario lanes (first, end)."""
-        for i, edge in enumerate(route):
-            rows = net.lane_geometry[edge]
-            cuts = [0, *(k + 1 for k in net.barriers.get(edge, ())), len(rows)]
-            offset = net.lane_offset.get(edge, 0)
-            for lo, hi in itertools.pairwise(cuts):
-                key = (str(i) if hi == len(rows) else f"{i}.{lo}", str(i + 1))
-                self.ranges[key] = (lo + offset, hi + offset)
-                for j in range(hi - lo):  # highway-env order: from the left
-                    x0, x1, y = rows[hi - 1 - j]
-                    self.keys[(edge, hi - 1 - j)] = key
-                    end = x1 + (extra if i == len(route) - 1 else 0.0)
-                    line_types = (LineType.CONTINUOUS_LINE if j == 0 else LineType.STRIPED,
-                                  LineType.CONTINUOUS_LINE if j == hi - lo - 1
-                                  else LineType.NONE)
-                    common_y = net.left_lane_y - y
-                    self.add_lane(*key, StraightLane([x0, common_y], [end, common_y],
-                                                     width=net.lane_width,
-                                                     line_types=line_types,
-                                                     speed_limit=speed_limit))
-
-
-class TwinRoad(Road):
-    """highway-env's ``Road`` with upstream's dynamics and three shortcuts.
-
-    - Collisions are checked only for vehicles whose ``check_collisions`` is set (the
-      agents), each pair once and in upstream's order (the lower list index calls
-      ``handle_collisions``), after a vectorised distance pre-filter that is looser than
-      upstream's own spherical pre-check.
-    - During ``act`` every vehicle sees the same positions (nothing moves until ``step``),
-      so ``neighbour_vehicles`` bisects one sorted list per lane instead of scanning every
-      vehicle for every query.
-    - With a ``CompiledTraffic`` that takes the agents (``act`` returns true: the road
-      holds only plain ``MDPVehicle`` agents), their ``act`` and ``step`` happen inside the
-      traffic's compiled ``step``, and the road only checks collisions afterwards.
-    """
-
-    def __init__(self, network: StraightRoadNetwork, np_random: np.random.Generator,
-                 record_history: bool = False, traffic: BatchedTraffic | None = None) -> None:
-        super().__init__(network=network, np_random=np_random, record_history=record_history)
-        self._cache: tuple[list, list[float], list[float], dict] | None = None
-        self._moved = False  # whether the compiled traffic's step moves the agents too
-        self.traffic = traffic
-        """The batched background beside ``vehicles`` (``None``: all are upstream's)."""
-
-    def act(self) -> None:
-        """Decide every vehicle's action on positions frozen for the substep."""
-        self._moved = False
-        if isinstance(self.traffic, CompiledTraffic):
-            # The kernel moves the agents too where it can (then nothing is left to act).
-            self._moved = self.traffic.act(self)
-            if self._moved:
-                return
-        elif self.traffic is not None:
-            self.traffic.act(self)
-        movers = [v for v in self.vehicles + self.objects if not isinstance(v, Landmark)]
-        xs = [float(v.position[0]) for v in movers]
-        ys = [float(v.position[1]) for v in movers]
-        self._cache = (movers, xs, ys, {})
-        try:
-            for vehicle in self.vehicles:
-                vehicle.act()
-        finally:
-            self._cache = None
-
-    def _on_lane(self, lane: StraightLane) -> tuple[list[float], list[int]]:
-        """(s, list index) of every vehicle on ``lane`` (upstream's margin of 1 m), sorted."""
-        _, xs, ys, lanes = self._cache
-        found = lanes.get(id(lane))
-        if found is None:
-            x0, y0 = float(lane.start[0]), float(lane.start[1])
-            half = lane.width / 2 + 1
-            lo, hi = -lane.VEHICLE_LENGTH, lane.length + lane.VEHICLE_LENGTH
-            # StraightLane along +x: longitudinal = x - x0 and lateral = y - y0, exactly.
-            rows = sorted((x - x0, i) for i, (x, y) in enumerate(zip(xs, ys, strict=True))
-                          if abs(y - y0) <= half and lo <= x - x0 < hi)
-            found = lanes[id(lane)] = ([r[0] for r in rows], [r[1] for r in rows])
-        return found
-
-    def neighbour_vehicles(self, vehicle: Vehicle, lane_index: LaneIndex | None = None
-                           ) -> tuple[Vehicle | None, Vehicle | None]:
-        """Preceding and following vehicle on ``lane_index``, exactly as upstream finds them.
-
-        Upstream scans every vehicle in list order: the front one is the smallest s >= the
-        ego's (the LAST in list order among equals), the rear one the largest s below it
-        (the FIRST among equals). A sorted (s, index) list and two bisections give the same.
-        """
-        if self._cache is None or self.neighbour_vehicles_connected_lanes:
-            return super().neighbour_vehicles(vehicle, lane_index)
-        lane_index = lane_index or vehicle.lane_index
-        if not lane_index:
-            return None, None
-        lane = self.network.get_lane(lane_index)
-        s = lane.local_coordinates(vehicle.position)[0]
-        svals, order = self._on_lane(lane)
-        movers = self._cache[0]
-        v_front = v_rear = None
-        p = bisect.bisect_left(svals, s)
-        q = p
-        while q < len(svals):
-            best = svals[q]
-            end = bisect.bisect_right(svals, best, q)
-            for k in range(end - 1, q - 1, -1):  # last in list order among equals
-                if movers[order[k]] is not vehicle:
-                    v_front = movers[order[k]]
-                    break
-            if v_front is not None:
-                break
-            q = end
-        if p > 0:
-            best = svals[p - 1]
-            v_rear = movers[order[bisect.bisect_left(svals, best)]]  # first among equals
-        return v_front, v_rear
-
-    def step(self, dt: float) -> None:
-        """Move every vehicle, then check the collisions that involve a checking vehicle."""
-        if not self._moved:
-            for vehicle in self.vehicles:
-                vehicle.step(dt)
-        self._moved = False
-        vehicles = self.vehicles
-        checkers = [i for i, v in enumerate(vehicles) if v.check_collisions]
-        if self.traffic is not None:
-            self.traffic.step(dt)
-            self.traffic.collide([vehicles[i] for i in checkers], dt)
-        if not checkers:
-            return
-        pos = np.array([v.position for v in vehicles])
-        reach = np.array([v.diagonal / 2 + abs(v.speed) * dt for v in vehicles])
-        for i in checkers:
-            me = vehicles[i]
-            dist = np.hypot(pos[:, 0] - pos[i, 0], pos[:, 1] - pos[i, 1])
-            # Upstream skips a pair beyond (d1 + d2) / 2 + speed1 * dt; this bound is wider.
-            near = np.flatnonzero(dist <= reach + reach[i] + 1e-6)
-            for j in near:
-                other = vehicles[j]
-                if j == i or (other.check_collisions and j < i):
-                    continue  # itself, or a pair already handled from the other side
-                first, second = (me, other) if i < j else (other, me)
-                first.handle_collisions(second, dt)
-            for other in self.objects:
-                me.handle_collisions(other, dt)
 
 
 class _Core(UpstreamHighwayEnv):
@@ -837,5 +517,4 @@ class HighwayEnv(DrivingEnv):
         self.core.close()
 
 
-__all__ = ["HighwayEnv", "SplitRoadNetwork", "StraightRoadNetwork", "TwinRoad",
-           "check_representable"]
+__all__ = ["TRAFFIC_MODELS", "HighwayEnv"]

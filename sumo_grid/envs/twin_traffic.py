@@ -25,9 +25,9 @@ operations where numpy allows, from these upstream files (highway-env 1.12):
 Where the batched model differs from upstream, knowingly (``docs/notes/twin-batched-
 traffic.md`` measures that the traffic statistics agree):
 
-- It runs on the lanes it is given, which must be parallel straight lanes along +x (what
-  ``highway.StraightRoadNetwork`` builds, for any lane count): lane headings are constant,
-  so ``steering_control``'s look-ahead heading is the lane's heading, and a lane's
+- It runs on the lanes it is given, which must be parallel straight lanes along +x
+  (what ``twin_network.StraightRoadNetwork`` builds, for any lane count): lane headings
+  are constant, so ``steering_control``'s look-ahead heading is the lane's heading, and a lane's
   longitudinal and lateral coordinates are ``x - x0`` and ``y - y0``. ``follow_road`` is
   left out: the twin's lanes outlast every episode (vehicles leave at the route's end).
 - Upstream acts one vehicle after another, and one decision reads what earlier vehicles
