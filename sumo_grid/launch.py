@@ -192,7 +192,7 @@ def run(cfg: DictConfig) -> dict:
                           population_csv(scenario.population.agents))
         results = run_stages(cfg, run_dir, list(cfg.stages), force=cfg.force)
         if "evaluate" in results:  # the study's end: its bundle, headline and own report
-            from sumo_grid.report.crosssim import finish_run
+            from sumo_grid.report.run_report import finish_run
             from sumo_grid.study.bundle import publish, size, write_bundle
 
             bundle = write_bundle(run_dir)

@@ -10,7 +10,8 @@ import sys
 import pandas as pd
 import pytest
 
-from sumo_grid.report.crosssim import load_run, pooled, transfer_matrix
+from sumo_grid.report.runs import load_run, pooled
+from sumo_grid.report.transfer import transfer_matrix
 from sumo_grid.scenario import load_scenario
 
 
@@ -158,7 +159,7 @@ def test_transfer_matrix_on_a_sumo_and_a_highway_run(tiny_run, tiny_run_highway,
 def test_runs_of_one_simulator_are_aggregated_per_run(tiny_run, tmp_path):
     import shutil
 
-    from sumo_grid.report.crosssim import lane_table
+    from sumo_grid.report.paper_tables import lane_table
 
     one = load_run(tiny_run[0])
     twin = tmp_path / "copy-of-run"

@@ -124,7 +124,7 @@ def test_the_study_ends_with_its_headline_and_report(tiny_run):
 def test_the_run_report_is_rebuilt_only_when_a_stage_ran_again(tiny_run, tmp_path):
     import shutil
 
-    from sumo_grid.report.crosssim import REPORT_INPUTS, finish_run
+    from sumo_grid.report.run_report import REPORT_INPUTS, finish_run
 
     run = tmp_path / "run"
     shutil.copytree(tiny_run[0], run)

@@ -100,7 +100,7 @@ def test_a_toy_simulator_is_one_record_and_its_class(toy_simulator):
 def test_every_list_of_simulators_reads_the_registry(toy_simulator, tmp_path, capsys):
     from sumo_grid.authoring import validate
     from sumo_grid.launch import UsageError, check, compose
-    from sumo_grid.report.crosssim import simulators_in
+    from sumo_grid.report.runs import simulators_in
     from sumo_grid.rollout.evaluation import env_overrides
 
     assert list(SIMULATORS) == ["sumo", "highway", "toy"]

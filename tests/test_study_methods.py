@@ -20,7 +20,8 @@ import sumo_grid
 from sumo_grid.envs import common
 from sumo_grid.pipeline import run_stages
 from sumo_grid.policies.folder import save_policy
-from sumo_grid.report.crosssim import build_report, table1_rows
+from sumo_grid.report.crosssim import build_report
+from sumo_grid.report.paper_tables import table1_rows
 from sumo_grid.rl.bc import build_policy
 from sumo_grid.stages import STUDY  # noqa: F401  (registers the stages)
 from sumo_grid.stages.baselines import Demonstrations
@@ -135,7 +136,8 @@ def test_unknown_method_kind_is_refused():
 
 def test_a_simulator_the_report_does_not_know_is_shown(tiny_run, tmp_path):
     """A third simulator cannot be run here: its rows are the twin's, relabelled."""
-    from sumo_grid.report.crosssim import simulators_in, transfer_display, transfer_matrix
+    from sumo_grid.report.runs import simulators_in
+    from sumo_grid.report.transfer import transfer_display, transfer_matrix
 
     source, _ = tiny_run
     frame = pd.read_parquet(RunLayout(source).results).assign(run="run")

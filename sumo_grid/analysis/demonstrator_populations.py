@@ -57,7 +57,8 @@ def demonstrator_rows(run_dir: Path) -> list[dict[str, Any]]:
 def page(run_dirs: list[Path], command: str) -> str:
     """The markdown page."""
     from sumo_grid.report import claims
-    from sumo_grid.report.crosssim import claims_by_simulator, load_run, pooled, team_size
+    from sumo_grid.report.crosssim import claims_by_simulator
+    from sumo_grid.report.runs import load_run, pooled, team_size
     from sumo_grid.scenario import load_scenario
 
     groups: dict[str, list[Path]] = {}

@@ -16,8 +16,9 @@ holding exactly what ``sumo_grid.report`` reads and cannot recompute::
                                          ``cross_pearson_general`` scores every R_g on)
     finetune/curves.csv                  the fine-tuning curves (a figure)
     generalist/policy/                   the GRID generalist (the report films it)
-    manifest.json                        the format, the run's name, scenario, budget and
-                                         stage fingerprints, each file's sha256 and size
+    manifest.json                        the format, the run's name, scenario, budget,
+                                         stage fingerprints and ``run_digest``, each
+                                         file's sha256 and size
 
 No other stage's weights travel: the experts, controls and baselines are read by no
 report. ``open_bundle`` checks every file against the manifest before anything is read
@@ -57,7 +58,7 @@ class BundleError(ArtifactError):
     """A bundle that cannot be used (no readable manifest, another format, a file that
     changed, is missing or is not listed): the message names the file and the remedy.
     Bundles that cannot join one report (another scenario version or budget) are the
-    report's to refuse (``report.crosssim.load_runs``)."""
+    report's to refuse (``report.runs.load_runs``)."""
 
 
 def is_bundle(path: str | Path) -> bool:
@@ -85,6 +86,24 @@ def finished_prints(run_dir: str | Path) -> dict[str, str]:
         if path.is_file() and layout.metrics(name).is_file():
             out[name] = path.read_text().strip()
     return out
+
+
+def run_digest(run_dir: str | Path) -> str:
+    """What a run folder's bundle (and its own report, ``report.run_report``) is made
+    from, as one sha256: the run's config and scenario (``run.json`` less its start time
+    and provenance) and every finished stage's fingerprint and timing (a stage that ran
+    again has a new timing). A bundle whose manifest holds another is stale."""
+    import hashlib
+
+    run_dir = Path(run_dir)
+    layout = RunLayout(run_dir)
+    files = [*sorted(run_dir.glob("*/fingerprint")), *layout.timings()]
+    parts = {str(f.relative_to(run_dir)): hashlib.sha256(f.read_bytes()).hexdigest()
+             for f in files if f.is_file()}
+    info = json.loads(layout.run_json.read_text())
+    parts["run.json"] = [info.get("config"), info.get("scenario")]
+    blob = json.dumps(parts, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()
 
 
 def _copied_files(layout: RunLayout) -> list[Path]:
@@ -171,6 +190,7 @@ def _manifest(bundle: Path, run_dir: Path) -> dict[str, Any]:
                          "version": scenario.get("version")},
             "budget": config.get("budget"), "simulator": config.get("simulator"),
             "seed": config.get("seed"), "stages": finished_prints(run_dir),
+            "run_digest": run_digest(run_dir),
             "files": files, "bytes": sum(f["bytes"] for f in files.values())}
 
 
@@ -263,8 +283,9 @@ def open_bundle(bundle: str | Path) -> dict[str, Any]:
 
 def bundle_of(path: str | Path) -> Path:
     """The bundle to read for ``path``: a bundle is itself; a run folder's is
-    ``RUN/bundle``, written again first where it is missing or the run's stages changed
-    since (the run's finished stages' fingerprints differ from the manifest's)."""
+    ``RUN/bundle``, written again first where it is missing or the run changed since
+    (its ``run_digest`` differs from the manifest's: a stage ran again, or the config
+    or scenario changed)."""
     path = Path(path)
     if is_bundle(path):
         return path
@@ -277,7 +298,7 @@ def bundle_of(path: str | Path) -> Path:
     if is_bundle(target):
         manifest = read_manifest(target)
         current = (manifest.get("bundle_format") == BUNDLE_FORMAT
-                   and manifest.get("stages") == finished_prints(path))
+                   and manifest.get("run_digest") == run_digest(path))
     return target if current else write_bundle(path)
 
 
