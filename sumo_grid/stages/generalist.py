@@ -120,7 +120,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
     with EnvPool(env_spec(cfg, gcfg.duration), n_envs) as pool:
         agents = list(pool.possible_agents)
         for g in chosen:
-            # GRID's key is what it always was, so its runs resume as before.
+            # Each control learns from a reward of its own: its name is in its key.
             upstream = grid_print if g.method == "generalist" else f"{grid_print}/{g.method}"
             summaries_of[g.method] = training.train(
                 ppo, pool, layout.training(g.method), seed=int(cfg.seed),

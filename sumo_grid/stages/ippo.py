@@ -10,36 +10,15 @@ checkpoints, for the recordings), ``resume.pt``, ``updates.csv`` and ``tensorboa
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 from typing import Any
-
-from omegaconf import OmegaConf
 
 from sumo_grid.envs.pool import EnvPool
 from sumo_grid.pipeline import StageContext, stage
 from sumo_grid.rl import training as lockstep
+from sumo_grid.rl.resume import run_key
 from sumo_grid.rollout.evaluation import env_spec
-from sumo_grid.scenario import load_scenario
 from sumo_grid.seeding import evaluation_seeds
 from sumo_grid.stages import demonstrators
-
-# Settings that change what training does; ``updates`` and ``checkpoints`` are left out so
-# that a longer run continues from a shorter one's ``resume.pt``.
-_NOT_TRAINING = ("updates", "checkpoints", "eval_episodes", "eval_deterministic")
-
-
-def training_key(cfg) -> str:
-    """Identifies the inputs a resumed run must share with the interrupted one."""
-    section = {k: v for k, v in OmegaConf.to_container(cfg.ippo, resolve=True).items()
-               if k not in _NOT_TRAINING}
-    section["n_envs"] = lockstep.n_processes(cfg.ippo.n_envs)
-    # The reward trained on is the scenario's: a resumed run must share it.
-    reward = dataclasses.asdict(load_scenario(str(cfg.scenario)).reward)
-    blob = json.dumps({"scenario": cfg.scenario, "reward": reward, "simulator": cfg.simulator,
-                       "backend": cfg.backend, "seed": cfg.seed, "ippo": section},
-                      sort_keys=True)
-    return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
 @stage("ippo", inputs=("scenario", "simulator", "backend", "seed", "ippo"),
@@ -50,7 +29,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
     n_envs = lockstep.n_processes(icfg.n_envs)
     with EnvPool(env_spec(cfg, icfg.duration), n_envs) as pool:
         training = lockstep.train(icfg, pool, ctx.dir, seed=int(cfg.seed),
-                                  key=training_key(cfg), trainer="ippo",
+                                  key=run_key(cfg, icfg), trainer="ippo",
                                   progress=cfg.progress)
         training["reward"] = dataclasses.asdict(pool.scenario.reward)
         policies = lockstep.checkpoint_policies(ctx.dir, int(icfg.updates))
@@ -61,4 +40,4 @@ def run(ctx: StageContext) -> dict[str, Any]:
             title=f"IPPO lane occupancy, {cfg.scenario} ({cfg.simulator}), "
                   f"{icfg.updates} updates")
     return {"training": training, **judged, "n_envs": n_envs,
-            "training_key": training_key(cfg)}
+            "training_key": run_key(cfg, icfg)}
