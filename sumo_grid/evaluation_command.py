@@ -203,6 +203,7 @@ def evaluate(req: Request) -> pd.DataFrame:
     from tqdm import tqdm
 
     from sumo_grid.rollout.evaluation import evaluate_teams, is_greedy
+    from sumo_grid.rollout.metrics import EPISODE_KEYS
 
     total = len(req.simulators) * len(req.modes) * len(req.teams) * len(req.seeds)
     frames = []
@@ -220,7 +221,7 @@ def evaluate(req: Request) -> pd.DataFrame:
             finally:
                 _close(pool)
     episodes = pd.concat(frames, ignore_index=True)
-    first = ["team", "mode", "simulator", "seed", "episode", "agent"]
+    first = ["team", "mode", "simulator", *EPISODE_KEYS]
     return episodes[first + [c for c in episodes.columns if c not in first]]
 
 

@@ -55,6 +55,12 @@ ADDED: dict[int, dict[str, object]] = {
     2: {"preferred_route": "", "route": "", "on_preferred_route": False},
 }
 """Columns each schema version added, with the value that rows of older shards read as."""
+EPISODE_KEYS: tuple[str, ...] = ("seed", "episode", "agent")
+"""The columns that name one vehicle-episode among one policy's episodes (what
+``rollout.metrics`` groups a rollout's rows by)."""
+RECORDED_EPISODE_KEYS: tuple[str, ...] = ("run_id", "checkpoint", *EPISODE_KEYS)
+"""The columns that name one vehicle-episode of the recordings, which hold the episodes
+of many policies: the run and checkpoint of the policy, then ``EPISODE_KEYS``."""
 
 
 def arrow_schema(metadata: dict[str, str] | None = None,

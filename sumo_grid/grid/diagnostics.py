@@ -50,6 +50,7 @@ import numpy as np
 import pandas as pd
 import torch
 
+from sumo_grid.data.schema import RECORDED_EPISODE_KEYS
 from sumo_grid.envs.common import HeadwayReader
 from sumo_grid.grid.dataset import GridDataset
 from sumo_grid.grid.inputs import ModelLike, RowsLike, as_model, as_rows
@@ -139,15 +140,12 @@ def collision_gap_matched(values: np.ndarray, crashed: np.ndarray, speed: np.nda
     return float(np.sum(weights * gaps) / weights.sum())
 
 
-EPISODE_KEYS: tuple[str, ...] = ("run_id", "checkpoint", "seed", "episode", "agent")
-
-
 def speed_before(rows: pd.DataFrame) -> np.ndarray:
     """Each row's speed BEFORE its step: the previous row's ``speed`` (recorded after the
     step) in the same vehicle-episode; NaN on a first step. A crash row's own speed is
     what the simulator reports after the crash (SUMO: 0, the car removed), not the speed
     it crashed at."""
-    keys = [k for k in EPISODE_KEYS if k in rows]
+    keys = [k for k in RECORDED_EPISODE_KEYS if k in rows]
     order = rows.sort_values([*keys, "t"], kind="stable")
     before = order.groupby(keys, sort=False)["speed"].shift(1)
     return before.reindex(rows.index).to_numpy(np.float64)

@@ -47,6 +47,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from sumo_grid.data.schema import EPISODE_KEYS
 from sumo_grid.envs.common import (
     GENERAL_COMPONENTS,
     HeadwayReader,
@@ -59,7 +60,6 @@ from sumo_grid.scenario.model import Scenario, weighted_sum
 FIGURES: tuple[str, ...] = ("return", "raw_return", "length", "crash_rate", "mean_speed",
                             "held_out_abs")
 """Per vehicle-episode figures ``summarise`` reports as mean / s.e. / 95% interval."""
-EPISODE_KEYS: tuple[str, ...] = ("seed", "episode", "agent")
 BOOTSTRAP_RESAMPLES = 2000
 
 
