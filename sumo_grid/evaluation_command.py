@@ -202,8 +202,8 @@ def evaluate(req: Request) -> pd.DataFrame:
     ``mode`` and ``simulator`` columns."""
     from tqdm import tqdm
 
+    from sumo_grid.data.schema import EPISODE_KEYS
     from sumo_grid.rollout.evaluation import evaluate_teams, is_greedy
-    from sumo_grid.rollout.metrics import EPISODE_KEYS
 
     total = len(req.simulators) * len(req.modes) * len(req.teams) * len(req.seeds)
     frames = []
