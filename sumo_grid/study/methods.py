@@ -37,8 +37,6 @@ PAPER_SCENARIO = "4lane_paper"
 lanes): its columns appear only in reports of this scenario."""
 PAPER_VEHICLES = 3
 """Controlled vehicles in the paper's evaluation."""
-PAPER_SIMULATOR = "highway"
-"""The paper evaluated in highway-env only."""
 
 
 @dataclass(frozen=True)
