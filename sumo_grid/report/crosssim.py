@@ -2,7 +2,7 @@
 evaluated in both (the ``evaluate`` stage), combined into the paper's tables, the
 transfer matrix, figures and ``report.md``.
 
-``sumo-grid-crosssim RUN_DIR [RUN_DIR ...] --out REPORT_DIR`` (or the
+``python -m sumo_grid.report.crosssim RUN_DIR [RUN_DIR ...] --out REPORT_DIR`` (or the
 ``sumo-grid-crosssim`` command). Runs trained in the same simulator are aggregated PER
 RUN: each figure is computed on each run's vehicle-episodes and reported as the mean over
 runs with a 95% bootstrap interval across runs (``report.statistics``); a single run
