@@ -56,8 +56,7 @@ class Stage:
     """Config keys the stage reads (top-level names or sections)."""
     after: tuple[str, ...] | Callable[[], tuple[str, ...]] = ()
     """Stages whose outputs this one reads (names of stages not registered are passed
-    over: a pipeline of some of the study's stages, as the tests build, still runs), or
-    a function giving them when asked (the evaluate stage's: every stage that trains a
+    over), or a function giving them when asked (the evaluate stage's: every stage that trains a
     method of ``study.methods``, so a method registered later is waited for)."""
     off_when: Callable[[DictConfig], str | None] | None = None
     """Why this configuration turns the stage off (None: it runs)."""
@@ -97,7 +96,7 @@ def order_stages(names: tuple[str, ...]) -> None:
     """Put the registered stages in pipeline order; every stage must come after its inputs.
 
     ``names`` must name every registered stage; names of stages not registered are
-    passed over, so one order (``study.layout.STAGE_ORDER``) serves any subset.
+    passed over.
     """
     missing = [n for n in STAGES if n not in names]
     if missing:

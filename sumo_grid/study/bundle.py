@@ -91,8 +91,8 @@ def finished_prints(run_dir: str | Path) -> dict[str, str]:
 def run_digest(run_dir: str | Path) -> str:
     """What a run folder's bundle (and its own report, ``report.run_report``) is made
     from, as one sha256: the run's config and scenario (``run.json`` less its start time
-    and provenance) and every finished stage's fingerprint and timing (a stage that ran
-    again has a new timing). A bundle whose manifest holds another is stale."""
+    and provenance) and every stage's ``fingerprint`` and ``timing.json`` (a stage that
+    ran again has a new timing). A bundle whose manifest holds another is stale."""
     import hashlib
 
     run_dir = Path(run_dir)
