@@ -56,8 +56,8 @@ class Stage:
     """Config keys the stage reads (top-level names or sections)."""
     after: tuple[str, ...] | Callable[[], tuple[str, ...]] = ()
     """Stages whose outputs this one reads (names of stages not registered are passed
-    over), or a function giving them when asked (the evaluate stage's: every stage that trains a
-    method of ``study.methods``, so a method registered later is waited for)."""
+    over), or a function giving them when asked (the evaluate stage's: every stage that
+    trains a method of ``study.methods``, so a method registered later is waited for)."""
     off_when: Callable[[DictConfig], str | None] | None = None
     """Why this configuration turns the stage off (None: it runs)."""
 
