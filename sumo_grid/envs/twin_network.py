@@ -25,15 +25,17 @@ from sumo_grid.scenario.model import Network, Scenario
 SPEED_LIMIT = 30.0
 """Road speed limit (m/s): highway-v0's, and the 4-lane network's."""
 NODES = ("0", "1")
+"""The highway-env edge of the straight road (and of a split's trunk)."""
 
 
 def check_representable(scenario: Scenario) -> None:
     """Refuse a scenario that highway-env's straight lanes cannot represent.
 
-    Two kinds of network are built: one straight road of parallel lanes (highway-v0's), and
+    Three kinds of network are built: one straight road of parallel lanes (highway-v0's);
     a trunk that divides into branches of parallel straight lanes, each trunk lane going on
     in a straight line onto the branch that SUMO's lane connections lead it to (exit-v0's
-    road, with straight lanes in place of its circular exit). Anything else is refused,
+    road, with straight lanes in place of its circular exit); and a chain of straight edges
+    along the route on which an on-ramp's lane ends (merge-v0's). Anything else is refused,
     never approximated.
     """
     net = scenario.network

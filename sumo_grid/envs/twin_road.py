@@ -1,6 +1,6 @@
 """The twin's ``Road``: highway-env's dynamics with shortcuts that change none of them
-(``tests/test_highway.py`` and ``tests/test_twin_kernel.py`` hold its trajectories
-against upstream's ``Road``): collision checks only for the agents, a neighbour search by
+(``tests/test_highway.py`` holds its trajectories bit for bit against upstream's
+``Road``): collision checks only for the agents, a neighbour search by
 bisection over the positions of the current substep, and, with the compiled background
 (``twin_traffic.CompiledTraffic``), the agents moved inside its loop.
 """
