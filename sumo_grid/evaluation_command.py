@@ -173,7 +173,7 @@ def request(argv: list[str]) -> Request:
             raise
         raise CommandError(f"{err}. Fix: see sumo-grid evaluate --help") from None
     if "highway" in simulators:
-        from sumo_grid.envs.highway import check_representable
+        from sumo_grid.envs.twin_network import check_representable
 
         check_representable(scenario)
     return Request(teams_of(args.policies, scenario), scenario, simulators,
@@ -202,6 +202,7 @@ def evaluate(req: Request) -> pd.DataFrame:
     ``mode`` and ``simulator`` columns."""
     from tqdm import tqdm
 
+    from sumo_grid.data.schema import EPISODE_KEYS
     from sumo_grid.rollout.evaluation import evaluate_teams, is_greedy
 
     total = len(req.simulators) * len(req.modes) * len(req.teams) * len(req.seeds)
@@ -220,7 +221,7 @@ def evaluate(req: Request) -> pd.DataFrame:
             finally:
                 _close(pool)
     episodes = pd.concat(frames, ignore_index=True)
-    first = ["team", "mode", "simulator", "seed", "episode", "agent"]
+    first = ["team", "mode", "simulator", *EPISODE_KEYS]
     return episodes[first + [c for c in episodes.columns if c not in first]]
 
 
