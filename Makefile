@@ -11,7 +11,7 @@ RAY_VENV := .venv-ray
 RAY_PY := $(RAY_VENV)/bin/python
 RAY_STAMP := $(RAY_VENV)/.installed
 
-.PHONY: setup run study study-4lane-v3 study-drivers test lint bench setup-ray test-ray
+.PHONY: setup run study study-4lane-v3 study-drivers ladder test lint bench setup-ray test-ray
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -65,6 +65,21 @@ study-drivers: STUDY_OUT = docs/results/study-4lane-drivers
 study-drivers: STUDY_TARGET = study-drivers
 study-drivers: study
 STUDY_TARGET ?= study
+
+# The budget ladder (issue 34, docs/results/budget_ladder.md): from the benchmark's seed-0
+# SUMO run (`make run`'s folder, run first where it is missing), each budget axis at
+# LADDER_RUNGS times the default, rerunning only the stages an axis changes; every rung's
+# bundle is kept in docs/results/budget_ladder/runs (a rung whose bundle matches is not
+# rerun). LADDER_PRESET=sumo_grid/conf/budget/study.yaml writes the proposed budget=study.
+LADDER_AXES ?= recorded,generalist,finetune,finetune_same,bc_demos,airl
+LADDER_RUNGS ?= 1,4,16
+LADDER_OUT ?= docs/results/budget_ladder.md
+LADDER_PRESET ?=
+ladder: $(STAMP)
+	$(PY) -m sumo_grid.analysis.budget_ladder --scenario 4lane_paper --simulator sumo --seed 0 \
+		--axes $(LADDER_AXES) --rungs $(LADDER_RUNGS) --bundles docs/results/budget_ladder/runs \
+		--out $(LADDER_OUT) $(if $(LADDER_PRESET),--write-preset $(LADDER_PRESET)) \
+		record.demonstrators=drivers $(ARGS)
 
 test: $(STAMP)
 	$(PY) -m ruff check .

@@ -66,6 +66,9 @@ class Claim:
     mode: str = "-"
     paper: str = "-"
     """The paper's figure for it (``-`` where the paper states it without one)."""
+    figures: dict[str, Estimate] = field(default_factory=dict)
+    """The estimates the verdict compares, by what they are (the claim's subject
+    first): what a reader of several runs' claims (``analysis.budget_ladder``) plots."""
 
     def markdown(self) -> str:
         """One bullet: the claim, the paper's figure, its verdict and mode, the evidence
@@ -114,12 +117,13 @@ def reward_claims(grid: list[dict]) -> list[Claim]:
     out = [Claim("R_g rewards speed", against(speed, 0.0),
                  [f"Pearson r of R_g with speed (rows without a crash): {interval(speed)}; "
                   f"the true general reward's own: {interval(truth_speed)}"], "recordings",
-                 "stated, no figure"),
+                 "stated, no figure", {"R_g, speed r": speed, "truth, speed r": truth_speed}),
            Claim("R_g penalises collisions", against(matched, 0.0, above=False),
                  [f"speed-matched collision response of R_g (crash minus other rows, same "
                   f"speed band): {interval(matched, 3)}; raw gap {interval(raw, 3)}; the "
                   f"truth's matched response {interval(truth, 3)}"], "recordings",
-                 "stated, no figure")]
+                 "stated, no figure", {"R_g, matched response": matched,
+                                       "truth, matched response": truth})]
     spec, bias, pooled = est("pearson_specific"), est("lane_bias"), est("pooled_lane_bias")
     out.append(Claim("Lane preferences land in R_s",
                      combine([against(spec, 0.0), compare(pooled, bias)]),
@@ -127,7 +131,9 @@ def reward_claims(grid: list[dict]) -> list[Claim]:
                       f"{interval(spec)}",
                       f"lane bias of R_g {interval(bias)} against the pooled (s, a) "
                       f"regression's {interval(pooled)} (lower: less lane preference left "
-                      "in R_g)"], "recordings", "stated, no figure"))
+                      "in R_g)"], "recordings", "stated, no figure",
+                     {"R_s, lane r": spec, "R_g, lane bias": bias,
+                      "pooled, lane bias": pooled}))
     return out
 
 
@@ -185,13 +191,14 @@ def headline_claims(get: Lookup, mode: str, demonstrators: tuple[str, str] | Non
                  f"{interval(theirs, digits)}",
                  ratio_line(grid, theirs, ("GRID", methods.label(other)), figure,
                             pa / pb if pa and pb else None)], mode,
-                paper_pair("generalist", other, figure)))
+                paper_pair("generalist", other, figure),
+                {"GRID": grid, methods.label(other): theirs}))
     grid_len = get("generalist", "length", mode)
     paper_demo = paper_figure("ippo", "length")
     if demonstrators is None:
         out.append(Claim("GRID's episodes are longer than the demonstrators'", INCONCLUSIVE,
                          ["the runs have no evaluation rows of their demonstrators"], mode,
-                         f"37.9 vs {paper_demo}"))
+                         f"37.9 vs {paper_demo}", {"GRID": grid_len}))
     else:
         name, who = demonstrators
         demo = get(name, "length", mode)
@@ -201,17 +208,19 @@ def headline_claims(get: Lookup, mode: str, demonstrators: tuple[str, str] | Non
              ratio_line(grid_len, demo, ("GRID", who), "length",
                         (paper_figure("generalist", "length") or 0) / paper_demo
                         if paper_demo else None)], mode,
-            f"{paper_figure('generalist', 'length')} vs the IPPO experts' {paper_demo}"))
+            f"{paper_figure('generalist', 'length')} vs the IPPO experts' {paper_demo}",
+            {"GRID": grid_len, who: demo}))
     ent, oracle = get("generalist", "entropy_bits", mode), get("oracle", "entropy_bits", mode)
     paper_ent = paper_figure("generalist", "entropy_bits")
     out.append(Claim("GRID's lane entropy is near 2 bits", against(ent, ENTROPY_NEAR_2),
                      [f"entropy {interval(ent)} against {ENTROPY_NEAR_2} bits"], mode,
-                     f"{paper_ent} bits"))
+                     f"{paper_ent} bits", {"GRID": ent}))
     out.append(Claim("GRID's lane entropy is at least the oracle's",
                      compare(ent, oracle) if oracle.mean is not None else INCONCLUSIVE,
                      [f"entropy: GRID {interval(ent)}, oracle (PPO on the true general "
                       f"reward, which has no lane term) {interval(oracle)}"], mode,
-                     f"{paper_ent} bits; no oracle in the paper"))
+                     f"{paper_ent} bits; no oracle in the paper",
+                     {"GRID": ent, "oracle": oracle}))
     for base in PAPER_MOST_OCCUPIED:  # the paper names these two
         lane, share = PAPER_MOST_OCCUPIED[base]
         occ = [get(base, f"occupancy_paper_{k}", mode) for k in range(lanes)]
@@ -226,13 +235,14 @@ def headline_claims(get: Lookup, mode: str, demonstrators: tuple[str, str] | Non
             f"{methods.label(base)}'s most-occupied lane is paper lane {lane}", verdict,
             [f"{found}; share per paper lane: "
              + ", ".join(f"{k}: {interval(e, 3)}" for k, e in enumerate(occ))], mode,
-            f"lane {lane}, {100 * share:.1f}% of the steps"))
+            f"lane {lane}, {100 * share:.1f}% of the steps",
+            {f"paper lane {k}": occ[k] for k in sorted(range(lanes), key=lambda k: k != lane)}))
     bc, airl = get("bc", "return", mode), get("airl", "return", mode)
     out.append(Claim("AIRL's return is below BC's", compare(bc, airl),
                      [f"return: BC {interval(bc, 1)}, AIRL {interval(airl, 1)}; length: BC "
                       f"{interval(get('bc', 'length', mode), 1)}, AIRL "
                       f"{interval(get('airl', 'length', mode), 1)}"], mode,
-                     paper_pair("airl", "bc", "return")))
+                     paper_pair("airl", "bc", "return"), {"BC": bc, "AIRL": airl}))
     return out
 
 
@@ -259,7 +269,8 @@ def finetune_claims(get: Lookup, mode: str) -> list[Claim]:
                f"{paper_pair('finetune/grid', n, figure, digits)})"
                for n, e in others.items()], mode,
             ", ".join(f"{methods.label(n)} {paper_figure(n, figure)}"
-                      for n in ("finetune/grid", *FINETUNED))))
+                      for n in ("finetune/grid", *FINETUNED)),
+            {"GRID": grid} | {methods.label(n): e for n, e in others.items()}))
 
     def held(name: str) -> Estimate:
         return get(name, "held_out_abs", mode)
@@ -272,7 +283,8 @@ def finetune_claims(get: Lookup, mode: str) -> list[Claim]:
          f"{interval(held('finetune/bc'), 3)}, Right Specialist {interval(right, 3)}"], mode,
         f"GRID {paper_figure('finetune/grid', 'held_out_abs')}, BC "
         f"{paper_figure('finetune/bc', 'held_out_abs')}, Right "
-        f"{paper_figure('finetune/right', 'held_out_abs')}"))
+        f"{paper_figure('finetune/right', 'held_out_abs')}",
+        {"GRID": held("finetune/grid"), "BC": held("finetune/bc"), "Right Specialist": right}))
     wrong = held("finetune/wrong")
     out.append(Claim(
         "The Wrong Specialist is a better prior than BC and AIRL (held-out lane)",
@@ -281,18 +293,21 @@ def finetune_claims(get: Lookup, mode: str) -> list[Claim]:
          f"{interval(held('finetune/bc'), 3)}, AIRL {interval(held('finetune/airl'), 3)}"],
         mode, f"Wrong {paper_figure('finetune/wrong', 'held_out_abs')}, BC "
               f"{paper_figure('finetune/bc', 'held_out_abs')}, AIRL "
-              f"{paper_figure('finetune/airl', 'held_out_abs')}"))
+              f"{paper_figure('finetune/airl', 'held_out_abs')}",
+        {"Wrong Specialist": wrong, "BC": held("finetune/bc"), "AIRL": held("finetune/airl")}))
     out.append(Claim(
         "The Wrong Specialist is a worse prior than GRID (held-out lane)",
         compare(held("finetune/grid"), wrong),
         [f"held-out lane: GRID {interval(held('finetune/grid'), 3)}, Wrong Specialist "
          f"{interval(wrong, 3)}"], mode, paper_pair("finetune/grid", "finetune/wrong",
-                                                    "held_out_abs", 3)))
+                                                    "held_out_abs", 3),
+        {"GRID": held("finetune/grid"), "Wrong Specialist": wrong}))
     g, r = get("finetune/grid", "return", mode), get("finetune/right", "return", mode)
     out.append(Claim("Generalist pretraining beats the Right Specialist", compare(g, r),
                      [f"return after fine-tuning: GRID {interval(g, 1)}, Right "
                       f"Specialist {interval(r, 1)}"], mode,
-                     paper_pair("finetune/grid", "finetune/right", "return")))
+                     paper_pair("finetune/grid", "finetune/right", "return"),
+                     {"GRID": g, "Right Specialist": r}))
     return out
 
 
