@@ -734,7 +734,9 @@ def command_line(args: argparse.Namespace, plan: bool = False) -> str:
              f"--simulator {args.simulator}", f"--seed {args.seed}",
              f"--axes {','.join(a.name for a in args.axes)}",
              f"--rungs {','.join(map(str, args.rungs))}"]
-    for flag, value in (("--base", args.base), ("--bundles", args.bundles),
+    ladder_dir = None if args.ladder_dir == Path("runs/ladder") else args.ladder_dir
+    for flag, value in (("--base", args.base), ("--ladder-dir", ladder_dir),
+                        ("--bundles", args.bundles),
                         ("--same-lr", args.same_lr), ("--same-beta", args.same_beta)):
         if value is not None:
             parts.append(f"{flag} {value}")
