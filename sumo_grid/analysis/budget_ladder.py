@@ -699,6 +699,10 @@ def climb(ladder: Ladder, all_rungs: bool, log: Callable[[str], None] = print) -
         return launch.current_bundle(base)
 
     base_bundle = launch.current_bundle(base) or run_base()
+    if base_bundle is None:
+        raise LadderError(f"the base run {ladder.base_dir} ran without writing its bundle "
+                          "(its evaluate stage did not run). Fix: leave stages= out of the "
+                          "base overrides")
     if base.get("bundles") and base_bundle.parent != Path(str(base.bundles)):
         base_bundle = publish(ladder.base_dir, Path(str(base.bundles)) / ladder.base_dir.name)
     for name, rungs in ladder.rungs.items():
@@ -716,6 +720,10 @@ def climb(ladder: Ladder, all_rungs: bool, log: Callable[[str], None] = print) -
                     f"{', '.join(stages) or 'nothing'}")
                 launch.run(cfg)
                 found = launch.current_bundle(cfg)
+                if found is None:
+                    raise LadderError(f"rung {name} x{r.multiple} ({r.out}) ran without "
+                                      "writing its bundle (its evaluate stage did not run). "
+                                      "Fix: leave stages= out of the base overrides")
             elif not r.base:
                 log(f"[ladder] {name} x{r.multiple}: done ({found}), not rerun")
             done[r.multiple] = read_rung(r, found, stages)
