@@ -256,20 +256,22 @@ class RungResult:
 def read_rung(rung: Rung, path: Path, rerun: list[str]) -> RungResult:
     """A finished rung through its bundle: its claims in its training simulator, as the
     study report makes them, and the time of the stages it ran."""
-    from sumo_grid.report import crosssim
+    from sumo_grid.report.crosssim import claims_by_simulator
+    from sumo_grid.report.paper_tables import training_budget
+    from sumo_grid.report.runs import load_runs, pooled, team_size
     from sumo_grid.scenario import load_scenario
 
-    runs = crosssim.load_runs([path])
-    frame = crosssim.pooled(runs)
+    runs = load_runs([path])
+    frame = pooled(runs)
     scenario = load_scenario(runs[0].scenario)
-    found, _ = crosssim.claims_by_simulator(runs, frame, scenario, crosssim.team_size(frame))
+    found, _ = claims_by_simulator(runs, frame, scenario, team_size(frame))
     run = runs[0]
     ran = [s for s in rerun if s in run.timings]
     wall = sum(run.timings[s] for s in ran) if ran else float("nan")
     cpu = sum(run.cpu[s] for s in ran) if ran and all(s in run.cpu for s in ran) \
         else float("nan")
     return RungResult(rung, found.get(run.simulator, []), rerun, wall, cpu,
-                      crosssim.training_budget(run))
+                      training_budget(run))
 
 
 def verdicts(claims: list[Claim]) -> dict[tuple[str, str], str]:
