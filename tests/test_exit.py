@@ -12,6 +12,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+import traces
 
 import sumo_grid
 from sumo_grid.envs.common import Action
@@ -49,18 +50,8 @@ def named(env, info: dict) -> dict:
 
 def drive(scenario, sim: str, actions: list[int], **overrides) -> list[dict]:
     """agent_0's info after each action (IDLE once the sequence is used up, to the end)."""
-    env = sumo_grid.make_env(scenario, sim, seed=0, **{"density": 0, **overrides})
-    try:
-        env.reset(seed=0)
-        out = []
-        for t in range(env.scenario.timing.max_steps):
-            if "agent_0" not in env.agents:
-                break
-            action = actions[t] if t < len(actions) else K
-            out.append(named(env, env.step({"agent_0": int(action)})[4]["agent_0"]))
-        return out
-    finally:
-        env.close()
+    return traces.drive(scenario, sim, actions,
+                        lambda env, step: named(env, step[4]["agent_0"]), **overrides)
 
 
 def both(scenario, actions, **overrides) -> dict[str, list[dict]]:

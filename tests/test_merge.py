@@ -13,6 +13,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+import traces
 
 import sumo_grid
 from sumo_grid.envs.common import Action
@@ -40,23 +41,15 @@ def pinned(scenario, lane: int, x: float, prefer: int = 1):
 def drive(scenario, sim: str, actions: list[int]) -> list[tuple]:
     """(lane, lane range, lane component, terminated) of agent_0 after each action (IDLE
     once the sequence is used up), until its episode ends."""
-    env = sumo_grid.make_env(scenario, sim, seed=0, density=0)
-    try:
-        env.reset(seed=0)
-        out = []
-        for t in range(env.scenario.timing.max_steps):
-            if "agent_0" not in env.agents:
-                break
-            action = actions[t] if t < len(actions) else K
-            _, _, term, _, info = env.step({"agent_0": int(action)})
-            info = info["agent_0"]
-            alive = "agent_0" in env.agents
-            out.append((info["lane"], env.vehicle_state("agent_0").lane_range if alive
-                        else None, info["rc_lane_preference"],
-                        term["agent_0"]))
-        return out
-    finally:
-        env.close()
+
+    def read(env, step):
+        _, _, term, _, info = step
+        info = info["agent_0"]
+        alive = "agent_0" in env.agents
+        return (info["lane"], env.vehicle_state("agent_0").lane_range if alive else None,
+                info["rc_lane_preference"], term["agent_0"])
+
+    return traces.drive(scenario, sim, actions, read)
 
 
 def test_merge_network_numbers_the_approachs_lanes():
