@@ -52,12 +52,25 @@ def test_rollout_stage_smoke(tmp_path):
     (["record.demonstrators=humans"], "record.demonstrators=humans: not a population. Fix:"),
     (["record.demonstrators=drivers", "record.epsilons=[2]"], "each in [0, 1]"),
 ])
-def test_bad_command_line_is_one_line(tmp_path, args, fragment):
-    proc = run_cli(*args, f"out={tmp_path}")
-    assert proc.returncode != 0
-    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1 and fragment in lines[0], proc.stderr
-    assert "Traceback" not in proc.stderr
+def test_bad_command_line_is_one_line(tmp_path, capsys, args, fragment):
+    """``main``, the function the console script calls, in this process: an interpreter
+    start per case would cost seconds each; the next test runs one case as a command."""
+    from sumo_grid.run import main
+
+    assert main([*args, f"out={tmp_path}"]) == 2
+    assert_one_line(capsys.readouterr().err, fragment)
+
+
+def test_a_bad_command_line_in_a_shell_is_one_line(tmp_path):
+    proc = run_cli("scenario=nope", f"out={tmp_path}")
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "no scenario named 'nope'")
+
+
+def assert_one_line(stderr: str, fragment: str) -> None:
+    lines = [ln for ln in stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and fragment in lines[0], stderr
+    assert "Traceback" not in stderr
 
 
 def test_compose_typed_and_budgets():

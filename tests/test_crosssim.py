@@ -115,6 +115,11 @@ def test_bad_run_directory_is_one_error_line(tmp_path):
     assert len(lines) == 1 and lines[0].startswith("error:") and "run.json" in lines[0]
 
 
+# The twin-trained tiny study (``tiny_run_highway``) and a report over both runs: about four
+# minutes on 2 loaded cores. The default suite keeps the parts at less cost: the SUMO run's
+# matrix cells into the twin (test_report_from_one_run), a third simulator's rows
+# (test_study_methods), IPPO trained in the twin (test_ippo::test_highway_twin_smoke).
+@pytest.mark.expensive
 def test_transfer_matrix_on_a_sumo_and_a_highway_run(tiny_run, tiny_run_highway, tmp_path):
     runs = [load_run(tiny_run[0]), load_run(tiny_run_highway[0])]
     frame = pooled(runs)

@@ -3,7 +3,8 @@
 
 Ray's absence is simulated with ``sys.modules["ray"] = None`` (``import ray`` then fails
 as it does where Ray is not installed), so these tests hold in an environment that has
-the ``ray`` extra as well."""
+the ``ray`` extra as well. Only the import check needs a fresh interpreter; the refusals
+call ``main`` (the console script's function) in this process."""
 
 from __future__ import annotations
 
@@ -14,8 +15,6 @@ import pytest
 
 from sumo_grid.envs.pool import EnvPool, EnvSpec
 from sumo_grid.executor import Executor, ExecutorError
-
-WITHOUT_RAY = "import sys; sys.modules['ray'] = None; "
 
 
 def python(code: str) -> subprocess.CompletedProcess:
@@ -36,23 +35,28 @@ def test_importing_sumo_grid_does_not_import_ray():
     ["executor=ray", "stages=[rollout]"],
     ["-m", "seed=0,1", "executor=ray", "stages=[rollout]"],  # a sweep: before any run
 ])
-def test_executor_ray_without_ray_is_one_line_naming_the_remedy(tmp_path, args):
+def test_executor_ray_without_ray_is_one_line_naming_the_remedy(tmp_path, args, capsys,
+                                                                monkeypatch):
+    from sumo_grid.run import main
+
+    monkeypatch.setitem(sys.modules, "ray", None)
     out = tmp_path / "run"
-    proc = python(WITHOUT_RAY + "from sumo_grid.run import main; "
-                  f"sys.exit(main({[*args, 'budget=tiny', f'out={out}']!r}))")
-    assert proc.returncode == 2
-    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert main([*args, "budget=tiny", f"out={out}"]) == 2
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "Traceback" not in err, err
     assert lines[0].startswith("error: executor=ray needs Ray")
     assert 'pip install "sumo_grid[ray]"' in lines[0]
     assert not out.exists()  # refused before any work
 
 
-def test_an_unknown_executor_is_one_line(tmp_path):
-    proc = python("import sys; from sumo_grid.run import main; "
-                  f"sys.exit(main(['executor=dask', 'out={tmp_path / 'run'}']))")
-    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
-    assert proc.returncode == 2 and len(lines) == 1, proc.stderr
+def test_an_unknown_executor_is_one_line(tmp_path, capsys):
+    from sumo_grid.run import main
+
+    assert main(["executor=dask", f"out={tmp_path / 'run'}"]) == 2
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1, err
     assert lines[0] == "error: executor=dask: use one of local, ray"
 
 

@@ -6,7 +6,8 @@ exit, one ``error:`` line naming the file and the remedy, or the refusal, or the
 taken over) and, once the remedy is followed, results identical to the uninterrupted run.
 
 Cost in the default suite: about ten CLI runs that mostly skip finished stages, the reruns
-of finetune, evaluate (twice), record and grid; ``expensive`` kills every stage in turn.
+of evaluate, record and grid; ``expensive`` adds the remedy of the policy that does not load
+(finetune and evaluate again) and kills every stage in turn.
 """
 
 from __future__ import annotations
@@ -88,7 +89,13 @@ def flip_bytes(path, n: int = 64) -> None:
     path.write_bytes(bytes(data))
 
 
-def test_a_policy_that_does_not_load_fails_evaluate_and_the_remedy_restores_it(run_copy):
+# The remedy reruns finetune and evaluate (a minute and a half on 2 loaded cores): kept to
+# ``expensive``; the default suite sees a remedy restore identical results in the corrupt
+# shard's test (record, grid) and the kill during evaluate's.
+@pytest.mark.parametrize("remedy", [False, pytest.param(True, marks=pytest.mark.expensive)],
+                         ids=["error", "remedy"])
+def test_a_policy_that_does_not_load_fails_evaluate_and_the_remedy_restores_it(run_copy,
+                                                                                remedy):
     run, original = run_copy
     shutil.rmtree(run / "evaluate")
     meta = run / "finetune" / "grid" / "policy" / "policy.json"
@@ -98,6 +105,8 @@ def test_a_policy_that_does_not_load_fails_evaluate_and_the_remedy_restores_it(r
     assert line.endswith(f"Fix: delete the folder {run / 'finetune'} and rerun the same "
                          "command: stage finetune runs again and rewrites it")
     assert finished_print(RunLayout(run), "evaluate") is None  # not fingerprinted as done
+    if not remedy:
+        return
     shutil.rmtree(run / "finetune")  # the remedy
     proc = cli(run)
     assert proc.returncode == 0, proc.stderr[-3000:]

@@ -3,11 +3,11 @@
 run's own number of controlled vehicles, and the paper's columns (which describe 4lane
 with 3 vehicles) are left out.
 
-What each scenario adds: ``dense`` a team of 6 on 3 lanes (default suite, about a
-minute and a half on 2 loaded cores); ``merge`` an on-ramp whose lane ends, 4 agents, two
-of them on the ramp (default suite); ``exit`` a network with a choice of route and 4
-agents; ``crowd12`` 12 vehicles sharing learners by preference group (learners.json).
-The last two are ``expensive``: the same code path, a longer run."""
+What each scenario adds: ``merge`` an on-ramp whose lane ends, 4 agents, two of them on
+the ramp (default suite, about two minutes on 2 loaded cores); ``dense`` a team of 6 on 3
+lanes; ``exit`` a network with a choice of route and 4 agents; ``crowd12`` 12 vehicles
+sharing learners by preference group (learners.json). The last three are ``expensive``:
+the same code path (a team other than 3) as ``merge``'s, a longer run."""
 
 from __future__ import annotations
 
@@ -21,8 +21,8 @@ TABLES = ("table1_sumo", "lanes_sumo", "finetune_sumo", "transfer")
 
 
 @pytest.mark.parametrize("name", [
-    "dense",
     "merge",
+    pytest.param("dense", marks=pytest.mark.expensive),
     pytest.param("exit", marks=pytest.mark.expensive),
     pytest.param("crowd12", marks=pytest.mark.expensive),
 ])

@@ -1,5 +1,6 @@
 """``python -m sumo_grid.run scenario=4lane budget=tiny``: the ippo and record stages in a
-real subprocess, their artefacts, caching, and identical recordings from the same seed."""
+real subprocess, their artefacts (the session's tiny study's), caching, and identical
+recordings from the same seed."""
 
 from __future__ import annotations
 
@@ -28,11 +29,10 @@ def shard_hashes(out):
             for f in sorted((out / "record" / "shards").glob("*.parquet"))}
 
 
-def test_ippo_and_record_stages(tmp_path):
-    out = tmp_path / "run"
-    args = ("scenario=4lane", "budget=tiny", "stages=[ippo,record]", "progress=false")
-    proc = run_cli(*args, f"out={out}")
-    assert proc.returncode == 0, proc.stderr
+def test_ippo_and_record_stages(tiny_run, tmp_path):
+    """The ippo and record stages of the session's tiny study (``tiny_run``, read only),
+    then the two stages alone by the same configuration in another folder."""
+    out, _ = tiny_run
     ippo = json.loads((out / "ippo" / "metrics.json").read_text())
     assert ippo["training"]["updates"] == 2 and ippo["training"]["checkpoints"] == [0, 1, 2]
     assert set(ippo["evaluation"]) == {"ippo", "random", "idle"}
@@ -63,12 +63,15 @@ def test_ippo_and_record_stages(tmp_path):
     assert len(pd.read_parquet(out / "record" / "shards")) == len(frame)
     manifest = json.loads((out / "record" / "manifest.json").read_text())
     assert manifest["complete"] and manifest["rows"] == len(frame)
-    # Cached on a rerun; the same seed and budget elsewhere gives byte-identical shards.
-    again = run_cli(*args, f"out={out}")
-    assert again.returncode == 0 and "up to date" in again.stdout
+    # The same seed and budget elsewhere gives byte-identical shards; cached on a rerun.
+    args = ("scenario=4lane", "simulator=sumo", "budget=tiny", "stages=[ippo,record]",
+            "progress=false")
     twin = tmp_path / "twin"
-    assert run_cli(*args, f"out={twin}").returncode == 0
+    proc = run_cli(*args, f"out={twin}")
+    assert proc.returncode == 0, proc.stderr
     assert shard_hashes(out) == shard_hashes(twin) != {}
+    again = run_cli(*args, f"out={twin}")
+    assert again.returncode == 0 and "up to date" in again.stdout
 
 
 def test_budgets_compose():

@@ -301,11 +301,18 @@ def test_entity_is_never_expanded(tmp_path):
 
 @pytest.mark.parametrize("name", ["entity_bomb", "lane_out_of_range", "missing_network_file",
                                   "route_file_depart_lane_beyond_road"])
-def test_cli_prints_one_line_and_fails(tmp_path, name):
+def test_cli_prints_one_line_and_fails(tmp_path, capsys, name):
+    """The entity bomb as a command (a subprocess with a timeout, should the parser expand
+    it); the others through ``main``, the console script's function, in this process."""
+    from sumo_grid.run import main
+
     path = materialise(tmp_path, name)
-    proc = subprocess.run(
-        [sys.executable, "-m", "sumo_grid.run", f"scenario={path}", f"out={tmp_path / 'run'}"],
-        capture_output=True, text=True, timeout=120, check=False)
+    args = [f"scenario={path}", f"out={tmp_path / 'run'}"]
+    if name == "entity_bomb":
+        proc = subprocess.run([sys.executable, "-m", "sumo_grid.run", *args],
+                              capture_output=True, text=True, timeout=120, check=False)
+    else:
+        proc = subprocess.CompletedProcess(args, main(args), *capsys.readouterr())
     assert proc.returncode == 2
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1, proc.stderr
