@@ -89,7 +89,7 @@ def flip_bytes(path, n: int = 64) -> None:
     path.write_bytes(bytes(data))
 
 
-# The remedy reruns finetune and evaluate (a minute and a half on 2 loaded cores): kept to
+# The remedy reruns finetune and evaluate (most of the 90 s on 2 loaded cores): kept to
 # ``expensive``; the default suite sees a remedy restore identical results in the corrupt
 # shard's test (record, grid) and the kill during evaluate's.
 @pytest.mark.parametrize("remedy", [False, pytest.param(True, marks=pytest.mark.expensive)],
