@@ -30,6 +30,7 @@ again where the run's stages changed since), so the report has one way in.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import shutil
 from pathlib import Path
@@ -93,8 +94,6 @@ def run_digest(run_dir: str | Path) -> str:
     from, as one sha256: the run's config and scenario (``run.json`` less its start time
     and provenance) and every stage's ``fingerprint`` and ``timing.json`` (a stage that
     ran again has a new timing). A bundle whose manifest holds another is stale."""
-    import hashlib
-
     run_dir = Path(run_dir)
     layout = RunLayout(run_dir)
     files = [*sorted(run_dir.glob("*/fingerprint")), *layout.timings()]
