@@ -27,11 +27,12 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import pandas as pd
+from sumo_grid.rollout.modes import MODES
 
-from sumo_grid.rollout.evaluation import MODES
+if TYPE_CHECKING:  # imported where the tables are built: the CLI's error line imports
+    import pandas as pd  # this module for ``CommandError``
 
 FIGURES = (("return", 1), ("length", 1), ("crash_rate", 2), ("mean_speed", 1))
 """The per vehicle-episode figures of the table, with their digits."""
@@ -200,10 +201,12 @@ def _close(pool: Any) -> None:
 def evaluate(req: Request) -> pd.DataFrame:
     """Every team in every simulator and mode: the vehicle-episodes, with ``team``,
     ``mode`` and ``simulator`` columns."""
+    import pandas as pd
     from tqdm import tqdm
 
     from sumo_grid.data.schema import EPISODE_KEYS
-    from sumo_grid.rollout.evaluation import evaluate_teams, is_greedy
+    from sumo_grid.rollout.evaluation import evaluate_teams
+    from sumo_grid.rollout.modes import is_greedy
 
     total = len(req.simulators) * len(req.modes) * len(req.teams) * len(req.seeds)
     frames = []
@@ -242,6 +245,8 @@ def summaries(episodes: pd.DataFrame, scenario: Any) -> dict[str, Any]:
 
 def agent_table(summary: dict[str, Any], lanes: int) -> tuple[pd.DataFrame, pd.DataFrame]:
     """(display, numbers): one row per team, mode, simulator and agent."""
+    import pandas as pd
+
     from sumo_grid.rollout.metrics import format_figure, format_pm
 
     rows, numbers = [], []
@@ -274,6 +279,8 @@ def transfer_table(episodes: pd.DataFrame, simulators: list[str]
     """(display, numbers): per team and mode, each simulator's mean return over the first
     simulator's, with a paired bootstrap interval over the seeds (an episode's return is
     the mean over its vehicles)."""
+    import pandas as pd
+
     from sumo_grid.report.statistics import ratio_across
 
     home = simulators[0]
@@ -315,7 +322,7 @@ def worst_episodes(episodes: pd.DataFrame) -> dict[str, dict[str, Any]]:
 def film(req: Request, worst: dict[str, dict[str, Any]]) -> dict[str, str]:
     """``worst_<simulator>.gif`` of each simulator's worst episode; file names."""
     from sumo_grid.envs import make_env
-    from sumo_grid.rollout.evaluation import is_greedy
+    from sumo_grid.rollout.modes import is_greedy
     from sumo_grid.rollout.video import record_video
 
     written = {}

@@ -97,16 +97,17 @@ def hydra_error_line(err: BaseException, overrides: tuple[str, ...] = ()) -> str
 
 def check(cfg: DictConfig) -> Any:
     """Refuse a config that cannot run (stages, simulator, executor, scenario) before any
-    work starts; return its scenario."""
-    import sumo_grid.stages  # noqa: F401  (registers the stages)
+    work starts; return its scenario. Imports only what the checks read: a refused config
+    costs no torch, pandas or scipy (the stages import them when they run)."""
     from sumo_grid.envs import SIMULATORS
     from sumo_grid.executor import from_config
-    from sumo_grid.pipeline import select
-    from sumo_grid.rollout.evaluation import eval_modes
+    from sumo_grid.pipeline import check_names
+    from sumo_grid.rollout.modes import eval_modes
     from sumo_grid.scenario import load_scenario
+    from sumo_grid.study.layout import STAGE_ORDER
 
-    try:
-        select(list(cfg.stages))
+    try:  # the layout's stage names, which are the registered stages' (sumo_grid.stages)
+        check_names(list(cfg.stages), STAGE_ORDER)
     except KeyError as err:
         raise UsageError(err.args[0]) from None
     if cfg.simulator not in SIMULATORS:

@@ -22,7 +22,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -125,12 +125,18 @@ def fingerprint(cfg: DictConfig, st: Stage, upstream: dict[str, str]) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-def select(names: list[str]) -> list[Stage]:
-    """The stages to run, in pipeline order; raise ``KeyError`` naming the valid ones."""
-    unknown = [n for n in names if n not in STAGES]
+def check_names(names: list[str], valid: Iterable[str]) -> None:
+    """Raise ``KeyError`` naming the ``valid`` stages when one of ``names`` is not one."""
+    valid = list(valid)
+    unknown = [n for n in names if n not in valid]
     if unknown:
         raise KeyError(f"unknown stage(s) {', '.join(unknown)}; valid stages: "
-                       f"{', '.join(STAGES)}")
+                       f"{', '.join(valid)}")
+
+
+def select(names: list[str]) -> list[Stage]:
+    """The stages to run, in pipeline order; raise ``KeyError`` naming the valid ones."""
+    check_names(names, STAGES)
     return [s for n, s in STAGES.items() if not names or n in names]
 
 

@@ -106,6 +106,32 @@ def test_pipeline_order_is_explicit():
     assert list(STAGES) == order  # a refused order changes nothing
 
 
+def test_check_names_the_registered_stages_without_importing_them():
+    """``check`` validates stage names against the run layout's list (so a refused config
+    imports no stage): that list must be the registered stages, in their order."""
+    import sumo_grid.stages  # noqa: F401
+    from sumo_grid.pipeline import STAGES
+    from sumo_grid.study.layout import STAGE_ORDER
+
+    assert list(STAGE_ORDER) == list(STAGES)
+
+
+def test_refused_config_imports_no_heavy_library():
+    """A config refused by the check (here: no such scenario) exits before torch, pandas,
+    scipy or the stages are imported (a fresh interpreter: this one has them loaded)."""
+    probe = ("import sys\n"
+             "from sumo_grid.run import main\n"
+             "assert main(['scenario=nope']) == 2\n"
+             "heavy = ('torch', 'pandas', 'scipy', 'highway_env', 'libsumo', 'ray', "
+             "'matplotlib', 'sumo_grid.stages')\n"
+             "print(sorted(m for m in heavy if m in sys.modules))\n")
+    proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert "no scenario named 'nope'" in proc.stderr
+    assert proc.stdout.strip() == "[]"
+
+
 def test_help_lists_groups_stages_and_every_key_with_its_docstring(capsys):
     from sumo_grid.conf.reference import keys
     from sumo_grid.conf.schema import RunConfig

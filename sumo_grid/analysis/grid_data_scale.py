@@ -109,13 +109,13 @@ def generalist_figures(cfg: Any, layout: RunLayout) -> dict[str, dict[str, float
     from sumo_grid.policies.folder import load_policy
     from sumo_grid.rl import training
     from sumo_grid.rollout.evaluation import (
-        MODES,
         env_spec,
         eval_duration,
         eval_seeds,
         evaluate_teams,
         team_of,
     )
+    from sumo_grid.rollout.modes import MODES
 
     policy = load_policy(layout.policy("generalist"))
     out = {}

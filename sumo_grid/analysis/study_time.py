@@ -54,7 +54,7 @@ def stage_work(cfg: Any, n_envs: int | None = None) -> dict[str, Work]:
     env processes (default: as the stages resolve ``ippo.n_envs`` on this machine)."""
     from sumo_grid.rl import training
     from sumo_grid.rl.ppo_settings import env_steps, ppo_settings
-    from sumo_grid.rollout.evaluation import eval_modes
+    from sumo_grid.rollout.modes import eval_modes
 
     envs = int(n_envs) if n_envs else training.n_processes(cfg.ippo.n_envs)
 

@@ -25,9 +25,12 @@ moves a fitted map to another range exactly::
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
+
+if TYPE_CHECKING:  # the tensors come from the caller: the reward ranges need no torch
+    import torch
 
 REWARD_RANGES: dict[str, tuple[float, float]] = {"paper": (-1.0, 1.0), "survival": (0.0, 1.0)}
 """``grid.reward_range``'s values and the interval each maps a general reward onto."""
@@ -95,10 +98,12 @@ class Rescaling:
     def apply(self, R_g: torch.Tensor) -> torch.Tensor:
         """The rescaled, clipped general reward."""
         bottom, top = self.bounds
-        return torch.clamp(R_g * self.scale + self.offset, bottom, top)
+        return (R_g * self.scale + self.offset).clamp(bottom, top)
 
     def apply_numpy(self, R_g: np.ndarray) -> np.ndarray:
         """``apply`` on a NumPy array (float64 in, float64 out)."""
+        import torch  # here, not at the top: the command line's check reads this module
+
         return self.apply(torch.from_numpy(np.asarray(R_g, dtype=np.float64))).numpy()
 
     def to_dict(self) -> dict:

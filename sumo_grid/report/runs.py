@@ -159,7 +159,7 @@ def home(frame: pd.DataFrame, sim: str, vehicles: int) -> pd.DataFrame:
 
 def modes_in(frame: pd.DataFrame) -> list[str]:
     """The evaluation modes of a frame, greedy first."""
-    from sumo_grid.rollout.evaluation import MODES
+    from sumo_grid.rollout.modes import MODES
 
     seen = set(frame["mode"]) if "mode" in frame else set()
     return [m for m in MODES if m in seen] + sorted(seen - set(MODES))

@@ -28,7 +28,8 @@ from sumo_grid.executor import Executor
 from sumo_grid.policies import Policy, builtin_team
 from sumo_grid.rollout import metrics
 from sumo_grid.rollout.catalogue import PolicyEntry
-from sumo_grid.rollout.evaluation import MODES, is_greedy, team_of, team_rows
+from sumo_grid.rollout.evaluation import team_of, team_rows
+from sumo_grid.rollout.modes import MODES, is_greedy
 
 ID_COLUMNS: tuple[str, ...] = ("policy", "method", "kind", "trained_in", "simulator", "mode",
                                "seed",
@@ -59,7 +60,7 @@ class Plan:
     executor: Executor = field(default_factory=Executor)
     """Where the environment workers that run the seeds live (it changes no result)."""
     modes: list[str] = field(default_factory=lambda: list(MODES))
-    """Evaluation modes (``evaluation.MODES``): each learned policy in each."""
+    """Evaluation modes (``modes.MODES``): each learned policy in each."""
     single_vehicle: bool = True
     progress: bool = True
 

@@ -21,6 +21,7 @@ from sumo_grid.envs.pool import EnvSpec
 from sumo_grid.envs.registry import get_simulator
 from sumo_grid.policies import Policy
 from sumo_grid.rollout import metrics
+from sumo_grid.rollout.modes import eval_deterministic
 from sumo_grid.rollout.runner import run_episodes
 from sumo_grid.seeding import evaluation_seeds
 
@@ -61,35 +62,6 @@ def eval_seeds(cfg: Any) -> list[int]:
 def eval_duration(cfg: Any) -> float | None:
     """Evaluation episode length override (``evaluate.duration``; None: the scenario's)."""
     return OmegaConf.select(cfg, "evaluate.duration", default=None)
-
-
-MODES: tuple[str, ...] = ("greedy", "sampled")
-"""Evaluation modes: ``greedy`` takes each learned policy's most likely action (argmax),
-``sampled`` draws it from the policy's distribution."""
-
-
-def eval_modes(cfg: Any) -> list[str]:
-    """The evaluate stage's modes (``evaluate.modes``, default both), in ``MODES`` order;
-    ``ValueError`` naming the remedy for an empty list, an unknown or a repeated mode."""
-    modes = OmegaConf.select(cfg, "evaluate.modes", default=None)
-    modes = list(MODES) if modes is None else [str(m) for m in modes]
-    unknown = [m for m in modes if m not in MODES]
-    if not modes or unknown or len(set(modes)) != len(modes):
-        got = ", ".join(modes) or "none"
-        raise ValueError(f"evaluate.modes=[{got}]: name each of {', '.join(MODES)} at most "
-                         f"once, at least one. Fix: evaluate.modes=[{','.join(MODES)}]")
-    return [m for m in MODES if m in modes]
-
-
-def is_greedy(mode: str) -> bool:
-    """Whether ``mode`` takes the most likely action (the runner's ``deterministic``)."""
-    return mode == "greedy"
-
-
-def eval_deterministic(cfg: Any) -> bool:
-    """The stages' own evaluations (curves, checks): sampled unless ``evaluate.modes``
-    leaves ``sampled`` out (then greedy)."""
-    return "sampled" not in eval_modes(cfg)
 
 
 def team_episodes(pool: Any, team: dict[str, Policy], seeds: Sequence[int], *,

@@ -16,7 +16,8 @@ from sumo_grid.report.tables import headline_table
 from sumo_grid.rl import training
 from sumo_grid.rollout import both_simulators
 from sumo_grid.rollout.catalogue import discover
-from sumo_grid.rollout.evaluation import env_overrides, eval_modes
+from sumo_grid.rollout.evaluation import env_overrides
+from sumo_grid.rollout.modes import eval_modes
 from sumo_grid.scenario import load_scenario
 from sumo_grid.seeding import evaluation_seeds
 from sumo_grid.stages import demonstrators

@@ -41,7 +41,6 @@ from sumo_grid.rl.trajectory import RolloutBatch
 from sumo_grid.rollout import SB3Policy, builtin_team, metrics
 from sumo_grid.rollout.evaluation import (
     env_spec,
-    eval_deterministic,
     eval_duration,
     eval_seeds,
     evaluate_run,
@@ -49,6 +48,7 @@ from sumo_grid.rollout.evaluation import (
     team_episodes,
     team_of,
 )
+from sumo_grid.rollout.modes import eval_deterministic
 from sumo_grid.seeding import evaluation_seeds
 from sumo_grid.stages.demonstrators import ippo_off
 from sumo_grid.study.layout import RunLayout
