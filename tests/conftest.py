@@ -84,7 +84,7 @@ def tiny_run_highway(tmp_path_factory):
 @pytest.fixture(scope="session")
 def tiny_drivers_run(tmp_path_factory):
     """The tiny study in SUMO recorded from the rule-based drivers at two epsilon levels
-    (no IPPO: about two thirds of ``tiny_run``'s time)."""
+    (no IPPO: the ippo stage is off, the rule-based drivers are the demonstrators)."""
     return _tiny_run(tmp_path_factory, "sumo", "record.demonstrators=drivers",
                      "record.epsilons=[1.0,0.0]")
 

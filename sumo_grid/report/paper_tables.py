@@ -31,7 +31,7 @@ def vehicles_text(n: int) -> str:
 def paper_note(scenario, vehicles: int) -> str:
     """Where the paper's columns come from, or why there are none."""
     if paper_columns(scenario, vehicles):
-        return "; paper: highway-env"
+        return f"; paper: {methods.PAPER_SIMULATOR}"
     return (f"; no paper columns: the paper describes {methods.PAPER_SCENARIO} with "
             f"{methods.PAPER_VEHICLES} vehicles")
 

@@ -37,6 +37,9 @@ PAPER_SCENARIO = "4lane_paper"
 lanes): its columns appear only in reports of this scenario."""
 PAPER_VEHICLES = 3
 """Controlled vehicles in the paper's evaluation."""
+PAPER_SIMULATOR = "highway-env"
+"""The simulator of the paper's experiments (the GRID paper, arXiv:2606.18537: its
+figures are highway-env's), named beside its columns in every report."""
 
 
 @dataclass(frozen=True)
