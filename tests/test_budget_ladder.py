@@ -201,3 +201,140 @@ def test_the_plan_runs_nothing_and_names_each_rungs_stages(tiny_drivers_run, tmp
     assert minutes["generalist"][1] == "CPU"
     measured = timing(base, "generalist")["cpu_s"] / 60
     assert minutes["generalist"][0] == pytest.approx(4 * measured)
+
+
+class CountingRelabel:
+    """The identity relabelling with resumable counters, as the generalists' hooks
+    (``rl.general_reward_hook``) count their calls into the stage's metrics."""
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def __call__(self, learner, batch):
+        self.calls += 1
+        return batch.rewards
+
+    def state_dict(self):
+        return {"calls": self.calls}
+
+    def load_state_dict(self, state):
+        self.calls = int(state["calls"])
+
+
+@pytest.mark.parametrize("overlap", [False, True], ids=["lockstep", "overlap"])
+def test_a_continued_generalist_rung_equals_one_trained_from_scratch(tmp_path, overlap):
+    """The generalist axis' rung x2 continued from x1's training state
+    (``continue_training``) ends with the same weights, checkpoints and counters as x2
+    trained from scratch, on the tiny budget's PPO settings in real SUMO. The trainings
+    are ``rl.training.train``'s, as the stage calls it, on the environment's reward (the
+    stage's GRID reward needs a fitted model; the relabelling is orthogonal to what is
+    tested); the lower rung's stage is marked finished by hand."""
+    import torch
+
+    from sumo_grid.envs.pool import EnvPool, EnvSpec
+    from sumo_grid.policies.folder import load_policy
+    from sumo_grid.policies.team import LearnerMap
+    from sumo_grid.rl import checkpoint as ckpt
+    from sumo_grid.rl import training
+    from sumo_grid.stages.generalist import LEARNER, training_settings
+    from sumo_grid.study.layout import RunLayout
+
+    extra = [f"ippo.overlap={str(overlap).lower()}"]
+    low, high, scratch = (RunLayout(tmp_path / n) for n in ("low", "high", "scratch"))
+    cfgs = {low: compose([*TINY, *extra, f"out={low.root}"]),
+            high: compose([*TINY, *extra, f"out={high.root}", "generalist.ppo.updates=4"])}
+    cfgs[scratch] = cfgs[high]
+    assert training_settings(cfgs[low]).updates == 2
+
+    def train(layout: RunLayout) -> tuple[dict, CountingRelabel, list[str]]:
+        hook, logs = CountingRelabel(), []
+        ppo = training_settings(cfgs[layout])
+        out = training.train(ppo, pool, layout.training("generalist"), seed=0, key="k",
+                             learners=LearnerMap.shared(list(pool.possible_agents), LEARNER),
+                             relabel=hook, trainer="generalist", progress=False,
+                             log=logs.append, policy_dirs={LEARNER: layout.policy("generalist")})
+        return out, hook, logs
+
+    with EnvPool(EnvSpec("4lane", "sumo", {"duration": 5}), 2) as pool:
+        train(low)
+        assert not bl.continue_training(low.root, cfgs[high])  # the stage is not finished
+        (low.stage("generalist") / "metrics.json").write_text("{}")
+        low.fingerprint("generalist").write_text("lower rung\n")
+        assert bl.continue_training(low.root, cfgs[high])
+        # The lower rung's final checkpoint is one a 4-update training does not keep.
+        assert ckpt.saved_updates(high.training("generalist") / "checkpoints") == []
+        continued, continued_hook, logs = train(high)
+        fresh, fresh_hook, _ = train(scratch)
+    assert any("resuming after update 2 of 4" in m for m in logs)
+    assert continued["updates"] == fresh["updates"] == 4
+    assert continued["env_steps"] == fresh["env_steps"]
+    assert continued["checkpoints"] == fresh["checkpoints"] == [4]
+    assert continued_hook.calls == fresh_hook.calls == 4
+    a = load_policy(high.policy("generalist")).module.state_dict()
+    b = load_policy(scratch.policy("generalist")).module.state_dict()
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    columns = ["update", "env_steps"]
+    assert (pd.read_csv(high.training("generalist") / "updates.csv")[columns]
+            .equals(pd.read_csv(scratch.training("generalist") / "updates.csv")[columns]))
+    # A rung that has a generalist folder of its own keeps it.
+    assert not bl.continue_training(low.root, cfgs[high])
+
+
+def test_a_continued_rung_is_projected_at_the_cost_of_its_extra_updates(tmp_path):
+    """The plan's cost of a generalist rung counts the generalist stage's updates beyond
+    the rung below's (it continues those trainings); other axes' rungs cost whole."""
+    args = bl.parser().parse_intermixed_args(
+        ["--scenario", "4lane", "--base", str(tmp_path / "base"), "--ladder-dir",
+         str(tmp_path / "l"), "--out", str(tmp_path / "plan.md"), *TINY[3:]])
+    args.axes, args.rungs = bl.parse_axes("generalist,finetune"), [1, 4, 16]
+    ladder = bl.build(args)
+
+    def minutes(cfg):  # a stage's minutes: one per PPO update of the stage
+        return {"generalist": (float(cfg.generalist.ppo.updates), "CPU"),
+                "finetune": (float(cfg.finetune.ppo.updates), "CPU"), "evaluate": (1.0, "CPU")}
+
+    table = bl.cost_table(ladder, minutes).set_index(["axis", "rung"])["projected (min)"]
+    # tiny: generalist.ppo.updates 2 and finetune.ppo.updates 2 at x1
+    assert table[("generalist", "x4")] == str((8 - 2) + 2 + 1)
+    assert table[("generalist", "x16")] == str((32 - 8) + 2 + 1)
+    assert table[("finetune", "x4")] == str(8 + 1)
+    assert table[("finetune", "x16")] == str(32 + 1)
+
+
+@pytest.mark.expensive
+def test_the_generalist_axis_continues_the_rung_below_to_the_same_weights(
+        tiny_drivers_run, tmp_path, capsys):
+    """On the tiny drivers' run: the generalist axis' rung x2 continues the base's
+    generalist trainings (its GRID reward and controls included) and ends with the
+    weights of the same rung's generalist stage trained from scratch."""
+    import torch
+
+    from sumo_grid import launch
+    from sumo_grid.policies.folder import load_policy
+    from sumo_grid.stages.generalist import generalists
+    from sumo_grid.study.layout import RunLayout
+
+    base, _ = tiny_drivers_run
+    argv, ladder_dir, _ = climb(base, tmp_path, "generalist")
+    assert bl.main(argv) == 0, capsys.readouterr().err
+    assert "the generalist trainings from x1 to continue" in capsys.readouterr().out
+    rung = RunLayout(ladder_dir / f"{base.name}-generalist-x2")
+    scratch = compose([*TINY, "generalist.ppo.updates=4", f"out={tmp_path / 'scratch'}",
+                       "stages=[generalist]", "progress=false"])
+    assert "generalist" not in bl.seed_from_base(base, scratch)
+    launch.run(scratch)
+    fresh = RunLayout(tmp_path / "scratch")
+    continued, scratch_metrics = (json.loads(r.metrics("generalist").read_text())
+                                  for r in (rung, fresh))
+    assert continued["evaluation"] == scratch_metrics["evaluation"]
+    for key in ("updates", "env_steps", "checkpoints"):
+        assert continued["training"][key] == scratch_metrics["training"][key], key
+    assert continued["grid_calls"] == scratch_metrics["grid_calls"]
+    assert continued["training"]["env_steps_this_run"] \
+        == continued["training"]["env_steps"] // 2  # it trained the extra updates only
+    for g in generalists():
+        if not rung.policy(g.method).is_dir():
+            continue
+        a = load_policy(rung.policy(g.method)).module.state_dict()
+        b = load_policy(fresh.policy(g.method)).module.state_dict()
+        assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a), g.method

@@ -13,7 +13,10 @@ A rung is a run folder (``--ladder-dir``, ``<base>-<axis>-x<k>``) made by the pi
 (``launch.run``, the command line's own): before it runs, the base run's finished stages
 whose fingerprint the rung does not change are copied into it, so the pipeline reruns
 only the stages the axis changes and those after them (``pipeline``: a stage's
-fingerprint hashes the config sections it reads and its upstream fingerprints). Rung 1
+fingerprint hashes the config sections it reads and its upstream fingerprints). A rung
+of the generalist axis also starts from the generalist trainings of the rung below
+(``continue_training``) and continues them to its own number of updates: the same weights
+as training from scratch, for the cost of the extra updates only. Rung 1
 of a budget axis is the base run itself. A rung whose bundle matches its configuration
 (its run folder's, or ``--bundles``') is read, not rerun, so an interrupted ladder
 resumes; with ``--bundles`` every rung's bundle, and the base's, is copied there, and the
@@ -76,6 +79,9 @@ class Axis:
     """A control rung set: its settings differ from the base's at every rung (rung 1
     included, which then runs), and its choice joins the proposal only through the keys
     it shares with a budget axis."""
+    continues: bool = False
+    """A rung continues the generalist stage's trainings from the rung below's training
+    state instead of training from scratch, with the same result (``continue_training``)."""
 
 
 AXES: dict[str, Axis] = {a.name: a for a in (
@@ -86,7 +92,9 @@ AXES: dict[str, Axis] = {a.name: a for a in (
          "(on the same expert demonstrations)"),
     Axis("generalist", "generalist PPO updates", ("generalist.ppo.updates",),
          "PPO updates of the GRID generalist and of each control (oracle, ceiling, "
-         "pooled), each of n_steps x n_envs env steps"),
+         "pooled), each of n_steps x n_envs env steps; a rung continues the trainings of "
+         "the rung below (the same weights as training from scratch), so it costs only its "
+         "extra updates", continues=True),
     Axis("finetune", "fine-tuning updates (the paper's per-prior settings)",
          ("finetune.ppo.updates", "finetune.curve_every"),
          "PPO updates of every fine-tuned prior and of the Right Specialist; the curves "
@@ -236,6 +244,49 @@ def seed_from_base(base_dir: Path, cfg: DictConfig) -> list[str]:
         tmp.rename(target)
         copied.append(stage)
     return copied
+
+
+def continue_training(below: Path, cfg: DictConfig) -> bool:
+    """Seed the rung ``cfg``'s generalist stage with the finished one of the rung below
+    (``below``, a run folder), its training state included, so that each generalist's
+    training continues from the lower rung's last update instead of starting over. Only
+    where the rung has no generalist folder yet (its own, even unfinished, is kept) and
+    ``below``'s is finished; the copy is whole or absent. Returns whether it copied.
+
+    Exact, not an approximation: the trainings' resume key (``rl.resume.run_key``) leaves
+    ``updates`` out, a resumed training ends identical to an uninterrupted one (RNG,
+    optimiser and hook state in ``resume.pt``; each update's environments reset from
+    (seed, worker, update)), and nothing of an update depends on the total number of
+    updates: the one use of it in a learner, SB3's ``progress_remaining``
+    (``rl.cohort.Cohort.train_on``), drives only the learning-rate and clip-range schedules,
+    which are constants (``rl.learners.build_learner`` passes floats; no entropy anneal); an
+    overlapped run's last update collects no next rollout, and the continuing run collects
+    it with the saved behaviour weights and the (seed, update) generator, as the longer run
+    did. What does depend on the total is which checkpoints are kept
+    (``rl.training.kept_checkpoints``: the final update): those the rung would not keep
+    (the lower rung's final one) are dropped from the copy, so the folder ends as a
+    from-scratch training's. The stage's timing is then the extra updates' alone."""
+    from sumo_grid.rl import checkpoint as ckpt
+    from sumo_grid.rl.training import kept_checkpoints
+    from sumo_grid.stages.generalist import training_folders, training_settings
+    from sumo_grid.study.bundle import finished_prints
+
+    stage = "generalist"
+    mine, theirs = RunLayout(Path(str(cfg.out))), RunLayout(below)
+    if mine.stage(stage).exists() or not below.is_dir() \
+            or stage not in finished_prints(below):
+        return False
+    kept = kept_checkpoints(training_settings(cfg))
+    tmp = mine.stage(stage).with_name(f".{stage}.copy")
+    shutil.rmtree(tmp, ignore_errors=True)
+    shutil.copytree(theirs.stage(stage), tmp)
+    for folder in training_folders(theirs):
+        checkpoints = tmp / folder.relative_to(theirs.stage(stage)) / "checkpoints"
+        for update in ckpt.saved_updates(checkpoints):
+            if update not in kept:
+                shutil.rmtree(checkpoints / ckpt.checkpoint_name(update))
+    tmp.rename(mine.stage(stage))
+    return True
 
 
 @dataclass
@@ -553,7 +604,7 @@ def cost_table(ladder: Ladder, minutes: Minutes | None) -> pd.DataFrame:
     (with ``minutes``) and, for a finished rung, its measured wall and CPU minutes."""
     rows, total, unknown = [], 0.0, set()
     for name, rungs in ladder.rungs.items():
-        for r in rungs:
+        for i, r in enumerate(rungs):
             stages = ladder.rerun[(name, r.multiple)]
             row = {"axis": name, "rung": f"x{r.multiple}",
                    "settings": "the base run" if r.base else
@@ -561,7 +612,14 @@ def cost_table(ladder: Ladder, minutes: Minutes | None) -> pd.DataFrame:
                              if k in AXES[name].keys),
                    "stages rerun": ", ".join(stages) or "none"}
             if minutes is not None:
-                cost, missing = rung_cost(stages, minutes(ladder.cfgs[(name, r.multiple)]))
+                projected = minutes(ladder.cfgs[(name, r.multiple)])
+                if AXES[name].continues and i and "generalist" in projected:
+                    # It continues the trainings of the rung below: only its extra updates.
+                    lower = minutes(ladder.cfgs[(name, rungs[i - 1].multiple)])
+                    whole, what = projected["generalist"]
+                    projected["generalist"] = (whole - lower.get("generalist", (0.0,))[0],
+                                               what)
+                cost, missing = rung_cost(stages, projected)
                 row["projected (min)"] = (f">= {cost:.0f} (+ {', '.join(missing)})"
                                           if missing else f"{cost:.0f}")
                 total += cost
@@ -709,7 +767,7 @@ def climb(ladder: Ladder, all_rungs: bool, log: Callable[[str], None] = print) -
         base_bundle = publish(ladder.base_dir, Path(str(base.bundles)) / ladder.base_dir.name)
     for name, rungs in ladder.rungs.items():
         done: dict[int, RungResult] = ladder.results.setdefault(name, {})
-        for r in rungs:
+        for i, r in enumerate(rungs):
             stages = ladder.rerun[(name, r.multiple)]
             cfg = ladder.cfgs[(name, r.multiple)]
             found = base_bundle if r.base else launch.current_bundle(cfg)
@@ -717,9 +775,13 @@ def climb(ladder: Ladder, all_rungs: bool, log: Callable[[str], None] = print) -
                 if finished_prints(ladder.base_dir) != launch.config_prints(base):
                     run_base()  # its bundle alone cannot seed a rung
                 copied = seed_from_base(ladder.base_dir, cfg)
+                below = rungs[i - 1] if i and AXES[name].continues else None
+                continued = below is not None and continue_training(below.out, cfg)
                 log(f"[ladder] {name} x{r.multiple} -> {r.out}: copied "
-                    f"{', '.join(copied) or 'nothing'} from the base; running "
-                    f"{', '.join(stages) or 'nothing'}")
+                    f"{', '.join(copied) or 'nothing'} from the base"
+                    + (f", the generalist trainings from x{below.multiple} to continue"
+                       if continued else "")
+                    + f"; running {', '.join(stages) or 'nothing'}")
                 launch.run(cfg)
                 found = launch.current_bundle(cfg)
                 if found is None:

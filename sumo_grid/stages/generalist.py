@@ -85,6 +85,17 @@ def generalists() -> list[Generalist]:
                                         for m in methods.controls())]
 
 
+def training_settings(cfg: Any) -> Any:
+    """The PPO settings every generalist trains with: ``ippo``'s with ``generalist.ppo``'s
+    overrides, one learner shared by every controlled vehicle."""
+    return ppo_settings(cfg.ippo, cfg.generalist.ppo, learners="shared")
+
+
+def training_folders(layout: RunLayout) -> list[Path]:
+    """The training folder (resume state, checkpoints) of every generalist of a run."""
+    return [layout.training(g.method) for g in generalists()]
+
+
 def label(name: str) -> str:
     """A generalist's name in the stage's table (GRID's: "GRID generalist")."""
     return "GRID generalist" if name == "generalist" else methods.label(name)
@@ -96,7 +107,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
     """Train the generalist on R_g and its controls, then evaluate them, the
     demonstrators and IDLE."""
     cfg, gcfg = ctx.cfg, ctx.cfg.generalist
-    ppo = ppo_settings(cfg.ippo, gcfg.ppo, learners="shared")
+    ppo = training_settings(cfg)
     n_envs = training.n_processes(cfg.ippo.n_envs)
     layout = RunLayout(ctx.run_dir)
     # Not among the inputs: the grid stage's fingerprint, upstream of this one, holds it.
