@@ -160,6 +160,7 @@ def check_choices(cfg: Any) -> None:
 
 def run(cfg: DictConfig) -> dict:
     """Run the configured stages into ``cfg.out``; return their metrics."""
+    import sumo_grid.stages  # noqa: F401  (registers the stages; ``check`` does not)
     from sumo_grid.atomic import write_json_atomic, write_text_atomic
     from sumo_grid.console import show_progress
     from sumo_grid.pipeline import run_stages

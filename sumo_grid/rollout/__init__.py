@@ -7,7 +7,8 @@
 - ``metrics``: per vehicle-episode figures and their aggregates (the paper's definitions),
   the expert bar and the one ``mean ± s.e.`` formatter;
 - ``evaluation``: the run's env spec (which options go to which simulator) and
-  ``evaluate_teams``, the one way a stage evaluates;
+  ``evaluate_teams``, the one way a stage evaluates; ``modes``: its evaluation modes
+  (greedy, sampled);
 - ``catalogue`` and ``both_simulators``: a run's policies, found through the method records,
   evaluated in every simulator (the evaluate stage).
 """
