@@ -31,8 +31,10 @@ from typing import TYPE_CHECKING, Any
 
 from sumo_grid.rollout.modes import MODES
 
-if TYPE_CHECKING:  # imported where the tables are built: the CLI's error line imports
-    import pandas as pd  # this module for ``CommandError``
+# pandas is imported where the tables are built: the command line's error line imports
+# this module for ``CommandError`` alone.
+if TYPE_CHECKING:
+    import pandas as pd
 
 FIGURES = (("return", 1), ("length", 1), ("crash_rate", 2), ("mean_speed", 1))
 """The per vehicle-episode figures of the table, with their digits."""
