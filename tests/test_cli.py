@@ -106,7 +106,7 @@ def test_pipeline_order_is_explicit():
     assert list(STAGES) == order  # a refused order changes nothing
 
 
-def test_check_names_the_registered_stages_without_importing_them():
+def test_the_layouts_stage_names_are_the_registered_stages():
     """``check`` validates stage names against the run layout's list (so a refused config
     imports no stage): that list must be the registered stages, in their order."""
     import sumo_grid.stages  # noqa: F401
