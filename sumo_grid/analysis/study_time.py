@@ -361,7 +361,9 @@ def main(argv: list[str] | None = None) -> int:
               "way (no updates.csv or GRID log). Fix: run the study first", file=sys.stderr)
         return 2
     command = "python -m sumo_grid.analysis.study_time " + " ".join(
-        [*(f"runs/{r.name}" for r in args.runs),
+        # The paths as given (the command regenerates the page: bundles under docs/ too),
+        # but never an absolute path of this machine.
+        [*(f"runs/{r.name}" if r.is_absolute() else r.as_posix() for r in args.runs),
          *(["--budget", args.budget] if args.budget else [])])
     from sumo_grid.launch import UsageError
 
