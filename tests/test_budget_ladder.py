@@ -236,7 +236,8 @@ def test_a_continued_generalist_rung_equals_one_trained_from_scratch(tmp_path, o
     from sumo_grid.policies.team import LearnerMap
     from sumo_grid.rl import checkpoint as ckpt
     from sumo_grid.rl import training
-    from sumo_grid.stages.generalist import LEARNER, training_settings
+    from sumo_grid.rl.ppo_settings import generalist_settings
+    from sumo_grid.stages.generalist import LEARNER
     from sumo_grid.study.layout import RunLayout
 
     extra = [f"ippo.overlap={str(overlap).lower()}"]
@@ -244,11 +245,11 @@ def test_a_continued_generalist_rung_equals_one_trained_from_scratch(tmp_path, o
     cfgs = {low: compose([*TINY, *extra, f"out={low.root}"]),
             high: compose([*TINY, *extra, f"out={high.root}", "generalist.ppo.updates=4"])}
     cfgs[scratch] = cfgs[high]
-    assert training_settings(cfgs[low]).updates == 2
+    assert generalist_settings(cfgs[low]).updates == 2
 
     def train(layout: RunLayout) -> tuple[dict, CountingRelabel, list[str]]:
         hook, logs = CountingRelabel(), []
-        ppo = training_settings(cfgs[layout])
+        ppo = generalist_settings(cfgs[layout])
         out = training.train(ppo, pool, layout.training("generalist"), seed=0, key="k",
                              learners=LearnerMap.shared(list(pool.possible_agents), LEARNER),
                              relabel=hook, trainer="generalist", progress=False,

@@ -267,8 +267,9 @@ def continue_training(below: Path, cfg: DictConfig) -> bool:
     (the lower rung's final one) are dropped from the copy, so the folder ends as a
     from-scratch training's. The stage's timing is then the extra updates' alone."""
     from sumo_grid.rl import checkpoint as ckpt
+    from sumo_grid.rl.ppo_settings import generalist_settings
     from sumo_grid.rl.training import kept_checkpoints
-    from sumo_grid.stages.generalist import training_folders, training_settings
+    from sumo_grid.study import methods
     from sumo_grid.study.bundle import finished_prints
 
     stage = "generalist"
@@ -276,11 +277,11 @@ def continue_training(below: Path, cfg: DictConfig) -> bool:
     if mine.stage(stage).exists() or not below.is_dir() \
             or stage not in finished_prints(below):
         return False
-    kept = kept_checkpoints(training_settings(cfg))
+    kept = kept_checkpoints(generalist_settings(cfg))
     tmp = mine.stage(stage).with_name(f".{stage}.copy")
     shutil.rmtree(tmp, ignore_errors=True)
     shutil.copytree(theirs.stage(stage), tmp)
-    for folder in training_folders(theirs):
+    for folder in (theirs.training(m) for m in methods.generalist_methods()):
         checkpoints = tmp / folder.relative_to(theirs.stage(stage)) / "checkpoints"
         for update in ckpt.saved_updates(checkpoints):
             if update not in kept:

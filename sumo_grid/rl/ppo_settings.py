@@ -26,6 +26,12 @@ def ppo_settings(base: Any, overrides: Any | None = None, **fixed: Any) -> DictC
     return OmegaConf.create(merged)
 
 
+def generalist_settings(cfg: Any) -> DictConfig:
+    """The PPO settings every generalist (GRID's and each control) trains with:
+    ``ippo``'s with ``generalist.ppo``'s overrides, one learner shared by every vehicle."""
+    return ppo_settings(cfg.ippo, cfg.generalist.ppo, learners="shared")
+
+
 def env_steps(cfg: Any, n_envs: int) -> int:
     """Environment steps (lockstep decisions x environments) of ``cfg.updates`` updates."""
     return int(cfg.updates) * int(cfg.n_steps) * int(n_envs)

@@ -40,7 +40,7 @@ from sumo_grid.policies.team import LearnerMap
 from sumo_grid.report.tables import publish_tables
 from sumo_grid.rl import training
 from sumo_grid.rl.general_reward_hook import GeneralRewardRelabel, TrueGeneralRelabel
-from sumo_grid.rl.ppo_settings import ppo_settings
+from sumo_grid.rl.ppo_settings import generalist_settings
 from sumo_grid.rl.resume import run_key
 from sumo_grid.rollout import builtin_team
 from sumo_grid.rollout.evaluation import env_spec, evaluate_run, team_of
@@ -81,19 +81,8 @@ class Generalist:
 def generalists() -> list[Generalist]:
     """The GRID generalist, then its controls (``study.methods``' records with a
     ``control``; ``generalist.controls`` picks those trained)."""
-    return [Generalist("generalist"), *(Generalist(m.name, m.control)
-                                        for m in methods.controls())]
-
-
-def training_settings(cfg: Any) -> Any:
-    """The PPO settings every generalist trains with: ``ippo``'s with ``generalist.ppo``'s
-    overrides, one learner shared by every controlled vehicle."""
-    return ppo_settings(cfg.ippo, cfg.generalist.ppo, learners="shared")
-
-
-def training_folders(layout: RunLayout) -> list[Path]:
-    """The training folder (resume state, checkpoints) of every generalist of a run."""
-    return [layout.training(g.method) for g in generalists()]
+    return [Generalist(name, methods.METHODS[name].control)
+            for name in methods.generalist_methods()]
 
 
 def label(name: str) -> str:
@@ -107,7 +96,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
     """Train the generalist on R_g and its controls, then evaluate them, the
     demonstrators and IDLE."""
     cfg, gcfg = ctx.cfg, ctx.cfg.generalist
-    ppo = training_settings(cfg)
+    ppo = generalist_settings(cfg)
     n_envs = training.n_processes(cfg.ippo.n_envs)
     layout = RunLayout(ctx.run_dir)
     # Not among the inputs: the grid stage's fingerprint, upstream of this one, holds it.

@@ -159,6 +159,11 @@ def controls(source: str | None = None) -> list[Method]:
             if m.control is not None and (source is None or m.control == source)]
 
 
+def generalist_methods() -> list[str]:
+    """The generalist stage's learners: the GRID generalist, then its controls."""
+    return ["generalist", *(m.name for m in controls())]
+
+
 def finetuned_from(prior: str) -> Method | None:
     """The fine-tuned method whose prior is ``prior`` (None if there is none)."""
     return next((m for m in of_kind("finetune") if m.prior == prior), None)
