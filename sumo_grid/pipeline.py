@@ -92,6 +92,29 @@ def stage(name: str, inputs: tuple[str, ...],
     return register
 
 
+def stage_summaries(names: Iterable[str]) -> dict[str, str]:
+    """The first docstring line of each stage's function, read from the source of
+    ``sumo_grid/stages/<name>.py`` without importing it: the stages import torch, SB3 and
+    the simulators (seconds), and ``--help`` only needs their words. A stage whose
+    module is not found, or not registered there under its name, is listed without one."""
+    import ast
+
+    folder = Path(__file__).parent / "stages"
+    out = {}
+    for name in names:
+        out[name] = ""
+        path = folder / f"{name}.py"
+        if not path.is_file():
+            continue
+        for node in ast.parse(path.read_text(encoding="utf-8")).body:
+            if isinstance(node, ast.FunctionDef) and any(
+                    isinstance(d, ast.Call) and getattr(d.func, "id", None) == "stage"
+                    and d.args and getattr(d.args[0], "value", None) == name
+                    for d in node.decorator_list):
+                out[name] = (ast.get_docstring(node) or "").strip().split("\n")[0]
+    return out
+
+
 def order_stages(names: tuple[str, ...]) -> None:
     """Put the registered stages in pipeline order; every stage must come after its inputs.
 

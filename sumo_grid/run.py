@@ -64,13 +64,12 @@ def expand_sweeps(overrides: list[str]) -> list[list[str]]:
 
 def help_text() -> str:
     """``--help``: usage, config groups, stages, and every key with its docstring."""
-    import sumo_grid.stages  # noqa: F401  (registers the stages)
     from sumo_grid.conf.reference import reference
     from sumo_grid.conf.schema import RunConfig
-    from sumo_grid.pipeline import STAGES
+    from sumo_grid.pipeline import stage_summaries
+    from sumo_grid.study.layout import STAGE_ORDER
 
-    stages = {name: (st.run.__doc__ or "").strip().split("\n")[0]
-              for name, st in STAGES.items()}
+    stages = stage_summaries(STAGE_ORDER)
     return f"{USAGE}\n\n{reference(RunConfig, compose([], resolve=False), stages)}"
 
 

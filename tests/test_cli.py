@@ -132,6 +132,26 @@ def test_refused_config_imports_no_heavy_library():
     assert proc.stdout.strip() == "[]"
 
 
+def test_help_reads_the_stages_words_without_importing_them():
+    """--help lists each stage with its function's docstring, read from the source (so it
+    starts in a second, not the stages' import time): the same words an import gives."""
+    import sumo_grid.stages  # noqa: F401  (registers the stages)
+    from sumo_grid.pipeline import STAGES, stage_summaries
+
+    want = {n: (s.run.__doc__ or "").strip().split("\n")[0] for n, s in STAGES.items()}
+    assert stage_summaries(STAGES) == want and all(want.values())
+    probe = ("import sys, contextlib, io\n"
+             "from sumo_grid.run import main\n"
+             "with contextlib.redirect_stdout(io.StringIO()):\n"
+             "    assert main(['--help']) == 0\n"
+             "heavy = ('torch', 'pandas', 'scipy', 'highway_env', 'libsumo', 'sumo_grid.stages')\n"
+             "print(sorted(m for m in heavy if m in sys.modules))\n")
+    proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]"
+
+
 def test_help_lists_groups_stages_and_every_key_with_its_docstring(capsys):
     from sumo_grid.conf.reference import keys
     from sumo_grid.conf.schema import RunConfig

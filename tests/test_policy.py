@@ -5,6 +5,8 @@ of several learners against each learner's own ``predict``."""
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -62,6 +64,22 @@ def test_round_trip_acts_like_the_sb3_policy(tmp_path, scenario, scale):
     assert copy.optimizer.param_groups[0]["lr"] == 1e-3
     for k, v in model.state_dict().items():
         assert torch.equal(copy.state_dict()[k], v)
+
+
+def test_loading_a_policy_builds_no_optimiser(tmp_path, scenario):
+    """A frozen policy loads without a torch optimiser, whose construction imports
+    torch._dynamo (seconds of CPU per evaluation worker); a fresh interpreter, since this
+    one has trained a learner already. Its trainable copy still gets one (the test above)."""
+    folder = save_policy(tmp_path / "p", learner(1).policy, scenario=scenario,
+                         trained_in="sumo", trainer="test")
+    probe = ("import sys\n"
+             "from sumo_grid.policies.folder import load_policy\n"
+             f"p = load_policy({str(folder)!r})\n"
+             "print(type(p.module.optimizer).__name__, 'torch._dynamo' in sys.modules)\n")
+    proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["_NoOptimizer", "False"]
 
 
 def test_sampling_is_one_draw_per_row_inverse_cdf():

@@ -107,16 +107,30 @@ def architecture(policy: ActorCriticPolicy) -> dict[str, Any]:
             "obs_scale": scale}
 
 
-def build_sb3_policy(meta: dict[str, Any], learning_rate: float = 3e-4) -> ActorCriticPolicy:
-    """A fresh SB3 policy with the architecture and spaces that ``meta`` describes."""
+class _NoOptimizer:
+    """The optimiser of a frozen policy: it holds nothing and never steps. A
+    ``NeuralPolicy`` is never trained, and torch's own optimisers import ``torch._dynamo``
+    when they are built (about 2 CPU-seconds per process, measured on torch 2.13), which
+    every evaluation worker would otherwise pay to load a policy."""
+
+    def __init__(self, params: Any, **_: Any) -> None:
+        pass
+
+
+def build_sb3_policy(meta: dict[str, Any], learning_rate: float = 3e-4, *,
+                     trainable: bool = True) -> ActorCriticPolicy:
+    """A fresh SB3 policy with the architecture and spaces that ``meta`` describes; with
+    ``trainable=False`` it gets no optimiser (for inference only)."""
     ob = meta["observation"]
     obs_space = spaces.Box(np.asarray(ob["low"], dtype=np.float32),
                            np.asarray(ob["high"], dtype=np.float32),
                            shape=tuple(ob["shape"]), dtype=np.float32)
+    kwargs = policy_kwargs(meta["net_arch"], meta.get("obs_scale"),
+                           meta.get("activation", "tanh"))
+    if not trainable:
+        kwargs["optimizer_class"] = _NoOptimizer
     policy = ActorCriticPolicy(obs_space, spaces.Discrete(int(meta["actions"])),
-                               lambda _: float(learning_rate),
-                               **policy_kwargs(meta["net_arch"], meta.get("obs_scale"),
-                                               meta.get("activation", "tanh")))
+                               lambda _: float(learning_rate), **kwargs)
     return policy.to("cpu")
 
 
@@ -243,7 +257,7 @@ def load_policy(path: str | Path) -> NeuralPolicy:
     meta = read_meta(folder)
     weights = load_tensors(folder / WEIGHTS, meta.get(DIGEST_KEY), folder / META)
     try:
-        policy = build_sb3_policy(meta)
+        policy = build_sb3_policy(meta, trainable=False)
         policy.load_state_dict(weights)
     except (RuntimeError, KeyError, TypeError, ValueError) as err:
         raise ArtifactError(folder / WEIGHTS, f"the weights do not fit the architecture "
