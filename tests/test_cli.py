@@ -116,20 +116,31 @@ def test_the_layouts_stage_names_are_the_registered_stages():
     assert list(STAGE_ORDER) == list(STAGES)
 
 
-def test_refused_config_imports_no_heavy_library():
-    """A config refused by the check (here: no such scenario) exits before torch, pandas,
-    scipy or the stages are imported (a fresh interpreter: this one has them loaded)."""
-    probe = ("import sys\n"
+HEAVY = ("torch", "pandas", "scipy", "highway_env", "libsumo", "ray", "matplotlib",
+         "sumo_grid.stages")
+
+
+def heavy_imports_of(argv: list[str]) -> tuple[int, list[str], str]:
+    """``main(argv)`` in a fresh interpreter (this one has the libraries loaded): its exit
+    code, the ``HEAVY`` modules it imported, and its stderr."""
+    probe = ("import contextlib, io, json, sys\n"
              "from sumo_grid.run import main\n"
-             "assert main(['scenario=nope']) == 2\n"
-             "heavy = ('torch', 'pandas', 'scipy', 'highway_env', 'libsumo', 'ray', "
-             "'matplotlib', 'sumo_grid.stages')\n"
-             "print(sorted(m for m in heavy if m in sys.modules))\n")
+             "with contextlib.redirect_stdout(io.StringIO()):\n"
+             f"    code = main({argv!r})\n"
+             f"print(json.dumps([code, sorted(m for m in {HEAVY!r} if m in sys.modules)]))\n")
     proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                           timeout=120, check=False)
     assert proc.returncode == 0, proc.stderr
-    assert "no scenario named 'nope'" in proc.stderr
-    assert proc.stdout.strip() == "[]"
+    code, imported = json.loads(proc.stdout.strip().splitlines()[-1])
+    return code, imported, proc.stderr
+
+
+def test_refused_config_imports_no_heavy_library():
+    """A config refused by the check (here: no such scenario) exits before torch, pandas,
+    scipy or the stages are imported."""
+    code, imported, stderr = heavy_imports_of(["scenario=nope"])
+    assert code == 2 and "no scenario named 'nope'" in stderr
+    assert imported == []
 
 
 def test_help_reads_the_stages_words_without_importing_them():
@@ -140,16 +151,7 @@ def test_help_reads_the_stages_words_without_importing_them():
 
     want = {n: (s.run.__doc__ or "").strip().split("\n")[0] for n, s in STAGES.items()}
     assert stage_summaries(STAGES) == want and all(want.values())
-    probe = ("import sys, contextlib, io\n"
-             "from sumo_grid.run import main\n"
-             "with contextlib.redirect_stdout(io.StringIO()):\n"
-             "    assert main(['--help']) == 0\n"
-             "heavy = ('torch', 'pandas', 'scipy', 'highway_env', 'libsumo', 'sumo_grid.stages')\n"
-             "print(sorted(m for m in heavy if m in sys.modules))\n")
-    proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
-                          timeout=120, check=False)
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == "[]"
+    assert heavy_imports_of(["--help"])[:2] == (0, [])
 
 
 def test_help_lists_groups_stages_and_every_key_with_its_docstring(capsys):
