@@ -174,6 +174,20 @@ def check_ladder(base: Path, tmp_path: Path, axes: list[str], capsys) -> None:
     again = capsys.readouterr().out
     assert "running" not in again and again.count("not rerun") == len(axes)
     assert {a: timing(r, "evaluate") for a, r in rungs.items()} == before
+    # --bundled runs nothing: a rung above without a bundle is marked "not run yet", and
+    # the page is made from the rungs that have one (--all-rungs: x2 may have settled).
+    top = argv.index("--rungs") + 1
+    bundled = [*argv[:top], "1,2,4", *argv[top + 1:], "--bundled", "--all-rungs"]
+    assert bl.main(bundled) == 0, capsys.readouterr().err
+    printed = capsys.readouterr().out
+    assert "running" not in printed and printed.count("no bundle, not run") == len(axes)
+    assert not any(ladder_dir.glob("*-x4"))
+    text = out.read_text()
+    assert "x4 not run yet" in text and "--rungs 1,2,4" in text and "--bundled" in text
+    assert set(pd.read_csv(out.with_suffix(".csv"))["rung"]) == {1, 2}
+    nothing = [*bundled, "--base", str(tmp_path / "no-such-run")]
+    assert bl.main(nothing) == 2
+    assert "--bundled: the base run no-such-run has no bundle" in capsys.readouterr().err
 
 
 def test_the_ladder_on_the_tiny_run(tiny_drivers_run, tmp_path, capsys):

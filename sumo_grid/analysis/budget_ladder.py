@@ -35,6 +35,10 @@ is chosen and marked unconfirmed (no rung above it says it holds). The proposed
 key: the larger); ``--write-preset FILE`` writes it as a budget preset. The axes were
 climbed one at a time, so the combination itself is not measured.
 
+``--bundled`` runs nothing either: it reads the rungs whose bundles exist (each axis up to
+its first rung without one, marked "not run yet") and writes their page, so a ladder
+climbed over several machines is published from its committed bundles alone.
+
 ``--plan`` runs nothing: the rungs, the stages each reruns and its projected cost from a
 run's stage times (``--timings RUN``, default the base; ``analysis.study_time``: each
 stage's CPU time scaled by its work, a stage still under way by its logged rate).
@@ -743,12 +747,15 @@ def build(args: argparse.Namespace) -> Ladder:
     return Ladder(base_overrides, base_cfg, base_dir, rungs, cfgs, rerun)
 
 
-def climb(ladder: Ladder, all_rungs: bool, log: Callable[[str], None] = print) -> None:
+def climb(ladder: Ladder, all_rungs: bool, log: Callable[[str], None] = print,
+          run: bool = True) -> None:
     """Run (or read) every rung, axis by axis, cheapest first; an axis stops where it
     settles (``settled``) unless ``all_rungs``. A run whose bundle matches its
     configuration (``launch.current_bundle``: in ``bundles=``, else its run folder's) is
     read, not rerun; the base run is run (or resumed) where it has no such bundle, or
-    where a rung must run and the base's run folder lacks a finished stage to copy."""
+    where a rung must run and the base's run folder lacks a finished stage to copy.
+    ``run=False`` runs nothing: an axis is read up to its first rung without a bundle
+    (a ladder part-climbed on other machines, its page made from the bundles alone)."""
     from sumo_grid import launch
     from sumo_grid.study.bundle import finished_prints, publish
 
@@ -759,7 +766,12 @@ def climb(ladder: Ladder, all_rungs: bool, log: Callable[[str], None] = print) -
         launch.run(base)
         return launch.current_bundle(base)
 
-    base_bundle = launch.current_bundle(base) or run_base()
+    base_bundle = launch.current_bundle(base)
+    if base_bundle is None and not run:
+        raise LadderError(f"--bundled: the base run {ladder.base_dir.name} has no bundle "
+                          f"matching its configuration (in --bundles or its run folder). "
+                          "Fix: leave --bundled out to run it")
+    base_bundle = base_bundle or run_base()
     if base_bundle is None:
         raise LadderError(f"the base run {ladder.base_dir} ran without writing its bundle "
                           "(its evaluate stage did not run). Fix: leave stages= out of the "
@@ -772,6 +784,11 @@ def climb(ladder: Ladder, all_rungs: bool, log: Callable[[str], None] = print) -
             stages = ladder.rerun[(name, r.multiple)]
             cfg = ladder.cfgs[(name, r.multiple)]
             found = base_bundle if r.base else launch.current_bundle(cfg)
+            if found is None and not run:
+                ladder.stopped[name] = (f"x{r.multiple} not run yet (no bundle; the same "
+                                        "command without --bundled runs it)")
+                log(f"[ladder] {name} x{r.multiple}: no bundle, not run (--bundled)")
+                break
             if found is None:
                 if finished_prints(ladder.base_dir) != launch.config_prints(base):
                     run_base()  # its bundle alone cannot seed a rung
@@ -815,6 +832,8 @@ def command_line(args: argparse.Namespace, plan: bool = False) -> str:
             parts.append(f"{flag} {value}")
     if args.all_rungs:
         parts.append("--all-rungs")
+    if args.bundled and not plan:
+        parts.append("--bundled")
     if plan:
         parts.append("--plan" + (f" --timings {args.timings}" if args.timings else ""))
     return " ".join([*parts, f"--out {args.out}", *args.overrides])
@@ -842,6 +861,9 @@ def parser() -> argparse.ArgumentParser:
                         "rerun, and every rung's bundle (and the base's) is copied there")
     p.add_argument("--all-rungs", action="store_true",
                    help="climb every rung even where an axis has settled")
+    p.add_argument("--bundled", action="store_true",
+                   help="run nothing: read the rungs whose bundles exist (an axis up to "
+                        "its first rung without one) and write their page")
     p.add_argument("--plan", action="store_true",
                    help="run nothing: the rungs, the stages each reruns, projected cost")
     p.add_argument("--timings", type=Path, default=None,
@@ -861,7 +883,7 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """The command line: one ``error:`` line and exit 2 on bad input."""
     from sumo_grid.atomic import write_text_atomic, write_with_atomic
-    from sumo_grid.launch import error_text
+    from sumo_grid.launch import current_bundle, error_text
 
     args = parser().parse_intermixed_args(argv)
     try:
@@ -869,6 +891,8 @@ def main(argv: list[str] | None = None) -> int:
         args.rungs = parse_rungs(args.rungs)
         ladder = build(args)
         timings = args.timings or ladder.base_dir
+        if args.timings is None and not RunLayout(timings).run_json.is_file():
+            timings = current_bundle(ladder.base_cfg) or timings  # a clone has bundles only
         minutes: Minutes | None = None
         if RunLayout(timings).run_json.is_file():
             def minutes(cfg: DictConfig) -> dict[str, tuple[float, str]]:
@@ -877,7 +901,7 @@ def main(argv: list[str] | None = None) -> int:
             raise LadderError(f"--timings {args.timings}: no run.json there. Fix: name a "
                               "run folder with finished stages")
         if not args.plan:
-            climb(ladder, args.all_rungs)
+            climb(ladder, args.all_rungs, run=not args.bundled)
     except KeyboardInterrupt:
         print("error: interrupted: finished rungs are kept; rerun the same command to "
               "resume", file=sys.stderr)
