@@ -70,7 +70,8 @@ STUDY_TARGET ?= study
 # SUMO run (`make run`'s folder, run first where it is missing), each budget axis at
 # LADDER_RUNGS times the default, rerunning only the stages an axis changes; every rung's
 # bundle is kept in docs/results/budget_ladder/runs (a rung whose bundle matches is not
-# rerun). LADDER_PRESET=sumo_grid/conf/budget/study.yaml writes the proposed budget=study.
+# rerun). LADDER_PRESET=sumo_grid/conf/budget/study.yaml writes the proposed budget=study;
+# ARGS=--bundled remakes the page from the committed bundles alone, running nothing.
 LADDER_AXES ?= recorded,generalist,finetune,finetune_same,bc_demos,airl
 LADDER_RUNGS ?= 1,4,16
 LADDER_OUT ?= docs/results/budget_ladder.md
