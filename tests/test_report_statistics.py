@@ -229,3 +229,39 @@ def test_claims_across_simulators_say_where_each_holds_and_show_the_differing_fi
                                           across="populations", where="Populations."))
     assert "### Across populations" in text and "| across populations" in text
     assert "reproduced in both" in text
+
+
+def test_pooled_counts_a_reference_episode_once_across_runs():
+    """Two runs on the same evaluation seeds (one seed's SUMO and twin runs) give their
+    built-in references the same rows: pooled keeps one copy, that of the run trained in
+    the simulator the row was evaluated in, so the references are one run per seed and
+    each simulator's trained policies keep theirs to be compared with; the trained
+    policies' rows, and references on other seeds, all stay."""
+    from types import SimpleNamespace
+
+    from sumo_grid.report.runs import pooled
+
+    def rows(run: str, seed: int, trained_in: str) -> pd.DataFrame:
+        return pd.DataFrame({
+            "run": run, "seed": seed, "simulator": ["sumo", "highway", "sumo", "highway"],
+            "method": ["idle", "idle", "grid", "grid"], "trained_in": ["none", "none",
+                                                                        trained_in,
+                                                                        trained_in],
+            "return": [17.0 + seed, 18.0 + seed, 30.0 + seed, 31.0 + seed]})
+
+    def run(name: str, seed: int, sim: str) -> SimpleNamespace:
+        return SimpleNamespace(name=name, simulator=sim, results=rows(name, seed, sim))
+
+    runs = [run("sumo-seed0", 0, "sumo"), run("highway-seed0", 0, "highway"),
+            run("sumo-seed1", 1, "sumo")]
+    frame = pooled(runs)
+    idle = frame[frame["method"] == "idle"]
+    kept = {(r.simulator, r.seed): r.run for r in idle.itertuples()}
+    assert kept == {("sumo", 0): "sumo-seed0", ("highway", 0): "highway-seed0",
+                    ("sumo", 1): "sumo-seed1", ("highway", 1): "sumo-seed1"}
+    assert len(frame[frame["method"] == "grid"]) == 6
+    # A reference row that differs in any figure is another measurement: kept.
+    changed = run("highway-seed0", 0, "highway")
+    changed.results.loc[0, "return"] = 99.0
+    frame = pooled([runs[0], changed])
+    assert 99.0 in set(frame["return"]) and len(frame) == 7

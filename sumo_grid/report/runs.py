@@ -133,8 +133,24 @@ def load_runs(paths: list[str | Path]) -> list[Run]:
 
 
 def pooled(runs: list[Run]) -> pd.DataFrame:
-    """Every run's vehicle-episodes in one frame (column ``run`` names the run)."""
-    return pd.concat([r.results for r in runs], ignore_index=True)
+    """Every run's vehicle-episodes in one frame (column ``run`` names the run), each
+    built-in reference's episode once: the references are not trained, so two runs on the
+    same evaluation seeds (a study's SUMO and twin runs of one seed) give them the same
+    rows, and counting both would count one measurement as two runs (a mean weighted
+    towards the seeds run in both simulators, an interval too narrow). Of rows equal in
+    every column but ``run``, the copy kept is that of a run trained in the simulator the
+    row was evaluated in (where a per-run comparison pairs it with that run's trained
+    policies, the oracle's share of the overtaker's return), else the first run's."""
+    frame = pd.concat([r.results for r in runs], ignore_index=True)
+    if "trained_in" not in frame or "simulator" not in frame:
+        return frame
+    trained = {r.name: r.simulator for r in runs}
+    refs = frame[frame["trained_in"] == "none"]
+    away = refs["run"].map(trained) != refs["simulator"]
+    same = [c for c in frame.columns if c != "run"]
+    ordered = refs.assign(_away=away).sort_values("_away", kind="stable")
+    repeated = ordered[same].astype(str).duplicated()
+    return frame.drop(index=repeated[repeated].index).reset_index(drop=True)
 
 
 def simulators_in(frame: pd.DataFrame) -> list[str]:
