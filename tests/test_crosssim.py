@@ -170,13 +170,22 @@ def test_runs_of_one_simulator_are_aggregated_per_run(tiny_run, tmp_path):
     twin = tmp_path / "copy-of-run"
     shutil.copytree(tiny_run[0], twin)
     both = pooled([one, load_run(twin)])
-    assert len(both) == 2 * len(one.results) and both["run"].nunique() == 2
+    # The trained policies' episodes twice; the references' once (the copy evaluated them
+    # on the same seeds: one measurement, counted once).
+    refs = one.results["trained_in"] == "none"
+    assert len(both) == 2 * (~refs).sum() + refs.sum() and both["run"].nunique() == 2
     scenario = load_scenario("4lane")
     _, single = lane_table(one.results, "sumo", scenario)
     _, double = lane_table(both, "sumo", scenario)
-    assert (double["vehicle_episodes"] == 2 * single["vehicle_episodes"]).all()
+    built_in = single["mode"] == "any (built-in)"
+    assert built_in.any() and (~built_in).any()
+    times = built_in.map({True: 1, False: 2})
+    assert (double["vehicle_episodes"] == times * single["vehicle_episodes"]).all()
     # The same episodes twice: each run's occupancy is the one run's, and so their mean.
     cols = [c for c in single.columns if c.startswith("paper_lane_")]
     pd.testing.assert_frame_equal(single[cols], double[cols])
     assert (single["entropy_bits_over"] == "vehicle-episodes").all()
-    assert (double["entropy_bits_over"] == "runs").all() and (double["entropy_bits_n"] == 2).all()
+    trained = double[~built_in]
+    assert (trained["entropy_bits_over"] == "runs").all()
+    assert (trained["entropy_bits_n"] == 2).all()
+    assert (double.loc[built_in, "entropy_bits_over"] == "vehicle-episodes").all()
