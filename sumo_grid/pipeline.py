@@ -225,6 +225,38 @@ def stage_prints(cfg: DictConfig) -> dict[str, str]:
     return prints
 
 
+PARTIAL_TIMING = "timing.partial.json"
+"""An interrupted stage's time so far (``timing.json`` is written when it finishes)."""
+
+
+def _earlier_sittings(path: Path, print_: str) -> dict[str, float]:
+    """The wall and CPU seconds and sittings an interrupted stage of this configuration
+    (fingerprint ``print_``) spent before this sitting, from its ``PARTIAL_TIMING`` file
+    ``path``; zeros where it was never interrupted or ran another configuration."""
+    zero = {"wall_s": 0.0, "cpu_s": 0.0, "sittings": 0}
+    try:
+        held = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return zero
+    if not (isinstance(held, dict) and held.get("print") == print_):
+        return zero
+    try:
+        return {"wall_s": float(held["wall_s"]), "cpu_s": float(held["cpu_s"]),
+                "sittings": int(held.get("sittings", 1))}
+    except (KeyError, TypeError, ValueError):
+        return zero
+
+
+def _spent(before: dict[str, float], started: float, cpu: float) -> dict[str, Any]:
+    """A stage's time over its sittings: ``before`` (``_earlier_sittings``) plus this
+    sitting's, begun at ``started`` (perf_counter) and ``cpu`` (``_cpu_seconds``). CPU
+    seconds (this process and its finished workers) sit beside the wall time: on a shared
+    machine they say more about the stage's cost than the wall clock does."""
+    return {"wall_s": before["wall_s"] + time.perf_counter() - started,
+            "cpu_s": before["cpu_s"] + _cpu_seconds() - cpu,
+            "sittings": before["sittings"] + 1}
+
+
 def run_stages(cfg: DictConfig, run_dir: Path, names: list[str], force: bool = False,
                log: Callable[[str], None] = print) -> dict[str, dict[str, Any]]:
     """Run the selected stages; return each stage's metrics (read back when cached)."""
@@ -258,13 +290,18 @@ def run_stages(cfg: DictConfig, run_dir: Path, names: list[str], force: bool = F
         print_file.unlink(missing_ok=True)
         log(f"[{st.name}] running -> {folder}")
         started, cpu = time.perf_counter(), _cpu_seconds()
-        metrics = st.run(StageContext(cfg, run_dir, folder))
-        # CPU seconds (this process and its finished workers) beside the wall time: on a
-        # shared machine they say more about the stage's cost than the wall clock does.
-        write_json_atomic(layout.timing(st.name),
-                          {"wall_s": time.perf_counter() - started,
-                           "cpu_s": _cpu_seconds() - cpu,
-                           "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
+        partial = layout.timing(st.name).with_name(PARTIAL_TIMING)
+        before = _earlier_sittings(partial, prints[st.name])
+        try:
+            metrics = st.run(StageContext(cfg, run_dir, folder))
+        except BaseException:
+            # An interrupted stage resumes where it stopped: its time so far is kept, so
+            # the finished stage's timing counts every sitting, not the last one only.
+            write_json_atomic(partial, _spent(before, started, cpu) | {"print": prints[st.name]})
+            raise
+        write_json_atomic(layout.timing(st.name), _spent(before, started, cpu)
+                          | {"finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
+        partial.unlink(missing_ok=True)
         write_json_atomic(metrics_file, metrics)
         write_json_atomic(layout.upstream(st.name), upstream)
         # The fingerprint is written last: a stage interrupted before it reruns next time.

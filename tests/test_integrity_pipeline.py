@@ -100,3 +100,39 @@ def test_the_cli_refuses_in_one_line_naming_the_stages(tmp_path):
         f"error: stage record needs the output of ippo as this configuration makes it, but "
         f"{out / 'ippo'} is missing. Fix: run it first (stages=[ippo,record])")
     assert "Traceback" not in proc.stderr and not (out / "run.lock").exists()
+
+
+def test_an_interrupted_stage_times_every_sitting(tmp_path, monkeypatch):
+    """A stage interrupted (Ctrl-C, SIGTERM) and resumed reports in ``timing.json`` the
+    time of all its sittings, not of the last only; until it finishes it has no
+    ``timing.json`` (what marks a finished stage to the study's time tables)."""
+    import time
+
+    monkeypatch.setattr(pipeline, "STAGES", {})
+    sittings = []
+
+    @pipeline.stage("slow", inputs=("x",))
+    def slow(ctx):
+        sittings.append(1)
+        time.sleep(0.3)
+        if len(sittings) < 3:
+            raise KeyboardInterrupt  # stopped twice, then it finishes
+        return {}
+
+    cfg = OmegaConf.create({"x": 0, "y": 0})
+    for _ in range(2):
+        with pytest.raises(KeyboardInterrupt):
+            run_stages(cfg, tmp_path, [], log=lambda _: None)
+        assert not (tmp_path / "slow" / "timing.json").exists()
+    assert json.loads((tmp_path / "slow" / pipeline.PARTIAL_TIMING).read_text())["sittings"] == 2
+    run_stages(cfg, tmp_path, [], log=lambda _: None)
+    timing = json.loads((tmp_path / "slow" / "timing.json").read_text())
+    assert timing["sittings"] == 3 and timing["wall_s"] >= 0.9
+    assert not (tmp_path / "slow" / pipeline.PARTIAL_TIMING).exists()
+    # Another configuration's interrupted sitting is not counted.
+    (tmp_path / "slow" / "fingerprint").unlink()
+    (tmp_path / "slow" / pipeline.PARTIAL_TIMING).write_text(
+        json.dumps({"wall_s": 99.0, "cpu_s": 99.0, "sittings": 5, "print": "another"}))
+    run_stages(cfg, tmp_path, [], log=lambda _: None)
+    timing = json.loads((tmp_path / "slow" / "timing.json").read_text())
+    assert timing["sittings"] == 1 and timing["wall_s"] < 99

@@ -110,8 +110,11 @@ def measured(run_dir: Path) -> pd.DataFrame:
         if stage not in work:
             continue
         wall, cpu = float(record["wall_s"]), float(record.get("cpu_s", float("nan")))
-        resumed = stage == "ippo" and _resumed_training(layout)
-        if resumed:  # timing.json holds the last invocation only: add the training's wall
+        # A stage that finished before timing.json summed its sittings ("sittings") holds
+        # the last one only: for ippo, add the training's logged wall time.
+        resumed = (stage == "ippo" and "sittings" not in record
+                   and _resumed_training(layout))
+        if resumed:
             wall += _training_wall(layout)
             cpu = float("nan")  # the earlier invocations' CPU time was not recorded
         rows.append({"run": run_dir.name, "simulator": str(cfg.simulator), "stage": stage,
