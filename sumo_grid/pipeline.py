@@ -19,6 +19,7 @@ the stages after it do not ask for its folder.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import time
@@ -296,8 +297,11 @@ def run_stages(cfg: DictConfig, run_dir: Path, names: list[str], force: bool = F
             metrics = st.run(StageContext(cfg, run_dir, folder))
         except BaseException:
             # An interrupted stage resumes where it stopped: its time so far is kept, so
-            # the finished stage's timing counts every sitting, not the last one only.
-            write_json_atomic(partial, _spent(before, started, cpu) | {"print": prints[st.name]})
+            # the finished stage's timing counts every sitting, not the last one only (best
+            # effort: a full disk must surface as the stage's own error, not this file's).
+            with contextlib.suppress(OSError):
+                write_json_atomic(partial, _spent(before, started, cpu)
+                                  | {"print": prints[st.name]})
             raise
         write_json_atomic(layout.timing(st.name), _spent(before, started, cpu)
                           | {"finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
