@@ -76,6 +76,23 @@ def test_an_axis_settles_where_no_verdict_changes_and_no_figure_leaves_its_inter
     assert not bl.settled([no_interval], [no_interval])
 
 
+def test_the_plot_keeps_the_claims_a_rung_moves_and_the_page_names_the_rest():
+    def result(k: int, finetuned: float) -> bl.RungResult:
+        rung = bl.Rung("finetune", k, {}, Path(f"rung-x{k}"))
+        return bl.RungResult(rung, [claim("GRID above BC", INCONCLUSIVE, 10.0, 9.5),
+                                    claim("GRID fine-tunes best", INCONCLUSIVE, finetuned, 0.3),
+                                    claim("GRID fine-tunes best", INCONCLUSIVE, finetuned, 0.3,
+                                          mode="sampled")], [])
+
+    moving, still = bl.moving_claims({1: result(1, 0.2), 4: result(4, 0.6)})
+    assert (moving, still) == (["GRID fine-tunes best"], ["GRID above BC"])
+    # A claim the report has at one rung only moves; one rung alone moves nothing.
+    gone = result(4, 0.2)
+    gone.claims = gone.claims[:1]
+    assert bl.moving_claims({1: result(1, 0.2), 4: gone})[0] == ["GRID fine-tunes best"]
+    assert bl.moving_claims({1: result(1, 0.2)})[0] == []
+
+
 def test_bad_input_is_one_error_line(capsys, tmp_path):
     out = str(tmp_path / "l.md")
     for argv, words in ((["--axes", "finetune,speed"], "unknown axis speed"),

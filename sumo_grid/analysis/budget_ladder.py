@@ -531,16 +531,36 @@ def budget_table(by_rung: dict[int, RungResult]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def moving_claims(by_rung: dict[int, RungResult]) -> tuple[list[str], list[str]]:
+    """The claims whose figures differ between the rungs, and those whose figures are the
+    same at every rung (an axis retrains only what its keys feed, and the evaluation is
+    deterministic, so the others judge the same policies on the same episodes):
+    (moving, still), each in the report's order."""
+    ks = sorted(by_rung)
+    names = list(dict.fromkeys(c.claim for k in ks for c in by_rung[k].claims))
+
+    def at(k: int, name: str) -> tuple:
+        return tuple(sorted((c.mode, c.verdict, tuple((label, e.mean, e.low, e.high)
+                                                       for label, e in c.figures.items()))
+                            for c in by_rung[k].claims if c.claim == name))
+
+    still = [n for n in names if len({at(k, n) for k in ks}) == 1]
+    return [n for n in names if n not in still], still
+
+
 def plot_axis(axis: Axis, by_rung: dict[int, RungResult], path: Path, title: str) -> None:
-    """Each claim's figures against the rung (log x), one panel per claim, a line per
-    figure (greedy solid, sampled dashed, the reward claims dotted) with its interval."""
+    """The figures of each claim the axis moves against the rung (log x), one panel per
+    claim, a line per figure (greedy solid, sampled dashed, the reward claims dotted)
+    with its interval; the claims it leaves unchanged (``moving_claims``) are named on
+    the page, not plotted (every panel would be flat). Where no claim moves, all are."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     ks = sorted(by_rung)
-    names = list(dict.fromkeys(c.claim for k in ks for c in by_rung[k].claims))
+    moving, still = moving_claims(by_rung)
+    names = moving or still
     cols = min(5, max(1, len(names)))
     rows = max(1, -(-len(names) // cols))
     fig, axes = plt.subplots(rows, cols, figsize=(3.3 * cols, 2.5 * rows), squeeze=False)
@@ -712,6 +732,12 @@ def page(ladder: Ladder, command: str, out: Path, choices: dict[str, Choice],
             lines += ["Verdicts that change between consecutive rungs:", ""]
             lines += [f"- x{a} -> x{b}: {claim} ({mode}): {va} -> {vb}"
                       for a, b, claim, mode, va, vb in choice.changes] + [""]
+        moving, still = moving_claims(by_rung)
+        if moving and still:
+            lines += [f"The plot shows the {len(moving)} claims whose figures move with the "
+                      f"rung; the {len(still)} others have the same figures and verdicts at "
+                      "every rung (this axis retrains none of the policies or models they "
+                      "judge): " + "; ".join(still) + ".", ""]
         lines += ["Each method's training env steps and demonstration episodes:", "",
                   budget_table(by_rung).to_markdown(index=False), "",
                   verdict_table(by_rung).to_markdown(index=False), "",
