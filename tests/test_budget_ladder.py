@@ -76,7 +76,7 @@ def test_an_axis_settles_where_no_verdict_changes_and_no_figure_leaves_its_inter
     assert not bl.settled([no_interval], [no_interval])
 
 
-def test_the_plot_keeps_the_claims_a_rung_moves_and_the_page_names_the_rest():
+def test_the_claims_a_rung_moves_are_those_whose_figures_differ_between_rungs():
     def result(k: int, finetuned: float) -> bl.RungResult:
         rung = bl.Rung("finetune", k, {}, Path(f"rung-x{k}"))
         return bl.RungResult(rung, [claim("GRID above BC", INCONCLUSIVE, 10.0, 9.5),

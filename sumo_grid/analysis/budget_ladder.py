@@ -532,17 +532,19 @@ def budget_table(by_rung: dict[int, RungResult]) -> pd.DataFrame:
 
 
 def moving_claims(by_rung: dict[int, RungResult]) -> tuple[list[str], list[str]]:
-    """The claims whose figures differ between the rungs, and those whose figures are the
-    same at every rung (an axis retrains only what its keys feed, and the evaluation is
-    deterministic, so the others judge the same policies on the same episodes):
-    (moving, still), each in the report's order."""
+    """The claims whose figures or verdicts differ between the rungs, and those whose
+    figures and verdicts are the same at every rung (an axis retrains only what its keys
+    feed, and the evaluation is deterministic, so the others judge the same policies on
+    the same episodes): (moving, still), each in the report's order."""
     ks = sorted(by_rung)
     names = list(dict.fromkeys(c.claim for k in ks for c in by_rung[k].claims))
 
     def at(k: int, name: str) -> tuple:
-        return tuple(sorted((c.mode, c.verdict, tuple((label, e.mean, e.low, e.high)
-                                                       for label, e in c.figures.items()))
-                            for c in by_rung[k].claims if c.claim == name))
+        # Keyed on the mode alone: one line per mode, and an interval may be None.
+        return tuple(sorted(((c.mode, c.verdict, tuple((label, e.mean, e.low, e.high)
+                                                        for label, e in c.figures.items()))
+                             for c in by_rung[k].claims if c.claim == name),
+                            key=lambda line: line[0]))
 
     still = [n for n in names if len({at(k, n) for k in ks}) == 1]
     return [n for n in names if n not in still], still
