@@ -21,6 +21,8 @@ from sumo_grid.version import __version__
 LIBRARIES = ("eclipse-sumo", "highway-env", "gymnasium", "pettingzoo", "stable-baselines3",
              "torch", "numpy")
 SOURCE_ROOT = Path(__file__).resolve().parents[1]
+RESULTS_ROOT = "docs"
+"""The checkout's folder of script output and notes: changes there do not make it dirty."""
 
 
 def _git(*args: str) -> str | None:
@@ -35,6 +37,8 @@ def _git(*args: str) -> str | None:
 def git_commit() -> tuple[str | None, bool | None]:
     """``(commit, dirty)`` of the clone this package runs from, or ``(None, None)``.
 
+    ``dirty``: a tracked file outside ``docs/`` differs from the commit.
+
     Only a source checkout counts (its ``pyproject.toml`` beside the package): an installed
     copy inside some other repository's virtualenv must not report that repository's commit.
     """
@@ -43,7 +47,10 @@ def git_commit() -> tuple[str | None, bool | None]:
     commit = _git("rev-parse", "HEAD")
     if commit is None:
         return None, None
-    status = _git("status", "--porcelain", "--untracked-files=no")
+    # Dirty means the code differs from the commit: results and notes under docs/ are what
+    # the scripts write (a report rebuilt in place rewrites its own tracked page first).
+    status = _git("status", "--porcelain", "--untracked-files=no", "--", ".",
+                  f":(exclude){RESULTS_ROOT}")
     return commit, (bool(status) if status is not None else None)
 
 
