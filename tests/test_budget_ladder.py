@@ -93,6 +93,22 @@ def test_the_claims_a_rung_moves_are_those_whose_figures_differ_between_rungs():
     assert bl.moving_claims({1: result(1, 0.2)})[0] == []
 
 
+def test_a_curve_has_plateaued_where_its_last_change_is_inside_its_interval():
+    def point(policy, update, lane, lane_se, ret, ret_se):
+        return {"policy": policy, "update": update, "held_out_abs": lane,
+                "held_out_abs_se": lane_se, "return": ret, "return_se": ret_se}
+
+    curves = pd.DataFrame([
+        point("grid", 0, 0.0, 0.01, 30.0, 1.0), point("grid", 32, 0.50, 0.05, 28.0, 1.0),
+        point("grid", 64, 0.55, 0.05, 27.0, 1.0),          # +0.05 < 1.96 * 0.071
+        point("bc", 32, 0.30, 0.02, 20.0, 1.0), point("bc", 64, 0.60, 0.02, 20.5, 1.0),
+        point("right", 32, 0.10, 0.05, 20.0, 0.5), point("right", 64, 0.12, 0.05, 26.0, 0.5),
+        point("airl", 64, 0.5, 0.1, 10.0, 1.0)])          # one point: nothing to compare
+    table = bl.curve_plateau(curves).set_index("updates", append=True)["plateaued"]
+    assert list(table) == ["yes", "no (held-out lane moved)", "no (return moved)"]
+    assert [u for _, u in table.index] == ["32 -> 64"] * 3
+
+
 def test_bad_input_is_one_error_line(capsys, tmp_path):
     out = str(tmp_path / "l.md")
     for argv, words in ((["--axes", "finetune,speed"], "unknown axis speed"),
@@ -180,6 +196,9 @@ def check_ladder(base: Path, tmp_path: Path, axes: list[str], capsys) -> None:
     for axis in axes:
         assert f"## {bl.AXES[axis].label} (`{axis}`)" in text
         assert out.with_name(f"budget_ladder_{axis}.png").stat().st_size > 10_000
+    if "finetune" in axes:  # the top rung's curves, and whether they have plateaued
+        assert "Fine-tuning curves at the top rung (x2)" in text and "plateaued" in text
+        assert out.with_name("budget_ladder_finetune_curves.png").stat().st_size > 10_000
     rows = pd.read_csv(out.with_suffix(".csv"))
     assert set(rows["axis"]) == set(axes) and set(rows["rung"]) == {1, 2}
     assert set(rows["verdict"]) <= {REPRODUCED, REFUTED, INCONCLUSIVE}

@@ -307,6 +307,10 @@ class RungResult:
     budget: dict[str, dict[str, int | None]] = field(default_factory=dict)
     """Per method its training env steps and demonstrations (the report's Table 1
     budget columns)."""
+    path: Path | None = None
+    """The folder the rung was read from (its bundle or run folder)."""
+    curves: pd.DataFrame | None = None
+    """Its fine-tuning curves (``finetune/curves.csv``), where it has them."""
 
 
 def read_rung(rung: Rung, path: Path, rerun: list[str]) -> RungResult:
@@ -326,8 +330,10 @@ def read_rung(rung: Rung, path: Path, rerun: list[str]) -> RungResult:
     wall = sum(run.timings[s] for s in ran) if ran else float("nan")
     cpu = sum(run.cpu[s] for s in ran) if ran and all(s in run.cpu for s in ran) \
         else float("nan")
+    curves_csv = RunLayout(run.dir).finetune_curves
+    curves = pd.read_csv(curves_csv) if curves_csv.is_file() else None
     return RungResult(rung, found.get(run.simulator, []), rerun, wall, cpu,
-                      training_budget(run))
+                      training_budget(run), Path(run.dir), curves)
 
 
 def verdicts(claims: list[Claim]) -> dict[tuple[str, str], str]:
@@ -550,6 +556,40 @@ def moving_claims(by_rung: dict[int, RungResult]) -> tuple[list[str], list[str]]
     return [n for n in names if n not in still], still
 
 
+CURVE_FIGURES = (("held_out_abs", "held-out lane", 3), ("return", "return", 1))
+"""The fine-tuning curve's figures the plateau check compares (``finetune/curves.csv``),
+their labels and decimals."""
+
+
+def curve_plateau(curves: pd.DataFrame, z: float = 1.96) -> pd.DataFrame:
+    """Per policy of a fine-tuning curve: its last two points' held-out-lane occupancy
+    and general return, the change between them with its 95% interval (normal, the two
+    points' standard errors taken as independent) and whether the curve has plateaued
+    there: every change's interval holds 0.
+
+    The curve's points are evaluated on the same few seeds, so their errors are
+    correlated and the independent interval is the wider one: "plateaued" means no
+    move this curve can resolve, not a proof that more updates change nothing."""
+    rows = []
+    for name, g in curves.groupby("policy", sort=False):
+        g = g.sort_values("update")
+        if len(g) < 2:
+            continue
+        a, b = g.iloc[-2], g.iloc[-1]
+        row: dict[str, Any] = {"policy": methods.finetune_label(str(name)),
+                               "updates": f"{int(a['update'])} -> {int(b['update'])}"}
+        moving = []
+        for col, label, d in CURVE_FIGURES:
+            se = float(np.hypot(np.nan_to_num(a[f"{col}_se"]), np.nan_to_num(b[f"{col}_se"])))
+            change = float(b[col] - a[col])
+            row[label] = f"{a[col]:.{d}f} -> {b[col]:.{d}f} ({change:+.{d}f} ± {z * se:.{d}f})"
+            if abs(change) > z * se:
+                moving.append(label)
+        row["plateaued"] = "yes" if not moving else f"no ({', '.join(moving)} moved)"
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
 def plot_axis(axis: Axis, by_rung: dict[int, RungResult], path: Path, title: str) -> None:
     """The figures of each claim the axis moves against the rung (log x), one panel per
     claim, a line per figure (greedy solid, sampled dashed, the reward claims dotted)
@@ -596,7 +636,9 @@ def plot_axis(axis: Axis, by_rung: dict[int, RungResult], path: Path, title: str
     fig.suptitle(f"{title}: {axis.label} (greedy solid, sampled dashed; 95% intervals)",
                  fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    from sumo_grid.atomic import write_with_atomic
+
+    write_with_atomic(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
     plt.close(fig)
 
 
@@ -746,7 +788,38 @@ def page(ladder: Ladder, command: str, out: Path, choices: dict[str, Choice],
                   "<details><summary>Every figure at every rung</summary>", "",
                   figures_table(by_rung).to_markdown(index=False), "", "</details>", "",
                   f"![{name}]({png.name})", ""]
+        lines += curve_lines(name, by_rung, out)
     return "\n".join(lines)
+
+
+def top_curves(name: str, by_rung: dict[int, RungResult]) -> RungResult | None:
+    """The top rung of a fine-tuning axis, where it has fine-tuning curves."""
+    if "finetune.ppo.updates" not in AXES[name].keys or not by_rung:
+        return None
+    top = by_rung[max(by_rung)]
+    return top if top.curves is not None and len(top.curves) else None
+
+
+def curves_png(out: Path, name: str) -> Path:
+    """The top rung's fine-tuning curves plot of axis ``name``, beside the page."""
+    return out.with_name(f"{out.stem}_{name}_curves.png")
+
+
+def curve_lines(name: str, by_rung: dict[int, RungResult], out: Path) -> list[str]:
+    """The page's lines on whether the top rung's fine-tuning curves have plateaued."""
+    top = top_curves(name, by_rung)
+    if top is None:
+        return []
+    table = curve_plateau(top.curves)
+    flat = int((table["plateaued"] == "yes").sum()) if len(table) else 0
+    return [f"Fine-tuning curves at the top rung (x{top.rung.multiple}): each policy's "
+            "last two curve points (the stage's curve seeds and evaluation mode), the change "
+            "between them with its 95% interval, and whether the curve has plateaued "
+            f"there (every change's interval holds 0): {flat} of {len(table)} have. The "
+            "points share their seeds, so the interval is the wide (independent) one: a "
+            "plateau here is no move the curve can resolve.", "",
+            table.to_markdown(index=False), "",
+            f"![{name}: fine-tuning curves]({curves_png(out, name).name})", ""]
 
 
 # --- the command line ---------------------------------------------------------------
@@ -956,6 +1029,12 @@ def main(argv: list[str] | None = None) -> int:
         if by_rung:
             plot_axis(AXES[name], by_rung, args.out.with_name(f"{args.out.stem}_{name}.png"),
                       f"Budget ladder, {where(ladder.base_cfg)}")
+            top = top_curves(name, by_rung)
+            if top is not None and top.path is not None:
+                from sumo_grid.report.figures import finetune_curves
+                from sumo_grid.report.runs import load_runs
+
+                finetune_curves(load_runs([top.path]), curves_png(args.out, name))
     rows = figure_rows(ladder.results)
     if len(rows):
         write_with_atomic(args.out.with_suffix(".csv"), lambda tmp: rows.to_csv(tmp, index=False))

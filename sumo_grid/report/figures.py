@@ -7,6 +7,7 @@ partial).
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 from typing import Any
 
@@ -115,7 +116,8 @@ def finetune_curves(runs: list[Any], path: Path) -> str:
         row[0].set_ylabel("held-out lane abs. occupancy", fontsize=FONT["label"])
         row[1].set_ylabel("general return", fontsize=FONT["label"])
         for ax in row:
-            ax.set_title(f"{run.name} (trained in {run.simulator})",
+            # Wrapped: a run's name is wider than its panel.
+            ax.set_title(textwrap.fill(f"{run.name} (trained in {run.simulator})", 48),
                          fontsize=FONT["title"])
             ax.set_xlabel("environment steps", fontsize=FONT["label"])
             ax.tick_params(labelsize=FONT["tick"])
