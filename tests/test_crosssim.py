@@ -10,7 +10,7 @@ import sys
 import pandas as pd
 import pytest
 
-from sumo_grid.report.runs import load_run, pooled
+from sumo_grid.report.runs import load_run, load_runs, pooled
 from sumo_grid.report.transfer import transfer_matrix
 from sumo_grid.scenario import load_scenario
 
@@ -91,6 +91,25 @@ def test_report_from_one_run(tiny_run, tmp_path):
     table = pd.read_csv(out / "table1_sumo.csv")
     assert not any(c.startswith("paper_") for c in table.columns)
     assert "no paper columns: the paper describes 4lane_paper" in report
+
+
+def test_verdicts_against_another_budgets_runs(tiny_run, tmp_path):
+    """--against: each claim's verdict beside its verdict on other runs; against the same
+    run every verdict agrees, and runs of another scenario are refused."""
+    import types
+
+    from sumo_grid.report.crosssim import ReportError, build_report, verdicts_against
+
+    run = tiny_run[0]
+    report = build_report([run], tmp_path / "report", against=[run]).read_text()
+    claims = report.split("## Claims")[1].split("\n## ")[0]
+    section = claims.split("### Across budgets (sumo)")[1]
+    assert "budget=tiny (these runs)" in section and "budget=tiny (--against)" in section
+    rows = [line for line in section.splitlines() if line.startswith("| ")][1:]
+    assert len(rows) == 3 + 2 * 17  # every claim, in every mode
+    assert all(re.search(r" in both *\|", line) for line in rows), rows
+    with pytest.raises(ReportError, match="scenario"):
+        verdicts_against([], {}, load_runs([run]), types.SimpleNamespace(name="merge"))
 
 
 def test_paper_figures_stand_beside_ours_in_the_papers_scenario(tiny_run, tmp_path,

@@ -12,6 +12,11 @@ gives the mean ± s.e. over its vehicle-episodes, marked as such. Both evaluatio
 the report is computed from the runs' files: the runs are read by ``report.runs``, the
 tables are ``report.paper_tables``' and ``report.transfer``'s, the figures
 ``report.figures``'; a finished run's own report is ``report.run_report``'s.
+
+``--against OTHER ...``: the runs of another budget (bundles or run folders of the same
+scenario). The claims section then sets every claim's verdict here beside its verdict
+there, per simulator (``claims.side_by_side`` across budgets), so a study at a larger
+budget shows which of the default budget's verdicts it changes.
 """
 
 from __future__ import annotations
@@ -67,11 +72,12 @@ def _provenance() -> str:
     return provenance_line()
 
 
-def build_report(run_dirs: list[str | Path], out: str | Path, command: str | None = None
-                 ) -> Path:
+def build_report(run_dirs: list[str | Path], out: str | Path, command: str | None = None,
+                 against: list[str | Path] | None = None) -> Path:
     """Write every table, figure and ``report.md`` into ``out``; return report.md.
     ``command``: the one command that regenerates the report (runs included), named at
-    its top."""
+    its top; ``against``: another budget's runs, whose verdicts the claims section sets
+    beside these runs' (``verdicts_against``)."""
     from sumo_grid.atomic import write_text_atomic
     from sumo_grid.report import figures
 
@@ -121,7 +127,7 @@ def build_report(run_dirs: list[str | Path], out: str | Path, command: str | Non
               "and where it was evaluated; in brackets the share of its home return.", "",
               transfer_display(matrix).to_markdown(index=False) if len(matrix) else "(no data)",
               "", *transfer_sentences(matrix), ""]
-    lines += claims_section(runs, frame, scenario, vehicles)
+    lines += claims_section(runs, frame, scenario, vehicles, against)
     pearson, why = cross_pearson_general(runs)
     lines += ["## cross_pearson_general", ""]
     if why:
@@ -153,20 +159,59 @@ def build_report(run_dirs: list[str | Path], out: str | Path, command: str | Non
     return report
 
 
-def claims_section(runs: list[Run], frame: pd.DataFrame, scenario, vehicles: int
-                   ) -> list[str]:
+def budget_of(runs: list[Run]) -> str:
+    """The runs' budget preset(s), as the claims section names them."""
+    return ", ".join(sorted({str(r.info["config"].get("budget", "?")) for r in runs}))
+
+
+def claims_section(runs: list[Run], frame: pd.DataFrame, scenario, vehicles: int,
+                   against: list[str | Path] | None = None) -> list[str]:
     """The claims section of report.md: per simulator that trained runs, each claim of
     the paper with its verdict (``report.claims``) and the gap decomposition; with runs
-    of several simulators, the verdicts side by side and where each claim holds."""
-    budgets = sorted({str(r.info["config"].get("budget", "?")) for r in runs})
+    of several simulators, the verdicts side by side and where each claim holds; with
+    ``against`` (another budget's runs), the verdicts here beside theirs."""
     lines = ["## Claims", "",
              "Each claim of the paper with its verdict on these runs: reproduced / refuted "
              "where the intervals separate, inconclusive where they overlap (or where one "
-             f"run gives no interval across runs). Budget: {', '.join(budgets)}.", ""]
+             f"run gives no interval across runs). Budget: {budget_of(runs)}.", ""]
     found_in, text = claims_by_simulator(runs, frame, scenario, vehicles)
     lines += text
     if len(found_in) > 1:
         lines += claims.side_by_side(found_in)
+    if against:
+        lines += verdicts_against(runs, found_in, load_runs(against), scenario)
+    return lines
+
+
+def verdicts_against(runs: list[Run], found_in: dict[str, list[claims.Claim]],
+                     others: list[Run], scenario) -> list[str]:
+    """Markdown: per simulator both sets of runs trained in, each claim's verdict on
+    ``runs`` (``found_in``, their claims) beside its verdict on ``others`` (another
+    budget's runs of the same scenario), and the figures of those that differ."""
+    if {r.scenario for r in others} != {scenario.name}:
+        raise ReportError(f"--against: those runs are of scenario(s) "
+                          f"{', '.join(sorted({r.scenario for r in others}))}, these of "
+                          f"{scenario.name}. Fix: set runs of the same scenario against "
+                          "each other")
+    frame = pooled(others)
+    theirs, _ = claims_by_simulator(others, frame, scenario, team_size(frame))
+    here, there = budget_of(runs), budget_of(others)
+    if here == there:  # the same preset with other overrides: say which runs are which
+        here, there = f"{here} (these runs)", f"{there} (--against)"
+    lines: list[str] = []
+    for sim in [s for s in found_in if s in theirs]:
+        n_here = sum(r.simulator == sim for r in runs)
+        n_there = sum(r.simulator == sim for r in others)
+        lines += claims.side_by_side(
+            {f"budget={here}": found_in[sim], f"budget={there}": theirs[sim]},
+            across=f"budgets ({sim})",
+            where=f"Each claim's verdict trained and evaluated in {sim}: on these "
+                  f"{n_here} run(s) (budget={here}) and on the {n_there} run(s) set against "
+                  f"them (budget={there}), each with its own intervals.")
+    missing = sorted(set(found_in) ^ set(theirs))
+    if missing:
+        lines += [f"Not compared across budgets: {', '.join(missing)} (trained in one set "
+                  "of runs only).", ""]
     return lines
 
 
@@ -228,9 +273,12 @@ def main(argv: list[str] | None = None) -> int:
                         help="report folder (default runs/crosssim)")
     parser.add_argument("--command", default=None,
                         help="the command that regenerates runs and report, named at the top")
+    parser.add_argument("--against", nargs="+", type=Path, default=None,
+                        help="another budget's runs (run folders, bundles or folders of "
+                             "bundles): each claim's verdict there beside its verdict here")
     args = parser.parse_args(argv)
     try:
-        report = build_report(args.runs, args.out, args.command)
+        report = build_report(args.runs, args.out, args.command, args.against)
     except (ReportError, ArtifactError, FileNotFoundError) as err:
         print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
         return 2
@@ -239,7 +287,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 __all__ = ["ReportError", "Run", "build_report", "claims_by_simulator", "claims_section",
-           "load_run", "load_runs", "main", "pooled", "team_size", "training_budget"]
+           "load_run", "load_runs", "main", "pooled", "team_size", "training_budget",
+           "verdicts_against"]
 """The report's entry points; the runs' reading and the training budget are
 ``report.runs``'s and ``report.paper_tables``', named here for the investigations that
 read a study as the report does (``analysis/``)."""
