@@ -105,6 +105,7 @@ def test_verdicts_against_another_budgets_runs(tiny_run, tmp_path):
     claims = report.split("## Claims")[1].split("\n## ")[0]
     section = claims.split("### Across budgets (sumo)")[1]
     assert "budget=tiny (these runs)" in section and "budget=tiny (--against)" in section
+    assert "those set against them (these; theirs): none." in claims
     rows = [line for line in section.splitlines() if line.startswith("| ")][1:]
     assert len(rows) == 3 + 2 * 17  # every claim, in every mode
     assert all(re.search(r" in both *\|", line) for line in rows), rows

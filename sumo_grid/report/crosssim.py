@@ -183,6 +183,28 @@ def claims_section(runs: list[Run], frame: pd.DataFrame, scenario, vehicles: int
     return lines
 
 
+RUN_ONLY_KEYS = ("seed", "out", "bundles", "progress", "force", "stages", "sweep_jobs",
+                 "launcher", "ray_address", "executor", "simulator")
+"""Config keys that say which run it is or how it was run, not what budget it had."""
+
+
+def settings_that_differ(runs: list[Run], others: list[Run]) -> list[tuple[str, str, str]]:
+    """(key, these runs' values, the others' values) for every resolved config key whose
+    values differ between the two sets of runs (``RUN_ONLY_KEYS`` left out)."""
+    def values(rs: list[Run]) -> dict[str, set[str]]:
+        flat: dict[str, set[str]] = {}
+        for r in rs:
+            row = pd.json_normalize(r.info["config"], sep=".").iloc[0].to_dict()
+            for k, v in row.items():
+                if k.split(".")[0] not in RUN_ONLY_KEYS:
+                    flat.setdefault(k, set()).add(json.dumps(v, sort_keys=True, default=str))
+        return flat
+
+    mine, theirs = values(runs), values(others)
+    return [(k, ", ".join(sorted(mine.get(k, {"-"}))), ", ".join(sorted(theirs.get(k, {"-"}))))
+            for k in sorted(mine.keys() | theirs.keys()) if mine.get(k) != theirs.get(k)]
+
+
 def verdicts_against(runs: list[Run], found_in: dict[str, list[claims.Claim]],
                      others: list[Run], scenario) -> list[str]:
     """Markdown: per simulator both sets of runs trained in, each claim's verdict on
@@ -198,7 +220,11 @@ def verdicts_against(runs: list[Run], found_in: dict[str, list[claims.Claim]],
     here, there = budget_of(runs), budget_of(others)
     if here == there:  # the same preset with other overrides: say which runs are which
         here, there = f"{here} (these runs)", f"{there} (--against)"
-    lines: list[str] = []
+    differ = settings_that_differ(runs, others)
+    lines: list[str] = [
+        "Settings that differ between these runs and those set against them (these; "
+        "theirs): " + ("; ".join(f"`{k}` {a}; {b}" for k, a, b in differ) or "none") + ".",
+        ""]
     for sim in [s for s in found_in if s in theirs]:
         n_here = sum(r.simulator == sim for r in runs)
         n_there = sum(r.simulator == sim for r in others)
