@@ -106,3 +106,24 @@ def test_saved_reward_round_trips(tmp_path):
     acts = torch.randint(5, (7,))
     with torch.no_grad():
         torch.testing.assert_close(back.reward_g(obs, acts), disc.reward_g(obs, acts))
+
+
+def test_the_generators_training_log_over_its_updates(tiny_run, tmp_path, capsys):
+    """``analysis.airl_training`` reads the tiny run's AIRL training log: one row per
+    logged update with the learnt reward and the generator's episodes; a folder without
+    the log (a bundle) is one error line."""
+    from sumo_grid.analysis import airl_training
+
+    run = tiny_run[0]
+    log = airl_training.training_log(run)
+    assert len(log) >= 1 and list(log.columns) == ["env_steps",
+                                                   *airl_training.FIGURES.values()]
+    assert log["env_steps"].is_monotonic_increasing and (log["crash rate"] <= 1).all()
+    out = tmp_path / "airl.md"
+    assert airl_training.main([str(run), "--out", str(out)]) == 0
+    text = out.read_text()
+    assert f"## {run.name}" in text and "learnt reward per step" in text
+    assert out.with_suffix(".png").stat().st_size > 10_000
+    assert airl_training.main([str(run / "bundle"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:") and "no AIRL training log" in err[0]

@@ -1,0 +1,148 @@
+"""AIRL's generator over its updates: the learnt reward it maximises, and its episodes.
+
+The generator PPO learns from AIRL's reward log D - log(1 - D) = f - log pi
+(``rl.airl``). Where that reward is negative on average, every step costs the generator
+reward and an episode that ends early costs less: a generator that crashes sooner scores
+higher on its own reward while the true return falls. This is the termination (absorbing
+state) bias of adversarial imitation (Kostrikov et al. 2019, "Discriminator-Actor-Critic:
+Addressing Sample Inefficiency and Reward Bias in Adversarial Imitation Learning"). This
+page reads each run's AIRL training log (TensorBoard, ``baselines/airl/training/``): the
+learnt reward's mean per agent-step, and the generator's episode length, crash rate and
+true return (mean over the agents), at a few points of its training::
+
+    python -m sumo_grid.analysis.airl_training RUN [RUN ...] --out docs/results/airl_training.md
+
+It needs run folders (the training logs do not travel in a bundle); the budget ladder's
+``airl`` rungs (``docs/results/budget_ladder.md``) are the runs it was written for.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from sumo_grid.study.layout import RunLayout
+
+FIGURES = {"airl/rewards/learnt_mean": "learnt reward per step",
+           "episode/length": "episode length", "episode/crash_rate": "crash rate",
+           "episode/return": "true return"}
+"""The training log's scalars shown (the episode ones are per agent, averaged here)."""
+
+
+def training_log(run: Path) -> pd.DataFrame:
+    """Per logged update of the run's AIRL generator: its env steps and every ``FIGURES``
+    scalar (episode figures averaged over the agents)."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    folder = RunLayout(run).training("airl") / "tensorboard"
+    if not folder.is_dir():
+        raise FileNotFoundError(f"{folder}: no AIRL training log. Fix: name a run folder "
+                                "whose baselines stage has run (a bundle has no logs)")
+    events = EventAccumulator(str(folder), size_guidance={"scalars": 0})
+    events.Reload()
+    tags = events.Tags().get("scalars", [])
+    columns: dict[str, pd.Series] = {}
+    for tag, name in FIGURES.items():
+        found = [t for t in tags if t == tag or t.endswith("/" + tag)]
+        if found:
+            per_tag = [pd.Series({e.step: e.value for e in events.Scalars(t)}) for t in found]
+            columns[name] = pd.concat(per_tag, axis=1).mean(axis=1)
+    frame = pd.DataFrame(columns).sort_index()
+    frame.index = frame.index.astype(int)
+    frame.index.name = "env_steps"
+    return frame.reset_index()
+
+
+def at_points(log: pd.DataFrame, points: int = 5) -> pd.DataFrame:
+    """``points`` rows of the log spread evenly over its updates, first and last included."""
+    rows = np.unique(np.linspace(0, len(log) - 1, points).round().astype(int))
+    return log.iloc[rows]
+
+
+def page(runs: list[Path], logs: list[pd.DataFrame], command: str) -> str:
+    """The markdown page: a table per run."""
+    lines = ["# AIRL's generator over its updates", "",
+             f"Regenerate with: `{command}`.", "",
+             "Each run's AIRL training log (`baselines/airl/training/`): the reward the "
+             "generator PPO is trained on (AIRL's log D - log(1 - D) = f - log pi, mean "
+             "per agent-step of each update's rollout) beside the generator's own episodes "
+             "in that rollout (sampled actions; length in decisions, crash rate and the "
+             "true general return, mean over the agents). A negative learnt reward makes "
+             "ending an episode early pay: the termination bias of adversarial imitation "
+             "(Kostrikov et al. 2019).", ""]
+    for run, log in zip(runs, logs, strict=True):
+        lines += [f"## {run.name}", "",
+                  at_points(log).to_markdown(
+                      index=False, floatfmt=[".0f"] + [".2f"] * (log.shape[1] - 1)), ""]
+    return "\n".join(lines)
+
+
+def plot(runs: list[Path], logs: list[pd.DataFrame], path: Path) -> None:
+    """One panel per figure against env steps, a line per run (the longest first, so a
+    shorter run drawn over it stays visible where they coincide), a dotted line where
+    each run ends."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sumo_grid.atomic import write_with_atomic
+
+    names = list(FIGURES.values())
+    fig, axes = plt.subplots(1, len(names), figsize=(3.6 * len(names), 3.4))
+    order = sorted(range(len(runs)), key=lambda i: -len(logs[i]))
+    for k, i in enumerate(order):
+        run, log = runs[i], logs[i]
+        colour = f"C{k % 10}"
+        for ax, name in zip(axes, names, strict=True):
+            if name in log:
+                ax.plot(log["env_steps"], log[name], marker="o", ms=1.5 + k,
+                        lw=1.0 + 0.8 * k, color=colour, alpha=0.85, label=run.name)
+            if len(log):
+                ax.axvline(log["env_steps"].iloc[-1], color=colour, ls=":", lw=0.8)
+    for ax, name in zip(axes, names, strict=True):
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("generator env steps", fontsize=8)
+        ax.set_xscale("log")
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+    axes[0].axhline(0.0, color="k", lw=0.6)
+    axes[-1].legend(fontsize=6, loc="best")
+    fig.suptitle("AIRL's generator over its training", fontsize=10)
+    fig.tight_layout()
+    write_with_atomic(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The command line: one ``error:`` line and exit 2 on bad input."""
+    from sumo_grid.atomic import write_text_atomic
+
+    parser = argparse.ArgumentParser(prog="python -m sumo_grid.analysis.airl_training",
+                                     description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="+", type=Path, help="run folders")
+    parser.add_argument("--out", type=Path, required=True,
+                        help="the page (its PNG beside it, same name)")
+    args = parser.parse_args(argv)
+    try:
+        logs = [training_log(r) for r in args.runs]
+    except (FileNotFoundError, KeyError, ValueError) as err:
+        print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
+        return 2
+    command = "python -m sumo_grid.analysis.airl_training " + " ".join(
+        [*map(str, args.runs), "--out", str(args.out)])
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    png = args.out.with_suffix(".png")
+    plot(args.runs, logs, png)
+    write_text_atomic(args.out, page(args.runs, logs, command)
+                      + f"\n![AIRL's generator over its training]({png.name})\n")
+    print(f"airl training: {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
