@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import json
 import shutil
 import sys
 import textwrap
@@ -812,8 +813,14 @@ def curve_lines(name: str, by_rung: dict[int, RungResult], out: Path) -> list[st
         return []
     table = curve_plateau(top.curves)
     flat = int((table["plateaued"] == "yes").sum()) if len(table) else 0
+    episodes = ""
+    if top.path is not None and RunLayout(top.path).run_json.is_file():
+        config = json.loads(RunLayout(top.path).run_json.read_text()).get("config", {})
+        n = config.get("finetune", {}).get("curve_episodes")
+        episodes = f", {n} evaluation episodes per point" if n is not None else ""
     return [f"Fine-tuning curves at the top rung (x{top.rung.multiple}): each policy's "
-            "last two curve points (the stage's curve seeds and evaluation mode), the change "
+            f"last two curve points (the stage's curve seeds and evaluation mode{episodes}), "
+            "the change "
             "between them with its 95% interval, and whether the curve has plateaued "
             f"there (every change's interval holds 0): {flat} of {len(table)} have. The "
             "points share their seeds, so the interval is the wide (independent) one: a "
