@@ -89,36 +89,48 @@ def lane_occupancy_bars(frame: pd.DataFrame, scenario, path: Path) -> str:
 
 def finetune_curves(runs: list[Any], path: Path) -> str:
     """Held-out-lane absolute occupancy and general return against environment steps
-    during fine-tuning (``DIR/finetune/curves.csv``): a row of two panels per run, a
-    marker and line style per policy so that curves lying on each other stay visible."""
+    during fine-tuning (``DIR/finetune/curves.csv``), a row of two panels per run
+    (``curve_rows``)."""
     curves = [(r, pd.read_csv(RunLayout(r.dir).finetune_curves)) for r in runs
               if RunLayout(r.dir).finetune_curves.is_file()]
-    curves = [(r, c) for r, c in curves if len(c)]
+    curves = [(f"{r.name} (trained in {r.simulator})", c) for r, c in curves if len(c)]
     if not curves:
         return "(no run has fine-tuning curves: DIR/finetune/curves.csv)"
+    return curve_rows(curves, path)
+
+
+def curve_rows(curves: list[tuple[str, pd.DataFrame]], path: Path) -> str:
+    """Fine-tuning curves (``finetune/curves.csv`` frames), a row of two panels per
+    (title, frame): held-out-lane absolute occupancy and general return against env
+    steps, a line per policy with its ± s.e. band, a marker and line style per policy
+    so that curves lying on each other stay visible. The fine-tuning stage's plot and
+    the report's."""
     plt = _plt()
     fig, axes = plt.subplots(len(curves), 2, figsize=(9.5, 3.4 * len(curves) + 0.6),
                              squeeze=False)
     handles = {}
-    for row, (run, c) in zip(axes, curves, strict=True):
+    for row, (title, c) in zip(axes, curves, strict=True):
         for k, (name, g) in enumerate(c.groupby("policy", sort=True)):
             g = g.sort_values("env_steps")
             marker, style = LINE_STYLES[k % len(LINE_STYLES)]
             for ax, col in zip(row, ("held_out_abs", "return"), strict=True):
                 if col not in g:
                     continue
+                x, y = g["env_steps"].to_numpy(), g[col].to_numpy(dtype=float)
                 # Later lines thinner and with smaller markers: a curve drawn over an
                 # earlier one leaves it showing around its edges.
-                line, = ax.plot(g["env_steps"], g[col], marker=marker, linestyle=style,
+                line, = ax.plot(x, y, marker=marker, linestyle=style,
                                 lw=2.6 - 0.35 * k, ms=8 - k, alpha=0.9,
                                 markerfacecolor="none" if k % 2 else None)
+                if f"{col}_se" in g:
+                    se = np.nan_to_num(g[f"{col}_se"].to_numpy(dtype=float))
+                    ax.fill_between(x, y - se, y + se, color=line.get_color(), alpha=0.12)
                 handles.setdefault(name, line)
         row[0].set_ylabel("held-out lane abs. occupancy", fontsize=FONT["label"])
         row[1].set_ylabel("general return", fontsize=FONT["label"])
         for ax in row:
             # Wrapped: a run's name is wider than its panel.
-            ax.set_title(textwrap.fill(f"{run.name} (trained in {run.simulator})", 48),
-                         fontsize=FONT["title"])
+            ax.set_title(textwrap.fill(title, 48), fontsize=FONT["title"])
             ax.set_xlabel("environment steps", fontsize=FONT["label"])
             ax.tick_params(labelsize=FONT["tick"])
             ax.grid(alpha=0.3)

@@ -20,18 +20,17 @@ seeds, the general reward added back).
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from sumo_grid.atomic import write_text_atomic, write_with_atomic
+from sumo_grid.atomic import write_text_atomic
 from sumo_grid.envs.pool import EnvPool
 from sumo_grid.pipeline import StageContext, held_print, stage
 from sumo_grid.policies.folder import load_policy
 from sumo_grid.policies.team import LearnerMap, load_team
-from sumo_grid.report.figures import LINE_STYLES
+from sumo_grid.report.figures import curve_rows
 from sumo_grid.report.tables import publish_tables
 from sumo_grid.rl import training
 from sumo_grid.rl.kl_control import GeneralPlusHeldOutLane, HeldOutLane, KLControl, lane_coefficient
@@ -52,7 +51,7 @@ from sumo_grid.rollout.modes import eval_deterministic
 from sumo_grid.seeding import evaluation_seeds
 from sumo_grid.stages.demonstrators import ippo_off
 from sumo_grid.study.layout import RunLayout
-from sumo_grid.study.methods import METHODS, Method, by_finetune_key, finetune_label, of_kind
+from sumo_grid.study.methods import METHODS, Method, by_finetune_key, of_kind
 
 WRONG_PRIOR = "finetune/wrong_prior"
 """The method record of the Wrong Specialist's prior when this stage trains it."""
@@ -228,9 +227,9 @@ def run(ctx: StageContext) -> dict[str, Any]:
     frame = pd.concat(curves, ignore_index=True) if curves else pd.DataFrame()
     write_text_atomic(layout.finetune_curves, frame.to_csv(index=False))
     if len(frame):
-        plot_curves(frame, layout.finetune_curves.with_suffix(".png"),
-                    f"Fine-tuning to the held-out lane (SUMO lane {held}), {cfg.scenario} "
-                    f"({cfg.simulator})")
+        curve_rows([(f"Fine-tuning to the held-out lane (SUMO lane {held}), "
+                     f"{cfg.scenario} ({cfg.simulator})", frame)],
+                   layout.finetune_curves.with_suffix(".png"))
     budget = env_steps(ppo_settings(cfg.ippo, fcfg.ppo), n_envs)
     caption = (f"After fine-tuning to the held-out lane (SUMO lane {held}, the paper's "
                f"lane {scenario.lanes - 1 - held}), {cfg.scenario} ({cfg.simulator}), "
@@ -245,32 +244,3 @@ def run(ctx: StageContext) -> dict[str, Any]:
                   "ranking_by_held_out_abs": ranking}
 
 
-def plot_curves(frame: pd.DataFrame, path: Path, title: str) -> None:
-    """Two panels against env steps, one line (mean +- s.e. band) per policy."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    for k, (name, g) in enumerate(frame.groupby("policy", sort=False)):
-        g = g.sort_values("env_steps")
-        marker, style = LINE_STYLES[k % len(LINE_STYLES)]
-        for ax, col in zip(axes, ("held_out_abs", "return"), strict=True):
-            x, y = g["env_steps"].to_numpy(), g[col].to_numpy()
-            se = np.nan_to_num(g[f"{col}_se"].to_numpy(dtype=float))
-            # A marker and line style per policy, later lines thinner: curves lying on
-            # each other stay visible.
-            ax.plot(x, y, marker=marker, linestyle=style, lw=2.6 - 0.35 * k, ms=8 - k,
-                    label=finetune_label(name))
-            ax.fill_between(x, y - se, y + se, alpha=0.15)
-    axes[0].set_ylabel("held-out lane absolute occupancy")
-    axes[1].set_ylabel("ground-truth general return")
-    for ax in axes:
-        ax.set_xlabel("environment steps")
-        ax.grid(alpha=0.3)
-    axes[0].legend()
-    fig.suptitle(title)
-    fig.tight_layout()
-    write_with_atomic(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
-    plt.close(fig)
