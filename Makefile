@@ -72,7 +72,7 @@ STUDY_TARGET ?= study
 # bundle is kept in docs/results/budget_ladder/runs (a rung whose bundle matches is not
 # rerun). LADDER_PRESET=sumo_grid/conf/budget/study.yaml writes the proposed budget=study;
 # ARGS=--bundled remakes the page from the committed bundles alone, running nothing.
-LADDER_AXES ?= recorded,generalist,finetune,finetune_same,bc_demos,airl
+LADDER_AXES ?= recorded,generalist,finetune,finetune_same,bc_demos,airl,airl_absorbing
 LADDER_RUNGS ?= 1,4,16
 LADDER_OUT ?= docs/results/budget_ladder.md
 LADDER_PRESET ?=

@@ -135,10 +135,31 @@ def order_stages(names: tuple[str, ...]) -> None:
     STAGES.update(ordered)
 
 
+ADDED_OPTIONS: dict[str, Any] = {"baselines.airl.absorbing": False}
+"""Options added after runs were published, each with the value that reproduces those
+runs: at that value an option stays out of its stage's fingerprint, so the finished
+stages of those runs, and their bundles, still match; any other value enters it."""
+
+
+def _without_added_options(inputs: dict[str, Any]) -> dict[str, Any]:
+    """``inputs`` (a stage's config sections) less every ``ADDED_OPTIONS`` key that holds
+    its reproducing value."""
+    for key, value in ADDED_OPTIONS.items():
+        *path, leaf = key.split(".")
+        node: Any = inputs
+        for part in path:
+            node = node.get(part) if isinstance(node, dict) else None
+        if isinstance(node, dict) and leaf in node and node[leaf] == value:
+            del node[leaf]
+    return inputs
+
+
 def fingerprint(cfg: DictConfig, st: Stage, upstream: dict[str, str]) -> str:
     """Hash of the stage's config inputs and its upstream fingerprints; a scenario input
-    counts with its version, so a scenario whose behaviour changed reruns the stage."""
-    inputs = {k: OmegaConf.to_container(cfg, resolve=True).get(k) for k in st.inputs}
+    counts with its version, so a scenario whose behaviour changed reruns the stage
+    (``ADDED_OPTIONS`` at their reproducing value left out)."""
+    inputs = _without_added_options(
+        {k: OmegaConf.to_container(cfg, resolve=True).get(k) for k in st.inputs})
     if "scenario" in inputs:
         from sumo_grid.scenario import load_scenario
 

@@ -127,3 +127,52 @@ def test_the_generators_training_log_over_its_updates(tiny_run, tmp_path, capsys
     assert airl_training.main([str(run / "bundle"), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error:") and "no AIRL training log" in err[0]
+
+
+def test_an_absorbing_state_makes_a_crash_cost_what_staying_there_costs():
+    """With ``absorbing``, a terminated step's reward is the same step's ended by a time
+    limit plus gamma h(s_A) and the value of staying in s_A, gamma r_A / (1 - gamma); when
+    only the generator crashes, the discriminator learns s_A as the generator's (r_A < 0),
+    so a crash costs reward instead of ending it."""
+    rng = np.random.default_rng(3)
+    gamma = 0.9
+    disc = AirlDiscriminator((5, 5), 5, gamma=gamma, hidden=[16], absorbing=True)
+    airl = Airl(disc, learning_rate=3e-3, batch_size=64, seed=3)
+    expert = sample(rng, 400, True)
+    expert = Transitions(expert.obs, expert.actions, expert.next_obs, expert.done,
+                         np.zeros(400, bool))  # the expert never crashes
+    gen = sample(rng, 400, False)
+    crashed = rng.random(400) < 0.3
+    gen = Transitions(gen.obs, gen.actions, gen.next_obs, gen.done | crashed, crashed)
+    lp = np.full(400, np.log(0.2))
+    for _ in range(20):
+        airl.update(expert, lp, gen, lp, steps=20)
+    with torch.no_grad():
+        r_a = float(disc.absorbing_logit())
+        h_a = float(disc.h(disc.absorbing_state())[0, 0])
+    assert r_a < 0
+    t = sample(rng, 10, False)
+    as_crash = Transitions(t.obs, t.actions, t.next_obs, np.ones(10, bool), np.ones(10, bool))
+    as_timeout = Transitions(t.obs, t.actions, t.next_obs, np.ones(10, bool),
+                             np.zeros(10, bool))
+    zero = np.zeros(10)
+    np.testing.assert_allclose(airl.reward(as_crash, zero) - airl.reward(as_timeout, zero),
+                               gamma * h_a + gamma * r_a / (1 - gamma), rtol=1e-4, atol=1e-5)
+
+
+def test_without_an_absorbing_state_terminations_are_not_read():
+    disc = AirlDiscriminator((5, 5), 5, gamma=0.9, hidden=[8])
+    t = sample(np.random.default_rng(4), 10, True)
+    airl, zero = Airl(disc), np.zeros(10)
+    crash = Transitions(t.obs, t.actions, t.next_obs, np.ones(10, bool), np.ones(10, bool))
+    timeout = Transitions(t.obs, t.actions, t.next_obs, np.ones(10, bool))
+    np.testing.assert_array_equal(airl.reward(crash, zero), airl.reward(timeout, zero))
+
+
+def test_saved_absorbing_reward_round_trips(tmp_path):
+    disc = AirlDiscriminator((5, 5), 5, gamma=0.95, hidden=[16], absorbing=True)
+    save_reward(tmp_path / "reward", disc)
+    back = load_reward(tmp_path / "reward")
+    assert back.absorbing
+    with torch.no_grad():
+        torch.testing.assert_close(back.absorbing_logit(), disc.absorbing_logit())

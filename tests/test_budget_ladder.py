@@ -133,7 +133,8 @@ def test_each_axis_reruns_the_stages_its_keys_feed(tmp_path):
         "finetune": ["finetune", "evaluate"],
         "finetune_same": ["finetune", "evaluate"],
         "bc_demos": ["record", "grid", "generalist", "baselines", "finetune", "evaluate"],
-        "airl": ["baselines", "finetune", "evaluate"]}
+        "airl": ["baselines", "finetune", "evaluate"],
+        "airl_absorbing": ["baselines", "finetune", "evaluate"]}
     assert list(expected) == list(bl.AXES)
     for name, stages in expected.items():
         rungs = bl.rungs_of(bl.AXES[name], base, [1, 4], tmp_path / "base", tmp_path / "l")
@@ -152,6 +153,11 @@ def test_each_axis_reruns_the_stages_its_keys_feed(tmp_path):
     assert len({control.settings[f"finetune.{p}.beta"] for p in ("grid", "bc", "airl",
                                                                   "wrong")}) == 1
     assert not any(k.startswith("finetune.right") for k in control.settings)
+    # The AIRL control: an absorbing state at every rung, the base's included.
+    absorbing = bl.rungs_of(bl.AXES["airl_absorbing"], base, [1], tmp_path / "base",
+                            tmp_path / "l")[0]
+    assert absorbing.settings == {"baselines.airl.ppo.updates": base.baselines.airl.ppo.updates,
+                                  "baselines.airl.absorbing": True}
 
 
 def timing(run: Path, stage: str) -> dict:

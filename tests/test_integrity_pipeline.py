@@ -136,3 +136,16 @@ def test_an_interrupted_stage_times_every_sitting(tmp_path, monkeypatch):
     run_stages(cfg, tmp_path, [], log=lambda _: None)
     timing = json.loads((tmp_path / "slow" / "timing.json").read_text())
     assert timing["sittings"] == 1 and timing["wall_s"] < 99
+
+
+def test_an_option_added_at_its_reproducing_value_keeps_the_fingerprints(two_stages,
+                                                                          monkeypatch):
+    """``pipeline.ADDED_OPTIONS``: a stage's fingerprint is the one it had before the
+    option existed while the option holds the value that reproduces the old runs (so
+    their bundles still match), and changes with any other value."""
+    monkeypatch.setattr(pipeline, "ADDED_OPTIONS", {"x.new": False})
+    before = pipeline.stage_prints(OmegaConf.create({"x": {"a": 1}, "y": 0}))
+    same = pipeline.stage_prints(OmegaConf.create({"x": {"a": 1, "new": False}, "y": 0}))
+    other = pipeline.stage_prints(OmegaConf.create({"x": {"a": 1, "new": True}, "y": 0}))
+    assert same == before
+    assert other["make"] != before["make"] and other["use"] != before["use"]

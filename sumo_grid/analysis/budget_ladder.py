@@ -1,9 +1,10 @@
 """The budget ladder: at which budget do the paper's claims stop changing their verdicts?
 
 Each axis of the study's budget (``AXES``: recorded episodes, generalist PPO updates,
-fine-tuning updates, BC demonstrations, AIRL updates, and the fine-tuning control with one
-learning rate and beta for every prior) is climbed from a base run (the default budget)
-in rungs, multiples of the base's value of the axis' config keys::
+fine-tuning updates, BC demonstrations, AIRL updates, and two controls: fine-tuning with
+one learning rate and beta for every prior, AIRL with an absorbing state) is climbed from
+a base run (the default budget) in rungs, multiples of the base's value of the axis'
+config keys::
 
     python -m sumo_grid.analysis.budget_ladder --scenario 4lane_paper --simulator sumo \\
         --seed 0 --rungs 1,4,16 --out docs/results/budget_ladder.md \\
@@ -84,6 +85,9 @@ class Axis:
     """A control rung set: its settings differ from the base's at every rung (rung 1
     included, which then runs), and its choice joins the proposal only through the keys
     it shares with a budget axis."""
+    fixed: tuple[tuple[str, Any], ...] = ()
+    """A control's own settings, the same at every rung; a control without them is the
+    fine-tuning control, whose settings ``same_prior_settings`` makes from the run."""
     continues: bool = False
     """A rung continues the generalist stage's trainings from the rung below's training
     state instead of training from scratch, with the same result (``continue_training``)."""
@@ -119,6 +123,12 @@ AXES: dict[str, Axis] = {a.name: a for a in (
     Axis("airl", "AIRL generator updates", ("baselines.airl.ppo.updates",),
          "PPO updates of AIRL's generator (warm-started from BC), each of n_steps x n_envs "
          "env steps; a rung retrains BC too (the same baselines stage)"),
+    Axis("airl_absorbing", "AIRL generator updates, terminations into an absorbing state",
+         ("baselines.airl.ppo.updates",),
+         "as the AIRL axis, with a crash leading to a learnt absorbing state "
+         "(Discriminator-Actor-Critic), so that a generator cannot escape a negative "
+         "reward by crashing: whether AIRL's verdicts are the termination bias's",
+         control=True, fixed=(("baselines.airl.absorbing", True),)),
 )}
 
 
@@ -200,7 +210,9 @@ def rungs_of(axis: Axis, cfg: DictConfig, multiples: list[int], base_dir: Path,
                 raise LadderError(f"{key}={value}: the {axis.name} axis multiplies whole "
                                   f"numbers. Fix: set {key} to one in the base overrides")
             settings[key] = value * k
-        if axis.control:
+        if axis.fixed:
+            settings |= dict(axis.fixed)
+        elif axis.control:
             settings |= same if same is not None else same_prior_settings(cfg)
         base = k == 1 and not axis.control
         folder = base_dir if base else ladder_dir / f"{base_dir.name}-{axis.name}-x{k}"
@@ -741,11 +753,10 @@ def page(ladder: Ladder, command: str, out: Path, choices: dict[str, Choice],
                                             "keys": ", ".join(a.keys), "how": a.what}
                                            for n in ladder.rungs
                                            for a in [AXES[n]]]).to_markdown(index=False), ""]
-    if any(AXES[n].control for n in ladder.rungs):
-        same = next(r.settings for n in ladder.rungs for r in ladder.rungs[n]
-                    if AXES[n].control)
-        fixed = {k: v for k, v in same.items() if k not in AXES["finetune_same"].keys}
-        lines += ["The fine-tuning control's settings at every rung: "
+    for n in [n for n in ladder.rungs if AXES[n].control]:
+        fixed = {k: v for k, v in ladder.rungs[n][0].settings.items()
+                 if k not in AXES[n].keys}
+        lines += [f"The `{n}` control's settings at every rung: "
                   + ", ".join(f"`{k}={_value(v)}`" for k, v in fixed.items()) + ".", ""]
     lines += ["## Rungs and their cost", "", cost_note, "", costs.to_markdown(index=False), "",
               *([note, ""] if note else [])]

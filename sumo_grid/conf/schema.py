@@ -281,6 +281,10 @@ class AirlConfig:
     """Discriminator minibatch (half expert, half generator rows)."""
     disc_steps: int = 50
     """Discriminator minibatch steps after each generator update."""
+    absorbing: bool = False
+    """Terminations lead to a learnt absorbing state (Discriminator-Actor-Critic,
+    Kostrikov et al. 2019), so that a generator cannot escape a negative reward by
+    crashing (``rl.airl``). Off: the paper's AIRL, every episode end treated alike."""
 
 
 @dataclass

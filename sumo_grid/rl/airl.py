@@ -9,6 +9,18 @@ absorbing state is 0); the recordings hold no observation after an episode's las
 so this applies to expert and generator transitions alike, terminated or truncated, and
 the two are treated the same.
 
+``absorbing=True`` handles terminations as Discriminator-Actor-Critic does (Kostrikov et
+al. 2019, "Discriminator-Actor-Critic: Addressing Sample Inefficiency and Reward Bias in
+Adversarial Imitation Learning"): a terminated transition (a crash; not a time limit)
+leads to an absorbing state s_A, one more input of g and h (an indicator column, the
+observation zeroed), which the discriminator learns like any state: every terminated
+transition adds an (s_A, s_A) sample to its side's batches, with logit
+r_A = g(s_A) + (gamma - 1) h(s_A) (no policy term: s_A has one action). The generator's
+reward on a terminated step then carries the value of staying in s_A forever,
+gamma r_A / (1 - gamma), where otherwise PPO's return after it is 0. Without it, a
+negative reward per step makes ending an episode early pay (the termination bias), and a
+generator learns to crash.
+
 Written here because the ``imitation`` library cannot be installed beside gymnasium 1.x
 and PettingZoo 1.27 (it pins gymnasium ~=0.29 and SB3 ~=2.2).
 """
@@ -50,14 +62,22 @@ class Transitions:
     """(rows, *obs_shape) float32."""
     done: np.ndarray
     """(rows,) bool: the transition ends its episode (terminated or truncated)."""
+    terminated: np.ndarray | None = None
+    """(rows,) bool: it ended the episode by termination (a crash), not a time limit;
+    None: none did. Only a discriminator with ``absorbing`` reads it."""
 
     def __len__(self) -> int:
         return len(self.actions)
 
+    def ended(self) -> np.ndarray:
+        """``terminated``, all False where it is None."""
+        return np.zeros(len(self), bool) if self.terminated is None else self.terminated
+
     def take(self, rows: np.ndarray) -> Transitions:
         """The transitions at ``rows``."""
         return Transitions(self.obs[rows], self.actions[rows], self.next_obs[rows],
-                           self.done[rows])
+                           self.done[rows],
+                           None if self.terminated is None else self.terminated[rows])
 
 
 def transitions_from_rows(frame: pd.DataFrame, obs_shape: tuple[int, ...]) -> Transitions:
@@ -72,11 +92,11 @@ def transitions_from_rows(frame: pd.DataFrame, obs_shape: tuple[int, ...]) -> Tr
         col = frame[k].to_numpy()
         same[:-1] &= col[1:] == col[:-1]
     same[-1] = False
-    done = (frame["terminated"].to_numpy(bool) | frame["truncated"].to_numpy(bool)
-            | ~same)
+    terminated = frame["terminated"].to_numpy(bool)
+    done = terminated | frame["truncated"].to_numpy(bool) | ~same
     next_obs = np.zeros_like(obs)
     next_obs[:-1][~done[:-1]] = obs[1:][~done[:-1]]
-    return Transitions(obs, frame["action"].to_numpy(np.int64), next_obs, done)
+    return Transitions(obs, frame["action"].to_numpy(np.int64), next_obs, done, terminated)
 
 
 def _mlp(inputs: int, hidden: list[int]) -> nn.Sequential:
@@ -95,29 +115,49 @@ class AirlDiscriminator(nn.Module):
     """
 
     def __init__(self, obs_shape: tuple[int, ...], n_actions: int, gamma: float,
-                 hidden: list[int], obs_scale: list[float] | None = None) -> None:
+                 hidden: list[int], obs_scale: list[float] | None = None,
+                 absorbing: bool = False) -> None:
         super().__init__()
         self.obs_shape, self.n_actions, self.gamma = tuple(obs_shape), int(n_actions), gamma
         self.hidden = [int(h) for h in hidden]
-        dim = int(np.prod(obs_shape))
+        self.absorbing = bool(absorbing)
+        dim = int(np.prod(obs_shape)) + int(self.absorbing)  # + the absorbing indicator
         scale = np.ones(obs_shape[-1]) if obs_scale is None else np.asarray(obs_scale)
         self.register_buffer("scale", torch.as_tensor(scale, dtype=torch.float32))
         self.g = _mlp(dim + self.n_actions, self.hidden)
         self.h = _mlp(dim, self.hidden)
 
     def _flat(self, obs: torch.Tensor) -> torch.Tensor:
-        return torch.flatten(obs * self.scale, start_dim=1)
+        flat = torch.flatten(obs * self.scale, start_dim=1)
+        if self.absorbing:  # an ordinary state: indicator 0
+            flat = torch.cat([flat, torch.zeros(len(flat), 1)], dim=1)
+        return flat
+
+    def absorbing_state(self) -> torch.Tensor:
+        """s_A as the networks see it: the observation zeroed, the indicator 1, (1, dim)."""
+        dim = int(np.prod(self.obs_shape))
+        return torch.cat([torch.zeros(1, dim), torch.ones(1, 1)], dim=1)
 
     def reward_g(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """g(s, a), (rows,)."""
         one_hot = nn.functional.one_hot(actions.long(), self.n_actions).float()
         return self.g(torch.cat([self._flat(obs), one_hot], dim=1)).squeeze(1)
 
+    def absorbing_logit(self) -> torch.Tensor:
+        """r_A = g(s_A) + (gamma - 1) h(s_A): the logit (and reward) of staying in the
+        absorbing state, a scalar (``absorbing`` only)."""
+        s_a = self.absorbing_state()
+        g = self.g(torch.cat([s_a, torch.zeros(1, self.n_actions)], dim=1))
+        return (g + (self.gamma - 1.0) * self.h(s_a)).squeeze()
+
     def f(self, t: dict[str, torch.Tensor]) -> torch.Tensor:
-        """f(s, a, s') = g(s, a) + gamma h(s') - h(s); no h(s') where the episode ends."""
+        """f(s, a, s') = g(s, a) + gamma h(s') - h(s); no h(s') where the episode ends
+        (with ``absorbing``, a terminated transition's s' is s_A, and h(s_A) counts)."""
         keep = 1.0 - t["done"].float()
-        return (self.reward_g(t["obs"], t["actions"])
-                + self.gamma * keep * self.h(self._flat(t["next_obs"])).squeeze(1)
+        next_h = keep * self.h(self._flat(t["next_obs"])).squeeze(1)
+        if self.absorbing:
+            next_h = next_h + t["terminated"].float() * self.h(self.absorbing_state())[0, 0]
+        return (self.reward_g(t["obs"], t["actions"]) + self.gamma * next_h
                 - self.h(self._flat(t["obs"])).squeeze(1))
 
     def logit(self, t: dict[str, torch.Tensor], log_pi: torch.Tensor) -> torch.Tensor:
@@ -128,14 +168,16 @@ class AirlDiscriminator(nn.Module):
         """What rebuilds the networks (for the saved reward's JSON)."""
         return {"obs_shape": list(self.obs_shape), "n_actions": self.n_actions,
                 "gamma": self.gamma, "hidden": self.hidden,
-                "obs_scale": [float(x) for x in self.scale.tolist()]}
+                "obs_scale": [float(x) for x in self.scale.tolist()],
+                **({"absorbing": True} if self.absorbing else {})}
 
 
 def _tensors(t: Transitions, device: torch.device | str = "cpu") -> dict[str, torch.Tensor]:
     return {"obs": torch.as_tensor(t.obs, dtype=torch.float32, device=device),
             "actions": torch.as_tensor(t.actions, dtype=torch.int64, device=device),
             "next_obs": torch.as_tensor(t.next_obs, dtype=torch.float32, device=device),
-            "done": torch.as_tensor(t.done, dtype=torch.bool, device=device)}
+            "done": torch.as_tensor(t.done, dtype=torch.bool, device=device),
+            "terminated": torch.as_tensor(t.ended(), dtype=torch.bool, device=device)}
 
 
 class Airl:
@@ -161,12 +203,8 @@ class Airl:
         stats: dict[str, float] = {}
         self.disc.train()
         for _ in range(int(steps)):
-            ie = self.rng.integers(len(expert), size=half)
-            ig = self.rng.integers(len(generator), size=half)
-            le = self.disc.logit(_tensors(expert.take(ie)),
-                                 torch.as_tensor(expert_log_pi[ie], dtype=torch.float32))
-            lg = self.disc.logit(_tensors(generator.take(ig)),
-                                 torch.as_tensor(generator_log_pi[ig], dtype=torch.float32))
+            le = self._side(expert, expert_log_pi, half)
+            lg = self._side(generator, generator_log_pi, half)
             loss = bce(le, torch.ones_like(le)) + bce(lg, torch.zeros_like(lg))
             self.optimiser.zero_grad()
             loss.backward()
@@ -177,11 +215,30 @@ class Airl:
         self.disc.eval()
         return stats
 
+    def _side(self, t: Transitions, log_pi: np.ndarray, rows: int) -> torch.Tensor:
+        """The logits of ``rows`` samples of one side's transitions, drawn uniformly; with
+        an absorbing state, from the transitions and one (s_A, s_A) sample per
+        terminated one (Discriminator-Actor-Critic's buffer)."""
+        extra = int(t.ended().sum()) if self.disc.absorbing else 0
+        i = self.rng.integers(len(t) + extra, size=rows)
+        real = i[i < len(t)]
+        logits = self.disc.logit(_tensors(t.take(real)),
+                                 torch.as_tensor(log_pi[real], dtype=torch.float32))
+        if extra:
+            logits = torch.cat([logits, self.disc.absorbing_logit().expand(rows - len(real))])
+        return logits
+
     @torch.no_grad()
     def reward(self, t: Transitions, log_pi: np.ndarray) -> np.ndarray:
-        """The generator's reward log D - log(1 - D) = f - log pi, float64 (rows,)."""
+        """The generator's reward log D - log(1 - D) = f - log pi, float64 (rows,); with
+        an absorbing state, a terminated step also earns the value of staying in it,
+        gamma r_A / (1 - gamma)."""
         self.disc.eval()
         out = self.disc.logit(_tensors(t), torch.as_tensor(log_pi, dtype=torch.float32))
+        if self.disc.absorbing:
+            gamma = self.disc.gamma
+            stay = gamma * self.disc.absorbing_logit() / (1.0 - gamma)
+            out = out + torch.as_tensor(t.ended(), dtype=torch.float32) * stay
         return out.numpy().astype(np.float64)
 
     @torch.no_grad()
@@ -224,7 +281,8 @@ def load_reward(folder: str | Path) -> AirlDiscriminator:
     tensors = load_tensors(weights, meta.get(DIGEST_KEY), meta_path)
     try:
         disc = AirlDiscriminator(tuple(meta["obs_shape"]), meta["n_actions"], meta["gamma"],
-                                 meta["hidden"], meta["obs_scale"])
+                                 meta["hidden"], meta["obs_scale"],
+                                 bool(meta.get("absorbing", False)))
         disc.load_state_dict(tensors, strict=True)
     except (KeyError, RuntimeError, TypeError, ValueError) as err:
         raise ArtifactError(weights, "the weights do not fit reward.json: "

@@ -84,7 +84,7 @@ class AirlReward:
 
     def __call__(self, learner: str, batch: RolloutBatch) -> np.ndarray:
         generated = Transitions(batch.obs, batch.actions, batch.next_obs,
-                                batch.terminated | batch.truncated)
+                                batch.terminated | batch.truncated, batch.terminated)
         # The policy that collected the batch is the current one: its log pi on the
         # expert rows and the batch's behaviour log pi define D.
         expert_lp = _log_pi(self.policy, self.expert.obs, self.expert.actions)
@@ -155,7 +155,7 @@ def train_airl(d: Demonstrations) -> dict[str, Any]:
     prior = load_policy(layout.policy(METHODS["airl"].prior))
     ppo = ppo_settings(cfg.ippo, acfg.ppo, learners="shared")
     disc = AirlDiscriminator(obs_space.shape, len(common.Action), float(ppo.gamma),
-                             list(acfg.hidden), cfg.ippo.obs_scale)
+                             list(acfg.hidden), cfg.ippo.obs_scale, bool(acfg.absorbing))
     airl = Airl(disc, float(acfg.learning_rate), int(acfg.batch_size), int(cfg.seed))
     hook = AirlReward(airl, transitions_from_rows(d.frame, obs_space.shape), prior.module,
                       int(acfg.disc_steps))
