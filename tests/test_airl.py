@@ -145,8 +145,7 @@ def test_an_absorbing_state_makes_a_crash_cost_what_staying_there_costs():
     crashed = rng.random(400) < 0.3
     gen = Transitions(gen.obs, gen.actions, gen.next_obs, gen.done | crashed, crashed)
     lp = np.full(400, np.log(0.2))
-    for _ in range(20):
-        airl.update(expert, lp, gen, lp, steps=20)
+    airl.update(expert, lp, gen, lp, steps=60)
     with torch.no_grad():
         r_a = float(disc.absorbing_logit())
         h_a = float(disc.h(disc.absorbing_state())[0, 0])
