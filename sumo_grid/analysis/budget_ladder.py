@@ -49,7 +49,6 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
 import shutil
 import sys
 import textwrap
@@ -320,10 +319,13 @@ class RungResult:
     budget: dict[str, dict[str, int | None]] = field(default_factory=dict)
     """Per method its training env steps and demonstrations (the report's Table 1
     budget columns)."""
-    path: Path | None = None
-    """The folder the rung was read from (its bundle or run folder)."""
-    curves: pd.DataFrame | None = None
-    """Its fine-tuning curves (``finetune/curves.csv``), where it has them."""
+    run: Any = None
+    """The rung's run as the report reads it (``report.runs.Run``)."""
+
+    def curves(self) -> pd.DataFrame | None:
+        """Its fine-tuning curves (``finetune/curves.csv``), where it has them."""
+        csv = None if self.run is None else RunLayout(self.run.dir).finetune_curves
+        return pd.read_csv(csv) if csv is not None and csv.is_file() else None
 
 
 def read_rung(rung: Rung, path: Path, rerun: list[str]) -> RungResult:
@@ -343,10 +345,8 @@ def read_rung(rung: Rung, path: Path, rerun: list[str]) -> RungResult:
     wall = sum(run.timings[s] for s in ran) if ran else float("nan")
     cpu = sum(run.cpu[s] for s in ran) if ran and all(s in run.cpu for s in ran) \
         else float("nan")
-    curves_csv = RunLayout(run.dir).finetune_curves
-    curves = pd.read_csv(curves_csv) if curves_csv.is_file() else None
     return RungResult(rung, found.get(run.simulator, []), rerun, wall, cpu,
-                      training_budget(run), Path(run.dir), curves)
+                      training_budget(run), run)
 
 
 def verdicts(claims: list[Claim]) -> dict[tuple[str, str], str]:
@@ -804,12 +804,14 @@ def page(ladder: Ladder, command: str, out: Path, choices: dict[str, Choice],
     return "\n".join(lines)
 
 
-def top_curves(name: str, by_rung: dict[int, RungResult]) -> RungResult | None:
-    """The top rung of a fine-tuning axis, where it has fine-tuning curves."""
+def top_curves(name: str, by_rung: dict[int, RungResult]
+               ) -> tuple[RungResult, pd.DataFrame] | None:
+    """The top rung of a fine-tuning axis and its fine-tuning curves, where it has them."""
     if "finetune.ppo.updates" not in AXES[name].keys or not by_rung:
         return None
     top = by_rung[max(by_rung)]
-    return top if top.curves is not None and len(top.curves) else None
+    curves = top.curves()
+    return (top, curves) if curves is not None and len(curves) else None
 
 
 def curves_png(out: Path, name: str) -> Path:
@@ -819,16 +821,14 @@ def curves_png(out: Path, name: str) -> Path:
 
 def curve_lines(name: str, by_rung: dict[int, RungResult], out: Path) -> list[str]:
     """The page's lines on whether the top rung's fine-tuning curves have plateaued."""
-    top = top_curves(name, by_rung)
-    if top is None:
+    found = top_curves(name, by_rung)
+    if found is None:
         return []
-    table = curve_plateau(top.curves)
+    top, curves = found
+    table = curve_plateau(curves)
     flat = int((table["plateaued"] == "yes").sum()) if len(table) else 0
-    episodes = ""
-    if top.path is not None and RunLayout(top.path).run_json.is_file():
-        config = json.loads(RunLayout(top.path).run_json.read_text()).get("config", {})
-        n = config.get("finetune", {}).get("curve_episodes")
-        episodes = f", {n} evaluation episodes per point" if n is not None else ""
+    n = top.run.info.get("config", {}).get("finetune", {}).get("curve_episodes")
+    episodes = f", {n} evaluation episodes per point" if n is not None else ""
     return [f"Fine-tuning curves at the top rung (x{top.rung.multiple}): each policy's "
             f"last two curve points (the stage's curve seeds and evaluation mode{episodes}), "
             "the change "
@@ -1047,12 +1047,11 @@ def main(argv: list[str] | None = None) -> int:
         if by_rung:
             plot_axis(AXES[name], by_rung, args.out.with_name(f"{args.out.stem}_{name}.png"),
                       f"Budget ladder, {where(ladder.base_cfg)}")
-            top = top_curves(name, by_rung)
-            if top is not None and top.path is not None:
+            found = top_curves(name, by_rung)
+            if found is not None:
                 from sumo_grid.report.figures import finetune_curves
-                from sumo_grid.report.runs import load_runs
 
-                finetune_curves(load_runs([top.path]), curves_png(args.out, name))
+                finetune_curves([found[0].run], curves_png(args.out, name))
     rows = figure_rows(ladder.results)
     if len(rows):
         write_with_atomic(args.out.with_suffix(".csv"), lambda tmp: rows.to_csv(tmp, index=False))
