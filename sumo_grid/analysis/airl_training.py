@@ -69,7 +69,8 @@ def page(runs: list[Path], logs: list[pd.DataFrame], command: str) -> str:
              f"Regenerate with: `{command}`.", "",
              "Each run's AIRL training log (`baselines/airl/training/`): the reward the "
              "generator PPO is trained on (AIRL's log D - log(1 - D) = f - log pi, mean "
-             "per agent-step of each update's rollout) beside the generator's own episodes "
+             "per agent-step of each update's rollout; with an absorbing state, a crash step also "
+             "carries the absorbing state's value) beside the generator's own episodes "
              "in that rollout (sampled actions; length in decisions, crash rate and the "
              "true general return, mean over the agents). A negative learnt reward makes "
              "ending an episode early pay: the termination bias of adversarial imitation "
