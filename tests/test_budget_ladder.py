@@ -57,6 +57,41 @@ def test_a_flip_low_on_the_ladder_picks_the_rung_above_it():
     assert bl.choose(missing).changes[0][-1] == bl.NOT_ASSESSED
 
 
+def test_a_control_that_replaces_its_axis_is_proposed_with_its_own_settings(tmp_path):
+    """The AIRL axis' verdicts judge the termination bias, so its absorbing-state control
+    stands in for it: the control's rung and its absorbing state are proposed, not the
+    axis' (larger) rung; the fine-tuning control, which replaces nothing, adds nothing."""
+    base = compose(TINY)
+    updates = base.baselines.airl.ppo.updates
+
+    def rungs(name: str) -> list[bl.Rung]:
+        return bl.rungs_of(bl.AXES[name], base, [1, 4, 16], tmp_path / "base", tmp_path / "l")
+
+    names = ("airl", "airl_absorbing", "finetune", "finetune_same")
+    ladder = {n: rungs(n) for n in names}
+    choices = {"airl": bl.Choice(16, False, ()), "airl_absorbing": bl.Choice(4, True, ()),
+               "finetune": bl.Choice(4, True, ()), "finetune_same": bl.Choice(16, False, ())}
+    settings = bl.proposal(choices, ladder)
+    assert settings["baselines.airl.ppo.updates"] == 4 * updates
+    assert settings["baselines.airl.absorbing"] is True
+    # finetune_same's keys are the fine-tuning axis' (the larger: x16); its learning
+    # rates and betas stay out.
+    assert settings["finetune.ppo.updates"] == 16 * base.finetune.ppo.updates
+    assert not any(k.endswith(("learning_rate", "beta")) for k in settings)
+    # Without its control climbed, the AIRL axis is proposed as it is.
+    alone = bl.proposal({"airl": choices["airl"]}, ladder)
+    assert alone == {"baselines.airl.ppo.updates": 16 * updates}
+    # The preset says what it stands on: every axis' rung, and what was not climbed.
+    text = bl.preset_text("tiny", settings, "ladder.md", choices)
+    header = " ".join(line[2:] for line in text.splitlines() if line.startswith("# "))
+    assert "airl x16 (unconfirmed; replaced by airl_absorbing)" in header
+    assert "airl_absorbing x4 (confirmed)" in header
+    assert "Not climbed, left at budget=tiny's value: recorded, generalist, bc_demos" in header
+    preset = OmegaConf.create(text)
+    assert preset.baselines.airl.absorbing is True
+    assert preset.baselines.airl.ppo.updates == 4 * updates
+
+
 def test_an_axis_settles_where_no_verdict_changes_and_no_figure_leaves_its_interval():
     low = [claim("GRID above BC", INCONCLUSIVE, 10.0, 9.5)]
     near = [claim("GRID above BC", INCONCLUSIVE, 10.6, 9.0)]  # inside [9, 11], [8.5, 10.5]

@@ -43,8 +43,8 @@ def test_rollout_stage_smoke(tmp_path):
     (["seed=abc"], "could not be converted"),
     (["scenario=nope"], "no scenario named 'nope'"),
     (["stages=[train]"], "unknown stage(s) train"),
-    (["budget=huge"], "budget=huge: no such preset. Fix: use one of default, paper, tiny ("),
-    (["budget=tinyy"], "Fix: use one of default, paper, tiny ("),
+    (["budget=huge"], "budget=huge: no such preset. Fix: use one of default, paper, study, tiny ("),
+    (["budget=tinyy"], "Fix: use one of default, paper, study, tiny ("),
     (["-m", "out=/tmp/a=b,c"], "the value of 'out' holds '='"),
     (["simulator=carla"], "simulator=carla"),
     (["grid.overrides.epochs=1"], "+grid.overrides.epochs=1"),
@@ -161,7 +161,7 @@ def test_help_lists_groups_stages_and_every_key_with_its_docstring(capsys):
 
     assert main(["--help"]) == 0
     text = " ".join(capsys.readouterr().out.split())
-    assert "budget=default|paper|tiny" in text and "rollout " in text
+    assert "budget=default|paper|study|tiny" in text and "rollout " in text
     for key, doc in keys(RunConfig):
         if not key.endswith("."):
             assert f" {key} = " in text, key

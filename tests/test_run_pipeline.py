@@ -75,7 +75,7 @@ def test_ippo_and_record_stages(tiny_run, tmp_path):
 
 
 def test_budgets_compose():
-    for budget in ("default", "paper", "tiny"):
+    for budget in ("default", "paper", "study", "tiny"):
         cfg = compose([f"budget={budget}"])
         assert cfg.ippo.updates >= 1 and cfg.record.episodes >= 1
     paper = compose(["budget=paper"])

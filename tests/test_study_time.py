@@ -12,6 +12,7 @@ import pytest
 from omegaconf import OmegaConf
 
 from sumo_grid.analysis.study_time import measured, stage_work, table
+from sumo_grid.launch import compose
 
 
 def metrics(run, stage):
@@ -44,7 +45,7 @@ def test_the_page_has_every_timed_stage_and_projects_its_own_budget_to_itself(ti
     assert set(frame["stage"]) == {"rollout", "ippo", "record", "grid", "generalist",
                                    "baselines", "finetune", "evaluate"}
     tab = table(frame, "tiny")
-    assert tab["ratio"].tolist() == pytest.approx([1.0] * len(tab))
+    assert tab["tiny ratio"].tolist() == pytest.approx([1.0] * len(tab))
     assert tab["tiny CPU (min)"].tolist() == pytest.approx(tab["CPU (min)"].tolist())
     out = tmp_path / "time.md"
     proc = subprocess.run([sys.executable, "-m", "sumo_grid.analysis.study_time", str(run),
@@ -107,3 +108,28 @@ def test_a_stage_under_way_is_published_with_its_measured_rate(tiny_run, tmp_pat
     assert "record" in waiting and "generalist" not in waiting and "grid" not in waiting
     assert "finished stage rollout: `rollout/table.md`" in text
     assert (run / "rollout" / "table.md").read_text().strip() in text
+
+
+def test_budget_study_loads_and_its_stage_work_is_what_its_settings_say():
+    """``budget=study`` (the budget ladder's preset) composes, and the work study_time
+    projects for it is the preset's settings over the default's: the fine-tuning and AIRL
+    steps scale with their updates, the record stage's episodes with its expert episodes,
+    and every stage the preset leaves alone keeps its work."""
+    base = ["scenario=4lane_paper", "simulator=sumo", "record.demonstrators=drivers"]
+    default, study = compose([*base, "budget=default"]), compose([*base, "budget=study"])
+    assert study.budget == "study"
+    was, now = stage_work(default, 2), stage_work(study, 2)
+
+    def ratio(key: str) -> float:
+        return OmegaConf.select(study, key) / OmegaConf.select(default, key)
+
+    assert now["finetune"].amount == was["finetune"].amount * ratio("finetune.ppo.updates")
+    assert now["baselines"].amount == \
+        was["baselines"].amount * ratio("baselines.airl.ppo.updates")
+    expert = study.record.expert_episodes - default.record.expert_episodes
+    assert now["record"].amount == was["record"].amount + expert
+    changed = {"finetune", "baselines", "record"}
+    for stage in set(was) - changed:
+        assert now[stage].amount == was[stage].amount, stage
+    # The preset's AIRL is the budget ladder's absorbing-state control.
+    assert study.baselines.airl.absorbing is True and default.baselines.airl.absorbing is False

@@ -52,7 +52,7 @@ import itertools
 import shutil
 import sys
 import textwrap
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -87,6 +87,12 @@ class Axis:
     fixed: tuple[tuple[str, Any], ...] = ()
     """A control's own settings, the same at every rung; a control without them is the
     fine-tuning control, whose settings ``same_prior_settings`` makes from the run."""
+    replaces: str = ""
+    """The budget axis this control stands in for in the proposal: its chosen rung and
+    its own settings (``fixed``) are proposed instead of that axis' rung, because the
+    axis' own verdicts judge a failure the control removes (``why``)."""
+    why: str = ""
+    """Why the control replaces its axis in the proposal (the page says it)."""
     continues: bool = False
     """A rung continues the generalist stage's trainings from the rung below's training
     state instead of training from scratch, with the same result (``continue_training``)."""
@@ -127,7 +133,11 @@ AXES: dict[str, Axis] = {a.name: a for a in (
          "as the AIRL axis, with a crash leading to a learnt absorbing state "
          "(Discriminator-Actor-Critic), so that a generator cannot escape a negative "
          "reward by crashing: whether AIRL's verdicts are the termination bias's",
-         control=True, fixed=(("baselines.airl.absorbing", True),)),
+         control=True, fixed=(("baselines.airl.absorbing", True),), replaces="airl",
+         why="without the absorbing state AIRL's generator learns to crash (its learnt "
+         "reward per step turns negative and its episodes shorten with every rung: "
+         "Kostrikov et al. 2019's termination bias), so the AIRL axis' verdicts judge that "
+         "failure, not imitation"),
 )}
 
 
@@ -424,22 +434,37 @@ def figure_rows(results: dict[str, dict[int, RungResult]]) -> pd.DataFrame:
                                        "mean", "low", "high", "n", "over"])
 
 
+def replaced(names: Iterable[str]) -> dict[str, str]:
+    """Budget axis -> the climbed control that replaces it in the proposal (``Axis.replaces``)."""
+    return {AXES[n].replaces: n for n in names if AXES[n].replaces}
+
+
 def proposal(choices: dict[str, Choice], rungs: dict[str, list[Rung]]) -> dict[str, Any]:
     """The proposed preset's settings: every axis' keys at its chosen rung (a key two
-    axes share: the larger value); a control's own settings are left out."""
+    axes share: the larger value); a control's own settings are left out, but for a
+    control that replaces an axis (``Axis.replaces``, where that control was climbed):
+    its chosen rung and its own settings stand instead of the axis'."""
     settings: dict[str, Any] = {}
+    instead = replaced(choices)
     for name, choice in choices.items():
+        if name in instead:
+            continue
         rung = next(r for r in rungs[name] if r.multiple == choice.multiple)
         axis = AXES[name]
         chosen = rung.settings if not rung.base else {}
-        for key in axis.keys:
-            if key in chosen and (key not in settings or chosen[key] > settings[key]):
+        keys = [*axis.keys, *(dict(axis.fixed) if axis.replaces else ())]
+        for key in keys:
+            if key in chosen and (key not in settings or key not in axis.keys
+                                  or chosen[key] > settings[key]):
                 settings[key] = chosen[key]
     return settings
 
 
-def preset_text(budget: str, settings: dict[str, Any], page: str) -> str:
-    """A budget preset (``sumo_grid/conf/budget/``): the base budget's with ``settings``."""
+def preset_text(budget: str, settings: dict[str, Any], page: str,
+                choices: dict[str, Choice] | None = None) -> str:
+    """A budget preset (``sumo_grid/conf/budget/``): the base budget's with ``settings``;
+    its header says, for every axis, the rung chosen and whether a rung above confirmed
+    it (``choices``), and which axes were not climbed (left at the base's value)."""
     from sumo_grid import conf
 
     source = Path(conf.__file__).parent / "budget" / f"{budget}.yaml"
@@ -447,9 +472,21 @@ def preset_text(budget: str, settings: dict[str, Any], page: str) -> str:
     for key, value in settings.items():
         OmegaConf.update(node, key, value, merge=True, force_add=True)
     changed = ", ".join(f"{k}={_value(v)}" for k, v in settings.items()) or "nothing"
-    return (f"# @package _global_\n# budget=study: budget={budget} with every budget axis "
-            f"at the rung the budget ladder chose ({page}): {changed}. The axes were "
-            "climbed one at a time; the combination is not measured.\n"
+    choices = choices or {}
+    instead = replaced(choices)
+    status = [f"{n} x{c.multiple} ({'confirmed' if c.confirmed else 'unconfirmed'}"
+              + (f"; replaced by {instead[n]}" if n in instead else "") + ")"
+              for n, c in choices.items()]
+    climbed = {n for n in choices} | set(instead)
+    unclimbed = [n for n, a in AXES.items() if not a.control and n not in climbed]
+    header = (f"budget=study: budget={budget} with every budget axis at the rung the budget "
+              f"ladder chose ({page}): {changed}. The axes were climbed one at a time; the "
+              "combination is not measured. Chosen rungs: " + ("; ".join(status) or "none")
+              + "." + (f" Not climbed, left at budget={budget}'s value: "
+                       f"{', '.join(unclimbed)}." if unclimbed else "")
+              + f" The sizes not named here are budget={budget}'s; its file says why.")
+    return ("# @package _global_\n" + textwrap.fill(header, 88, initial_indent="# ",
+                                                    subsequent_indent="# ") + "\n"
             + OmegaConf.to_yaml(node))
 
 
@@ -761,19 +798,27 @@ def page(ladder: Ladder, command: str, out: Path, choices: dict[str, Choice],
     lines += ["## Rungs and their cost", "", cost_note, "", costs.to_markdown(index=False), "",
               *([note, ""] if note else [])]
     if finished:
+        instead = replaced(choices)
         lines += ["## Proposed `budget=study`", "",
                   pd.DataFrame([{"axis": n, "chosen rung": f"x{c.multiple}",
                                  "confirmed by a rung above": "yes" if c.confirmed else
                                  "no (top rung climbed)",
                                  "verdict changes": len(c.changes),
-                                 "stopped": ladder.stopped.get(n, "-")}
+                                 "stopped": ladder.stopped.get(n, "-"),
+                                 "proposed": f"no: `{instead[n]}` instead" if n in instead
+                                 else "yes" if not AXES[n].control or AXES[n].replaces
+                                 else "its keys only"}
                                 for n, c in choices.items()]).to_markdown(index=False), "",
+                  *[f"`{c}` replaces `{n}` in the proposal, with its own settings: "
+                    f"{AXES[c].why}." for n, c in instead.items()],
+                  *([""] if instead else []),
                   "The proposal: the base budget with "
                   + (", ".join(f"`{k}={_value(v)}`" for k, v in settings.items())
                      or "nothing changed")
-                  + " (axes sharing a key: the larger; the control's own settings left "
-                    "out). The axes were climbed one at a time: the combination is not "
-                    "measured. `--write-preset FILE` writes it as a budget preset.", ""]
+                  + " (axes sharing a key: the larger; a control's own settings left "
+                    "out unless it replaces an axis). The axes were climbed one at a time: "
+                    "the combination is not measured. `--write-preset FILE` writes it as a "
+                    "budget preset.", ""]
     for name, by_rung in ladder.results.items():
         if not by_rung:
             continue
@@ -1063,7 +1108,9 @@ def main(argv: list[str] | None = None) -> int:
                   "Fix: run the ladder without --plan first", file=sys.stderr)
             return 2
         write_text_atomic(args.write_preset,
-                          preset_text(str(ladder.base_cfg.budget), settings, args.out.name))
+                          preset_text(str(ladder.base_cfg.budget), settings,
+                                      args.out.name if args.out.is_absolute()
+                                      else args.out.as_posix(), choices))
         print(f"preset: {args.write_preset}")
     return 0
 

@@ -1,0 +1,58 @@
+# @package _global_
+# budget=study: budget=default with every budget axis at the rung the budget ladder
+# chose (docs/results/budget_ladder.md): finetune.ppo.updates=96, finetune.curve_every=32,
+# baselines.airl.ppo.updates=128, baselines.airl.absorbing=True,
+# record.expert_episodes=80. The axes were climbed one at a time; the combination is not
+# measured. Chosen rungs: finetune x16 (unconfirmed); finetune_same x16 (unconfirmed);
+# airl x4 (confirmed; replaced by airl_absorbing); airl_absorbing x16 (unconfirmed);
+# bc_demos x4 (unconfirmed). Not climbed, left at budget=default's value: recorded,
+# generalist. The sizes not named here are budget=default's; its file says why.
+rollout:
+  episodes: 3
+ippo:
+  updates: 80
+  n_steps: 512
+  ent_coef: 0.03
+  learning_rate: 0.001
+  checkpoints:
+  - 0
+  - 1
+  - 3
+  - 10
+  - 40
+  - 80
+  obs_scale:
+  - 1.0
+  - 5.0
+  - 4.0
+  - 10.0
+  - 10.0
+  eval_episodes: 20
+record:
+  episodes: 10
+  episodes_per_shard: 5
+  expert_episodes: 80
+generalist:
+  ppo:
+    updates: 160
+baselines:
+  airl:
+    ppo:
+      updates: 128
+    absorbing: true
+finetune:
+  ppo:
+    updates: 96
+  wrong_updates: 10
+  curve_every: 32
+  curve_episodes: 3
+evaluate:
+  episodes: 20
+grid:
+  seeds:
+  - 0
+  - 1
+  - 2
+  overrides:
+    general:
+      hidden: 256
