@@ -11,7 +11,7 @@ RAY_VENV := .venv-ray
 RAY_PY := $(RAY_VENV)/bin/python
 RAY_STAMP := $(RAY_VENV)/.installed
 
-.PHONY: setup run study study-4lane-v3 study-drivers ladder test lint bench setup-ray test-ray
+.PHONY: setup run study study-4lane-v3 study-drivers study-budget ladder test lint bench setup-ray test-ray
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -50,7 +50,7 @@ STUDY_BUNDLES = $(patsubst runs/%,$(STUDY_OUT)/runs/%,$(STUDY_RUNS))
 study: $(STAMP)
 	$(PY) -m sumo_grid.run -m seed=$(STUDY_SEEDS) scenario=$(STUDY_SCENARIO) simulator=$(STUDY_SIMS) $(STUDY_POPULATION) bundles=$(STUDY_OUT)/runs $(ARGS)
 	test ! -d $(STUDY_OUT) || find $(STUDY_OUT) -mindepth 1 -maxdepth 1 ! -name runs -exec rm -rf {} +
-	$(PY) -m sumo_grid.report.crosssim $(STUDY_BUNDLES) --out $(STUDY_OUT) --command "make $(STUDY_TARGET) STUDY_SEEDS=$(STUDY_SEEDS) STUDY_SIMS=$(STUDY_SIMS)"
+	$(PY) -m sumo_grid.report.crosssim $(STUDY_BUNDLES) --out $(STUDY_OUT) $(if $(STUDY_AGAINST),--against $(STUDY_AGAINST)) --command "make $(STUDY_TARGET) STUDY_SEEDS=$(STUDY_SEEDS) STUDY_SIMS=$(STUDY_SIMS)"
 
 # The former default, kept for comparison: 4lane v3 (its survival-heavy reward) with IPPO
 # demonstrators, and with the rule-based drivers.
@@ -64,7 +64,16 @@ study-drivers: STUDY_SCENARIO = 4lane
 study-drivers: STUDY_OUT = docs/results/study-4lane-drivers
 study-drivers: STUDY_TARGET = study-drivers
 study-drivers: study
+# The benchmark study at budget=study (the budget ladder's preset), its Claims beside the
+# default study's verdicts (crosssim --against the default study's bundles).
+study-budget: STUDY_POPULATION = record.demonstrators=drivers budget=study
+study-budget: STUDY_TAG = -drivers-study
+study-budget: STUDY_OUT = docs/results/study-4lane_paper-study
+study-budget: STUDY_AGAINST = $(wildcard docs/results/study-4lane_paper-drivers/runs/*)
+study-budget: STUDY_TARGET = study-budget
+study-budget: study
 STUDY_TARGET ?= study
+STUDY_AGAINST ?=
 
 # The budget ladder (issue 34, docs/results/budget_ladder.md): from the benchmark's seed-0
 # SUMO run (`make run`'s folder, run first where it is missing), each budget axis at
