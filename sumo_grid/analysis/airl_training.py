@@ -7,8 +7,10 @@ higher on its own reward while the true return falls. This is the termination (a
 state) bias of adversarial imitation (Kostrikov et al. 2019, "Discriminator-Actor-Critic:
 Addressing Sample Inefficiency and Reward Bias in Adversarial Imitation Learning"). This
 page reads each run's AIRL training log (TensorBoard, ``baselines/airl/training/``): the
-learnt reward's mean per agent-step, and the generator's episode length, crash rate and
-true return (mean over the agents), at a few points of its training::
+learnt reward's mean per agent-step, the generator's episode length, crash rate and
+true return (mean over the agents), and how often the discriminator tells expert and
+generator samples apart (a discriminator that wins drives the learnt reward down), at a
+few points of its training::
 
     python -m sumo_grid.analysis.airl_training RUN [RUN ...] --out docs/results/airl_training.md
 
@@ -29,8 +31,11 @@ from sumo_grid.study.layout import RunLayout
 
 FIGURES = {"airl/rewards/learnt_mean": "learnt reward per step",
            "episode/length": "episode length", "episode/crash_rate": "crash rate",
-           "episode/return": "true return"}
-"""The training log's scalars shown (the episode ones are per agent, averaged here)."""
+           "episode/return": "true return",
+           "hook/airl/expert_accuracy": "D right on expert",
+           "hook/airl/generator_accuracy": "D right on generator"}
+"""The training log's scalars shown (the episode ones are per agent, averaged here; the
+discriminator's accuracies are on its last batch of each update, ``rl.airl``)."""
 
 
 def training_log(run: Path) -> pd.DataFrame:
@@ -72,7 +77,9 @@ def page(runs: list[Path], logs: list[pd.DataFrame], command: str) -> str:
              "per agent-step of each update's rollout; with an absorbing state, a crash step also "
              "carries the absorbing state's value) beside the generator's own episodes "
              "in that rollout (sampled actions; length in decisions, crash rate and the "
-             "true general return, mean over the agents). A negative learnt reward makes "
+             "true general return, mean over the agents), and the discriminator's accuracy "
+             "on expert and on generator samples (D > 0.5 on an expert sample, D < 0.5 on a "
+             "generator's). A negative learnt reward makes "
              "ending an episode early pay: the termination bias of adversarial imitation "
              "(Kostrikov et al. 2019).", ""]
     for run, log in zip(runs, logs, strict=True):
@@ -94,7 +101,12 @@ def plot(runs: list[Path], logs: list[pd.DataFrame], path: Path) -> None:
     from sumo_grid.atomic import write_with_atomic
 
     names = list(FIGURES.values())
-    fig, axes = plt.subplots(1, len(names), figsize=(3.6 * len(names), 3.4))
+    cols = 3
+    rows = -(-len(names) // cols)
+    fig, grid = plt.subplots(rows, cols, figsize=(3.8 * cols, 3.2 * rows), squeeze=False)
+    axes = list(grid.ravel()[:len(names)])
+    for spare in grid.ravel()[len(names):]:
+        spare.set_visible(False)
     order = sorted(range(len(runs)), key=lambda i: -len(logs[i]))
     for k, i in enumerate(order):
         run, log = runs[i], logs[i]
