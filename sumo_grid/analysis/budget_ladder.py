@@ -33,7 +33,9 @@ choice rule (``choose``): the cheapest rung from which no verdict changes up to 
 rung climbed; where the top rung's verdicts differ from the one below it, the top rung
 is chosen and marked unconfirmed (no rung above it says it holds). The proposed
 ``budget=study`` is the base budget with every axis at its chosen rung (axes sharing a
-key: the larger); ``--write-preset FILE`` writes it as a budget preset. The axes were
+key: the larger; a control that replaces an axis, ``Axis.replaces``, stands in for it
+with its own settings: the AIRL axis' absorbing-state control); ``--write-preset FILE``
+writes it as a budget preset. The axes were
 climbed one at a time, so the combination itself is not measured.
 
 ``--bundled`` runs nothing either: it reads the rungs whose bundles exist (each axis up to
@@ -477,7 +479,7 @@ def preset_text(budget: str, settings: dict[str, Any], page: str,
     status = [f"{n} x{c.multiple} ({'confirmed' if c.confirmed else 'unconfirmed'}"
               + (f"; replaced by {instead[n]}" if n in instead else "") + ")"
               for n, c in choices.items()]
-    climbed = {n for n in choices} | set(instead)
+    climbed = set(choices) | set(instead)  # an axis replaced by its control counts
     unclimbed = [n for n, a in AXES.items() if not a.control and n not in climbed]
     header = (f"budget=study: budget={budget} with every budget axis at the rung the budget "
               f"ladder chose ({page}): {changed}. The axes were climbed one at a time; the "
