@@ -177,11 +177,7 @@ def _truth_response(layout: RunLayout, into: Path) -> None:
 
 def _manifest(bundle: Path, run_dir: Path) -> dict[str, Any]:
     info = json.loads(RunLayout(bundle).run_json.read_text())
-    files = {}
-    for path in sorted(p for p in bundle.rglob("*") if p.is_file()):
-        rel = path.relative_to(bundle).as_posix()
-        if rel != MANIFEST:
-            files[rel] = {"sha256": sha256_file(path), "bytes": path.stat().st_size}
+    files = file_entries(bundle)
     scenario = info.get("scenario", {})
     config = info.get("config", {})
     return {"bundle_format": BUNDLE_FORMAT, "run": run_dir.name,
@@ -258,26 +254,50 @@ def open_bundle(bundle: str | Path) -> dict[str, Any]:
         raise BundleError(bundle / MANIFEST, f"bundle format {fmt}; this sumo_grid reads "
                           f"format {BUNDLE_FORMAT}", "write it again with this version "
                           "(rerun its run, or read it with the sumo_grid that wrote it)")
-    listed = dict(manifest.get("files", {}))
-    for path in sorted(p for p in bundle.rglob("*") if p.is_file()):
-        rel = path.relative_to(bundle).as_posix()
-        if rel == MANIFEST or path.name.startswith("."):
+    verify_files(bundle, manifest.get("files", {}), _rewrite(bundle))
+    return manifest
+
+
+def file_entries(folder: str | Path, manifest: str = MANIFEST) -> dict[str, dict[str, Any]]:
+    """What a manifest lists of ``folder``: every file under it but the manifest itself
+    (path relative to ``folder`` -> its ``sha256`` and ``bytes``), by path. Bundles and run
+    carries (``study.carry``) list their files so."""
+    folder = Path(folder)
+    files = {}
+    for path in sorted(p for p in folder.rglob("*") if p.is_file()):
+        rel = path.relative_to(folder).as_posix()
+        if rel != manifest:
+            files[rel] = {"sha256": sha256_file(path), "bytes": path.stat().st_size}
+    return files
+
+
+def verify_files(folder: str | Path, listed: dict[str, dict[str, Any]], remedy: str,
+                 manifest: str = MANIFEST, what: str = "bundle",
+                 error: type[ArtifactError] = BundleError) -> None:
+    """Refuse ``folder`` (an ``error`` naming the file, ending with ``remedy``) unless its
+    files are exactly those ``listed`` (``file_entries`` as its ``manifest`` recorded
+    them), each with its recorded sha256: none changed, missing or unlisted. Hidden files
+    (an interrupted copy's temporaries) are passed over; ``what`` names the folder's kind
+    in the message."""
+    folder = Path(folder)
+    listed = dict(listed)
+    for path in sorted(p for p in folder.rglob("*") if p.is_file()):
+        rel = path.relative_to(folder).as_posix()
+        if rel == manifest or path.name.startswith("."):
             continue
         entry = listed.pop(rel, None)
         if entry is None:
-            raise BundleError(path, f"is not listed in the bundle's {MANIFEST} (added "
-                              "after the bundle was written)", _rewrite(bundle))
+            raise error(path, f"is not listed in the {what}'s {manifest} (added "
+                        f"after the {what} was written)", remedy)
         actual = sha256_file(path)
         if actual != entry.get("sha256"):
-            raise BundleError(path, f"its sha256 {actual[:16]}... differs from the "
-                              f"{str(entry.get('sha256'))[:16]}... recorded in the bundle's "
-                              f"{MANIFEST} (the file changed or is damaged)",
-                              _rewrite(bundle))
+            raise error(path, f"its sha256 {actual[:16]}... differs from the "
+                        f"{str(entry.get('sha256'))[:16]}... recorded in the {what}'s "
+                        f"{manifest} (the file changed or is damaged)", remedy)
     if listed:
         missing = sorted(listed)
-        raise BundleError(bundle / missing[0], f"is missing ({len(missing)} file(s) the "
-                          f"bundle's {MANIFEST} lists are not there)", _rewrite(bundle))
-    return manifest
+        raise error(folder / missing[0], f"is missing ({len(missing)} file(s) the "
+                    f"{what}'s {manifest} lists are not there)", remedy)
 
 
 def bundle_of(path: str | Path) -> Path:

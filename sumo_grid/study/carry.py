@@ -1,0 +1,282 @@
+"""A run's carry: what a new machine needs to go on with a run, as a folder git can hold.
+
+A run longer than one sitting on a machine that may not come back cannot wait for its
+bundle (``study.bundle``: a finished run's figures, no weights). ``pack`` copies the run
+folder less what no later stage and no resume reads into ``DIR/<run>/``; committed (e.g.
+under ``docs/results/<study>/carry/``), it is ``unpack``-ed on the next machine into
+``runs/<run>/``, and the run's own command (``python -m sumo_grid.run ... out=runs/<run>``)
+goes on there: every finished stage is up to date, not rerun, and the stage under way
+resumes from its resume state (each learner's ``training/resume.pt``, ``updates.csv``,
+``learners.json``, kept checkpoints and the learners it already finished; the record
+stage's written shards; ``timing.partial.json``, so the stage's time counts every sitting)::
+
+    DIR/<run>/carry.json     the format, the run's name, each finished stage's fingerprint,
+                             the stages under way, each file's sha256 and size
+    DIR/<run>/run/           the run folder's files, at their paths in it
+
+Everything in the run folder travels but ``DROPPED`` (each with why no stage and no resume
+reads it): the run's bundle and report (written again when the run ends), its lock file
+(this machine's writer; another host's lock would refuse the run), TensorBoard's event
+files and the temporaries of an interrupted write. ``unpack`` checks every file against
+the manifest before anything is written (``CarryError`` names the file that changed) and
+writes the run folder once it is whole; it refuses to replace a run folder whose finished
+stages differ from the carry's.
+
+Command line::
+
+    python -m sumo_grid.study.carry pack RUN --into DIR [--max-mib 64]
+    python -m sumo_grid.study.carry unpack DIR/<run> --into runs/
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+from typing import Any
+
+from sumo_grid.integrity import ArtifactError
+from sumo_grid.study import bundle
+from sumo_grid.study.layout import STAGE_ORDER, RunLayout, stage_rank
+
+CARRY_FORMAT = 1
+"""The carry format this code writes and reads; a carry of another is refused."""
+
+MANIFEST = "carry.json"
+"""The carry's manifest, at its root (beside ``RUN_FILES``, not in it: the run folder's
+own files keep their names)."""
+
+RUN_FILES = "run"
+"""The carry's copy of the run folder."""
+
+MAX_BYTES = 64 * 2**20
+"""The most a carry may hold: it is committed to git (``pack``'s ``limit``)."""
+
+DROPPED: dict[str, str] = {
+    f"{bundle.FOLDER}/": "the run's bundle: written again from the run folder when its "
+                         "evaluate stage is done",
+    "report/": "the run's own report: built again when the run ends",
+    "run.lock": "the lock of this machine's writer; another host's lock file refuses the "
+                "run (run_lock)",
+    "events.out.tfevents.*": "TensorBoard's logs: training writes them and no stage or "
+                             "resume reads them (the analysis pages airl_training and "
+                             "study_time do: they cannot be made from a carried run)",
+    ".*": "the temporaries of an interrupted write (sumo_grid.atomic)",
+}
+"""What a carry leaves out of a run folder (a pattern -> why nothing that goes on reads
+it); everything else travels."""
+
+
+class CarryError(ArtifactError):
+    """A carry that cannot be written or used: a run over the size bound,
+    a carry whose manifest is missing or of another format, a file that changed, is
+    missing or is not listed, a run folder it would replace. The message names the file
+    and the remedy."""
+
+
+def dropped(rel: str) -> str | None:
+    """Why the run folder's file at ``rel`` (posix, relative to the run folder) does not
+    travel (``DROPPED``), or None: it does."""
+    parts = rel.split("/")
+    layout = RunLayout(Path())
+    if parts[0] in (bundle.FOLDER, layout.report.name) and len(parts) > 1:
+        return DROPPED[f"{parts[0]}/"]
+    if rel == layout.lock.name:
+        return DROPPED["run.lock"]
+    if parts[-1].startswith("events.out.tfevents."):
+        return DROPPED["events.out.tfevents.*"]
+    if any(p.startswith(".") for p in parts):
+        return DROPPED[".*"]
+    return None
+
+
+def carried_files(run_dir: str | Path) -> list[Path]:
+    """The run folder's files a carry holds (every file but those ``dropped``), sorted."""
+    run_dir = Path(run_dir)
+    return [p for p in sorted(run_dir.rglob("*"))
+            if p.is_file() and dropped(p.relative_to(run_dir).as_posix()) is None]
+
+
+def under_way(run_dir: str | Path) -> list[str]:
+    """The stages with a folder in the run but not finished (the ones that resume)."""
+    layout, done = RunLayout(run_dir), bundle.finished_prints(run_dir)
+    return [s for s in STAGE_ORDER if layout.stage(s).is_dir() and s not in done]
+
+
+def _mb(n: int) -> str:
+    return f"{n / 1e6:.2f} MB"
+
+
+def _pack_remedy(run_dir: Path) -> str:
+    return (f"copy the run folder itself to the next machine (rsync -a {run_dir} ...), or "
+            "raise the bound (--max-mib) if the repository can take the carry")
+
+
+def is_carry(path: str | Path) -> bool:
+    """Whether ``path`` is a carry (a folder whose manifest names a carry format)."""
+    try:
+        return "carry_format" in json.loads((Path(path) / MANIFEST).read_text())
+    except (OSError, ValueError, TypeError):
+        return False
+
+
+def pack(run_dir: str | Path, into: str | Path, limit: int = MAX_BYTES) -> Path:
+    """Write the carry of the run folder ``run_dir`` to ``into/<run>`` (replacing an older
+    carry of that run once the new one is whole) and return it. Refuses a folder that is
+    not a run folder, a target that is not a carry, and a carry over ``limit`` bytes. Pack
+    a stopped run: a run still writing its folder is not refused here (its lock is the
+    stages layer's, ``run_lock``), and its copy may be torn."""
+    from sumo_grid.atomic import atomic_dir, write_json_atomic
+
+    run_dir = Path(run_dir)
+    name = run_dir.resolve().name
+    if not bundle.is_run_folder(run_dir):
+        raise CarryError(run_dir, "is not a run folder (no run.json)",
+                         "pass the folder `python -m sumo_grid.run` wrote (its out=...)")
+    target = Path(into) / name
+    if target.resolve() == run_dir.resolve() or target.resolve().is_relative_to(
+            run_dir.resolve()):
+        raise CarryError(target, "is the run folder itself, or inside it",
+                         "pack into another folder (--into DIR, e.g. "
+                         "docs/results/<study>/carry)")
+    if target.exists() and not is_carry(target):
+        raise CarryError(target, "exists and is not a carry, so packing would replace it",
+                         "pack into another folder (--into), or move that folder away")
+    files = carried_files(run_dir)
+    total = sum(f.stat().st_size for f in files)
+    if total > limit:
+        big = max(files, key=lambda f: f.stat().st_size)
+        raise CarryError(run_dir, f"run {name}'s carry would hold {_mb(total)} in "
+                         f"{len(files)} files, over the {limit / 2**20:.3g} MiB a carry may "
+                         f"hold (the largest: {big.relative_to(run_dir).as_posix()}, "
+                         f"{_mb(big.stat().st_size)})", _pack_remedy(run_dir))
+    with atomic_dir(target) as work:  # an older carry of the run goes once this is whole
+        copy = work / RUN_FILES
+        for path in files:
+            dest = copy / path.relative_to(run_dir)
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(path, dest)
+        listed = bundle.file_entries(copy)  # the copy's bytes, not the source's
+        write_json_atomic(work / MANIFEST, {
+            "carry_format": CARRY_FORMAT, "run": name,
+            "stages": bundle.finished_prints(run_dir), "under_way": under_way(run_dir),
+            "files": listed, "bytes": sum(f["bytes"] for f in listed.values())})
+    return target
+
+
+def _unpack_remedy(carry: Path) -> str:
+    return (f"pack the run again on the machine that has it (python -m sumo_grid.study.carry "
+            f"pack RUN --into {carry.parent}), or restore {carry} from git")
+
+
+def read_carry(carry: str | Path) -> dict[str, Any]:
+    """A carry's manifest, its format and run name checked (its files are not:
+    ``unpack`` checks them); ``CarryError`` otherwise."""
+    carry = Path(carry)
+    path = carry / MANIFEST
+    if not path.is_file():
+        what = ("a run folder, not its carry" if bundle.is_run_folder(carry)
+                else "not a carry")
+        raise CarryError(path, f"is missing: {carry} is {what}",
+                         "pass the folder `python -m sumo_grid.study.carry pack RUN --into "
+                         "DIR` wrote (DIR/<run>)")
+    try:
+        manifest = json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise CarryError(path, f"is not readable JSON ({err})", _unpack_remedy(carry)) from None
+    if not isinstance(manifest, dict) or "carry_format" not in manifest:
+        raise CarryError(path, "is not a carry manifest (no carry_format)",
+                         _unpack_remedy(carry))
+    if manifest["carry_format"] != CARRY_FORMAT:
+        raise CarryError(path, f"carry format {manifest['carry_format']}; this sumo_grid "
+                         f"reads format {CARRY_FORMAT}", "unpack it with the sumo_grid that "
+                         "packed it, or pack the run again with this one")
+    name = manifest.get("run")
+    if not isinstance(name, str) or name in ("", ".", "..") or Path(name).name != name:
+        raise CarryError(path, f"names no plain run folder ({name!r})", _unpack_remedy(carry))
+    return manifest
+
+
+def unpack(carry: str | Path, into: str | Path) -> Path:
+    """Restore the carry ``carry`` as the run folder ``into/<run>`` and return it, every
+    file checked against the manifest first. A run folder already there is replaced only
+    when its finished stages are the carry's (same stages, same fingerprints);
+    anything else there is refused."""
+    from sumo_grid.atomic import atomic_dir
+
+    carry = Path(carry)
+    manifest = read_carry(carry)
+    remedy = _unpack_remedy(carry)
+    files = manifest.get("files", {})
+    bundle.verify_files(carry / RUN_FILES, files, remedy, manifest=MANIFEST, what="carry",
+                        error=CarryError)
+    target = Path(into) / manifest["run"]
+    keep = (f"unpack into another folder (--into), or delete {target} if what it holds "
+            "is not needed")
+    if bundle.is_run_folder(target):
+        here, carried = bundle.finished_prints(target), manifest.get("stages", {})
+        if here != carried:
+            differ = [s for s in STAGE_ORDER if here.get(s) != carried.get(s)]
+            raise CarryError(target, f"holds run {manifest['run']} with other finished "
+                             f"stages than the carry's (they differ in {', '.join(differ)})",
+                             keep)
+    elif target.exists() and (not target.is_dir() or any(target.iterdir())):
+        raise CarryError(target, "exists and is not a run folder", keep)
+    with atomic_dir(target) as work:
+        for rel in files:
+            dest = work / rel
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(carry / RUN_FILES / rel, dest)
+        # The copy checked too, before it replaces anything.
+        bundle.verify_files(work, files, remedy, manifest=MANIFEST, what="carry",
+                            error=CarryError)
+    return target
+
+
+def _describe(manifest: dict[str, Any]) -> str:
+    done = sorted(manifest.get("stages", {}), key=stage_rank)  # the manifest sorts keys
+    going = manifest.get("under_way", [])
+    return (f"{_mb(int(manifest.get('bytes', 0)))} in {len(manifest.get('files', {}))} files;"
+            f" finished: {', '.join(done) or 'none'}; under way: {', '.join(going) or 'none'}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The command line: ``pack RUN --into DIR`` and ``unpack CARRY --into RUNS``; bad
+    input prints one ``error:`` line and exits 2."""
+    parser = argparse.ArgumentParser(prog="python -m sumo_grid.study.carry",
+                                     description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("pack", help="write a run folder's carry to DIR/<run>")
+    p.add_argument("run", type=Path, help="the run folder (the run's out=)")
+    p.add_argument("--into", type=Path, required=True,
+                   help="where the carry goes (e.g. docs/results/<study>/carry)")
+    p.add_argument("--max-mib", type=float, default=MAX_BYTES / 2**20,
+                   help="refuse a carry larger than this (default: %(default)g)")
+    u = sub.add_parser("unpack", help="restore a carry as the run folder RUNS/<run>")
+    u.add_argument("carry", type=Path, help="the carry folder (DIR/<run>)")
+    u.add_argument("--into", type=Path, required=True, help="the runs folder (e.g. runs/)")
+    args = parser.parse_args(argv)
+    try:
+        if args.command == "pack":
+            target = pack(args.run, args.into, int(args.max_mib * 2**20))
+            print(f"carried {args.run} -> {target} ({_describe(read_carry(target))})")
+            print(f"next: commit {target}; on the next machine unpack it and rerun the run's "
+                  "command with the same settings and out= the restored folder")
+        else:
+            target = unpack(args.carry, args.into)
+            print(f"restored {target} ({_describe(read_carry(args.carry))})")
+            print(f"next: rerun the run's command with out={target}: finished stages are "
+                  "up to date, the stage under way resumes")
+    except (ArtifactError, OSError) as err:  # the CLI's contract: one line, no traceback
+        text = " ".join(str(err).split())
+        if isinstance(err, OSError) and "Fix:" not in text:
+            text += ". Fix: check the paths given and the space and permissions there"
+        print(f"error: {text}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
