@@ -52,9 +52,10 @@ def test_a_carry_holds_what_goes_on_and_leaves_out_what_nothing_reads(tiny_run, 
               layout.policy("generalist") / "policy.safetensors"]
     assert {p.as_posix() for p in needed} <= files
     assert any(f.startswith("ippo/checkpoints/") for f in files)  # the record stage reads them
-    assert not [f for f in files if f.startswith(("bundle/", "report/"))
-                or "events.out.tfevents" in f or f == "run.lock"]
-    assert (run / bundles.FOLDER).is_dir() and list(run.rglob("events.out.tfevents*"))
+    assert not [f for f in files if f.startswith(("bundle/", "report/")) or f == "run.lock"]
+    assert (run / bundles.FOLDER).is_dir()
+    # TensorBoard's logs travel: the analysis pages read them.
+    assert any("events.out.tfevents" in f for f in files)
     assert manifest["bytes"] == sum(e["bytes"] for e in manifest["files"].values())
 
 

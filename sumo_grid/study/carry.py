@@ -16,8 +16,10 @@ stage's written shards; ``timing.partial.json``, so the stage's time counts ever
 
 Everything in the run folder travels but ``DROPPED`` (each with why no stage and no resume
 reads it): the run's bundle and report (written again when the run ends), its lock file
-(this machine's writer; another host's lock would refuse the run), TensorBoard's event
-files and the temporaries of an interrupted write. ``unpack`` checks every file against
+(this machine's writer; another host's lock would refuse the run) and the temporaries
+of an interrupted write. TensorBoard's logs travel (no stage reads them, but the
+analysis pages do: ``analysis.airl_training``, ``analysis.study_time`` on a stage under
+way), about an eighth of a run folder. ``unpack`` checks every file against
 the manifest before anything is written (``CarryError`` names the file that changed) and
 writes the run folder once it is whole; it refuses to replace a run folder whose finished
 stages differ from the carry's.
@@ -60,9 +62,6 @@ DROPPED: dict[str, str] = {
     "report/": "the run's own report: built again when the run ends",
     "run.lock": "the lock of this machine's writer; another host's lock file refuses the "
                 "run (run_lock)",
-    "events.out.tfevents.*": "TensorBoard's logs: training writes them and no stage or "
-                             "resume reads them (the analysis pages airl_training and "
-                             "study_time do: they cannot be made from a carried run)",
     ".*": "the temporaries of an interrupted write (sumo_grid.atomic)",
 }
 """What a carry leaves out of a run folder (a pattern -> why nothing that goes on reads
@@ -85,8 +84,6 @@ def dropped(rel: str) -> str | None:
         return DROPPED[f"{parts[0]}/"]
     if rel == layout.lock.name:
         return DROPPED["run.lock"]
-    if parts[-1].startswith("events.out.tfevents."):
-        return DROPPED["events.out.tfevents.*"]
     if any(p.startswith(".") for p in parts):
         return DROPPED[".*"]
     return None
