@@ -430,3 +430,38 @@ def test_the_generalist_axis_continues_the_rung_below_to_the_same_weights(
         a = load_policy(rung.policy(g.method)).module.state_dict()
         b = load_policy(fresh.policy(g.method)).module.state_dict()
         assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a), g.method
+
+
+def test_the_committed_budget_study_is_the_ladders_proposal_from_its_committed_page():
+    """``budget=study`` is written by the ladder, never by hand: the choice rule over the
+    verdicts of the committed page's CSV (every rung of every axis climbed) proposes
+    exactly the settings where the preset differs from budget=default."""
+    root = Path(__file__).resolve().parents[1]
+    rows = pd.read_csv(root / "docs" / "results" / "budget_ladder.csv")
+    base = compose(["scenario=4lane_paper", "simulator=sumo", "seed=0",
+                    "record.demonstrators=drivers"])
+    choices, rungs = {}, {}
+    for name, axis_rows in rows.groupby("axis", sort=False):
+        by_rung = {int(k): {(c, m): v for c, m, v in zip(g["claim"], g["mode"], g["verdict"],
+                                                         strict=True)}
+                   for k, g in axis_rows.groupby("rung")}
+        choices[name] = bl.choose(by_rung)
+        rungs[name] = bl.rungs_of(bl.AXES[name], base, sorted(by_rung), Path("base"),
+                                  Path("ladder"))
+    settings = bl.proposal(choices, rungs)
+    assert settings  # the page has climbed rungs
+    study = compose(["scenario=4lane_paper", "simulator=sumo", "seed=0",
+                     "record.demonstrators=drivers", "budget=study"])
+    for key, value in settings.items():
+        assert OmegaConf.select(study, key) == value, key
+    default = OmegaConf.to_container(base, resolve=True)
+    mine = OmegaConf.to_container(study, resolve=True)
+
+    def flat(node: dict, prefix: str = "") -> dict:
+        out = {}
+        for k, v in node.items():
+            out |= flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v}
+        return out
+
+    differ = {k for k, v in flat(mine).items() if flat(default).get(k) != v}
+    assert differ - {"budget", "out"} == set(settings)
