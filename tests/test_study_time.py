@@ -113,8 +113,9 @@ def test_a_stage_under_way_is_published_with_its_measured_rate(tiny_run, tmp_pat
 def test_budget_study_loads_and_its_stage_work_is_what_its_settings_say():
     """``budget=study`` (the budget ladder's preset) composes, and the work study_time
     projects for it is the preset's settings over the default's: the fine-tuning and AIRL
-    steps scale with their updates, the record stage's episodes with its expert episodes,
-    and every stage the preset leaves alone keeps its work."""
+    steps scale with their updates, GRID's work with the recorded episodes, the record
+    stage's episodes are the levels' plus the expert ones, and every stage the preset
+    leaves alone keeps its work."""
     base = ["scenario=4lane_paper", "simulator=sumo", "record.demonstrators=drivers"]
     default, study = compose([*base, "budget=default"]), compose([*base, "budget=study"])
     assert study.budget == "study"
@@ -126,10 +127,11 @@ def test_budget_study_loads_and_its_stage_work_is_what_its_settings_say():
     assert now["finetune"].amount == was["finetune"].amount * ratio("finetune.ppo.updates")
     assert now["baselines"].amount == \
         was["baselines"].amount * ratio("baselines.airl.ppo.updates")
-    expert = study.record.expert_episodes - default.record.expert_episodes
-    assert now["record"].amount == was["record"].amount + expert
-    changed = {"finetune", "baselines", "record"}
-    for stage in set(was) - changed:
+    assert now["grid"].amount == pytest.approx(was["grid"].amount * ratio("record.episodes"))
+    levels = (was["record"].amount - default.record.expert_episodes) / default.record.episodes
+    assert now["record"].amount == \
+        levels * study.record.episodes + study.record.expert_episodes
+    for stage in set(was) - {"finetune", "baselines", "grid", "record"}:
         assert now[stage].amount == was[stage].amount, stage
     # The preset's AIRL is the budget ladder's absorbing-state control.
     assert study.baselines.airl.absorbing is True and default.baselines.airl.absorbing is False
