@@ -7,6 +7,7 @@ second climb that reruns nothing."""
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import pandas as pd
@@ -17,6 +18,7 @@ from sumo_grid.analysis import budget_ladder as bl
 from sumo_grid.launch import compose
 from sumo_grid.report.claims import INCONCLUSIVE, REFUTED, REPRODUCED, Claim
 from sumo_grid.report.statistics import EPISODES, Estimate
+from sumo_grid.study.layout import RunLayout
 
 TINY = ["scenario=4lane", "simulator=sumo", "seed=0", "budget=tiny",
         "record.demonstrators=drivers", "record.epsilons=[1.0,0.0]"]
@@ -193,6 +195,36 @@ def test_each_axis_reruns_the_stages_its_keys_feed(tmp_path):
                             tmp_path / "l")[0]
     assert absorbing.settings == {"baselines.airl.ppo.updates": base.baselines.airl.ppo.updates,
                                   "baselines.airl.absorbing": True}
+
+
+def test_a_rung_with_its_taken_stages_in_its_own_folder_needs_no_base_run(tmp_path):
+    """A rung unpacked from its carry on a new machine (no base run folder there) goes on
+    without running the base: only a stage it takes from the base and finds finished in
+    neither folder makes the base run first."""
+    from sumo_grid.launch import config_prints
+
+    base_dir, rung_dir = tmp_path / "base", tmp_path / "rung"
+    cfg = compose([*TINY, f"out={rung_dir}", "record.episodes=4"])
+    prints = config_prints(cfg)
+    runs = bl.reruns(compose(TINY), cfg)
+    taken = [s for s in prints if s not in runs]
+    assert "record" in runs and "rollout" in taken
+
+    def finish(folder: Path, stages: list[str], print_of=prints.get) -> None:
+        for stage in stages:
+            layout = RunLayout(folder)
+            layout.stage(stage).mkdir(parents=True, exist_ok=True)
+            layout.fingerprint(stage).write_text(print_of(stage))
+            layout.metrics(stage).write_text("{}")
+
+    assert bl.needs_base(base_dir, cfg, runs)  # nothing anywhere: run the base
+    finish(rung_dir, taken)
+    assert not bl.needs_base(base_dir, cfg, runs)  # the carry has them
+    shutil.rmtree(rung_dir)
+    finish(base_dir, taken)
+    assert not bl.needs_base(base_dir, cfg, runs)  # the base has them, to copy
+    finish(base_dir, taken[:1], print_of=lambda s: "another budget's")
+    assert bl.needs_base(base_dir, cfg, runs)  # a stage of another fingerprint does not do
 
 
 def timing(run: Path, stage: str) -> dict:

@@ -274,6 +274,22 @@ def seed_from_base(base_dir: Path, cfg: DictConfig) -> list[str]:
     return copied
 
 
+def needs_base(base_dir: Path, cfg: DictConfig, runs: list[str]) -> bool:
+    """Whether the rung ``cfg`` (which runs the stages ``runs``) must have the base run
+    folder finished first: some stage it takes from the base is neither finished in the
+    rung's own folder (a rung resumed, or unpacked from its carry, has them) nor finished
+    with the rung's fingerprint in the base's folder."""
+    from sumo_grid.launch import config_prints
+    from sumo_grid.study.bundle import finished_prints
+
+    prints = config_prints(cfg)
+    out = Path(str(cfg.out))
+    mine = finished_prints(out) if out.is_dir() else {}
+    held = finished_prints(base_dir) if base_dir.is_dir() else {}
+    taken = [s for s in STAGE_ORDER if s in prints and s not in runs]
+    return any(prints[s] not in (mine.get(s), held.get(s)) for s in taken)
+
+
 def continue_training(below: Path, cfg: DictConfig) -> bool:
     """Seed the rung ``cfg``'s generalist stage with the finished one of the rung below
     (``below``, a run folder), its training state included, so that each generalist's
@@ -923,7 +939,7 @@ def climb(ladder: Ladder, all_rungs: bool, log: Callable[[str], None] = print,
     ``run=False`` runs nothing: an axis is read up to its first rung without a bundle
     (a ladder part-climbed on other machines, its page made from the bundles alone)."""
     from sumo_grid import launch
-    from sumo_grid.study.bundle import finished_prints, publish
+    from sumo_grid.study.bundle import publish
 
     base = ladder.base_cfg
 
@@ -956,7 +972,7 @@ def climb(ladder: Ladder, all_rungs: bool, log: Callable[[str], None] = print,
                 log(f"[ladder] {name} x{r.multiple}: no bundle, not run (--bundled)")
                 break
             if found is None:
-                if finished_prints(ladder.base_dir) != launch.config_prints(base):
+                if needs_base(ladder.base_dir, cfg, stages):
                     run_base()  # its bundle alone cannot seed a rung
                 copied = seed_from_base(ladder.base_dir, cfg)
                 below = rungs[i - 1] if i and AXES[name].continues else None
