@@ -935,7 +935,8 @@ def climb(ladder: Ladder, all_rungs: bool, log: Callable[[str], None] = print,
     settles (``settled``) unless ``all_rungs``. A run whose bundle matches its
     configuration (``launch.current_bundle``: in ``bundles=``, else its run folder's) is
     read, not rerun; the base run is run (or resumed) where it has no such bundle, or
-    where a rung must run and the base's run folder lacks a finished stage to copy.
+    where a rung must run and a stage it takes from the base is finished neither in its own
+    folder nor in the base's (``needs_base``).
     ``run=False`` runs nothing: an axis is read up to its first rung without a bundle
     (a ladder part-climbed on other machines, its page made from the bundles alone)."""
     from sumo_grid import launch
