@@ -165,11 +165,11 @@ def run(cfg: DictConfig) -> dict:
     from sumo_grid.console import show_progress
     from sumo_grid.pipeline import run_stages
     from sumo_grid.provenance import provenance
-    from sumo_grid.run_lock import hold_run_lock
     from sumo_grid.scenario.loader import describe
     from sumo_grid.scenario.population import population_csv
     from sumo_grid.seeding import seed_everything
     from sumo_grid.study.layout import RunLayout
+    from sumo_grid.study.run_lock import hold_run_lock
 
     scenario = check(cfg)  # fail before any work on a bad config or scenario
     if cfg.bundles and not cfg.force and not cfg.stages:
@@ -215,8 +215,8 @@ def error_text(err: BaseException) -> str:
     from sumo_grid.integrity import ArtifactError
     from sumo_grid.pipeline import StaleUpstreamError
     from sumo_grid.policies.source import PolicySourceError
-    from sumo_grid.run_lock import RunLockedError
     from sumo_grid.scenario import ScenarioError
+    from sumo_grid.study.run_lock import RunLockedError
 
     plain = isinstance(err, ScenarioError | UsageError | ExecutorError | ArtifactError
                        | RunLockedError | StaleUpstreamError | DiskFullError

@@ -2,12 +2,14 @@
 elsewhere and rerun is up to date in every stage with the same metrics; a run stopped in
 its generalist stage goes on from its carry to the uninterrupted run's weights and
 figures; a changed, missing or added file, a run folder of other stages and a carry over
-the size bound are refused in one line naming them."""
+the size bound are refused in one line naming them, and so is a run still writing its
+folder."""
 
 from __future__ import annotations
 
 import json
 import shutil
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -174,3 +176,40 @@ def test_bad_input_is_one_error_line(tiny_run, tmp_path):
         assert proc.returncode == 2 and "Traceback" not in proc.stderr, args
         assert proc.stderr.startswith("error: ") and proc.stderr.count("\n") == 1, args
 
+
+
+def _fabricated_run(root: Path) -> Path:
+    """A run folder with one file of a stage under way (what ``pack`` reads; no stage is
+    run: these tests are about the lock, and a real one takes minutes)."""
+    run = root / "4lane-sumo-seed0"
+    (run / "grid").mkdir(parents=True)
+    (run / "run.json").write_text('{"scenario": "4lane"}\n')
+    (run / "grid" / "part.json").write_text("{}\n")
+    return run
+
+
+def test_a_run_that_is_writing_its_folder_is_neither_packed_nor_unpacked_onto(tmp_path):
+    from sumo_grid.study.run_lock import RunLockedError, hold_run_lock, no_writer
+
+    run = _fabricated_run(tmp_path / "runs")
+    with hold_run_lock(run, "cafe") as held:  # the run is writing (a real flock)
+        proc = cli("pack", run, "--into", tmp_path / "carry")
+        assert proc.returncode == 2 and "Traceback" not in proc.stderr
+        line = proc.stderr.strip()
+        assert line.startswith(f"error: {run}: is being written by process {held['pid']}")
+        assert "Fix: stop that run first" in line and "\n" not in line
+        assert not (tmp_path / "carry").exists()
+    packed = carry.pack(run, tmp_path / "carry")  # the run stopped: packed
+    with hold_run_lock(run, "cafe"):
+        with pytest.raises(carry.CarryError, match="is being written by process"):
+            carry.unpack(packed, tmp_path / "runs")
+        assert (run / "run.lock").is_file()  # the writer's folder was left alone
+    # While a carry is packed, a run that starts is refused, and the lock file a dead run
+    # left stays for that run's successor to take over.
+    (run / "run.lock").write_text(json.dumps({"pid": 1, "host": socket.gethostname()}))
+    with (no_writer(run), pytest.raises(RunLockedError, match="being written"),
+          hold_run_lock(run, "cafe")):
+        pass
+    assert carry.pack(run, tmp_path / "carry") == packed
+    assert json.loads((run / "run.lock").read_text())["pid"] == 1
+    assert "run.lock" not in carry.read_carry(packed)["files"]

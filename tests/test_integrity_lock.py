@@ -14,11 +14,17 @@ import warnings
 
 import pytest
 
-from sumo_grid.run_lock import LOCK, RunLockedError, StaleLockWarning, hold_run_lock, read_lock
+from sumo_grid.study.run_lock import (
+    LOCK,
+    RunLockedError,
+    StaleLockWarning,
+    hold_run_lock,
+    read_lock,
+)
 
 HOLDER = """
 import sys, time
-from sumo_grid.run_lock import hold_run_lock
+from sumo_grid.study.run_lock import hold_run_lock
 with hold_run_lock(sys.argv[1], "cafe"):
     print("held", flush=True)
     time.sleep(600)

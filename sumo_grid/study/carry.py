@@ -22,7 +22,8 @@ analysis pages do: ``analysis.airl_training``, ``analysis.study_time`` on a stag
 way), about an eighth of a run folder. ``unpack`` checks every file against
 the manifest before anything is written (``CarryError`` names the file that changed) and
 writes the run folder once it is whole; it refuses to replace a run folder whose finished
-stages differ from the carry's.
+stages differ from the carry's. Neither touches a run folder a run is writing
+(``run_lock.no_writer``): the copy would be torn, or the run's files replaced under it.
 
 Command line::
 
@@ -33,15 +34,18 @@ Command line::
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import shutil
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 from sumo_grid.integrity import ArtifactError
 from sumo_grid.study import bundle
 from sumo_grid.study.layout import STAGE_ORDER, RunLayout, stage_rank
+from sumo_grid.study.run_lock import RunLockedError, no_writer
 
 CARRY_FORMAT = 1
 """The carry format this code writes and reads; a carry of another is refused."""
@@ -61,7 +65,7 @@ DROPPED: dict[str, str] = {
                          "evaluate stage is done",
     "report/": "the run's own report: built again when the run ends",
     "run.lock": "the lock of this machine's writer; another host's lock file refuses the "
-                "run (run_lock)",
+                "run (study.run_lock)",
     ".*": "the temporaries of an interrupted write (sumo_grid.atomic)",
 }
 """What a carry leaves out of a run folder (a pattern -> why nothing that goes on reads
@@ -102,6 +106,18 @@ def under_way(run_dir: str | Path) -> list[str]:
     return [s for s in STAGE_ORDER if layout.stage(s).is_dir() and s not in done]
 
 
+@contextlib.contextmanager
+def _no_writer(run_dir: Path) -> Iterator[None]:
+    """``run_lock.no_writer``, its refusal as a ``CarryError`` (one line on the CLI)."""
+    try:
+        with no_writer(run_dir):
+            yield
+    except RunLockedError as err:
+        raise CarryError(run_dir, f"is being written by {err.holder}", "stop that run first "
+                         "(Ctrl-C or SIGTERM: it resumes from where it stopped), then "
+                         "retry") from None
+
+
 def _mb(n: int) -> str:
     return f"{n / 1e6:.2f} MB"
 
@@ -122,11 +138,8 @@ def is_carry(path: str | Path) -> bool:
 def pack(run_dir: str | Path, into: str | Path, limit: int = MAX_BYTES) -> Path:
     """Write the carry of the run folder ``run_dir`` to ``into/<run>`` (replacing an older
     carry of that run once the new one is whole) and return it. Refuses a folder that is
-    not a run folder, a target that is not a carry, and a carry over ``limit`` bytes. Pack
-    a stopped run: a run still writing its folder is not refused here (its lock is the
-    stages layer's, ``run_lock``), and its copy may be torn."""
-    from sumo_grid.atomic import atomic_dir, write_json_atomic
-
+    not a run folder, a run still writing it (stop it first: it resumes), a target that is
+    not a carry, and a carry over ``limit`` bytes."""
     run_dir = Path(run_dir)
     name = run_dir.resolve().name
     if not bundle.is_run_folder(run_dir):
@@ -141,6 +154,13 @@ def pack(run_dir: str | Path, into: str | Path, limit: int = MAX_BYTES) -> Path:
     if target.exists() and not is_carry(target):
         raise CarryError(target, "exists and is not a carry, so packing would replace it",
                          "pack into another folder (--into), or move that folder away")
+    with _no_writer(run_dir):
+        return _pack(run_dir, target, name, limit)
+
+
+def _pack(run_dir: Path, target: Path, name: str, limit: int) -> Path:
+    from sumo_grid.atomic import atomic_dir, write_json_atomic
+
     files = carried_files(run_dir)
     total = sum(f.stat().st_size for f in files)
     if total > limit:
@@ -199,8 +219,8 @@ def read_carry(carry: str | Path) -> dict[str, Any]:
 def unpack(carry: str | Path, into: str | Path) -> Path:
     """Restore the carry ``carry`` as the run folder ``into/<run>`` and return it, every
     file checked against the manifest first. A run folder already there is replaced only
-    when its finished stages are the carry's (same stages, same fingerprints);
-    anything else there is refused."""
+    when its finished stages are the carry's (same stages, same fingerprints) and no run
+    is writing it; anything else there is refused."""
     from sumo_grid.atomic import atomic_dir
 
     carry = Path(carry)
@@ -221,7 +241,7 @@ def unpack(carry: str | Path, into: str | Path) -> Path:
                              keep)
     elif target.exists() and (not target.is_dir() or any(target.iterdir())):
         raise CarryError(target, "exists and is not a run folder", keep)
-    with atomic_dir(target) as work:
+    with _no_writer(target), atomic_dir(target) as work:
         for rel in files:
             dest = work / rel
             dest.parent.mkdir(parents=True, exist_ok=True)

@@ -7,6 +7,9 @@ folder finds it locked and is refused with one line naming the first. The kernel
 behind by a dead process of this host is taken over with a warning. A lock file left by a
 process of another host is refused (this host cannot tell whether that process still
 runs) with the remedy: delete the file once that run is gone.
+
+``no_writer`` keeps runs out of a folder while something else reads it whole (a carry
+being packed or unpacked), without taking the lock over.
 """
 
 from __future__ import annotations
@@ -29,7 +32,11 @@ LOCK = RunLayout(Path()).lock.name
 
 
 class RunLockedError(RuntimeError):
-    """The run folder is being written by another run."""
+    """The run folder is being written by another run (``holder``: who, in words)."""
+
+    def __init__(self, message: str, holder: str = "another process") -> None:
+        super().__init__(message)
+        self.holder = holder
 
 
 class StaleLockWarning(UserWarning):
@@ -61,10 +68,11 @@ def _open_locked(path: Path) -> int:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(fd)
+            holder = _describe(read_lock(path.parent))
             raise RunLockedError(
-                f"{path.parent} is being written by {_describe(read_lock(path.parent))}; "
-                "a run folder takes one run at a time. Fix: wait for that run to end, or "
-                "give this one another out=") from None
+                f"{path.parent} is being written by {holder}; a run folder takes one run "
+                "at a time. Fix: wait for that run to end, or give this one another out=",
+                holder) from None
         try:  # the holder may have removed the file we opened before we locked it
             same = os.fstat(fd).st_ino == os.stat(path).st_ino
         except FileNotFoundError:
@@ -107,4 +115,32 @@ def hold_run_lock(run_dir: str | Path, config: str) -> Iterator[dict[str, Any]]:
         with contextlib.suppress(FileNotFoundError):
             if os.fstat(fd).st_ino == os.stat(path).st_ino:
                 path.unlink()
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def no_writer(run_dir: str | Path) -> Iterator[None]:
+    """Keep runs out of ``run_dir`` for the block, taking nothing over: refuses with
+    ``RunLockedError`` while a run of this host writes it. It holds the lock file's
+    ``flock`` shared, so a run that starts meanwhile is refused; a lock file left by a dead
+    run stays as it was (the run that goes on takes it over). A folder without a lock file
+    has no writer (a run creates it before it writes anything) and nothing is held."""
+    path = RunLayout(Path(run_dir)).lock
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except FileNotFoundError:
+        fd = None
+    if fd is None:
+        yield
+        return
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = _describe(read_lock(run_dir))
+            raise RunLockedError(
+                f"{run_dir} is being written by {holder}. Fix: stop that run first (Ctrl-C "
+                "or SIGTERM: it resumes from where it stopped), then retry", holder) from None
+        yield
+    finally:
         os.close(fd)
