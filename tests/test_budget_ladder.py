@@ -351,7 +351,8 @@ def test_a_continued_generalist_rung_equals_one_trained_from_scratch(tmp_path, o
     trained from scratch, on the tiny budget's PPO settings in real SUMO. The trainings
     are ``rl.training.train``'s, as the stage calls it, on the environment's reward (the
     stage's GRID reward needs a fitted model; the relabelling is orthogonal to what is
-    tested); the lower rung's stage is marked finished by hand."""
+    tested); the lower rung's stage is marked finished by hand. A lower rung whose training
+    state has another resume key is not continued (it would start over)."""
     import torch
 
     from sumo_grid.envs.pool import EnvPool, EnvSpec
@@ -360,9 +361,11 @@ def test_a_continued_generalist_rung_equals_one_trained_from_scratch(tmp_path, o
     from sumo_grid.rl import checkpoint as ckpt
     from sumo_grid.rl import training
     from sumo_grid.rl.ppo_settings import generalist_settings
+    from sumo_grid.rl.resume import generalist_key
     from sumo_grid.stages.generalist import LEARNER
     from sumo_grid.study.layout import RunLayout
 
+    GRID_PRINT = "tiny grid"  # the grid stage's fingerprint both rungs take
     extra = [f"ippo.overlap={str(overlap).lower()}"]
     low, high, scratch = (RunLayout(tmp_path / n) for n in ("low", "high", "scratch"))
     cfgs = {low: compose([*TINY, *extra, f"out={low.root}"]),
@@ -373,7 +376,8 @@ def test_a_continued_generalist_rung_equals_one_trained_from_scratch(tmp_path, o
     def train(layout: RunLayout) -> tuple[dict, CountingRelabel, list[str]]:
         hook, logs = CountingRelabel(), []
         ppo = generalist_settings(cfgs[layout])
-        out = training.train(ppo, pool, layout.training("generalist"), seed=0, key="k",
+        key = generalist_key(cfgs[layout], GRID_PRINT, "generalist")  # the stage's key
+        out = training.train(ppo, pool, layout.training("generalist"), seed=0, key=key,
                              learners=LearnerMap.shared(list(pool.possible_agents), LEARNER),
                              relabel=hook, trainer="generalist", progress=False,
                              log=logs.append, policy_dirs={LEARNER: layout.policy("generalist")})
@@ -384,6 +388,16 @@ def test_a_continued_generalist_rung_equals_one_trained_from_scratch(tmp_path, o
         assert not bl.continue_training(low.root, cfgs[high])  # the stage is not finished
         (low.stage("generalist") / "metrics.json").write_text("{}")
         low.fingerprint("generalist").write_text("lower rung\n")
+        low.fingerprint("grid").parent.mkdir(parents=True)
+        # A training state of another resume key (an older key rule) would not resume:
+        # nothing is copied, and the ladder says which file holds which key.
+        low.fingerprint("grid").write_text("another grid\n")
+        stale = bl.stale_training(low.root, cfgs[high])
+        assert stale and str(low.training("generalist") / "resume.pt") in stale
+        assert not bl.continue_training(low.root, cfgs[high])
+        assert not high.stage("generalist").exists()
+        low.fingerprint("grid").write_text(GRID_PRINT + "\n")
+        assert bl.stale_training(low.root, cfgs[high]) is None
         assert bl.continue_training(low.root, cfgs[high])
         # The lower rung's final checkpoint is one a 4-update training does not keep.
         assert ckpt.saved_updates(high.training("generalist") / "checkpoints") == []

@@ -142,6 +142,8 @@ def test_deterministic_and_resumes_to_the_same_result(traffic_pool, tmp_path, ov
     other = training.train(cfg, traffic_pool, tmp_path / "c", seed=4, key="other",
                            progress=False, log=logs.append)
     assert other["updates"] == 3 and other["env_steps"] == 3 * 2 * cfg.n_steps
+    assert any(m.startswith(f"not resuming {tmp_path / 'c' / 'resume.pt'}: written for other "
+                            "training inputs (key k, this run's other") for m in logs)
 
 
 def test_overlap_learns_from_rollouts_of_the_previous_weights(traffic_pool, tmp_path):

@@ -309,7 +309,8 @@ def continue_training(below: Path, cfg: DictConfig) -> bool:
     did. What does depend on the total is which checkpoints are kept
     (``rl.training.kept_checkpoints``: the final update): those the rung would not keep
     (the lower rung's final one) are dropped from the copy, so the folder ends as a
-    from-scratch training's. The stage's timing is then the extra updates' alone."""
+    from-scratch training's. The stage's timing is then the extra updates' alone. Nothing
+    is copied where a training of ``below`` would not resume (``stale_training``)."""
     from sumo_grid.rl import checkpoint as ckpt
     from sumo_grid.rl.ppo_settings import generalist_settings
     from sumo_grid.rl.training import kept_checkpoints
@@ -319,7 +320,7 @@ def continue_training(below: Path, cfg: DictConfig) -> bool:
     stage = "generalist"
     mine, theirs = RunLayout(Path(str(cfg.out))), RunLayout(below)
     if mine.stage(stage).exists() or not below.is_dir() \
-            or stage not in finished_prints(below):
+            or stage not in finished_prints(below) or stale_training(below, cfg):
         return False
     kept = kept_checkpoints(generalist_settings(cfg))
     tmp = mine.stage(stage).with_name(f".{stage}.copy")
@@ -332,6 +333,34 @@ def continue_training(below: Path, cfg: DictConfig) -> bool:
                 shutil.rmtree(checkpoints / ckpt.checkpoint_name(update))
     tmp.rename(mine.stage(stage))
     return True
+
+
+def stale_training(below: Path, cfg: DictConfig) -> str | None:
+    """Why the rung ``cfg``'s generalist trainings cannot continue those of the finished
+    rung below (``below``, a run folder), or None: they can, or ``below``'s generalist
+    stage is not finished (then it will be trained by this code). Each training resumes
+    only from a ``resume.pt`` of its own resume key (``rl.resume.generalist_key``), and a
+    run folder trained by an older sumo_grid may hold another: copied, its trainings would
+    start over, at the whole rung's cost."""
+    from sumo_grid.rl import checkpoint as ckpt
+    from sumo_grid.rl.resume import generalist_key
+    from sumo_grid.study import methods
+    from sumo_grid.study.bundle import finished_prints
+
+    theirs = RunLayout(below)
+    if not below.is_dir() or "generalist" not in finished_prints(below):
+        return None
+    grid_print = theirs.fingerprint("grid").read_text().strip()
+    for method in methods.generalist_methods():
+        resume = theirs.training(method) / "resume.pt"
+        if not resume.is_file():
+            continue  # a control that rung left out: trained from scratch either way
+        key, mine = ckpt.load_weights(resume).get("key"), generalist_key(cfg, grid_print,
+                                                                          method)
+        if key != mine:
+            return (f"{resume} holds resume key {key}, not this rung's {mine} (an older "
+                    "sumo_grid's key rule, or other inputs)")
+    return None
 
 
 @dataclass
@@ -750,7 +779,9 @@ def cost_table(ladder: Ladder, minutes: Minutes | None) -> pd.DataFrame:
                    "stages rerun": ", ".join(stages) or "none"}
             if minutes is not None:
                 projected = minutes(ladder.cfgs[(name, r.multiple)])
-                if AXES[name].continues and i and "generalist" in projected:
+                if AXES[name].continues and i and "generalist" in projected \
+                        and not stale_training(rungs[i - 1].out, ladder.cfgs[
+                            (name, r.multiple)]):
                     # It continues the trainings of the rung below: only its extra updates.
                     lower = minutes(ladder.cfgs[(name, rungs[i - 1].multiple)])
                     whole, what = projected["generalist"]
@@ -978,6 +1009,12 @@ def climb(ladder: Ladder, all_rungs: bool, log: Callable[[str], None] = print,
                 copied = seed_from_base(ladder.base_dir, cfg)
                 below = rungs[i - 1] if i and AXES[name].continues else None
                 continued = below is not None and continue_training(below.out, cfg)
+                stale = (below is not None and not continued
+                         and not RunLayout(r.out).stage("generalist").exists()
+                         and stale_training(below.out, cfg))
+                if stale:
+                    log(f"[ladder] {name} x{r.multiple}: its generalist trainings start "
+                        f"from scratch, not from x{below.multiple}'s: {stale}")
                 log(f"[ladder] {name} x{r.multiple} -> {r.out}: copied "
                     f"{', '.join(copied) or 'nothing'} from the base"
                     + (f", the generalist trainings from x{below.multiple} to continue"

@@ -38,3 +38,13 @@ def run_key(cfg: Any, section: Any, upstream: str = "") -> str:
         blob["upstream"] = upstream
     return hashlib.sha256(json.dumps(blob, sort_keys=True, default=str).encode()
                           ).hexdigest()[:16]
+
+
+def generalist_key(cfg: Any, grid_print: str, method: str) -> str:
+    """The resume key of the generalist stage's training of ``method`` (GRID's generalist
+    or a control) on the grid stage of fingerprint ``grid_print``: each control learns from
+    a reward of its own, so its name is in its key."""
+    from sumo_grid.rl.ppo_settings import generalist_settings
+
+    upstream = grid_print if method == "generalist" else f"{grid_print}/{method}"
+    return run_key(cfg, generalist_settings(cfg), upstream)

@@ -188,6 +188,12 @@ def train(cfg: Any, pool: EnvPool, folder: str | Path, *, seed: int, key: str,
             rows = _read_rows(folder / "updates.csv", cohort.updates_done)
             behaviour = state.get("behaviour")
             log(f"resuming after update {cohort.updates_done} of {cfg.updates} ({resume})")
+        else:  # said, since a run that was meant to go on then costs a whole training
+            why = (f"after {state['updates_done']} updates, more than the {cfg.updates} "
+                   "asked" if state.get("key") == key else
+                   f"for other training inputs (key {state.get('key')}, this run's {key}: "
+                   "another config, its upstream stages, or an older sumo_grid's key rule)")
+            log(f"not resuming {resume}: written {why}; training from update 0")
     if cohort.updates_done == 0:  # a fresh start: drop what another configuration left
         for stale in (ck_root, folder / "tensorboard", folder / "policies"):
             shutil.rmtree(stale, ignore_errors=True)

@@ -41,7 +41,7 @@ from sumo_grid.report.tables import publish_tables
 from sumo_grid.rl import training
 from sumo_grid.rl.general_reward_hook import GeneralRewardRelabel, TrueGeneralRelabel
 from sumo_grid.rl.ppo_settings import generalist_settings
-from sumo_grid.rl.resume import run_key
+from sumo_grid.rl.resume import generalist_key
 from sumo_grid.rollout import builtin_team
 from sumo_grid.rollout.evaluation import env_spec, evaluate_run, team_of
 from sumo_grid.stages.demonstrators import expert_label, expert_team
@@ -120,11 +120,10 @@ def run(ctx: StageContext) -> dict[str, Any]:
     with EnvPool(env_spec(cfg, gcfg.duration), n_envs) as pool:
         agents = list(pool.possible_agents)
         for g in chosen:
-            # Each control learns from a reward of its own: its name is in its key.
-            upstream = grid_print if g.method == "generalist" else f"{grid_print}/{g.method}"
             summaries_of[g.method] = training.train(
                 ppo, pool, layout.training(g.method), seed=int(cfg.seed),
-                key=run_key(cfg, ppo, upstream), learners=LearnerMap.shared(agents, LEARNER),
+                key=generalist_key(cfg, grid_print, g.method),
+                learners=LearnerMap.shared(agents, LEARNER),
                 relabel=hooks[g.method], trainer="generalist", progress=bool(cfg.progress),
                 policy_dirs={LEARNER: layout.policy(g.method)})
     policies = {g.method: load_policy(layout.policy(g.method)) for g in chosen}
