@@ -46,10 +46,17 @@ STUDY_RUNS = $(foreach m,$(subst $(comma), ,$(STUDY_SIMS)),$(foreach s,$(subst $
 # whose bundle there matches its configuration is not rerun (a new machine adds only the
 # missing seeds), and the report is made from the bundles.
 STUDY_BUNDLES = $(patsubst runs/%,$(STUDY_OUT)/runs/%,$(STUDY_RUNS))
+# Runs that outlived the machine that started them travel as carries, committed under
+# $(STUDY_OUT)/carry/<run>/ (python -m sumo_grid.study.carry pack --unfinished RUN...
+# --into $(STUDY_OUT)/carry): unpacked here before the runs go on, and pruned once a
+# published bundle has gone past them.
+STUDY_CARRIES = $(dir $(wildcard $(STUDY_OUT)/carry/*/carry.json))
 
 study: $(STAMP)
+	$(if $(STUDY_CARRIES),$(PY) -m sumo_grid.study.carry unpack $(STUDY_CARRIES) --into runs/)
 	$(PY) -m sumo_grid.run -m seed=$(STUDY_SEEDS) scenario=$(STUDY_SCENARIO) simulator=$(STUDY_SIMS) $(STUDY_POPULATION) bundles=$(STUDY_OUT)/runs $(ARGS)
-	test ! -d $(STUDY_OUT) || find $(STUDY_OUT) -mindepth 1 -maxdepth 1 ! -name runs -exec rm -rf {} +
+	$(PY) -m sumo_grid.study.carry prune $(STUDY_OUT)/carry --bundles $(STUDY_OUT)/runs
+	test ! -d $(STUDY_OUT) || find $(STUDY_OUT) -mindepth 1 -maxdepth 1 ! -name runs ! -name carry -exec rm -rf {} +
 	$(PY) -m sumo_grid.report.crosssim $(STUDY_BUNDLES) --out $(STUDY_OUT) $(if $(STUDY_AGAINST),--against $(STUDY_AGAINST)) --command "make $(STUDY_TARGET) STUDY_SEEDS=$(STUDY_SEEDS) STUDY_SIMS=$(STUDY_SIMS)"
 
 # The former default, kept for comparison: 4lane v3 (its survival-heavy reward) with IPPO
@@ -85,11 +92,15 @@ LADDER_AXES ?= recorded,generalist,finetune,finetune_same,bc_demos,airl,airl_abs
 LADDER_RUNGS ?= 1,4,16
 LADDER_OUT ?= docs/results/budget_ladder.md
 LADDER_PRESET ?=
+# Rungs under way when their machine went travel as carries (docs/results/budget_ladder/carry).
+LADDER_CARRIES = $(dir $(wildcard docs/results/budget_ladder/carry/*/carry.json))
 ladder: $(STAMP)
+	$(if $(LADDER_CARRIES),$(PY) -m sumo_grid.study.carry unpack $(LADDER_CARRIES) --into runs/ladder/)
 	$(PY) -m sumo_grid.analysis.budget_ladder --scenario 4lane_paper --simulator sumo --seed 0 \
 		--axes $(LADDER_AXES) --rungs $(LADDER_RUNGS) --bundles docs/results/budget_ladder/runs \
 		--out $(LADDER_OUT) $(if $(LADDER_PRESET),--write-preset $(LADDER_PRESET)) \
 		record.demonstrators=drivers $(ARGS)
+	$(PY) -m sumo_grid.study.carry prune docs/results/budget_ladder/carry --bundles docs/results/budget_ladder/runs
 
 test: $(STAMP)
 	$(PY) -m ruff check .

@@ -149,9 +149,14 @@ def test_a_changed_missing_or_added_file_of_a_carry_is_refused_naming_it(packed,
         assert "Fix: " in lines[0] and not runs.exists(), change  # nothing written
 
 
-def test_a_run_folder_with_other_finished_stages_is_not_replaced(packed, tmp_path):
+def test_a_run_folder_as_far_on_is_kept_and_one_of_other_stages_is_refused(packed,
+                                                                              tmp_path):
     out = carry.unpack(packed, tmp_path)
-    assert carry.unpack(packed, tmp_path) == out  # the same stages: replaced
+    mark = RunLayout(out).stage("grid") / "written-here"
+    mark.write_text("this machine's\n")
+    assert carry.kept_here(packed, tmp_path)
+    assert carry.unpack(packed, tmp_path) == out  # the same stages: this machine's kept
+    assert mark.is_file()
     print_file = RunLayout(out).fingerprint("finetune")
     print_file.write_text("0123456789abcdef\n")
     with pytest.raises(carry.CarryError, match="differ in finetune"):
@@ -188,7 +193,7 @@ def _fabricated_run(root: Path) -> Path:
     return run
 
 
-def test_a_run_that_is_writing_its_folder_is_neither_packed_nor_unpacked_onto(tmp_path):
+def test_a_run_that_is_writing_its_folder_is_not_packed(tmp_path):
     from sumo_grid.study.run_lock import RunLockedError, hold_run_lock, no_writer
 
     run = _fabricated_run(tmp_path / "runs")
@@ -200,10 +205,6 @@ def test_a_run_that_is_writing_its_folder_is_neither_packed_nor_unpacked_onto(tm
         assert "Fix: stop that run first" in line and "\n" not in line
         assert not (tmp_path / "carry").exists()
     packed = carry.pack(run, tmp_path / "carry")  # the run stopped: packed
-    with hold_run_lock(run, "cafe"):
-        with pytest.raises(carry.CarryError, match="is being written by process"):
-            carry.unpack(packed, tmp_path / "runs")
-        assert (run / "run.lock").is_file()  # the writer's folder was left alone
     # While a carry is packed, a run that starts is refused, and the lock file a dead run
     # left stays for that run's successor to take over.
     (run / "run.lock").write_text(json.dumps({"pid": 1, "host": socket.gethostname()}))
@@ -213,3 +214,32 @@ def test_a_run_that_is_writing_its_folder_is_neither_packed_nor_unpacked_onto(tm
     assert carry.pack(run, tmp_path / "carry") == packed
     assert json.loads((run / "run.lock").read_text())["pid"] == 1
     assert "run.lock" not in carry.read_carry(packed)["files"]
+
+
+def test_a_study_packs_its_unfinished_runs_and_prunes_the_carries_its_bundles_passed(
+        tiny_run, packed, tmp_path):
+    """What ``make study`` and a session's end do with a study's carries: ``pack
+    --unfinished`` carries the runs under way and not the finished one; ``prune`` deletes
+    the carry whose run's published bundle has its finished stages, and keeps a carry the
+    bundle has not passed and whatever else the folder holds."""
+    finished, under_way = tiny_run[0], _fabricated_run(tmp_path / "runs")
+    into = tmp_path / "study" / "carry"
+    proc = cli("pack", finished, under_way, "--into", into, "--unfinished")
+    assert proc.returncode == 0, proc.stderr
+    assert f"not carried: {finished} is finished" in proc.stdout
+    assert sorted(p.name for p in into.iterdir()) == [under_way.name]
+    shutil.copytree(packed, into / packed.name)  # the finished run's carry, taken earlier
+    (into / "README.md").write_text("what is under way\n")
+    published = tmp_path / "study" / "runs"
+    bundles.publish(finished, published / finished.name)  # the study's published bundle
+    proc = cli("prune", into, "--bundles", published)
+    assert proc.returncode == 0, proc.stderr
+    assert f"pruned {into / finished.name}" in proc.stdout
+    assert sorted(p.name for p in into.iterdir()) == sorted(["README.md", under_way.name])
+    # A carry whose finished stages the bundle does not have (another fingerprint) stays.
+    shutil.copytree(packed, into / finished.name)
+    manifest = into / finished.name / "carry.json"
+    data = json.loads(manifest.read_text())
+    data["stages"]["grid"] = "0123456789abcdef"
+    manifest.write_text(json.dumps(data))
+    assert carry.prune(into, published) == []

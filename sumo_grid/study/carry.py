@@ -21,14 +21,20 @@ of an interrupted write. TensorBoard's logs travel (no stage reads them, but the
 analysis pages do: ``analysis.airl_training``, ``analysis.study_time`` on a stage under
 way), about an eighth of a run folder. ``unpack`` checks every file against
 the manifest before anything is written (``CarryError`` names the file that changed) and
-writes the run folder once it is whole; it refuses to replace a run folder whose finished
-stages differ from the carry's. Neither touches a run folder a run is writing
-(``run_lock.no_writer``): the copy would be torn, or the run's files replaced under it.
+writes the run folder once it is whole; a run folder already there that has the carry's
+finished stages is kept (it is as far on, or further), and one whose finished stages differ
+is refused. ``pack`` refuses a run still writing its folder (``run_lock.no_writer``):
+its copy would be torn.
+
+A study that outlives its machine keeps its carries beside its bundles
+(``docs/results/<study>/carry/``): ``make study`` unpacks them before it runs and prunes,
+after, the carries of runs whose published bundle has gone past them.
 
 Command line::
 
-    python -m sumo_grid.study.carry pack RUN --into DIR [--max-mib 64]
-    python -m sumo_grid.study.carry unpack DIR/<run> --into runs/
+    python -m sumo_grid.study.carry pack RUN... --into DIR [--unfinished] [--max-mib 64]
+    python -m sumo_grid.study.carry unpack DIR/<run>... --into runs/
+    python -m sumo_grid.study.carry prune DIR --bundles docs/results/<study>/runs
 """
 
 from __future__ import annotations
@@ -216,11 +222,27 @@ def read_carry(carry: str | Path) -> dict[str, Any]:
     return manifest
 
 
+def passed(carried: dict[str, str], prints: dict[str, str]) -> bool:
+    """Whether a run whose finished stages have the fingerprints ``prints`` has every
+    stage the carry finished (``carried``), with the same fingerprint: it is as far on as
+    the carry, or further."""
+    return all(prints.get(stage) == p for stage, p in carried.items())
+
+
+def kept_here(carry: str | Path, into: str | Path) -> bool:
+    """Whether ``unpack`` keeps the run folder already at ``into/<run>`` (it has the
+    carry's finished stages) instead of restoring the carry."""
+    manifest = read_carry(carry)
+    target = Path(into) / manifest["run"]
+    return bundle.is_run_folder(target) and passed(manifest.get("stages", {}),
+                                                   bundle.finished_prints(target))
+
+
 def unpack(carry: str | Path, into: str | Path) -> Path:
     """Restore the carry ``carry`` as the run folder ``into/<run>`` and return it, every
-    file checked against the manifest first. A run folder already there is replaced only
-    when its finished stages are the carry's (same stages, same fingerprints) and no run
-    is writing it; anything else there is refused."""
+    file checked against the manifest first. A run folder already there with the carry's
+    finished stages (same fingerprints; more allowed) is kept as it is (``kept_here``); one
+    with other finished stages, or anything else there, is refused."""
     from sumo_grid.atomic import atomic_dir
 
     carry = Path(carry)
@@ -234,14 +256,15 @@ def unpack(carry: str | Path, into: str | Path) -> Path:
             "is not needed")
     if bundle.is_run_folder(target):
         here, carried = bundle.finished_prints(target), manifest.get("stages", {})
-        if here != carried:
-            differ = [s for s in STAGE_ORDER if here.get(s) != carried.get(s)]
-            raise CarryError(target, f"holds run {manifest['run']} with other finished "
-                             f"stages than the carry's (they differ in {', '.join(differ)})",
-                             keep)
-    elif target.exists() and (not target.is_dir() or any(target.iterdir())):
+        if passed(carried, here):
+            return target  # as far on as the carry, or further: this machine's is kept
+        differ = [s for s in STAGE_ORDER if here.get(s) != carried.get(s)]
+        raise CarryError(target, f"holds run {manifest['run']} with other finished "
+                         f"stages than the carry's (they differ in {', '.join(differ)})",
+                         keep)
+    if target.exists() and (not target.is_dir() or any(target.iterdir())):
         raise CarryError(target, "exists and is not a run folder", keep)
-    with _no_writer(target), atomic_dir(target) as work:
+    with atomic_dir(target) as work:
         for rel in files:
             dest = work / rel
             dest.parent.mkdir(parents=True, exist_ok=True)
@@ -252,6 +275,35 @@ def unpack(carry: str | Path, into: str | Path) -> Path:
     return target
 
 
+def finished(run_dir: str | Path) -> bool:
+    """Whether a run folder's own bundle is current: its every stage finished, as its
+    bundle records (``bundle.matches``)."""
+    return bundle.matches(Path(run_dir) / bundle.FOLDER, bundle.finished_prints(run_dir))
+
+
+def prune(into: str | Path, bundles: str | Path) -> list[Path]:
+    """Delete the carries in ``into`` whose run's bundle in ``bundles`` (``<run>/``) has
+    gone past them (it holds every stage the carry finished, with the same fingerprint:
+    the run finished from the carry, here or on another machine); returns them. Other
+    carries, and anything else in ``into``, are left."""
+    gone = []
+    for carry in sorted(Path(into).iterdir()) if Path(into).is_dir() else []:
+        if not is_carry(carry):
+            continue
+        manifest = read_carry(carry)
+        published = Path(bundles) / manifest["run"]
+        if not bundle.is_bundle(published):
+            continue
+        try:
+            stages = bundle.open_bundle(published).get("stages", {})
+        except ArtifactError:
+            continue  # a damaged bundle is the report's to name, and the carry may be needed
+        if passed(manifest.get("stages", {}), stages):
+            shutil.rmtree(carry)
+            gone.append(carry)
+    return gone
+
+
 def _describe(manifest: dict[str, Any]) -> str:
     done = sorted(manifest.get("stages", {}), key=stage_rank)  # the manifest sorts keys
     going = manifest.get("under_way", [])
@@ -260,32 +312,52 @@ def _describe(manifest: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """The command line: ``pack RUN --into DIR`` and ``unpack CARRY --into RUNS``; bad
-    input prints one ``error:`` line and exits 2."""
+    """The command line: ``pack RUN... --into DIR``, ``unpack CARRY... --into RUNS`` and
+    ``prune DIR --bundles BUNDLES``; bad input prints one ``error:`` line and exits 2."""
     parser = argparse.ArgumentParser(prog="python -m sumo_grid.study.carry",
                                      description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("pack", help="write a run folder's carry to DIR/<run>")
-    p.add_argument("run", type=Path, help="the run folder (the run's out=)")
+    p = sub.add_parser("pack", help="write each run folder's carry to DIR/<run>")
+    p.add_argument("runs", type=Path, nargs="+", metavar="RUN",
+                   help="a run folder (the run's out=)")
     p.add_argument("--into", type=Path, required=True,
-                   help="where the carry goes (e.g. docs/results/<study>/carry)")
+                   help="where the carries go (e.g. docs/results/<study>/carry)")
+    p.add_argument("--unfinished", action="store_true",
+                   help="skip a run whose own bundle is current (finished: its bundle, "
+                        "published, is the study's record)")
     p.add_argument("--max-mib", type=float, default=MAX_BYTES / 2**20,
                    help="refuse a carry larger than this (default: %(default)g)")
-    u = sub.add_parser("unpack", help="restore a carry as the run folder RUNS/<run>")
-    u.add_argument("carry", type=Path, help="the carry folder (DIR/<run>)")
+    u = sub.add_parser("unpack", help="restore each carry as the run folder RUNS/<run>")
+    u.add_argument("carries", type=Path, nargs="+", metavar="CARRY",
+                   help="a carry folder (DIR/<run>)")
     u.add_argument("--into", type=Path, required=True, help="the runs folder (e.g. runs/)")
+    r = sub.add_parser("prune", help="delete the carries whose run's published bundle has "
+                                     "gone past them")
+    r.add_argument("into", type=Path, help="the carries' folder")
+    r.add_argument("--bundles", type=Path, required=True,
+                   help="the study's published bundles (docs/results/<study>/runs)")
     args = parser.parse_args(argv)
     try:
         if args.command == "pack":
-            target = pack(args.run, args.into, int(args.max_mib * 2**20))
-            print(f"carried {args.run} -> {target} ({_describe(read_carry(target))})")
-            print(f"next: commit {target}; on the next machine unpack it and rerun the run's "
-                  "command with the same settings and out= the restored folder")
+            for run in args.runs:
+                if args.unfinished and bundle.is_run_folder(run) and finished(run):
+                    print(f"not carried: {run} is finished (its bundle is the record)")
+                    continue
+                target = pack(run, args.into, int(args.max_mib * 2**20))
+                print(f"carried {run} -> {target} ({_describe(read_carry(target))})")
+            print("next: commit the carries; on the next machine unpack them and rerun the "
+                  "runs' command with the same settings (make study does both)")
+        elif args.command == "unpack":
+            for carry in args.carries:
+                kept = kept_here(carry, args.into)
+                target = unpack(carry, args.into)
+                print(f"kept {target}: it has the carry's finished stages" if kept else
+                      f"restored {target} ({_describe(read_carry(carry))})")
+            print("next: rerun the runs' command with the same settings: finished stages "
+                  "are up to date, a stage under way resumes")
         else:
-            target = unpack(args.carry, args.into)
-            print(f"restored {target} ({_describe(read_carry(args.carry))})")
-            print(f"next: rerun the run's command with out={target}: finished stages are "
-                  "up to date, the stage under way resumes")
+            for carry in prune(args.into, args.bundles):
+                print(f"pruned {carry}: its run's bundle in {args.bundles} has gone past it")
     except (ArtifactError, OSError) as err:  # the CLI's contract: one line, no traceback
         text = " ".join(str(err).split())
         if isinstance(err, OSError) and "Fix:" not in text:
