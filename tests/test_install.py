@@ -147,7 +147,7 @@ def test_examples_run_as_modules_of_the_install(installed, tmp_path, module, ext
     ["-m", "sumo_grid.analysis.expert_bounds"], ["-m", "sumo_grid.rollout.video"],
     ["-m", "sumo_grid.analysis.study_time"],
     ["-m", "sumo_grid.analysis.demonstrator_populations"],
-    ["-m", "sumo_grid.analysis.grid_data_scale"]])
+    ["-m", "sumo_grid.analysis.grid_data_scale"], ["-m", "sumo_grid.study.carry"]])
 def test_the_readmes_other_commands_answer_help_from_an_install(installed, tmp_path, command):
     proc = run_outside([str(installed / "python"), *command, "--help"], tmp_path)
     assert proc.returncode == 0 and proc.stdout.strip(), proc.stderr
