@@ -190,6 +190,9 @@ def _fabricated_run(root: Path) -> Path:
     (run / "grid").mkdir(parents=True)
     (run / "run.json").write_text('{"scenario": "4lane"}\n')
     (run / "grid" / "part.json").write_text("{}\n")
+    log = run / "grid" / "oracle" / "training" / "updates.csv"  # 3 updates done
+    log.parent.mkdir(parents=True)
+    log.write_text("update,env_steps\n1,8\n2,16\n3,24\n")
     return run
 
 
@@ -221,21 +224,23 @@ def test_a_study_packs_its_unfinished_runs_and_prunes_the_carries_its_bundles_pa
     """What ``make study`` and a session's end do with a study's carries: ``pack
     --unfinished`` carries the runs under way and not the finished one; ``prune`` deletes
     the carry whose run's published bundle has its finished stages, and keeps a carry the
-    bundle has not passed and whatever else the folder holds."""
+    bundle has not passed; both keep the folder's page (README.md) current."""
     finished, under_way = tiny_run[0], _fabricated_run(tmp_path / "runs")
     into = tmp_path / "study" / "carry"
     proc = cli("pack", finished, under_way, "--into", into, "--unfinished")
     assert proc.returncode == 0, proc.stderr
     assert f"not carried: {finished} is finished" in proc.stdout
-    assert sorted(p.name for p in into.iterdir()) == [under_way.name]
+    assert sorted(p.name for p in into.iterdir()) == sorted([carry.LISTING, under_way.name])
+    page = (into / carry.LISTING).read_text()  # the folder's page: what is carried, how far
+    assert f"| `{under_way.name}` |" in page and "| grid (updates done: oracle 3) |" in page
     shutil.copytree(packed, into / packed.name)  # the finished run's carry, taken earlier
-    (into / "README.md").write_text("what is under way\n")
     published = tmp_path / "study" / "runs"
     bundles.publish(finished, published / finished.name)  # the study's published bundle
     proc = cli("prune", into, "--bundles", published)
     assert proc.returncode == 0, proc.stderr
     assert f"pruned {into / finished.name}" in proc.stdout
-    assert sorted(p.name for p in into.iterdir()) == sorted(["README.md", under_way.name])
+    assert sorted(p.name for p in into.iterdir()) == sorted([carry.LISTING, under_way.name])
+    assert f"| `{finished.name}` |" not in (into / carry.LISTING).read_text()  # it follows
     # A carry whose finished stages the bundle does not have (another fingerprint) stays.
     shutil.copytree(packed, into / finished.name)
     manifest = into / finished.name / "carry.json"

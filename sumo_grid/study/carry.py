@@ -35,6 +35,9 @@ Command line::
     python -m sumo_grid.study.carry pack RUN... --into DIR [--unfinished] [--max-mib 64]
     python -m sumo_grid.study.carry unpack DIR/<run>... --into runs/
     python -m sumo_grid.study.carry prune DIR --bundles docs/results/<study>/runs
+    python -m sumo_grid.study.carry list DIR
+
+``pack`` and ``prune`` rewrite ``DIR/README.md``, the page of what is carried there.
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ import contextlib
 import json
 import shutil
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -62,6 +66,9 @@ own files keep their names)."""
 
 RUN_FILES = "run"
 """The carry's copy of the run folder."""
+
+LISTING = "README.md"
+"""The page of a carries' folder (``listing``): what is carried there and how to go on."""
 
 MAX_BYTES = 64 * 2**20
 """The most a carry may hold: it is committed to git (``pack``'s ``limit``)."""
@@ -110,6 +117,24 @@ def under_way(run_dir: str | Path) -> list[str]:
     """The stages with a folder in the run but not finished (the ones that resume)."""
     layout, done = RunLayout(run_dir), bundle.finished_prints(run_dir)
     return [s for s in STAGE_ORDER if layout.stage(s).is_dir() and s not in done]
+
+
+def progress(run_dir: str | Path) -> dict[str, dict[str, int]]:
+    """The updates each training of a stage under way has done (stage -> training ->
+    updates, from its ``updates.csv``; the stage's own learner is named after the stage),
+    what a carry's reader wants to know of how far a stage has gone."""
+    layout, out = RunLayout(run_dir), {}
+    for stage in under_way(run_dir):
+        done = {}
+        for log in sorted(layout.stage(stage).rglob("training/updates.csv")):
+            owner = log.parent.parent
+            name = stage if owner == layout.stage(stage) else owner.relative_to(
+                layout.stage(stage)).as_posix()
+            with log.open() as f:
+                done[name] = max(0, sum(1 for _ in f) - 1)  # less the header
+        if done:
+            out[stage] = done
+    return out
 
 
 @contextlib.contextmanager
@@ -184,7 +209,9 @@ def _pack(run_dir: Path, target: Path, name: str, limit: int) -> Path:
         listed = bundle.file_entries(copy)  # the copy's bytes, not the source's
         write_json_atomic(work / MANIFEST, {
             "carry_format": CARRY_FORMAT, "run": name,
+            "packed": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "stages": bundle.finished_prints(run_dir), "under_way": under_way(run_dir),
+            "progress": progress(run_dir),
             "files": listed, "bytes": sum(f["bytes"] for f in listed.values())})
     return target
 
@@ -304,6 +331,56 @@ def prune(into: str | Path, bundles: str | Path) -> list[Path]:
     return gone
 
 
+def listing(into: str | Path, command: str) -> str:
+    """A markdown page of the carries in ``into``: each run, when it was packed, its
+    size, its finished stages and the stages under way with each training's updates, and
+    how a new machine goes on with them (``command``: the one that wrote the page)."""
+    rows = []
+    for carry in sorted(Path(into).iterdir()) if Path(into).is_dir() else []:
+        if not is_carry(carry):
+            continue
+        m = read_carry(carry)
+        going = []
+        for stage in m.get("under_way", []):
+            done = m.get("progress", {}).get(stage, {})
+            going.append(stage + (" (updates done: " + ", ".join(
+                f"{k} {v}" for k, v in done.items()) + ")" if done else ""))
+        rows.append(f"| `{m['run']}` | {m.get('packed', '-')} | "
+                    f"{_mb(int(m.get('bytes', 0)))} | "
+                    f"{', '.join(sorted(m.get('stages', {}), key=stage_rank)) or 'none'} | "
+                    f"{'; '.join(going) or 'none'} |")
+    table = ["| run | packed (UTC) | size | finished stages | under way |",
+             "|:----|:-------------|-----:|:----------------|:----------|", *rows] if rows \
+        else ["No run is carried here."]
+    return "\n".join([
+        "# Runs under way, carried", "",
+        f"Written by `{command}`. Each folder here is a run's carry "
+        "(`python -m sumo_grid.study.carry`, docs/usage.md \"Carrying a run to another "
+        "machine\"): the run folder of a run that did not finish on the machine that "
+        "started it, every file's sha256 in its `carry.json`.", "", *table, "",
+        "The study's own command (`make study...`, `make ladder`) unpacks these before its "
+        "runs go on (a run folder already as far on is kept) and prunes each carry whose "
+        "run's published bundle has passed it. By hand: `python -m sumo_grid.study.carry "
+        f"unpack {Path(into).as_posix()}/<run> --into runs/` (a ladder's rungs: "
+        "`--into runs/ladder/`), then the run's own command with the same settings: "
+        "finished stages are up to date, a stage under way resumes (a GRID fit restarts: "
+        "it does not resume inside the grid stage).", ""])
+
+
+def write_listing(into: str | Path) -> Path | None:
+    """Rewrite ``into/README.md``, the page of the carries there (``listing``), where the
+    folder exists; ``pack`` and ``prune`` keep it current on the command line."""
+    into = Path(into)
+    if not into.is_dir():
+        return None
+    from sumo_grid.atomic import write_text_atomic
+
+    path = into / LISTING
+    write_text_atomic(path, listing(into, "python -m sumo_grid.study.carry list "
+                                          f"{into.as_posix()}"))
+    return path
+
+
 def _describe(manifest: dict[str, Any]) -> str:
     done = sorted(manifest.get("stages", {}), key=stage_rank)  # the manifest sorts keys
     going = manifest.get("under_way", [])
@@ -312,8 +389,9 @@ def _describe(manifest: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """The command line: ``pack RUN... --into DIR``, ``unpack CARRY... --into RUNS`` and
-    ``prune DIR --bundles BUNDLES``; bad input prints one ``error:`` line and exits 2."""
+    """The command line: ``pack RUN... --into DIR``, ``unpack CARRY... --into RUNS``,
+    ``prune DIR --bundles BUNDLES`` and ``list DIR``; bad input prints one ``error:`` line
+    and exits 2."""
     parser = argparse.ArgumentParser(prog="python -m sumo_grid.study.carry",
                                      description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -331,6 +409,9 @@ def main(argv: list[str] | None = None) -> int:
     u.add_argument("carries", type=Path, nargs="+", metavar="CARRY",
                    help="a carry folder (DIR/<run>)")
     u.add_argument("--into", type=Path, required=True, help="the runs folder (e.g. runs/)")
+    v = sub.add_parser("list", help="print the page of the carries in DIR (pack and prune "
+                                    "keep DIR/README.md, the same page, current)")
+    v.add_argument("into", type=Path, help="the carries' folder")
     r = sub.add_parser("prune", help="delete the carries whose run's published bundle has "
                                      "gone past them")
     r.add_argument("into", type=Path, help="the carries' folder")
@@ -345,6 +426,7 @@ def main(argv: list[str] | None = None) -> int:
                     continue
                 target = pack(run, args.into, int(args.max_mib * 2**20))
                 print(f"carried {run} -> {target} ({_describe(read_carry(target))})")
+            write_listing(args.into)
             print("next: commit the carries; on the next machine unpack them and rerun the "
                   "runs' command with the same settings (make study does both)")
         elif args.command == "unpack":
@@ -355,9 +437,13 @@ def main(argv: list[str] | None = None) -> int:
                       f"restored {target} ({_describe(read_carry(carry))})")
             print("next: rerun the runs' command with the same settings: finished stages "
                   "are up to date, a stage under way resumes")
+        elif args.command == "list":
+            print(listing(args.into, "python -m sumo_grid.study.carry list "
+                                     f"{args.into.as_posix()}"), end="")
         else:
             for carry in prune(args.into, args.bundles):
                 print(f"pruned {carry}: its run's bundle in {args.bundles} has gone past it")
+            write_listing(args.into)
     except (ArtifactError, OSError) as err:  # the CLI's contract: one line, no traceback
         text = " ".join(str(err).split())
         if isinstance(err, OSError) and "Fix:" not in text:
