@@ -248,3 +248,24 @@ def test_a_study_packs_its_unfinished_runs_and_prunes_the_carries_its_bundles_pa
     data["stages"]["grid"] = "0123456789abcdef"
     manifest.write_text(json.dumps(data))
     assert carry.prune(into, published) == []
+
+
+@pytest.mark.skipif(shutil.which("git") is None, reason="git is not installed")
+def test_git_commits_every_file_of_a_carry(tmp_path):
+    """A carry is committed to travel: none of its files may fall under the repository's
+    ignore rules (TensorBoard logs and Parquet shards are ignored elsewhere)."""
+    root = Path(__file__).resolve().parents[1]
+    if subprocess.run(["git", "-C", root, "rev-parse"], capture_output=True).returncode:
+        pytest.skip("not a git checkout")
+    run = _fabricated_run(tmp_path / "runs")
+    logs = run / "grid" / "oracle" / "training" / "tensorboard"
+    logs.mkdir()
+    (logs / "events.out.tfevents.1.host.2.0").write_bytes(b"\0")
+    (run / "grid" / "part-0000.parquet").write_bytes(b"PAR1")
+    packed = carry.pack(run, tmp_path / "carry")
+    paths = [f"docs/results/study-x/carry/{packed.name}/{p.relative_to(packed).as_posix()}"
+             for p in sorted(packed.rglob("*")) if p.is_file()]
+    assert any("tfevents" in p for p in paths) and any(p.endswith(".parquet") for p in paths)
+    ignored = subprocess.run(["git", "-C", root, "check-ignore", "--no-index", "--stdin"],
+                             input="\n".join(paths), capture_output=True, text=True)
+    assert ignored.returncode == 1 and not ignored.stdout, ignored.stdout  # 1: none ignored
