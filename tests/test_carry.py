@@ -184,8 +184,9 @@ def test_bad_input_is_one_error_line(tiny_run, tmp_path):
 
 
 def _fabricated_run(root: Path) -> Path:
-    """A run folder with one file of a stage under way (what ``pack`` reads; no stage is
-    run: these tests are about the lock, and a real one takes minutes)."""
+    """A run folder with a stage under way, one of its trainings 3 updates in (what
+    ``pack`` reads; no stage is run: these tests are about the lock, the carries' page and
+    git, and a real run takes minutes)."""
     run = root / "4lane-sumo-seed0"
     (run / "grid").mkdir(parents=True)
     (run / "run.json").write_text('{"scenario": "4lane"}\n')
