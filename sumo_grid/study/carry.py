@@ -308,16 +308,26 @@ def finished(run_dir: str | Path) -> bool:
     return bundle.matches(Path(run_dir) / bundle.FOLDER, bundle.finished_prints(run_dir))
 
 
+def carries(into: str | Path) -> list[tuple[Path, dict[str, Any]]]:
+    """The carries in the folder ``into`` with their manifests, by name (other entries,
+    such as its page, left out; none where the folder is missing)."""
+    into = Path(into)
+    found = sorted(p for p in into.iterdir() if is_carry(p)) if into.is_dir() else []
+    return [(p, read_carry(p)) for p in found]
+
+
+def _list_command(into: Path) -> str:
+    """The command that prints the carries' page of ``into`` (the page names it)."""
+    return f"python -m sumo_grid.study.carry list {into.as_posix()}"
+
+
 def prune(into: str | Path, bundles: str | Path) -> list[Path]:
     """Delete the carries in ``into`` whose run's bundle in ``bundles`` (``<run>/``) has
     gone past them (it holds every stage the carry finished, with the same fingerprint:
     the run finished from the carry, here or on another machine); returns them. Other
     carries, and anything else in ``into``, are left."""
     gone = []
-    for carry in sorted(Path(into).iterdir()) if Path(into).is_dir() else []:
-        if not is_carry(carry):
-            continue
-        manifest = read_carry(carry)
+    for carry, manifest in carries(into):
         published = Path(bundles) / manifest["run"]
         if not bundle.is_bundle(published):
             continue
@@ -336,10 +346,7 @@ def listing(into: str | Path, command: str) -> str:
     size, its finished stages and the stages under way with each training's updates, and
     how a new machine goes on with them (``command``: the one that wrote the page)."""
     rows = []
-    for carry in sorted(Path(into).iterdir()) if Path(into).is_dir() else []:
-        if not is_carry(carry):
-            continue
-        m = read_carry(carry)
+    for _, m in carries(into):
         going = []
         for stage in m.get("under_way", []):
             done = m.get("progress", {}).get(stage, {})
@@ -376,8 +383,7 @@ def write_listing(into: str | Path) -> Path | None:
     from sumo_grid.atomic import write_text_atomic
 
     path = into / LISTING
-    write_text_atomic(path, listing(into, "python -m sumo_grid.study.carry list "
-                                          f"{into.as_posix()}"))
+    write_text_atomic(path, listing(into, _list_command(into)))
     return path
 
 
@@ -438,8 +444,7 @@ def main(argv: list[str] | None = None) -> int:
             print("next: rerun the runs' command with the same settings: finished stages "
                   "are up to date, a stage under way resumes")
         elif args.command == "list":
-            print(listing(args.into, "python -m sumo_grid.study.carry list "
-                                     f"{args.into.as_posix()}"), end="")
+            print(listing(args.into, _list_command(args.into)), end="")
         else:
             for carry in prune(args.into, args.bundles):
                 print(f"pruned {carry}: its run's bundle in {args.bundles} has gone past it")
