@@ -200,7 +200,7 @@ def test_each_axis_reruns_the_stages_its_keys_feed(tmp_path):
 def test_a_rung_with_its_taken_stages_in_its_own_folder_needs_no_base_run(tmp_path):
     """A rung unpacked from its carry on a new machine (no base run folder there) goes on
     without running the base: only a stage it takes from the base and finds finished in
-    neither folder makes the base run first."""
+    neither folder makes the base run first, and then only the stages the rung takes."""
     from sumo_grid.launch import config_prints
 
     base_dir, rung_dir = tmp_path / "base", tmp_path / "rung"
@@ -217,14 +217,35 @@ def test_a_rung_with_its_taken_stages_in_its_own_folder_needs_no_base_run(tmp_pa
             layout.fingerprint(stage).write_text(print_of(stage))
             layout.metrics(stage).write_text("{}")
 
-    assert bl.needs_base(base_dir, cfg, runs)  # nothing anywhere: run the base
+    assert bl.base_stages(base_dir, cfg, runs) == taken  # nothing anywhere: run them
     finish(rung_dir, taken)
-    assert not bl.needs_base(base_dir, cfg, runs)  # the carry has them
+    assert bl.base_stages(base_dir, cfg, runs) == []  # the carry has them
     shutil.rmtree(rung_dir)
     finish(base_dir, taken)
-    assert not bl.needs_base(base_dir, cfg, runs)  # the base has them, to copy
+    assert bl.base_stages(base_dir, cfg, runs) == []  # the base has them, to copy
     finish(base_dir, taken[:1], print_of=lambda s: "another budget's")
-    assert bl.needs_base(base_dir, cfg, runs)  # a stage of another fingerprint does not do
+    assert bl.base_stages(base_dir, cfg, runs) == taken  # another fingerprint does not do
+
+
+def test_a_rung_seeded_from_the_bases_bundle_alone_runs_only_the_stages_it_takes(
+        tiny_drivers_run, tmp_path, capsys):
+    """On a new machine the base run is its bundle alone (no run folder): a rung that
+    takes the base's rollout makes the base run its rollout, not its whole study (at the
+    study's budgets: not its generalists' hours)."""
+    base, _ = tiny_drivers_run
+    bundles, gone = tmp_path / "bundles", tmp_path / "runs" / base.name
+    shutil.copytree(base / "bundle", bundles / base.name)
+    argv = ["--scenario", "4lane", "--simulator", "sumo", "--seed", "0", "--axes",
+            "recorded", "--rungs", "1,2", "--all-rungs", "--base", str(gone),
+            "--ladder-dir", str(tmp_path / "ladder"), "--bundles", str(bundles),
+            "--out", str(tmp_path / "page.md"), *TINY[3:], "progress=false"]
+    assert bl.main(argv) == 0, capsys.readouterr().err
+    printed = capsys.readouterr().out
+    assert f"base run {gone}: running (or resuming) its rollout stages" in printed
+    assert sorted(p.name for p in gone.iterdir() if p.is_dir()) == ["rollout"]
+    rung = tmp_path / "ladder" / f"{base.name}-recorded-x2"
+    assert (bundles / rung.name / "manifest.json").is_file()
+    assert timing(rung, "rollout") == timing(gone, "rollout")  # copied from the base
 
 
 def timing(run: Path, stage: str) -> dict:

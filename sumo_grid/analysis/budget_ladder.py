@@ -274,11 +274,14 @@ def seed_from_base(base_dir: Path, cfg: DictConfig) -> list[str]:
     return copied
 
 
-def needs_base(base_dir: Path, cfg: DictConfig, runs: list[str]) -> bool:
-    """Whether the rung ``cfg`` (which runs the stages ``runs``) must have the base run
-    folder finished first: some stage it takes from the base is neither finished in the
-    rung's own folder (a rung resumed, or unpacked from its carry, has them) nor finished
-    with the rung's fingerprint in the base's folder."""
+def base_stages(base_dir: Path, cfg: DictConfig, runs: list[str]) -> list[str]:
+    """The stages the base run must run before the rung ``cfg`` (which runs the stages
+    ``runs``) can be seeded: every stage the rung takes from the base, where one of them is
+    neither finished in the rung's own folder (a rung resumed, or unpacked from its carry,
+    has them) nor finished with the rung's fingerprint in the base's folder; ``[]`` where
+    none is missing. Only those stages, not the whole base run: on a new machine with the
+    base's bundle alone, a rung that takes the base's rollout costs its rollout, not the
+    base's generalist trainings (a stage finished in the base is not rerun)."""
     from sumo_grid.launch import config_prints
     from sumo_grid.study.bundle import finished_prints
 
@@ -287,7 +290,8 @@ def needs_base(base_dir: Path, cfg: DictConfig, runs: list[str]) -> bool:
     mine = finished_prints(out) if out.is_dir() else {}
     held = finished_prints(base_dir) if base_dir.is_dir() else {}
     taken = [s for s in STAGE_ORDER if s in prints and s not in runs]
-    return any(prints[s] not in (mine.get(s), held.get(s)) for s in taken)
+    missing = any(prints[s] not in (mine.get(s), held.get(s)) for s in taken)
+    return taken if missing else []
 
 
 def continue_training(below: Path, cfg: DictConfig) -> bool:
@@ -967,7 +971,7 @@ def climb(ladder: Ladder, all_rungs: bool, log: Callable[[str], None] = print,
     configuration (``launch.current_bundle``: in ``bundles=``, else its run folder's) is
     read, not rerun; the base run is run (or resumed) where it has no such bundle, or
     where a rung must run and a stage it takes from the base is finished neither in its own
-    folder nor in the base's (``needs_base``).
+    folder nor in the base's: then only the stages it takes (``base_stages``).
     ``run=False`` runs nothing: an axis is read up to its first rung without a bundle
     (a ladder part-climbed on other machines, its page made from the bundles alone)."""
     from sumo_grid import launch
@@ -975,9 +979,14 @@ def climb(ladder: Ladder, all_rungs: bool, log: Callable[[str], None] = print,
 
     base = ladder.base_cfg
 
-    def run_base() -> Path:
-        log(f"[ladder] base run {ladder.base_dir}: running (or resuming) it")
-        launch.run(base)
+    def run_base(stages: list[str] | None = None) -> Path | None:
+        """Run (or resume) the base run: whole, or only ``stages`` (no bundle then)."""
+        cfg = base.copy()
+        if stages:
+            cfg.stages = stages
+        log(f"[ladder] base run {ladder.base_dir}: running (or resuming) "
+            + (f"its {', '.join(stages)} stages" if stages else "it"))
+        launch.run(cfg)
         return launch.current_bundle(base)
 
     base_bundle = launch.current_bundle(base)
@@ -1004,8 +1013,9 @@ def climb(ladder: Ladder, all_rungs: bool, log: Callable[[str], None] = print,
                 log(f"[ladder] {name} x{r.multiple}: no bundle, not run (--bundled)")
                 break
             if found is None:
-                if needs_base(ladder.base_dir, cfg, stages):
-                    run_base()  # its bundle alone cannot seed a rung
+                missing = base_stages(ladder.base_dir, cfg, stages)
+                if missing:
+                    run_base(missing)  # its bundle alone cannot seed a rung
                 copied = seed_from_base(ladder.base_dir, cfg)
                 below = rungs[i - 1] if i and AXES[name].continues else None
                 continued = below is not None and continue_training(below.out, cfg)
