@@ -6,6 +6,7 @@ ceiling and pooled references, the targets, and a markdown table. The ``grid`` s
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -36,8 +37,9 @@ def assess(train: GridDataset, held: GridDataset, configs: list[GridConfig],
     reference = replace(configs[0], log_dir=None)
     jobs = [(fit, (gc,)) for gc in configs]
     if references:  # fitted beside the seeds, in the same processes
-        jobs += [(fit_general_only, (train.rows["general_reward"].to_numpy(), reference)),
-                 (fit_general_only, (train.r, reference))]
+        jobs += [(fit_general_only, (train.rows["general_reward"].to_numpy(),
+                                     _resumed_as(reference, "ceiling"))),
+                 (fit_general_only, (train.r, _resumed_as(reference, "pooled")))]
     done = fit_in_processes(train, jobs)
     fits = done[:len(configs)]
     per_seed = []
@@ -57,6 +59,14 @@ def assess(train: GridDataset, held: GridDataset, configs: list[GridConfig],
         block["targets"] = targets(block)
     block["per_seed"] = per_seed
     return block, fits[best], models
+
+
+def _resumed_as(config: GridConfig, name: str) -> GridConfig:
+    """``config`` for the reference fit ``name``: its loop state beside the seed's."""
+    if config.resume_path is None:
+        return config
+    path = Path(config.resume_path)
+    return replace(config, resume_path=str(path.with_name(f"{path.stem}-{name}.pt")))
 
 
 def reference_figures(train: GridDataset, held: GridDataset, config: GridConfig,

@@ -107,6 +107,10 @@ class GridConfig:
     """Show a tqdm progress bar."""
     log_dir: str | None = None
     """TensorBoard log folder; None writes no logs."""
+    resume_path: str | None = None
+    """File that keeps the fit's loop state every minute or so, so that an interrupted
+    fit resumes where it stopped with the same result (``sumo_grid.grid.fit_state``);
+    None: an interrupted fit starts over. The grid stage keeps one per fit."""
 
     # --- rescaling of R_g onto [-1, 1] ------------------------------------------------
     rescale_percentiles: list[float] = field(default_factory=lambda: [1.0, 99.0])

@@ -19,6 +19,7 @@ from tqdm.auto import tqdm
 
 from sumo_grid.grid.config import GridConfig
 from sumo_grid.grid.dataset import GridDataset
+from sumo_grid.grid.fit_state import FitState, fit_key, restore_rng, rng_state
 from sumo_grid.grid.fitted import FittedGrid
 from sumo_grid.grid.losses import (
     centring_loss,
@@ -109,9 +110,12 @@ def fit(data: GridDataset, config: GridConfig) -> FittedGrid:
 
 def _hand_back(model: torch.nn.Module, config: GridConfig) -> None:
     """A fit on ``device=auto`` returns its model on the CPU, where every user of a fitted
-    GRID (rewards, diagnostics, the model file) reads it, whichever device trained it."""
+    GRID (rewards, diagnostics, the model file) reads it, whichever device trained it;
+    its config without the fit's ``resume_path``."""
     if config.device == "auto":
         model.cpu()
+    if isinstance(model, GridModel):  # the fit is over: a refit from its config starts anew
+        model.config = replace(model.config, resume_path=None)
 
 
 def _device(config: GridConfig) -> torch.device:
@@ -206,17 +210,37 @@ def _fit(data: GridDataset, config: GridConfig, device: torch.device) -> FittedG
     # took half of every step for the 1024-wide R_g (measured: 30 ms -> 15 ms per step).
     optim = torch.optim.Adam(groups, fused=device.type in ("cpu", "cuda"))
 
-    writer = None
-    if config.log_dir is not None:
-        from torch.utils.tensorboard import SummaryWriter  # optional: only when logging
-
-        writer = SummaryWriter(log_dir=config.log_dir)
-
     gen = torch.Generator().manual_seed(config.seed)
     n = train.r.shape[0]
     history: list[dict] = []
     best_val, best_epoch, best_state, stale = float("inf"), -1, None, 0
-    bar = tqdm(range(config.epochs), desc="GRID", disable=not config.progress, leave=False)
+    kept = FitState(config.resume_path, fit_key(config, device, data.p, data.s, data.a,
+                                                 data.r, data.groups))
+    start, stopped = 0, False
+    if (state := kept.load()) is not None:
+        model.load_state_dict(state["model"])
+        optim.load_state_dict(state["optim"])
+        restore_rng(gen, state)
+        history, start, stopped = state["history"], state["epoch"], state["stopped"]
+        best_val, best_epoch, stale = state["best_val"], state["best_epoch"], state["stale"]
+        best_state = state["best_state"]
+
+    def keep(epoch: int, now: bool = False) -> None:
+        if kept.due(now):
+            kept.save({"model": model.state_dict(), "optim": optim.state_dict(),
+                       **rng_state(gen), "history": history, "epoch": epoch,
+                       "stopped": stopped, "best_val": best_val, "best_epoch": best_epoch,
+                       "stale": stale, "best_state": best_state})
+
+    writer = None
+    if config.log_dir is not None:
+        from torch.utils.tensorboard import SummaryWriter  # optional: only when logging
+
+        # A resumed fit's log drops what its last sitting logged after the state it resumes.
+        writer = SummaryWriter(log_dir=config.log_dir, purge_step=start or None)
+
+    bar = tqdm(range(start, 0 if stopped else config.epochs), desc="GRID",
+               initial=start, total=config.epochs, disable=not config.progress, leave=False)
     model.train()
     for epoch in bar:
         order = torch.randperm(n, generator=gen).to(device)
@@ -249,7 +273,10 @@ def _fit(data: GridDataset, config: GridConfig, device: torch.device) -> FittedG
             else:
                 stale += 1
                 if config.patience is not None and stale >= config.patience:
+                    stopped = True
                     break
+        keep(epoch + 1)
+    keep(len(history), now=True)  # the finished fit's: a rerun of the stage loads it
     bar.close()
     if writer is not None:
         writer.close()
@@ -309,15 +336,33 @@ def fit_general_only(data: GridDataset, target: np.ndarray, config: GridConfig) 
             pred = model.general_reward(s[idx], None if a is None else a[idx])
             return ((pred - yt[idx]) ** 2).mean()
 
-        best, best_state, stale = float("inf"), None, 0
-        for _ in range(config.epochs):
+        best, best_state, stale, start, stopped = float("inf"), None, 0, 0, False
+        kept = FitState(config.resume_path, fit_key(config, device, data.s, data.a, y,
+                                                     train_rows, val_rows))
+        if (state := kept.load()) is not None:
+            model.load_state_dict(state["model"])
+            optim.load_state_dict(state["optim"])
+            restore_rng(gen, state)
+            best, best_state, stale = state["best_val"], state["best_state"], state["stale"]
+            start, stopped = state["epoch"], state["stopped"]
+
+        def keep(epoch: int, now: bool = False) -> None:
+            if kept.due(now):
+                kept.save({"model": model.state_dict(), "optim": optim.state_dict(),
+                           **rng_state(gen), "epoch": epoch, "stopped": stopped,
+                           "best_val": best, "best_state": best_state, "stale": stale})
+
+        done = start  # epochs run
+        for epoch in range(start, 0 if stopped else config.epochs):
+            keep(epoch)
             model.train()
             order = tr[torch.randperm(len(tr), generator=gen).to(device)]
-            for start in range(0, len(order), config.batch_size):
-                loss = mse(order[start : start + config.batch_size])
+            for b in range(0, len(order), config.batch_size):
+                loss = mse(order[b : b + config.batch_size])
                 optim.zero_grad(set_to_none=True)
                 loss.backward()
                 optim.step()
+            done = epoch + 1
             if len(va) == 0:
                 continue
             with torch.no_grad():
@@ -329,7 +374,9 @@ def fit_general_only(data: GridDataset, target: np.ndarray, config: GridConfig) 
             else:
                 stale += 1
                 if config.patience is not None and stale >= config.patience:
+                    stopped = True
                     break
+        keep(done, now=True)  # the finished fit's: a rerun of the stage loads it
         if best_state is not None:
             model.load_state_dict(best_state)
         _hand_back(model, config)

@@ -33,6 +33,10 @@ from sumo_grid.scenario import load_scenario
 from sumo_grid.scenario.model import GENERAL_COMPONENTS
 from sumo_grid.study.layout import RunLayout, reference_models
 
+RESUME = "resume"
+"""The stage folder's sub-folder of the fits' loop states while the stage is under way
+(``GridConfig.resume_path``): an interrupted stage resumes each fit where it stopped."""
+
 
 @stage("grid", inputs=("scenario", "seed", "grid", "ippo", "record"), after=("record",))
 def run(ctx: StageContext) -> dict[str, Any]:
@@ -112,6 +116,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
                       + range_markdown(reward_range, range_block["bounds"],
                                        range_block["gamma"], range_block["horizon"],
                                        range_block["figures"]))
+    shutil.rmtree(ctx.dir / RESUME, ignore_errors=True)  # the fits are done: their states go
     return metrics
 
 
@@ -160,7 +165,8 @@ def _split_record(data: GridDataset, held_rows: np.ndarray, seed: int, fraction:
 def _config(name: str, seed: int, overrides: dict[str, Any], cfg, ctx: StageContext
             ) -> GridConfig:
     extra = {**overrides, "seed": int(seed), "progress": bool(cfg.progress),
-             "log_dir": str(ctx.dir / "tb" / f"{name}-seed{seed}")}
+             "log_dir": str(ctx.dir / "tb" / f"{name}-seed{seed}"),
+             "resume_path": str(ctx.dir / RESUME / f"{name}-seed{seed}.pt")}
     return load_preset(name, extra)
 
 

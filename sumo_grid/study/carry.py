@@ -370,8 +370,8 @@ def listing(into: str | Path, command: str) -> str:
         "run's published bundle has passed it. By hand: `python -m sumo_grid.study.carry "
         f"unpack {Path(into).as_posix()}/<run> --into runs/` (a ladder's rungs: "
         "`--into runs/ladder/`), then the run's own command with the same settings: "
-        "finished stages are up to date, a stage under way resumes (a GRID fit restarts: "
-        "it does not resume inside the grid stage).", ""])
+        "finished stages are up to date, a stage under way resumes (a learner from its "
+        "`resume.pt`, a GRID fit from its state in `grid/resume/`).", ""])
 
 
 def write_listing(into: str | Path) -> Path | None:
