@@ -50,10 +50,21 @@ def shared_memory_of(pid: int) -> set[str]:
     return {line.split()[-1] for line in maps.splitlines() if "/dev/shm/" in line}
 
 
+LADDER_TERMINATED = ("terminated (SIGTERM): finished rungs and stages are kept; rerun the "
+                     "same command to resume")
+
+
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc to see the workers")
-def test_sigterm_ends_a_run_as_ctrl_c_does(tmp_path):
+@pytest.mark.parametrize("command", ["run", "ladder"])
+def test_sigterm_ends_a_run_as_ctrl_c_does(tmp_path, command):
+    """A run, or the budget ladder running its base run, ends on SIGTERM as on Ctrl-C."""
     cmd = [sys.executable, "-m", "sumo_grid.run", "scenario=4lane", "budget=tiny",
            "stages=[rollout,ippo]", f"out={tmp_path / 'run'}", "progress=false"]
+    if command == "ladder":
+        cmd = [sys.executable, "-m", "sumo_grid.analysis.budget_ladder", "--scenario",
+               "4lane", "--axes", "finetune", "--rungs", "1,2", "--base",
+               str(tmp_path / "run"), "--ladder-dir", str(tmp_path / "ladder"), "--out",
+               str(tmp_path / "page.md"), "budget=tiny", "progress=false"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
     try:
@@ -74,7 +85,8 @@ def test_sigterm_ends_a_run_as_ctrl_c_does(tmp_path):
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == EXIT_CODE == 143
-    assert err.strip().splitlines()[-1] == TERMINATED
+    assert err.strip().splitlines()[-1] == (TERMINATED if command == "run"
+                                            else LADDER_TERMINATED)
     for noise in ("Traceback", "BrokenPipeError", "leaked", "Error"):
         assert noise not in err, err
     assert not any(Path(b).exists() for b in blocks), "shared memory left behind"

@@ -1113,9 +1113,12 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """The command line: one ``error:`` line and exit 2 on bad input."""
     from sumo_grid.atomic import write_text_atomic, write_with_atomic
+    from sumo_grid.console import error_line
     from sumo_grid.launch import current_bundle, error_text
+    from sumo_grid.signals import EXIT_CODE, Terminated, end_on_sigterm
 
     args = parser().parse_intermixed_args(argv)
+    end_on_sigterm()  # a rung's pools closed and its stage's time kept, as a run's are
     try:
         args.axes = parse_axes(args.axes)
         args.rungs = parse_rungs(args.rungs)
@@ -1132,10 +1135,11 @@ def main(argv: list[str] | None = None) -> int:
                               "run folder with finished stages")
         if not args.plan:
             climb(ladder, args.all_rungs, run=not args.bundled)
-    except KeyboardInterrupt:
-        print("error: interrupted: finished rungs are kept; rerun the same command to "
-              "resume", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as err:
+        how = "terminated (SIGTERM)" if isinstance(err, Terminated) else "interrupted"
+        error_line(f"{how}: finished rungs and stages are kept; rerun the same command "
+                   "to resume")
+        return EXIT_CODE if isinstance(err, Terminated) else 130
     except Exception as err:  # the command line's contract: one line, no traceback
         text = str(err) if isinstance(err, LadderError) else error_text(err)
         print(text if text.startswith("error:") else f"error: {' '.join(text.split())}",
