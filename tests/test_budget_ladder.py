@@ -246,6 +246,11 @@ def test_a_rung_seeded_from_the_bases_bundle_alone_runs_only_the_stages_it_takes
     rung = tmp_path / "ladder" / f"{base.name}-recorded-x2"
     assert (bundles / rung.name / "manifest.json").is_file()
     assert timing(rung, "rollout") == timing(gone, "rollout")  # copied from the base
+    # The plan projects from the base's bundle, not from the rollout-only folder here.
+    top = argv.index("--rungs") + 1
+    assert bl.main([*argv[:top], "1,2,4", *argv[top + 1:], "--plan"]) == 0
+    plan = (tmp_path / "page.md").read_text()
+    assert "not measured" not in plan and "record.episodes=" in plan
 
 
 def timing(run: Path, stage: str) -> dict:

@@ -1123,9 +1123,9 @@ def main(argv: list[str] | None = None) -> int:
         args.axes = parse_axes(args.axes)
         args.rungs = parse_rungs(args.rungs)
         ladder = build(args)
-        timings = args.timings or ladder.base_dir
-        if args.timings is None and not RunLayout(timings).run_json.is_file():
-            timings = current_bundle(ladder.base_cfg) or timings  # a clone has bundles only
+        # The base's bundle holds its finished stages' timings: a clone has bundles only,
+        # and a base folder here may hold only the stages a rung took from it.
+        timings = args.timings or current_bundle(ladder.base_cfg) or ladder.base_dir
         minutes: Minutes | None = None
         if RunLayout(timings).run_json.is_file():
             def minutes(cfg: DictConfig) -> dict[str, tuple[float, str]]:
