@@ -52,6 +52,36 @@ def fit_key(config: GridConfig, device: torch.device, *arrays: np.ndarray | None
     return h.hexdigest()[:16]
 
 
+@dataclasses.dataclass
+class Progress:
+    """What a fit's epoch loop carries from one epoch to the next (besides the weights,
+    the optimiser and the generators): one for the GRID fit and the reference fits."""
+
+    epochs: int = 0
+    """Epochs run."""
+    stopped: bool = False
+    """Early-stopped: a resumed fit runs no further epoch."""
+    best_val: float = float("inf")
+    best_epoch: int = -1
+    stale: int = 0
+    """Epochs since the held-out loss last improved."""
+    best_state: dict[str, torch.Tensor] | None = None
+    """The best held-out epoch's weights."""
+    history: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+
+    def judge(self, epoch: int, watched: float, model: torch.nn.Module,
+              patience: int | None) -> None:
+        """After epoch ``epoch`` with held-out loss ``watched``: keep the weights of the
+        best epoch; stop once ``patience`` epochs have passed without an improvement."""
+        if watched < self.best_val:
+            self.best_val, self.best_epoch, self.stale = watched, epoch, 0
+            self.best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+            return
+        self.stale += 1
+        if patience is not None and self.stale >= patience:
+            self.stopped = True
+
+
 class FitState:
     """The loop state of one fit at ``path`` (None: nothing kept, a fit starts over)."""
 
@@ -61,38 +91,36 @@ class FitState:
         self.every_s = SAVE_EVERY_S if every_s is None else every_s
         self._saved_at = time.monotonic()
 
-    def load(self) -> dict[str, Any] | None:
-        """The state kept for this key, or None (none kept, or another key's: said)."""
+    def resume(self, model: torch.nn.Module, optim: torch.optim.Optimizer,
+               gen: torch.Generator) -> Progress:
+        """Put the kept state of this key into ``model``, ``optim`` and the generators,
+        and return its progress; a fresh ``Progress`` where none is kept (or another
+        key's: said)."""
         if self.path is None or not self.path.is_file():
-            return None
+            return Progress()
         state = load_weights(self.path)
         if state.get("key") != self.key:
             print(f"[grid] not resuming {self.path}: written for another fit (key "
                   f"{state.get('key')}, this fit's {self.key}); fitting from epoch 0")
-            return None
-        print(f"[grid] resuming the fit after epoch {state['epoch']} ({self.path})")
-        return state
+            return Progress()
+        model.load_state_dict(state["model"])
+        optim.load_state_dict(state["optim"])
+        gen.set_state(state["generator"])
+        torch.set_rng_state(state["torch_rng"])
+        progress = Progress(**state["progress"])
+        print(f"[grid] resuming the fit after epoch {progress.epochs} ({self.path})")
+        return progress
 
-    def due(self, now: bool = False) -> bool:
-        """Whether a save is due: ``every_s`` has passed since the last one, or ``now``
-        (never without a path)."""
-        return self.path is not None and (
-            now or time.monotonic() - self._saved_at >= self.every_s)
-
-    def save(self, state: dict[str, Any]) -> None:
-        """Keep ``state`` with the key (``due`` says when)."""
-        assert self.path is not None
+    def keep(self, model: torch.nn.Module, optim: torch.optim.Optimizer,
+             gen: torch.Generator, progress: Progress, now: bool = False) -> None:
+        """Save the loop state if ``every_s`` has passed since the last save, or ``now``
+        (never without a path). Atomic: an interruption leaves the last whole state."""
+        if self.path is None or not (now or time.monotonic() - self._saved_at >= self.every_s):
+            return
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        save_torch_atomic(self.path, {"key": self.key, **state})
+        save_torch_atomic(self.path, {
+            "key": self.key, "model": model.state_dict(), "optim": optim.state_dict(),
+            "generator": gen.get_state(), "torch_rng": torch.get_rng_state(),
+            "progress": {f.name: getattr(progress, f.name)
+                         for f in dataclasses.fields(progress)}})
         self._saved_at = time.monotonic()
-
-
-def rng_state(gen: torch.Generator) -> dict[str, torch.Tensor]:
-    """The minibatch generator's and the global torch generator's states."""
-    return {"generator": gen.get_state(), "torch_rng": torch.get_rng_state()}
-
-
-def restore_rng(gen: torch.Generator, state: dict[str, Any]) -> None:
-    """Put back what ``rng_state`` kept."""
-    gen.set_state(state["generator"])
-    torch.set_rng_state(state["torch_rng"])

@@ -19,7 +19,7 @@ from tqdm.auto import tqdm
 
 from sumo_grid.grid.config import GridConfig
 from sumo_grid.grid.dataset import GridDataset
-from sumo_grid.grid.fit_state import FitState, fit_key, restore_rng, rng_state
+from sumo_grid.grid.fit_state import FitState, fit_key
 from sumo_grid.grid.fitted import FittedGrid
 from sumo_grid.grid.losses import (
     centring_loss,
@@ -212,35 +212,19 @@ def _fit(data: GridDataset, config: GridConfig, device: torch.device) -> FittedG
 
     gen = torch.Generator().manual_seed(config.seed)
     n = train.r.shape[0]
-    history: list[dict] = []
-    best_val, best_epoch, best_state, stale = float("inf"), -1, None, 0
     kept = FitState(config.resume_path, fit_key(config, device, data.p, data.s, data.a,
                                                  data.r, data.groups))
-    start, stopped = 0, False
-    if (state := kept.load()) is not None:
-        model.load_state_dict(state["model"])
-        optim.load_state_dict(state["optim"])
-        restore_rng(gen, state)
-        history, start, stopped = state["history"], state["epoch"], state["stopped"]
-        best_val, best_epoch, stale = state["best_val"], state["best_epoch"], state["stale"]
-        best_state = state["best_state"]
-
-    def keep(epoch: int, now: bool = False) -> None:
-        if kept.due(now):
-            kept.save({"model": model.state_dict(), "optim": optim.state_dict(),
-                       **rng_state(gen), "history": history, "epoch": epoch,
-                       "stopped": stopped, "best_val": best_val, "best_epoch": best_epoch,
-                       "stale": stale, "best_state": best_state})
-
+    done = kept.resume(model, optim, gen)
     writer = None
     if config.log_dir is not None:
         from torch.utils.tensorboard import SummaryWriter  # optional: only when logging
 
         # A resumed fit's log drops what its last sitting logged after the state it resumes.
-        writer = SummaryWriter(log_dir=config.log_dir, purge_step=start or None)
+        writer = SummaryWriter(log_dir=config.log_dir, purge_step=done.epochs or None)
 
-    bar = tqdm(range(start, 0 if stopped else config.epochs), desc="GRID",
-               initial=start, total=config.epochs, disable=not config.progress, leave=False)
+    bar = tqdm(range(done.epochs, 0 if done.stopped else config.epochs), desc="GRID",
+               initial=done.epochs, total=config.epochs, disable=not config.progress,
+               leave=False)
     model.train()
     for epoch in bar:
         order = torch.randperm(n, generator=gen).to(device)
@@ -257,7 +241,8 @@ def _fit(data: GridDataset, config: GridConfig, device: torch.device) -> FittedG
         record = {"epoch": epoch, **{f"train/{k}": float(v) / n for k, v in sums.items()}}
         if val is not None:
             record.update({f"val/{k}": v for k, v in _evaluate(model, val, config).items()})
-        history.append(record)
+        done.history.append(record)
+        done.epochs = epoch + 1
         if writer is not None:
             for k in LOSS_NAMES:
                 writer.add_scalar(f"losses/{k}", record[f"train/{k}"], epoch)
@@ -266,22 +251,17 @@ def _fit(data: GridDataset, config: GridConfig, device: torch.device) -> FittedG
                 writer.add_scalar("val/total", record["val/total"], epoch)
         bar.set_postfix(loss=f"{record['train/total']:.4f}")
         if val is not None:
-            watched = record[f"val/{config.stop_on}"]
-            if watched < best_val:
-                best_val, best_epoch, stale = watched, epoch, 0
-                best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
-            else:
-                stale += 1
-                if config.patience is not None and stale >= config.patience:
-                    stopped = True
-                    break
-        keep(epoch + 1)
-    keep(len(history), now=True)  # the finished fit's: a rerun of the stage loads it
+            done.judge(epoch, record[f"val/{config.stop_on}"], model, config.patience)
+        if done.stopped:
+            break
+        kept.keep(model, optim, gen, done)
+    kept.keep(model, optim, gen, done, now=True)  # the finished fit's: a rerun loads it
     bar.close()
     if writer is not None:
         writer.close()
-    if best_state is not None:
-        model.load_state_dict(best_state)
+    history, best_epoch = done.history, done.best_epoch
+    if done.best_state is not None:
+        model.load_state_dict(done.best_state)
     else:
         best_epoch = len(history) - 1
     model.eval()
@@ -336,49 +316,29 @@ def fit_general_only(data: GridDataset, target: np.ndarray, config: GridConfig) 
             pred = model.general_reward(s[idx], None if a is None else a[idx])
             return ((pred - yt[idx]) ** 2).mean()
 
-        best, best_state, stale, start, stopped = float("inf"), None, 0, 0, False
         kept = FitState(config.resume_path, fit_key(config, device, data.s, data.a, y,
                                                      train_rows, val_rows))
-        if (state := kept.load()) is not None:
-            model.load_state_dict(state["model"])
-            optim.load_state_dict(state["optim"])
-            restore_rng(gen, state)
-            best, best_state, stale = state["best_val"], state["best_state"], state["stale"]
-            start, stopped = state["epoch"], state["stopped"]
-
-        def keep(epoch: int, now: bool = False) -> None:
-            if kept.due(now):
-                kept.save({"model": model.state_dict(), "optim": optim.state_dict(),
-                           **rng_state(gen), "epoch": epoch, "stopped": stopped,
-                           "best_val": best, "best_state": best_state, "stale": stale})
-
-        done = start  # epochs run
-        for epoch in range(start, 0 if stopped else config.epochs):
-            keep(epoch)
+        done = kept.resume(model, optim, gen)
+        for epoch in range(done.epochs, 0 if done.stopped else config.epochs):
+            kept.keep(model, optim, gen, done)
             model.train()
             order = tr[torch.randperm(len(tr), generator=gen).to(device)]
-            for b in range(0, len(order), config.batch_size):
-                loss = mse(order[b : b + config.batch_size])
+            for start in range(0, len(order), config.batch_size):
+                loss = mse(order[start : start + config.batch_size])
                 optim.zero_grad(set_to_none=True)
                 loss.backward()
                 optim.step()
-            done = epoch + 1
+            done.epochs = epoch + 1
             if len(va) == 0:
                 continue
             with torch.no_grad():
                 model.eval()
-                val = float(mse(va))
-            if val < best:
-                best, stale = val, 0
-                best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
-            else:
-                stale += 1
-                if config.patience is not None and stale >= config.patience:
-                    stopped = True
-                    break
-        keep(done, now=True)  # the finished fit's: a rerun of the stage loads it
-        if best_state is not None:
-            model.load_state_dict(best_state)
+                done.judge(epoch, float(mse(va)), model, config.patience)
+            if done.stopped:
+                break
+        kept.keep(model, optim, gen, done, now=True)  # the finished fit's: a rerun loads it
+        if done.best_state is not None:
+            model.load_state_dict(done.best_state)
         _hand_back(model, config)
         return model.eval()
 
