@@ -112,8 +112,8 @@ def test_a_stage_under_way_is_published_with_its_measured_rate(tiny_run, tmp_pat
 
 def test_budget_study_loads_and_its_stage_work_is_what_its_settings_say():
     """``budget=study`` (the budget ladder's preset) composes, and the work study_time
-    projects for it is the preset's settings over the default's: the fine-tuning and AIRL
-    steps scale with their updates, GRID's work with the recorded episodes, the record
+    projects for it is the preset's settings over the default's: the generalist,
+    fine-tuning and AIRL steps scale with their updates, GRID's work with the recorded episodes, the record
     stage's episodes are the levels' plus the expert ones, and every stage the preset
     leaves alone keeps its work."""
     base = ["scenario=4lane_paper", "simulator=sumo", "record.demonstrators=drivers"]
@@ -124,6 +124,8 @@ def test_budget_study_loads_and_its_stage_work_is_what_its_settings_say():
     def ratio(key: str) -> float:
         return OmegaConf.select(study, key) / OmegaConf.select(default, key)
 
+    assert now["generalist"].amount == \
+        was["generalist"].amount * ratio("generalist.ppo.updates")
     assert now["finetune"].amount == was["finetune"].amount * ratio("finetune.ppo.updates")
     assert now["baselines"].amount == \
         was["baselines"].amount * ratio("baselines.airl.ppo.updates")
@@ -131,7 +133,7 @@ def test_budget_study_loads_and_its_stage_work_is_what_its_settings_say():
     levels = (was["record"].amount - default.record.expert_episodes) / default.record.episodes
     assert now["record"].amount == \
         levels * study.record.episodes + study.record.expert_episodes
-    for stage in set(was) - {"finetune", "baselines", "grid", "record"}:
+    for stage in set(was) - {"generalist", "finetune", "baselines", "grid", "record"}:
         assert now[stage].amount == was[stage].amount, stage
     # The preset's AIRL is the budget ladder's absorbing-state control.
     assert study.baselines.airl.absorbing is True and default.baselines.airl.absorbing is False

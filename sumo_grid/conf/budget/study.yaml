@@ -1,13 +1,13 @@
 # @package _global_
 # budget=study: budget=default with every budget axis at the rung the budget ladder
-# chose (docs/results/budget_ladder.md): record.episodes=160, finetune.ppo.updates=96,
-# finetune.curve_every=32, baselines.airl.ppo.updates=128,
-# baselines.airl.absorbing=True, record.expert_episodes=1280. The axes were climbed one
-# at a time; the combination is not measured. Chosen rungs: recorded x16 (unconfirmed);
+# chose (docs/results/budget_ladder.md): record.episodes=160,
+# generalist.ppo.updates=640, finetune.ppo.updates=96, finetune.curve_every=32,
+# baselines.airl.ppo.updates=128, baselines.airl.absorbing=True,
+# record.expert_episodes=1280. The axes were climbed one at a time; the combination is
+# not measured. Chosen rungs: recorded x16 (unconfirmed); generalist x4 (unconfirmed);
 # finetune x16 (unconfirmed); finetune_same x16 (unconfirmed); airl x4 (confirmed;
 # replaced by airl_absorbing); airl_absorbing x16 (unconfirmed); bc_demos x64
-# (unconfirmed). Not climbed, left at budget=default's value: generalist. The sizes not
-# named here are budget=default's; its file says why.
+# (unconfirmed). The sizes not named here are budget=default's; its file says why.
 rollout:
   episodes: 3
 ippo:
@@ -35,7 +35,7 @@ record:
   expert_episodes: 1280
 generalist:
   ppo:
-    updates: 160
+    updates: 640
 baselines:
   airl:
     ppo:
