@@ -465,6 +465,41 @@ def test_a_continued_rung_is_projected_at_the_cost_of_its_extra_updates(tmp_path
     assert table[("finetune", "x16")] == str(32 + 1)
 
 
+def test_a_rung_above_one_done_only_in_its_bundle_is_projected_whole(tmp_path):
+    """A rung below that is done in its bundle (run on another machine: no folder here)
+    holds no training state, so the rung above trains from scratch: the plan projects its
+    whole cost and says why; the rungs whose lower rung runs here first still continue."""
+    from sumo_grid import launch
+    from sumo_grid.study import bundle as bundles
+
+    args = bl.parser().parse_intermixed_args(
+        ["--scenario", "4lane", "--base", str(tmp_path / "base"), "--ladder-dir",
+         str(tmp_path / "l"), "--bundles", str(tmp_path / "b"),
+         "--out", str(tmp_path / "plan.md"), *TINY[3:]])
+    args.axes, args.rungs = bl.parse_axes("generalist"), [1, 4, 16]
+    ladder = bl.build(args)
+    x4 = ladder.cfgs[("generalist", 4)]
+    # x4's bundle as another machine published it; a bundle's manifest lists its files
+    # (none needed here) and the stage prints the reader matches.
+    published = tmp_path / "b" / Path(str(x4.out)).name
+    published.mkdir(parents=True)
+    (published / bundles.MANIFEST).write_text(json.dumps(
+        {"bundle_format": bundles.BUNDLE_FORMAT, "stages": launch.config_prints(x4),
+         "files": {}}))
+    assert launch.current_bundle(x4) == published
+
+    def minutes(cfg):
+        return {"generalist": (float(cfg.generalist.ppo.updates), "CPU"),
+                "finetune": (float(cfg.finetune.ppo.updates), "CPU"), "evaluate": (1.0, "CPU")}
+
+    table = bl.cost_table(ladder, minutes).set_index(["axis", "rung"])["projected (min)"]
+    assert table[("generalist", "x4")] == str((8 - 2) + 2 + 1)  # the base runs here first
+    assert table[("generalist", "x16")] == str(32 + 2 + 1)
+    x4_rung = next(r for r in ladder.rungs["generalist"] if r.multiple == 4)
+    why = bl.will_not_continue(x4_rung, x4, ladder.cfgs[("generalist", 16)])
+    assert why is not None and "holds no training state" in why
+
+
 @pytest.mark.expensive
 def test_the_generalist_axis_continues_the_rung_below_to_the_same_weights(
         tiny_drivers_run, tmp_path, capsys):

@@ -113,9 +113,9 @@ def test_a_stage_under_way_is_published_with_its_measured_rate(tiny_run, tmp_pat
 def test_budget_study_loads_and_its_stage_work_is_what_its_settings_say():
     """``budget=study`` (the budget ladder's preset) composes, and the work study_time
     projects for it is the preset's settings over the default's: the generalist,
-    fine-tuning and AIRL steps scale with their updates, GRID's work with the recorded episodes, the record
-    stage's episodes are the levels' plus the expert ones, and every stage the preset
-    leaves alone keeps its work."""
+    fine-tuning and AIRL steps scale with their updates, GRID's work with the recorded
+    episodes, the record stage's episodes are the levels' plus the expert ones, and every
+    stage the preset leaves alone keeps its work."""
     base = ["scenario=4lane_paper", "simulator=sumo", "record.demonstrators=drivers"]
     default, study = compose([*base, "budget=default"]), compose([*base, "budget=study"])
     assert study.budget == "study"

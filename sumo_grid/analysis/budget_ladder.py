@@ -109,8 +109,10 @@ AXES: dict[str, Axis] = {a.name: a for a in (
     Axis("generalist", "generalist PPO updates", ("generalist.ppo.updates",),
          "PPO updates of the GRID generalist and of each control (oracle, ceiling, "
          "pooled), each of n_steps x n_envs env steps; a rung continues the trainings of "
-         "the rung below (the same weights as training from scratch), so it costs only its "
-         "extra updates", continues=True),
+         "the rung below where that rung ran on the same machine (the same weights as "
+         "training from scratch), so it costs only its extra updates; above a rung done "
+         "only in its bundle (which holds no training state) it trains from scratch",
+         continues=True),
     Axis("finetune", "fine-tuning updates (the paper's per-prior settings)",
          ("finetune.ppo.updates", "finetune.curve_every"),
          "PPO updates of every fine-tuned prior and of the Right Specialist; the curves "
@@ -364,6 +366,24 @@ def stale_training(below: Path, cfg: DictConfig) -> str | None:
         if key != mine:
             return (f"{resume} holds resume key {key}, not this rung's {mine} (an older "
                     "sumo_grid's key rule, or other inputs)")
+    return None
+
+
+def will_not_continue(below: Rung, below_cfg: DictConfig, cfg: DictConfig) -> str | None:
+    """Why the rung ``cfg``'s generalist trainings will start from scratch instead of
+    continuing those of the rung below (``below``, made by ``below_cfg``), or None: they
+    will continue. A rung below that ran on this machine continues unless its training
+    state holds another resume key (``stale_training``); one that is done only in its
+    bundle (run on another machine, its folder not here) cannot be continued, since a
+    bundle holds no training state; one neither here nor bundled runs first, here."""
+    from sumo_grid import launch
+    from sumo_grid.study.bundle import finished_prints
+
+    if below.out.is_dir() and "generalist" in finished_prints(below.out):
+        return stale_training(below.out, cfg)
+    if launch.current_bundle(below_cfg) is not None:
+        return (f"x{below.multiple} is done in its bundle but its run folder {below.out} "
+                "is not on this machine, and a bundle holds no training state")
     return None
 
 
@@ -784,8 +804,9 @@ def cost_table(ladder: Ladder, minutes: Minutes | None) -> pd.DataFrame:
             if minutes is not None:
                 projected = minutes(ladder.cfgs[(name, r.multiple)])
                 if AXES[name].continues and i and "generalist" in projected \
-                        and not stale_training(rungs[i - 1].out, ladder.cfgs[
-                            (name, r.multiple)]):
+                        and will_not_continue(rungs[i - 1],
+                                              ladder.cfgs[(name, rungs[i - 1].multiple)],
+                                              ladder.cfgs[(name, r.multiple)]) is None:
                     # It continues the trainings of the rung below: only its extra updates.
                     lower = minutes(ladder.cfgs[(name, rungs[i - 1].multiple)])
                     whole, what = projected["generalist"]
@@ -1021,7 +1042,8 @@ def climb(ladder: Ladder, all_rungs: bool, log: Callable[[str], None] = print,
                 continued = below is not None and continue_training(below.out, cfg)
                 stale = (below is not None and not continued
                          and not RunLayout(r.out).stage("generalist").exists()
-                         and stale_training(below.out, cfg))
+                         and will_not_continue(below, ladder.cfgs[(name, below.multiple)],
+                                               cfg))
                 if stale:
                     log(f"[ladder] {name} x{r.multiple}: its generalist trainings start "
                         f"from scratch, not from x{below.multiple}'s: {stale}")
