@@ -89,7 +89,7 @@ STUDY_AGAINST ?=
 # rerun). LADDER_PRESET=sumo_grid/conf/budget/study.yaml writes the proposed budget=study;
 # ARGS=--bundled remakes the page from the committed bundles alone, running nothing.
 LADDER_AXES ?= recorded,generalist,finetune,finetune_same,bc_demos,airl,airl_absorbing
-LADDER_RUNGS ?= 1,4,16,64
+LADDER_RUNGS ?= 1,4,16,64,256
 LADDER_OUT ?= docs/results/budget_ladder.md
 LADDER_PRESET ?=
 # Rungs under way when their machine went travel as carries (docs/results/budget_ladder/carry).

@@ -3,10 +3,10 @@
 # chose (docs/results/budget_ladder.md): record.episodes=160,
 # generalist.ppo.updates=640, finetune.ppo.updates=96, finetune.curve_every=32,
 # baselines.airl.ppo.updates=128, baselines.airl.absorbing=True,
-# record.expert_episodes=1280. The axes were climbed one at a time; the combination is
+# record.expert_episodes=5120. The axes were climbed one at a time; the combination is
 # not measured. Chosen rungs: recorded x16 (unconfirmed); generalist x4 (unconfirmed);
 # finetune x16 (unconfirmed); finetune_same x16 (unconfirmed); airl x4 (confirmed;
-# replaced by airl_absorbing); airl_absorbing x16 (unconfirmed); bc_demos x64
+# replaced by airl_absorbing); airl_absorbing x16 (unconfirmed); bc_demos x256
 # (unconfirmed). The sizes not named here are budget=default's; its file says why.
 rollout:
   episodes: 3
@@ -32,7 +32,7 @@ ippo:
 record:
   episodes: 160
   episodes_per_shard: 5
-  expert_episodes: 1280
+  expert_episodes: 5120
 generalist:
   ppo:
     updates: 640
