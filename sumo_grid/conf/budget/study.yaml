@@ -2,11 +2,11 @@
 # budget=study: budget=default with every budget axis at the rung the budget ladder
 # chose (docs/results/budget_ladder.md): record.episodes=160,
 # generalist.ppo.updates=640, finetune.ppo.updates=96, finetune.curve_every=32,
-# baselines.airl.ppo.updates=128, baselines.airl.absorbing=True,
+# baselines.airl.ppo.updates=512, baselines.airl.absorbing=True,
 # record.expert_episodes=5120. The axes were climbed one at a time; the combination is
 # not measured. Chosen rungs: recorded x16 (unconfirmed); generalist x4 (unconfirmed);
 # finetune x16 (unconfirmed); finetune_same x16 (unconfirmed); airl x4 (confirmed;
-# replaced by airl_absorbing); airl_absorbing x16 (unconfirmed); bc_demos x256
+# replaced by airl_absorbing); airl_absorbing x64 (unconfirmed); bc_demos x256
 # (unconfirmed). The sizes not named here are budget=default's; its file says why.
 rollout:
   episodes: 3
@@ -39,7 +39,7 @@ generalist:
 baselines:
   airl:
     ppo:
-      updates: 128
+      updates: 512
     absorbing: true
 finetune:
   ppo:
