@@ -129,6 +129,50 @@ def test_the_generators_training_log_over_its_updates(tiny_run, tmp_path, capsys
     assert len(err) == 1 and err[0].startswith("error:") and "no AIRL training log" in err[0]
 
 
+def test_the_final_reward_ranks_the_expert_and_each_recorded_level(tiny_run,
+                                                                    tiny_drivers_run):
+    """``reward_by_state`` rates the expert demonstrations and every recorded level with
+    the run's final AIRL reward and policy: one row each, every step counted, shares in
+    [0, 1], the ending reward 0 without an absorbing state; the drivers' levels are
+    named by their epsilon; a folder without AIRL's reward (a bundle) has none."""
+    from sumo_grid.analysis import airl_training
+    from sumo_grid.data import read_recordings
+    from sumo_grid.study.layout import RunLayout
+
+    run = tiny_run[0]
+    table, ending, gamma = airl_training.reward_by_state(run)
+    layout = RunLayout(run)
+    levels = sorted(read_recordings(layout.recordings)["checkpoint"].unique())
+    assert list(table.columns) == list(airl_training.STATE_COLUMNS)
+    assert len(table) == 1 + len(levels)
+    assert table["steps"].iloc[0] == len(read_recordings(layout.expert_demonstrations))
+    assert table["steps"].iloc[1:].sum() == len(read_recordings(layout.recordings))
+    for column in ("crashed episodes", "share below ending"):
+        assert table[column].between(0, 1).all()
+    assert ending == 0.0 and 0 < gamma < 1  # budget=tiny's AIRL has no absorbing state
+    assert "The final reward on recorded steps" in "\n".join(
+        airl_training.state_section(table, ending, gamma))
+    drivers, *_ = airl_training.reward_by_state(tiny_drivers_run[0])
+    assert list(drivers.index[1:]) == ["recorded: drivers, epsilon 1",
+                                       "recorded: drivers, epsilon 0"]
+    assert airl_training.reward_by_state(run / "bundle") is None
+
+
+def test_the_ending_reward_is_the_absorbing_states_or_nothing():
+    """A generator gains by living on only where a step earns more than an ended episode
+    does: r_A with an absorbing state, 0 without; ``Airl.reward`` is the
+    discriminator's ``generator_reward``."""
+    rng = np.random.default_rng(5)
+    plain = AirlDiscriminator((5, 5), 5, gamma=0.9, hidden=[8])
+    absorbing = AirlDiscriminator((5, 5), 5, gamma=0.9, hidden=[8], absorbing=True)
+    with torch.no_grad():
+        assert absorbing.ending_reward() == float(absorbing.absorbing_logit()) != 0.0
+    assert plain.ending_reward() == 0.0
+    t, lp = sample(rng, 12, False), rng.normal(size=12)
+    np.testing.assert_array_equal(Airl(absorbing).reward(t, lp),
+                                  absorbing.generator_reward(t, lp))
+
+
 def test_an_absorbing_state_makes_a_crash_cost_what_staying_there_costs():
     """With ``absorbing``, a terminated step's reward is the same step's ended by a time
     limit plus gamma h(s_A) and the value of staying in s_A, gamma r_A / (1 - gamma); when
@@ -175,3 +219,32 @@ def test_saved_absorbing_reward_round_trips(tmp_path):
     assert back.absorbing
     with torch.no_grad():
         torch.testing.assert_close(back.absorbing_logit(), disc.absorbing_logit())
+
+
+def test_an_expert_log_pi_taken_on_the_drawn_rows_trains_the_same_discriminator():
+    """``Airl.update`` takes a side's log pi as every row's array or as a function of the
+    rows its minibatches draw (the baselines stage's, so that thousands of demonstrations
+    are not all evaluated at every update): the same draws, the same weights up to the
+    rounding of a matmul on fewer rows (which can differ in the last bit: 1.5e-8 here; the
+    stage's SB3 policies gave identical weights on 595k expert rows over 150 steps)."""
+    rng = np.random.default_rng(6)
+    expert, generator = sample(rng, 3000, True), sample(rng, 500, False)
+    torch.manual_seed(6)
+    policy = torch.nn.Sequential(torch.nn.Flatten(), torch.nn.Linear(25, 5))
+
+    def log_pi(rows: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            logits = policy(torch.as_tensor(expert.obs[rows]))
+            picked = torch.log_softmax(logits, -1)[torch.arange(len(rows)),
+                                                   torch.as_tensor(expert.actions[rows])]
+        return picked.double().numpy()
+
+    weights = []
+    for expert_lp in (log_pi(np.arange(len(expert))), log_pi):
+        torch.manual_seed(7)
+        airl = Airl(AirlDiscriminator((5, 5), 5, gamma=0.9, hidden=[16], absorbing=True),
+                    learning_rate=1e-3, batch_size=64, seed=7)
+        airl.update(expert, expert_lp, generator, np.full(500, np.log(0.2)), steps=30)
+        weights.append(airl.disc.state_dict())
+    for name, tensor in weights[0].items():
+        torch.testing.assert_close(weights[1][name], tensor, rtol=1e-5, atol=1e-6)

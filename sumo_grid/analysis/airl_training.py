@@ -16,6 +16,16 @@ few points of its training::
 
 It needs run folders (the training logs do not travel in a bundle); the budget ladder's
 ``airl`` rungs (``docs/results/budget_ladder.md``) are the runs it was written for.
+
+Where a run folder keeps AIRL's learnt reward and policy, the page also says where that
+final reward ranks the recorded steps (``reward_by_state``): on the expert
+demonstrations the discriminator was trained on, and on each recorded level of the same
+demonstrators (the drivers at each epsilon of random actions, or IPPO's checkpoints),
+each step's reward for the final generator (f - log pi with its own pi) against the
+reward of an ended episode (r_A with an absorbing state, else 0). A generator whose steps
+earn less than that gains by ending its episodes; and where the demonstrators' unseen
+episodes earn far less than the ones the discriminator saw, the discriminator has learnt
+those episodes rather than what makes them expert (it overfits).
 """
 
 from __future__ import annotations
@@ -28,6 +38,12 @@ import numpy as np
 import pandas as pd
 
 from sumo_grid.study.layout import RunLayout
+
+STATE_COLUMNS = ("steps", "crashed episodes", "reward per step", "median",
+                 "share below ending")
+"""``reward_by_state``'s figures: agent-steps, the share of agent-episodes that end in a
+crash, the final generator's reward per step that does not end its episode (mean and
+median), and the share of those steps that earn less than an ended episode does."""
 
 FIGURES = {"airl/rewards/learnt_mean": "learnt reward per step",
            "episode/length": "episode length", "episode/crash_rate": "crash rate",
@@ -62,14 +78,70 @@ def training_log(run: Path) -> pd.DataFrame:
     return frame.reset_index()
 
 
+def reward_by_state(run: Path) -> tuple[pd.DataFrame, float, float] | None:
+    """How the run's final AIRL reward rates recorded steps: a row for the expert
+    demonstrations (the discriminator's expert data) and one per recorded level of the
+    same demonstrators, with ``STATE_COLUMNS``; then the reward of an ended episode per
+    step (``AirlDiscriminator.ending_reward``) and the discount. None where the run folder
+    has no AIRL reward or policy."""
+    import json
+
+    from sumo_grid.data import read_recordings
+    from sumo_grid.policies.folder import load_policy
+    from sumo_grid.rl.airl import load_reward, transitions_from_rows
+
+    layout = RunLayout(run)
+    if not (layout.airl_reward / "reward.json").is_file() or \
+            not layout.policy("airl").is_dir():
+        return None
+    disc, policy = load_reward(layout.airl_reward), load_policy(layout.policy("airl"))
+    ending = disc.ending_reward()
+    record = json.loads(layout.run_json.read_text())["config"]["record"]
+    epsilons = record.get("epsilons") if record.get("demonstrators") == "drivers" else None
+
+    def figures(frame: pd.DataFrame) -> dict[str, float]:
+        t = transitions_from_rows(frame, disc.obs_shape)
+        reward = disc.generator_reward(t, policy.log_prob(t.obs, t.actions))
+        living = reward[~t.ended()]
+        return {"steps": len(t), "crashed episodes": float(t.ended().sum() / t.done.sum()),
+                "reward per step": float(living.mean()), "median": float(np.median(living)),
+                "share below ending": float((living < ending).mean())}
+
+    rows = {"expert demonstrations (the discriminator's)":
+            figures(read_recordings(layout.expert_demonstrations))}
+    recordings = read_recordings(layout.recordings)
+    for level, frame in recordings.groupby("checkpoint", sort=True):
+        label = (f"recorded: drivers, epsilon {epsilons[int(level)]:g}" if epsilons
+                 else f"recorded: IPPO update {int(level)}")
+        rows[label] = figures(frame)
+    table = pd.DataFrame.from_dict(rows, orient="index", columns=list(STATE_COLUMNS))
+    table.index.name = "steps of"
+    return table, ending, float(disc.gamma)
+
+
+def state_section(table: pd.DataFrame, ending: float, gamma: float) -> list[str]:
+    """The page's lines for ``reward_by_state``'s answer."""
+    stay = gamma * ending / (1.0 - gamma)
+    return ["The final reward on recorded steps, for the final generator (f - log pi, "
+            "its own pi): an ended episode earns "
+            f"{ending:.2f} per step (r_A, so a crash step carries gamma r_A / (1 - gamma) "
+            f"= {stay:.1f} at gamma {gamma:g})" if ending else
+            "The final reward on recorded steps, for the final generator (f - log pi, "
+            "its own pi): an ended episode earns 0 per step (no absorbing state)", "",
+            table.reset_index().to_markdown(
+                index=False, floatfmt=["", ".0f", ".2f", ".2f", ".2f", ".2f"]), ""]
+
+
 def at_points(log: pd.DataFrame, points: int = 5) -> pd.DataFrame:
     """``points`` rows of the log spread evenly over its updates, first and last included."""
     rows = np.unique(np.linspace(0, len(log) - 1, points).round().astype(int))
     return log.iloc[rows]
 
 
-def page(runs: list[Path], logs: list[pd.DataFrame], command: str) -> str:
-    """The markdown page: a table per run."""
+def page(runs: list[Path], logs: list[pd.DataFrame], command: str,
+         states: list[tuple[pd.DataFrame, float, float] | None] | None = None) -> str:
+    """The markdown page: a table per run, and where ``states`` has one for the run,
+    ``reward_by_state``'s answer."""
     lines = ["# AIRL's generator over its updates", "",
              f"Regenerate with: `{command}`.", "",
              "Each run's AIRL training log (`baselines/airl/training/`): the reward the "
@@ -82,10 +154,12 @@ def page(runs: list[Path], logs: list[pd.DataFrame], command: str) -> str:
              "generator's). A negative learnt reward makes "
              "ending an episode early pay: the termination bias of adversarial imitation "
              "(Kostrikov et al. 2019).", ""]
-    for run, log in zip(runs, logs, strict=True):
+    for i, (run, log) in enumerate(zip(runs, logs, strict=True)):
         lines += [f"## {run.name}", "",
                   at_points(log).to_markdown(
                       index=False, floatfmt=[".0f"] + [".2f"] * (log.shape[1] - 1)), ""]
+        if states and states[i] is not None:
+            lines += state_section(*states[i])
     return "\n".join(lines)
 
 
@@ -143,7 +217,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         logs = [training_log(r) for r in args.runs]
-    except (FileNotFoundError, KeyError, ValueError) as err:
+        states = [reward_by_state(r) for r in args.runs]
+    except (FileNotFoundError, KeyError, ValueError) as err:  # ArtifactError is one
         print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
         return 2
     command = "python -m sumo_grid.analysis.airl_training " + " ".join(
@@ -151,7 +226,7 @@ def main(argv: list[str] | None = None) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     png = args.out.with_suffix(".png")
     plot(args.runs, logs, png)
-    write_text_atomic(args.out, page(args.runs, logs, command)
+    write_text_atomic(args.out, page(args.runs, logs, command, states)
                       + f"\n![AIRL's generator over its training]({png.name})\n")
     print(f"airl training: {args.out}")
     return 0

@@ -28,6 +28,7 @@ and PettingZoo 1.27 (it pins gymnasium ~=0.29 and SB3 ~=2.2).
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -164,6 +165,26 @@ class AirlDiscriminator(nn.Module):
         """log D - log(1 - D) = f - log pi(a|s)."""
         return self.f(t) - log_pi
 
+    @torch.no_grad()
+    def generator_reward(self, t: Transitions, log_pi: np.ndarray) -> np.ndarray:
+        """The reward a generator acting with ``log_pi`` (its log pi(a|s) of each row)
+        learns from: log D - log(1 - D) = f - log pi, float64 (rows,); with an absorbing
+        state, a terminated step also earns the value of staying in it,
+        gamma r_A / (1 - gamma)."""
+        self.eval()
+        out = self.logit(_tensors(t), torch.as_tensor(log_pi, dtype=torch.float32))
+        if self.absorbing:
+            stay = self.gamma * self.absorbing_logit() / (1.0 - self.gamma)
+            out = out + torch.as_tensor(t.ended(), dtype=torch.float32) * stay
+        return out.numpy().astype(np.float64)
+
+    @torch.no_grad()
+    def ending_reward(self) -> float:
+        """The reward per step after an episode ends: r_A with an absorbing state, else 0
+        (PPO's return stops). A generator gains by living on only where its steps earn
+        more than this."""
+        return float(self.absorbing_logit()) if self.absorbing else 0.0
+
     def config(self) -> dict[str, Any]:
         """What rebuilds the networks (for the saved reward's JSON)."""
         return {"obs_shape": list(self.obs_shape), "n_actions": self.n_actions,
@@ -177,7 +198,14 @@ def _tensors(t: Transitions, device: torch.device | str = "cpu") -> dict[str, to
             "actions": torch.as_tensor(t.actions, dtype=torch.int64, device=device),
             "next_obs": torch.as_tensor(t.next_obs, dtype=torch.float32, device=device),
             "done": torch.as_tensor(t.done, dtype=torch.bool, device=device),
-            "terminated": torch.as_tensor(t.ended(), dtype=torch.bool, device=device)}
+            # a copy: a recording's column is a read-only array, which torch warns of
+            "terminated": torch.tensor(t.ended(), dtype=torch.bool, device=device)}
+
+
+LogPi = np.ndarray | Callable[[np.ndarray], np.ndarray]
+"""log pi(a|s) of one side's transitions for ``Airl.update``: every row's, or a function
+of row indices that returns those rows' (so that a large expert set is evaluated on the
+rows its minibatches draw, not whole at every update)."""
 
 
 class Airl:
@@ -193,11 +221,12 @@ class Airl:
         self.optimiser = torch.optim.Adam(disc.parameters(), lr=learning_rate)
         self.rng = np.random.default_rng(seed)
 
-    def update(self, expert: Transitions, expert_log_pi: np.ndarray,
-               generator: Transitions, generator_log_pi: np.ndarray,
+    def update(self, expert: Transitions, expert_log_pi: LogPi,
+               generator: Transitions, generator_log_pi: LogPi,
                steps: int) -> dict[str, float]:
         """``steps`` minibatch steps of binary cross-entropy, half expert, half generator
-        rows per minibatch; returns the last step's loss and accuracies."""
+        rows per minibatch; returns the last step's loss and accuracies. The minibatches
+        are the same whether a side's log pi comes as an array or as a function."""
         bce = nn.BCEWithLogitsLoss()
         half = max(1, self.batch_size // 2)
         stats: dict[str, float] = {}
@@ -215,31 +244,23 @@ class Airl:
         self.disc.eval()
         return stats
 
-    def _side(self, t: Transitions, log_pi: np.ndarray, rows: int) -> torch.Tensor:
+    def _side(self, t: Transitions, log_pi: LogPi, rows: int) -> torch.Tensor:
         """The logits of ``rows`` samples of one side's transitions, drawn uniformly; with
         an absorbing state, from the transitions and one (s_A, s_A) sample per
         terminated one (Discriminator-Actor-Critic's buffer)."""
         extra = int(t.ended().sum()) if self.disc.absorbing else 0
         i = self.rng.integers(len(t) + extra, size=rows)
         real = i[i < len(t)]
+        lp = log_pi(real) if callable(log_pi) else log_pi[real]
         logits = self.disc.logit(_tensors(t.take(real)),
-                                 torch.as_tensor(log_pi[real], dtype=torch.float32))
+                                 torch.as_tensor(lp, dtype=torch.float32))
         if extra:
             logits = torch.cat([logits, self.disc.absorbing_logit().expand(rows - len(real))])
         return logits
 
-    @torch.no_grad()
     def reward(self, t: Transitions, log_pi: np.ndarray) -> np.ndarray:
-        """The generator's reward log D - log(1 - D) = f - log pi, float64 (rows,); with
-        an absorbing state, a terminated step also earns the value of staying in it,
-        gamma r_A / (1 - gamma)."""
-        self.disc.eval()
-        out = self.disc.logit(_tensors(t), torch.as_tensor(log_pi, dtype=torch.float32))
-        if self.disc.absorbing:
-            gamma = self.disc.gamma
-            stay = gamma * self.disc.absorbing_logit() / (1.0 - gamma)
-            out = out + torch.as_tensor(t.ended(), dtype=torch.float32) * stay
-        return out.numpy().astype(np.float64)
+        """The generator's reward (``AirlDiscriminator.generator_reward``)."""
+        return self.disc.generator_reward(t, log_pi)
 
     @torch.no_grad()
     def learnt_reward(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:

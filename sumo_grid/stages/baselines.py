@@ -86,8 +86,14 @@ class AirlReward:
         generated = Transitions(batch.obs, batch.actions, batch.next_obs,
                                 batch.terminated | batch.truncated, batch.terminated)
         # The policy that collected the batch is the current one: its log pi on the
-        # expert rows and the batch's behaviour log pi define D.
-        expert_lp = _log_pi(self.policy, self.expert.obs, self.expert.actions)
+        # expert rows and the batch's behaviour log pi define D. The expert's is taken on
+        # the rows the minibatches draw: with 5120 demonstrations, log pi of all 595k
+        # expert rows at every update took most of its 5-6 s of learning.
+        policy, expert = self.policy, self.expert
+
+        def expert_lp(rows: np.ndarray) -> np.ndarray:
+            return _log_pi(policy, expert.obs[rows], expert.actions[rows])
+
         self.last = self.airl.update(self.expert, expert_lp, generated, batch.log_probs,
                                      self.steps)
         return self.airl.reward(generated, batch.log_probs)
