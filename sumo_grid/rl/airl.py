@@ -175,7 +175,7 @@ class AirlDiscriminator(nn.Module):
         out = self.logit(_tensors(t), torch.as_tensor(log_pi, dtype=torch.float32))
         if self.absorbing:
             stay = self.gamma * self.absorbing_logit() / (1.0 - self.gamma)
-            out = out + torch.as_tensor(t.ended(), dtype=torch.float32) * stay
+            out = out + torch.tensor(t.ended(), dtype=torch.float32) * stay
         return out.numpy().astype(np.float64)
 
     @torch.no_grad()
