@@ -84,8 +84,6 @@ def reward_by_state(run: Path) -> tuple[pd.DataFrame, float, float] | None:
     same demonstrators, with ``STATE_COLUMNS``; then the reward of an ended episode per
     step (``AirlDiscriminator.ending_reward``) and the discount. None where the run folder
     has no AIRL reward or policy."""
-    import json
-
     from sumo_grid.data import read_recordings
     from sumo_grid.policies.folder import load_policy
     from sumo_grid.rl.airl import load_reward, transitions_from_rows
@@ -96,7 +94,7 @@ def reward_by_state(run: Path) -> tuple[pd.DataFrame, float, float] | None:
         return None
     disc, policy = load_reward(layout.airl_reward), load_policy(layout.policy("airl"))
     ending = disc.ending_reward()
-    record = json.loads(layout.run_json.read_text())["config"]["record"]
+    record = layout.config()["record"]
     epsilons = record.get("epsilons") if record.get("demonstrators") == "drivers" else None
 
     def figures(frame: pd.DataFrame) -> dict[str, float]:
@@ -121,13 +119,11 @@ def reward_by_state(run: Path) -> tuple[pd.DataFrame, float, float] | None:
 
 def state_section(table: pd.DataFrame, ending: float, gamma: float) -> list[str]:
     """The page's lines for ``reward_by_state``'s answer."""
-    stay = gamma * ending / (1.0 - gamma)
-    return ["The final reward on recorded steps, for the final generator (f - log pi, "
-            "its own pi): an ended episode earns "
-            f"{ending:.2f} per step (r_A, so a crash step carries gamma r_A / (1 - gamma) "
-            f"= {stay:.1f} at gamma {gamma:g})" if ending else
-            "The final reward on recorded steps, for the final generator (f - log pi, "
-            "its own pi): an ended episode earns 0 per step (no absorbing state)", "",
+    ended = (f"{ending:.2f} per step (r_A, so a crash step carries gamma r_A / (1 - gamma) "
+             f"= {gamma * ending / (1.0 - gamma):.1f} at gamma {gamma:g})" if ending else
+             "0 per step (no absorbing state)")
+    return ["The final reward on recorded steps, for the final generator (f - log pi, its "
+            f"own pi): an ended episode earns {ended}", "",
             table.reset_index().to_markdown(
                 index=False, floatfmt=["", ".0f", ".2f", ".2f", ".2f", ".2f"]), ""]
 

@@ -47,7 +47,7 @@ GRID_FIGURES: tuple[tuple[str, str], ...] = (
 
 def scale_overrides(base: Path, scale: int, out: Path) -> list[str]:
     """The ``sumo_grid.run`` overrides of scale ``scale`` of run ``base``, into ``out``."""
-    config = json.loads(RunLayout(base).run_json.read_text())["config"]
+    config = RunLayout(base).config()
     episodes = int(config["record"]["episodes"]) * int(scale)
     seeds = ",".join(str(int(s)) for s in config["grid"]["seeds"])
     return [f"scenario={config['scenario']}", f"simulator={config['simulator']}",
@@ -203,7 +203,7 @@ def plot(rows: list[dict[str, Any]], path: Path, title: str) -> None:
 
 def markdown(rows: list[dict[str, Any]], base: Path, command: str, png: str) -> str:
     """The results page."""
-    config = json.loads(RunLayout(base).run_json.read_text())["config"]
+    config = RunLayout(base).config()
     seeds = len(config["grid"]["seeds"])
     return "\n".join([
         "# GRID against the amount of recorded data", "",

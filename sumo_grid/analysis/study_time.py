@@ -162,7 +162,7 @@ def in_progress(run_dir: Path) -> pd.DataFrame:
     from omegaconf import OmegaConf
 
     layout = RunLayout(run_dir)
-    cfg = OmegaConf.create(json.loads(layout.run_json.read_text())["config"])
+    cfg = OmegaConf.create(layout.config())
     work = stage_work(cfg, _n_envs(layout))
     rows = []
     for stage in (*TRAINING_STAGES, "grid"):
@@ -196,7 +196,7 @@ def not_started(run_dir: Path) -> list[str]:
     from sumo_grid.policies.drivers import records_drivers
 
     layout = RunLayout(run_dir)
-    cfg = OmegaConf.create(json.loads(layout.run_json.read_text())["config"])
+    cfg = OmegaConf.create(layout.config())
     off = {"ippo"} if records_drivers(cfg) else set()
     return [n for n in STAGE_ORDER if n not in off and not layout.timing(n).is_file()
             and not any(len(f) for f in _step_logs(layout, n)[0])]

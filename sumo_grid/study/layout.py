@@ -58,6 +58,12 @@ class RunLayout:
         """The run's record (``run.json``)."""
         return self.root / "run.json"
 
+    def config(self) -> dict:
+        """The configuration the run was composed with (``run.json``'s ``config``)."""
+        import json
+
+        return json.loads(self.run_json.read_text())["config"]
+
     @property
     def population_csv(self) -> Path:
         """Every controlled vehicle's preferences, one row each (``population.csv``)."""
